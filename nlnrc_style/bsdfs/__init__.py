@@ -1,0 +1,14 @@
+"""BSDF plugins, registered by Mitsuba plugin name. See :mod:`.base` for the conventions."""
+
+from .base import BSDFKind, BSDFSample
+from .conductor import Conductor, RoughConductor
+from .dielectric import Dielectric, RoughDielectric
+from .diffuse import Diffuse
+from .plastic import Plastic
+
+#: plugin name -> kind class. ``twosided`` and ``ref`` are handled by the scene loader.
+BSDF_PLUGINS: dict[str, type[BSDFKind]] = {
+    k.name: k for k in (Diffuse, Conductor, RoughConductor, Dielectric, RoughDielectric, Plastic)
+}
+
+__all__ = ["BSDFKind", "BSDFSample", "BSDF_PLUGINS"]

@@ -1,0 +1,75 @@
+"""Sensors: ``perspective`` (pinhole) and ``thinlens`` with Mitsuba's conventions.
+
+Camera space: +z looks at the target, +y is up, +x = up x z, so the image is not mirrored; pixel
+(0, 0) is the top-left. ``fov`` is the full angle (degrees) along ``fov_axis``. Rays start at
+``near_clip`` along their direction and end at ``far_clip`` (both measured along camera z).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .warps import square_to_uniform_disk_concentric
+
+
+@dataclass
+class Camera:
+    to_world: np.ndarray  # (4, 4)
+    width: int
+    height: int
+    fov: float
+    fov_axis: str = "x"
+    near_clip: float = 0.01
+    far_clip: float = 10000.0
+    aperture_radius: float = 0.0
+    focus_distance: float = 1.0
+
+    def __post_init__(self):
+        aspect = self.width / self.height
+        axis = self.fov_axis
+        if axis == "smaller":
+            axis = "y" if aspect > 1.0 else "x"
+        elif axis == "larger":
+            axis = "x" if aspect > 1.0 else "y"
+        t = np.tan(np.radians(self.fov) / 2.0)
+        if axis == "x":
+            self.tan_x, self.tan_y = t, t / aspect
+        elif axis == "y":
+            self.tan_x, self.tan_y = t * aspect, t
+        else:  # diagonal
+            d = np.hypot(aspect, 1.0)
+            self.tan_x, self.tan_y = t * aspect / d, t / d
+        self.R = self.to_world[:3, :3]
+        self.origin = self.to_world[:3, 3].copy()
+        self.forward = self.R[:, 2] / np.linalg.norm(self.R[:, 2])
+
+    def generate_rays(self, fx: np.ndarray, fy: np.ndarray, lens: np.ndarray | None):
+        """Primary rays through film positions.
+
+        fx, fy : (n,) in [0, 1], film position (0 = left / top) ; lens : (n, 2) in [0, 1)^2 or None.
+        Returns ``(o, d, tmax)``: origins (n, 3), unit directions (n, 3), (n,) max distances.
+        """
+        n = len(fx)
+        x = (1.0 - 2.0 * fx) * self.tan_x
+        y = (1.0 - 2.0 * fy) * self.tan_y
+        d_cam = np.stack([x, y, np.ones(n)], axis=-1)
+        o_cam = np.zeros((n, 3))
+        if self.aperture_radius > 0.0 and lens is not None:
+            p = self.aperture_radius * square_to_uniform_disk_concentric(lens)
+            o_cam[:, :2] = p
+            d_cam = d_cam * self.focus_distance - o_cam  # through the focal-plane point
+        inv_len = 1.0 / np.linalg.norm(d_cam, axis=-1)
+        d_cam *= inv_len[:, None]
+        inv_z = 1.0 / d_cam[:, 2]
+        near_t = self.near_clip * inv_z
+        o = o_cam @ self.R.T + self.origin
+        d = d_cam @ self.R.T
+        d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        o = o + d * near_t[:, None]
+        return o, d, self.far_clip * inv_z - near_t
+
+    def depth(self, p: np.ndarray) -> np.ndarray:
+        """Camera-space depth (distance along the view axis) of world points (n, 3)."""
+        return (p - self.origin) @ self.forward

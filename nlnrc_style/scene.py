@@ -1,0 +1,107 @@
+"""The loaded scene: triangle arrays for shading, materials, emitters, camera and settings.
+
+Everything is world space, float64. Triangle-level arrays are indexed by the *global*
+triangle index; ``tri_shape`` maps it to the shape, which gives material and emitter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .bsdfs import BSDFKind
+from .camera import Camera
+from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
+
+
+@dataclass
+class MaterialTable:
+    """All materials of a scene, grouped by BSDF kind.
+
+    kinds : one :class:`BSDFKind` per plugin used ; mat_kind, mat_row : (nm,) int, the kind and
+    the row in that kind's tables of each material ; twosided : (nm,) bool ; names : (nm,) ids.
+    """
+
+    kinds: list[BSDFKind]
+    mat_kind: np.ndarray
+    mat_row: np.ndarray
+    twosided: np.ndarray
+    names: list[str]
+
+
+@dataclass
+class ShapeInfo:
+    name: str
+    plugin: str
+    material: int
+    emitter: int  # index into Scene.emitters or -1
+    tri_start: int
+    tri_count: int
+    sphere: tuple[np.ndarray, float] | None = None
+    flip: bool = False
+
+
+@dataclass
+class IntegratorSettings:
+    """``path`` integrator: ``max_depth`` counts path segments (-1 = unbounded)."""
+
+    max_depth: int = -1
+    rr_depth: int = 5
+    hide_emitters: bool = False
+
+
+@dataclass
+class Scene:
+    source: str
+    scene_dict: dict
+    shapes: list[ShapeInfo]
+    tri_p: np.ndarray  # (nf, 3, 3) vertex positions
+    tri_n: np.ndarray  # (nf, 3, 3) unit vertex normals (flat shapes repeat the face normal)
+    tri_ng: np.ndarray  # (nf, 3) unit geometric normals
+    tri_area: np.ndarray  # (nf,)
+    tri_shape: np.ndarray  # (nf,) int32
+    tri_sphere: np.ndarray  # (nf,) bool
+    materials: MaterialTable
+    emitters: list[AreaEmitter | ConstantEmitter | PointEmitter]
+    env: ConstantEmitter | None
+    camera: Camera
+    integrator: IntegratorSettings
+    spp: int
+    seed: int = 0
+    warnings: list[str] = field(default_factory=list)
+    dropped_triangles: int = 0
+
+    def __post_init__(self):
+        self.shape_material = np.array([s.material for s in self.shapes], dtype=np.int64)
+        self.shape_emitter = np.array([s.emitter for s in self.shapes], dtype=np.int64)
+        centers = np.zeros((len(self.shapes), 3))
+        radii = np.zeros(len(self.shapes))
+        flips = np.zeros(len(self.shapes))
+        for i, s in enumerate(self.shapes):
+            if s.sphere is not None:
+                centers[i], radii[i] = s.sphere
+            flips[i] = -1.0 if s.flip else 1.0
+        self.shape_center, self.shape_radius, self.shape_flip = centers, radii, flips
+        pts = self.tri_p.reshape(-1, 3)
+        self.bounds = np.stack([pts.min(axis=0), pts.max(axis=0)]) if len(pts) else np.zeros((2, 3))
+        self.extent = float(np.max(self.bounds[1] - self.bounds[0])) if len(pts) else 1.0
+        # Area emitter lookup per triangle and its 1/area for MIS.
+        self.tri_emitter = self.shape_emitter[self.tri_shape] if len(self.tri_shape) else np.zeros(0, int)
+        self.emitter_inv_area = np.array([1.0 / e.area if isinstance(e, AreaEmitter) else 0.0
+                                          for e in self.emitters])
+        self.emitter_radiance = np.array([getattr(e, "radiance", np.zeros(3)) for e in self.emitters]
+                                         ).reshape(-1, 3)
+
+    @property
+    def width(self) -> int:
+        return self.camera.width
+
+    @property
+    def height(self) -> int:
+        return self.camera.height
+
+    def summary(self) -> dict:
+        return {"shapes": len(self.shapes), "triangles": int(len(self.tri_shape)),
+                "materials": len(self.materials.names), "emitters": len(self.emitters),
+                "bounds": self.bounds.tolist(), "dropped_triangles": self.dropped_triangles}

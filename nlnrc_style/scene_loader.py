@@ -1,0 +1,399 @@
+"""Load scenes written in Mitsuba 3's scene-dictionary vocabulary (YAML, JSON or a Python dict).
+
+Top-level entries of ``type: scene`` are objects keyed by id: shapes, BSDFs (referenced with
+``{type: ref, id: ...}``), emitters, one sensor and one integrator. Unknown plugins or
+parameters fail with the dotted key and the allowed names (:class:`~.errors.ConfigError`).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+from typing import Any
+
+import numpy as np
+import yaml
+
+from . import shapes as shp
+from .bsdfs import BSDF_PLUGINS
+from .camera import Camera
+from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
+from .errors import ConfigError
+from .params import REQUIRED, ParamSpec, parse_params, parse_rgb, parse_vec3
+from .scene import IntegratorSettings, MaterialTable, Scene, ShapeInfo
+from .transforms import parse_transform, transform_points
+
+SHAPE_PLUGINS = ("rectangle", "cube", "disk", "sphere") + shp.MESH_FILE_TYPES
+EMITTER_PLUGINS = ("area", "constant", "point")
+SENSOR_PLUGINS = ("perspective", "thinlens")
+INTEGRATOR_PLUGINS = ("path",)
+SAMPLER_PLUGINS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
+BSDF_META = ("twosided", "ref")
+
+_SHAPE_KEYS = {"to_world", "flip_normals", "bsdf", "emitter", "filename", "face_normals", "center",
+               "radius", "flip_tex_coords"}
+_SENSOR_SPECS = {
+    "fov": ParamSpec("float", None, lo=0.0, hi=180.0, lo_open=True),
+    "fov_axis": ParamSpec("str", "x", choices=("x", "y", "smaller", "larger", "diagonal")),
+    "near_clip": ParamSpec("float", 0.01, lo=0.0, lo_open=True),
+    "far_clip": ParamSpec("float", 10000.0, lo=0.0, lo_open=True),
+    "focus_distance": ParamSpec("float", None, lo=0.0, lo_open=True),
+    "aperture_radius": ParamSpec("float", None, lo=0.0),
+    "focal_length": ParamSpec("str", None),
+}
+_FILM_SPECS = {
+    "width": ParamSpec("int", 768, lo=1, hi=16384),
+    "height": ParamSpec("int", 576, lo=1, hi=16384),
+    "pixel_format": ParamSpec("str", "rgb", choices=("rgb", "rgba", "luminance")),
+    "component_format": ParamSpec("str", "float16", choices=("float16", "float32", "uint32")),
+}
+_INTEGRATOR_SPECS = {
+    "max_depth": ParamSpec("int", -1, lo=-1),
+    "rr_depth": ParamSpec("int", 5, lo=1),
+    "hide_emitters": ParamSpec("bool", False),
+}
+
+
+def read_config_file(path: str) -> dict:
+    """Read a YAML or JSON file into a dict; errors name the file."""
+    if not os.path.isfile(path):
+        raise ConfigError("file not found", source=path)
+    try:
+        with open(path) as f:
+            text = f.read()
+        data = json.loads(text) if path.endswith(".json") else yaml.safe_load(text)
+    except (yaml.YAMLError, json.JSONDecodeError) as e:
+        msg = str(e).replace("\n", " ")
+        raise ConfigError(f"cannot parse: {msg}", source=path) from None
+    if not isinstance(data, dict):
+        raise ConfigError("top level must be a mapping", source=path)
+    return data
+
+
+def set_dotted(d: dict, dotted: str, value: Any, source: str = "--set") -> None:
+    """Set ``d[a][b][c] = value`` for ``dotted = "a.b.c"``, creating nothing but the last key."""
+    parts = dotted.split(".")
+    cur = d
+    for i, p in enumerate(parts[:-1]):
+        if not isinstance(cur, dict) or p not in cur:
+            raise ConfigError(f"no such key {'.'.join(parts[:i + 1])!r} to override", dotted, source)
+        cur = cur[p]
+    if not isinstance(cur, dict):
+        raise ConfigError(f"{'.'.join(parts[:-1])!r} is not a mapping", dotted, source)
+    cur[parts[-1]] = value
+
+
+def _type_of(d: Any, key: str, allowed: tuple[str, ...], what: str) -> str:
+    if not isinstance(d, dict):
+        raise ConfigError(f"expected a {what} object (a mapping with 'type'), got {d!r}", key)
+    t = d.get("type")
+    if t is None:
+        raise ConfigError(f"missing 'type' (allowed: {', '.join(allowed)})", key)
+    if t not in allowed:
+        raise ConfigError(f"unknown {what} plugin {t!r} (allowed: {', '.join(allowed)})", key)
+    return t
+
+
+class _Builder:
+    def __init__(self, d: dict, base_dir: str):
+        self.d = d
+        self.base_dir = base_dir
+        self.material_ids: dict[str, int] = {}
+        self.material_defs: list[tuple[str, dict, bool]] = []  # (plugin, resolved row, twosided)
+        self.material_names: list[str] = []
+        self.warnings: list[str] = []
+
+    # -- BSDFs ------------------------------------------------------------------------------
+    def bsdf(self, d: Any, key: str, name: str | None = None) -> int:
+        t = _type_of(d, key, tuple(BSDF_PLUGINS) + BSDF_META, "BSDF")
+        if t == "ref":
+            extra = set(d) - {"type", "id"}
+            if extra:
+                raise ConfigError(f"unknown parameter {sorted(extra)[0]!r} of 'ref' (allowed: id)", key)
+            ref = d.get("id")
+            if ref not in self.material_ids:
+                top = self.d.get(ref) if isinstance(ref, str) else None
+                if isinstance(top, dict) and top.get("type") in tuple(BSDF_PLUGINS) + ("twosided",):
+                    return self.bsdf(top, ref, ref)
+                known = ", ".join(sorted(self.material_ids)) or "none"
+                raise ConfigError(f"reference to unknown BSDF id {ref!r} (known: {known})", key)
+            return self.material_ids[ref]
+        if name is None:
+            name = d.get("id", key)
+        if name in self.material_ids:
+            return self.material_ids[name]
+        twosided = False
+        inner, inner_key = d, key
+        if t == "twosided":
+            extra = set(d) - {"type", "id", "bsdf"}
+            if extra:
+                raise ConfigError(f"unknown parameter {sorted(extra)[0]!r} of 'twosided' (allowed: bsdf)", key)
+            if "bsdf" not in d:
+                raise ConfigError("twosided needs a nested 'bsdf'", key)
+            inner, inner_key = d["bsdf"], key + ".bsdf"
+            it = _type_of(inner, inner_key, tuple(BSDF_PLUGINS) + ("ref",), "BSDF")
+            if it == "ref":
+                idx = self.bsdf(inner, inner_key)
+                plugin, row, _ = self.material_defs[idx]
+                return self._add_material(name, plugin, row, True)
+            twosided = True
+            t = it
+        kind = BSDF_PLUGINS[t]
+        values = parse_params(kind.params, inner, inner_key, t)
+        row = kind.resolve(values, inner_key)
+        return self._add_material(name, t, row, twosided)
+
+    def _add_material(self, name, plugin, row, twosided) -> int:
+        idx = len(self.material_defs)
+        self.material_defs.append((plugin, row, twosided))
+        self.material_names.append(name)
+        self.material_ids[name] = idx
+        return idx
+
+    def default_material(self) -> int:
+        if "__default_diffuse" not in self.material_ids:
+            self.bsdf({"type": "diffuse"}, "__default_diffuse")
+        return self.material_ids["__default_diffuse"]
+
+    def material_table(self) -> MaterialTable:
+        kinds, mat_kind, mat_row = [], [], []
+        order = sorted({p for p, _, _ in self.material_defs}, key=list(BSDF_PLUGINS).index)
+        rows: dict[str, list] = {p: [] for p in order}
+        for plugin, row, _ in self.material_defs:
+            mat_kind.append(order.index(plugin))
+            mat_row.append(len(rows[plugin]))
+            rows[plugin].append(row)
+        kinds = [BSDF_PLUGINS[p](rows[p]) for p in order]
+        return MaterialTable(kinds, np.array(mat_kind, dtype=np.int64), np.array(mat_row, dtype=np.int64),
+                             np.array([ts for _, _, ts in self.material_defs], dtype=bool),
+                             list(self.material_names))
+
+    # -- shapes -----------------------------------------------------------------------------
+    def shape_mesh(self, d: dict, key: str, t: str) -> tuple[shp.TriMesh, bool]:
+        for k in d:
+            if k not in _SHAPE_KEYS and k not in ("type", "id"):
+                allowed = {"sphere": "center, radius", "rectangle": "", "cube": "", "disk": ""}.get(
+                    t, "filename, face_normals")
+                common = "to_world, flip_normals, bsdf, emitter"
+                raise ConfigError(f"unknown parameter {k!r} of plugin {t!r} (allowed: {common}"
+                                  f"{', ' + allowed if allowed else ''})", f"{key}.{k}")
+        m = parse_transform(d.get("to_world"), key + ".to_world")
+        if t in shp.MESH_FILE_TYPES:
+            fn = d.get("filename")
+            if not isinstance(fn, str):
+                raise ConfigError(f"plugin {t!r} needs a 'filename'", key)
+            path = fn if os.path.isabs(fn) else os.path.join(self.base_dir, fn)
+            local = shp.load_mesh_file(path, key + ".filename")
+            if d.get("face_normals", False) is True:
+                local.N = None
+            mesh = shp.to_world(local, m, key)
+        elif t == "sphere":
+            center = parse_vec3(d.get("center", [0, 0, 0]), key + ".center")
+            radius = d.get("radius", 1.0)
+            if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not radius > 0 \
+                    or not np.isfinite(radius):
+                raise ConfigError(f"must be > 0, got {radius!r}", key + ".radius")
+            lin = m[:3, :3]
+            sv = np.linalg.svd(lin, compute_uv=False)
+            if sv[0] - sv[-1] > 1e-6 * sv[0] or sv[-1] == 0.0:
+                raise ConfigError("sphere to_world must be a similarity (uniform scale)", key + ".to_world")
+            c_world = transform_points(m, center[None])[0]
+            r_world = float(radius) * float(sv[0])
+            V, F = shp.icosphere()
+            mesh = shp.TriMesh(V * r_world + c_world, F, V.copy(), (c_world, r_world))
+        else:
+            local = {"rectangle": shp.rectangle, "cube": shp.cube, "disk": shp.disk}[t]()
+            mesh = shp.to_world(local, m, key)
+        flip = d.get("flip_normals", False)
+        if not isinstance(flip, bool):
+            raise ConfigError(f"expected true or false, got {flip!r}", key + ".flip_normals")
+        if flip:
+            mesh = shp.flip(mesh)
+        return mesh, flip
+
+    # -- everything -------------------------------------------------------------------------
+    def build(self, source: str) -> Scene:
+        d = self.d
+        if d.get("type") != "scene":
+            raise ConfigError(f"top-level 'type' must be 'scene', got {d.get('type')!r}", "type")
+        # Top-level BSDFs first, so references resolve in any order.
+        for k, v in d.items():
+            if isinstance(v, dict) and v.get("type") in tuple(BSDF_PLUGINS) + ("twosided",):
+                self.bsdf(v, k, v.get("id", k))
+        sensor_key = integrator_key = None
+        shapes_in, emitters, env = [], [], None
+        for k, v in d.items():
+            if k == "type":
+                continue
+            if not isinstance(v, dict) or "type" not in v:
+                raise ConfigError("expected a plugin object with a 'type'", k)
+            t = v["type"]
+            if t in tuple(BSDF_PLUGINS) + ("twosided",):
+                continue
+            if t in SENSOR_PLUGINS:
+                if sensor_key is not None:
+                    raise ConfigError(f"more than one sensor ({sensor_key!r} and {k!r})", k)
+                sensor_key = k
+            elif t in INTEGRATOR_PLUGINS:
+                if integrator_key is not None:
+                    raise ConfigError(f"more than one integrator ({integrator_key!r} and {k!r})", k)
+                integrator_key = k
+            elif t in SHAPE_PLUGINS:
+                shapes_in.append(k)
+            elif t in ("constant", "point"):
+                emitters.append(k)
+            else:
+                allowed = SHAPE_PLUGINS + ("constant", "point") + SENSOR_PLUGINS + INTEGRATOR_PLUGINS \
+                    + tuple(BSDF_PLUGINS) + ("twosided",)
+                raise ConfigError(f"unknown plugin {t!r} (allowed: {', '.join(allowed)})", k + ".type")
+        if sensor_key is None:
+            raise ConfigError("scene has no sensor (add a 'perspective' or 'thinlens' object)", "sensor")
+        if not shapes_in:
+            raise ConfigError("scene has no shapes", "type")
+
+        emitter_objs: list = []
+        infos, tri_p, tri_n, sphere_flags, tri_shape = [], [], [], [], []
+        dropped = 0
+        n_tri = 0
+        for si, k in enumerate(shapes_in):
+            v = d[k]
+            t = v["type"]
+            mesh, flip = self.shape_mesh(v, k, t)
+            mesh, nd = shp.clean(mesh, k)
+            dropped += nd
+            mat = self.bsdf(v["bsdf"], k + ".bsdf") if "bsdf" in v else self.default_material()
+            p = mesh.V[mesh.F]
+            ng = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+            area = 0.5 * np.linalg.norm(ng, axis=1)
+            ng = ng / (2.0 * area)[:, None]
+            if mesh.N is not None:
+                nv = mesh.N[mesh.F]
+                bad = ~np.all(np.isfinite(nv), axis=(1, 2)) | np.any(np.linalg.norm(nv, axis=2) < 0.5, axis=1)
+                nv = np.where(bad[:, None, None], ng[:, None, :], nv)
+            else:
+                nv = np.repeat(ng[:, None, :], 3, axis=1)
+            em_idx = -1
+            if "emitter" in v:
+                e = v["emitter"]
+                et = _type_of(e, k + ".emitter", ("area",), "shape emitter")
+                vals = parse_params({"radiance": ParamSpec("rgb", REQUIRED, lo=0.0)}, e, k + ".emitter", et)
+                cdf = np.cumsum(area)
+                em_idx = len(emitter_objs)
+                emitter_objs.append(AreaEmitter(si, vals["radiance"], np.arange(n_tri, n_tri + len(area)),
+                                                cdf, float(cdf[-1])))
+            infos.append(ShapeInfo(k, t, mat, em_idx, n_tri, len(area), mesh.sphere, flip))
+            tri_p.append(p)
+            tri_n.append(nv)
+            sphere_flags.append(np.full(len(area), mesh.sphere is not None))
+            tri_shape.append(np.full(len(area), si, dtype=np.int32))
+            n_tri += len(area)
+
+        for k in emitters:
+            v = d[k]
+            t = v["type"]
+            if t == "constant":
+                vals = parse_params({"radiance": ParamSpec("rgb", np.ones(3), lo=0.0)}, v, k, t)
+                if env is not None:
+                    raise ConfigError("only one constant environment emitter is supported", k)
+                env = ConstantEmitter(vals["radiance"])
+                emitter_objs.append(env)
+            else:
+                vals = parse_params({"intensity": ParamSpec("rgb", np.ones(3), lo=0.0),
+                                     "position": ParamSpec("vec3", None)}, {x: y for x, y in v.items()
+                                                                            if x != "to_world"}, k, t)
+                if "position" in vals and "to_world" in v:
+                    raise ConfigError("give either 'position' or 'to_world', not both", k)
+                pos = vals.get("position")
+                if pos is None:
+                    pos = parse_transform(v.get("to_world"), k + ".to_world")[:3, 3]
+                emitter_objs.append(PointEmitter(np.asarray(pos, dtype=np.float64), vals["intensity"]))
+
+        camera, spp = self.sensor(d[sensor_key], sensor_key)
+        if integrator_key is not None:
+            iv = parse_params(_INTEGRATOR_SPECS, d[integrator_key], integrator_key, "path")
+            integ = IntegratorSettings(iv["max_depth"], iv["rr_depth"], iv["hide_emitters"])
+        else:
+            integ = IntegratorSettings()
+        if not emitter_objs:
+            self.warnings.append("scene has no emitters: the image will be black")
+        return Scene(source=source, scene_dict=d, shapes=infos, tri_p=np.concatenate(tri_p),
+                     tri_n=np.concatenate(tri_n), tri_ng=None, tri_area=None,
+                     tri_shape=np.concatenate(tri_shape), tri_sphere=np.concatenate(sphere_flags),
+                     materials=self.material_table(), emitters=emitter_objs, env=env, camera=camera,
+                     integrator=integ, spp=spp, warnings=self.warnings, dropped_triangles=dropped)
+
+    def sensor(self, v: dict, key: str) -> tuple[Camera, int]:
+        t = v["type"]
+        body = {x: y for x, y in v.items() if x not in ("to_world", "film", "sampler")}
+        vals = parse_params(_SENSOR_SPECS, body, key, t)
+        if "focal_length" in vals:
+            raise ConfigError("focal_length is not supported; give 'fov' in degrees", key + ".focal_length")
+        to_world = parse_transform(v.get("to_world"), key + ".to_world")
+        film = v.get("film", {"type": "hdrfilm"})
+        _type_of(film, key + ".film", ("hdrfilm",), "film")
+        fbody = {x: y for x, y in film.items() if x != "rfilter"}
+        fvals = parse_params(_FILM_SPECS, fbody, key + ".film", "hdrfilm")
+        rf = film.get("rfilter", {"type": "box"})
+        rt = _type_of(rf, key + ".film.rfilter", ("box", "gaussian", "tent", "mitchell", "catmullrom",
+                                                  "lanczos"), "reconstruction filter")
+        if rt != "box":
+            self.warnings.append(f"{key}.film.rfilter: {rt!r} is rendered with a box filter")
+        sampler = v.get("sampler", {"type": "independent"})
+        _type_of(sampler, key + ".sampler", SAMPLER_PLUGINS, "sampler")
+        svals = parse_params({"sample_count": ParamSpec("int", 4, lo=1), "seed": ParamSpec("int", None)},
+                             sampler, key + ".sampler", sampler["type"])
+        w, h = fvals["width"], fvals["height"]
+        fov = vals.get("fov")
+        if fov is None:  # Mitsuba's default: 50 mm lens on 36 x 24 mm film, measured on the diagonal
+            diag = np.hypot(36.0, 24.0)
+            fov = float(np.degrees(2.0 * np.arctan(diag / (2.0 * 50.0))))
+            vals["fov_axis"] = "diagonal"
+        aperture = 0.0
+        far = vals["far_clip"]
+        if vals["near_clip"] >= far:
+            raise ConfigError(f"near_clip ({vals['near_clip']}) must be < far_clip ({far})", key + ".near_clip")
+        focus = vals.get("focus_distance", far)
+        if t == "thinlens":
+            if "aperture_radius" not in vals:
+                raise ConfigError("thinlens needs 'aperture_radius'", key)
+            aperture = vals["aperture_radius"]
+        elif "aperture_radius" in vals:
+            raise ConfigError("unknown parameter 'aperture_radius' of plugin 'perspective' (use thinlens)",
+                              key + ".aperture_radius")
+        cam = Camera(to_world, w, h, fov, vals["fov_axis"], vals["near_clip"], far, aperture, focus)
+        return cam, svals["sample_count"]
+
+
+def _finish(scene: Scene) -> Scene:
+    p = scene.tri_p
+    ng = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    a2 = np.linalg.norm(ng, axis=1)
+    scene.tri_ng = ng / a2[:, None]
+    scene.tri_area = 0.5 * a2
+    scene.__post_init__()
+    return scene
+
+
+def load_scene_dict(d: dict, source: str = "<dict>", base_dir: str = ".") -> Scene:
+    """Build a :class:`Scene` from a Mitsuba-style scene dict (not modified)."""
+    d = copy.deepcopy(d)
+    try:
+        scene = _Builder(d, base_dir).build(source)
+    except ConfigError as e:
+        raise e.with_source(source) from None
+    return _finish(scene)
+
+
+def load_scene_file(path: str, overrides: dict[str, Any] | None = None) -> Scene:
+    """Load a YAML / JSON scene file, applying dotted ``overrides`` (``--set``) first."""
+    d = read_config_file(path)
+    for k, v in (overrides or {}).items():
+        try:
+            set_dotted(d, k, v)
+        except ConfigError as e:
+            raise e.with_source(path) from None
+    return load_scene_dict(d, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
+
+
+__all__ = ["load_scene_dict", "load_scene_file", "read_config_file", "set_dotted", "parse_rgb"]

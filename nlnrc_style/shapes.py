@@ -1,0 +1,146 @@
+"""Shape plugins -> triangle meshes in world space.
+
+Each builder returns a :class:`TriMesh` (float64 world vertices, int faces, optional vertex
+normals). ``sphere`` is tessellated for Embree but keeps its analytic centre and radius so hits
+are shaded with the exact normal and projected onto the true surface.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConfigError
+from .transforms import transform_normals, transform_points
+
+MESH_FILE_TYPES = ("obj", "ply", "stl", "gltf", "glb", "off")
+SPHERE_SUBDIVISIONS = 5  # icosphere level: 20480 triangles, max normal deviation ~0.6 degrees
+
+
+@dataclass
+class TriMesh:
+    """Triangle mesh in world space.
+
+    V : (nv, 3) float64 ; F : (nf, 3) int64 ; N : (nv, 3) float64 unit vertex normals or None (flat)
+    sphere : (center (3,), radius) for analytic spheres, else None.
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    N: np.ndarray | None = None
+    sphere: tuple[np.ndarray, float] | None = None
+
+
+def rectangle() -> TriMesh:
+    """[-1, 1]^2 in the local z = 0 plane, normal +z."""
+    V = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float64)
+    return TriMesh(V, np.array([[0, 1, 2], [0, 2, 3]]))
+
+
+def cube() -> TriMesh:
+    """[-1, 1]^3, outward normals, flat faces (4 vertices per face)."""
+    Vs, Fs = [], []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            u, v = [(1, 2), (2, 0), (0, 1)][axis]
+            quad = []
+            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                p = np.zeros(3)
+                p[axis], p[u], p[v] = sign, a, b
+                quad.append(p)
+            base = len(Vs) * 4
+            Vs.append(np.array(quad))
+            # (u, v, axis) is right-handed, so the CCW quad faces +axis; flip it for -axis.
+            Fs.append([[base, base + 1, base + 2], [base, base + 2, base + 3]] if sign > 0 else
+                      [[base, base + 2, base + 1], [base, base + 3, base + 2]])
+    return TriMesh(np.concatenate(Vs), np.array(Fs).reshape(-1, 3))
+
+
+def disk(segments: int = 128) -> TriMesh:
+    """Unit disk in the local z = 0 plane, normal +z (a triangle fan)."""
+    phi = 2.0 * np.pi * np.arange(segments) / segments
+    V = np.concatenate([[[0.0, 0.0, 0.0]], np.stack([np.cos(phi), np.sin(phi), np.zeros(segments)], -1)])
+    i = np.arange(segments)
+    F = np.stack([np.zeros(segments, int), 1 + i, 1 + (i + 1) % segments], -1)
+    return TriMesh(V, F)
+
+
+def icosphere(level: int = SPHERE_SUBDIVISIONS) -> tuple[np.ndarray, np.ndarray]:
+    """Unit icosphere (vertices on the sphere) with outward winding."""
+    t = (1.0 + 5.0**0.5) / 2.0
+    V = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t],
+                  [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], dtype=np.float64)
+    F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
+                  [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8],
+                  [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
+    V /= np.linalg.norm(V, axis=1, keepdims=True)
+    for _ in range(level):
+        edges = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+        uniq, inv = np.unique(edges, axis=0, return_inverse=True)
+        mid = V[uniq[:, 0]] + V[uniq[:, 1]]
+        mid /= np.linalg.norm(mid, axis=1, keepdims=True)
+        m = len(V) + inv.reshape(3, -1).T  # midpoints of edges (01, 12, 20)
+        V = np.concatenate([V, mid])
+        a, b, c = F[:, 0], F[:, 1], F[:, 2]
+        F = np.concatenate([np.stack([a, m[:, 0], m[:, 2]], -1), np.stack([b, m[:, 1], m[:, 0]], -1),
+                            np.stack([c, m[:, 2], m[:, 1]], -1), np.stack([m[:, 0], m[:, 1], m[:, 2]], -1)])
+    return V, F
+
+
+def load_mesh_file(path: str, key: str) -> TriMesh:
+    """Load a mesh file with trimesh (all formats it reads; scenes are flattened into one mesh)."""
+    import trimesh
+
+    if not os.path.isfile(path):
+        raise ConfigError(f"mesh file not found: {path}", key)
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as e:  # trimesh raises many types on malformed files
+        raise ConfigError(f"cannot read mesh file {path}: {e}", key) from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ConfigError(f"mesh file {path} has no triangles", key)
+    V = np.asarray(mesh.vertices, dtype=np.float64)
+    F = np.asarray(mesh.faces, dtype=np.int64)
+    N = None
+    cached = mesh._cache.cache.get("vertex_normals") if hasattr(mesh, "_cache") else None
+    if cached is not None and len(cached) == len(V):
+        N = np.asarray(cached, dtype=np.float64)
+    return TriMesh(V, F, N)
+
+
+def to_world(mesh: TriMesh, m: np.ndarray, key: str) -> TriMesh:
+    """Transform a local mesh by 4x4 ``m``; a mirroring transform keeps outward winding."""
+    V = transform_points(m, mesh.V)
+    F = mesh.F
+    det = np.linalg.det(m[:3, :3])
+    if not np.isfinite(det) or abs(det) < 1e-300:
+        raise ConfigError("to_world is singular (degenerate geometry)", key)
+    if det < 0:
+        F = F[:, ::-1].copy()
+    N = transform_normals(m, mesh.N) if mesh.N is not None else None
+    return TriMesh(V, F, N)
+
+
+def flip(mesh: TriMesh) -> TriMesh:
+    """Reverse the orientation (``flip_normals``)."""
+    return TriMesh(mesh.V, mesh.F[:, ::-1].copy(), -mesh.N if mesh.N is not None else None, mesh.sphere)
+
+
+def clean(mesh: TriMesh, key: str) -> tuple[TriMesh, int]:
+    """Reject NaN/Inf vertices and out-of-range faces; drop zero-area triangles.
+
+    Returns the cleaned mesh and the number of triangles dropped. Fails when nothing is left."""
+    if not np.all(np.isfinite(mesh.V)):
+        raise ConfigError("mesh has NaN or Inf vertex coordinates", key)
+    if mesh.F.size and (mesh.F.min() < 0 or mesh.F.max() >= len(mesh.V)):
+        raise ConfigError("mesh has face indices out of range", key)
+    p = mesh.V[mesh.F]
+    cr = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    area2 = np.linalg.norm(cr, axis=1)
+    scale = np.max(np.abs(mesh.V)) if len(mesh.V) else 1.0
+    keep = area2 > (scale * 1e-12) ** 2
+    if not np.any(keep):
+        raise ConfigError("degenerate geometry: every triangle has zero area", key)
+    return TriMesh(mesh.V, mesh.F[keep], mesh.N, mesh.sphere), int(np.sum(~keep))
