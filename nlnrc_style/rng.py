@@ -60,7 +60,7 @@ def path_keys(seed: int, pixel: np.ndarray, sample: np.ndarray) -> np.ndarray:
     -------
     (n,) uint64
     """
-    s = mix64(np.uint64(seed & 0xFFFFFFFFFFFFFFFF) + _GOLDEN)
+    s = mix64(np.array([seed & 0xFFFFFFFFFFFFFFFF], dtype=np.uint64) + _GOLDEN)
     p = np.asarray(pixel, dtype=np.uint64)
     k = np.asarray(sample, dtype=np.uint64)
     return mix64(mix64(s ^ (p * _GOLDEN)) + k)
@@ -79,7 +79,9 @@ def uniform(key: np.ndarray, dim: int | np.ndarray) -> np.ndarray:
 
     key : (n,) uint64 ; dim : int or (n,) int. Returns (n,) float64 with 53 random bits."""
     d = np.asarray(dim, dtype=np.uint64)
-    h = mix64(key + (d + np.uint64(1)) * _GOLDEN)
+    with np.errstate(over="ignore"):
+        off = (d + np.uint64(1)) * _GOLDEN
+    h = mix64(key + off)
     return (h >> _S11).astype(np.float64) * _INV53
 
 

@@ -1,0 +1,170 @@
+"""Ray tracing. This is the only module that calls embreex.
+
+:class:`EmbreeTracer` uploads one Embree ``TriangleMesh`` per shape (``geomID`` = shape index) and
+traces float32 rays in 64k chunks over a 2-thread pool (embreex releases the GIL).
+:class:`NumpyTracer` is a slow, exact pure-numpy intersector (Moeller-Trumbore) for parity
+tests. Both return global triangle indices, barycentrics ``(u, v)`` and parametric ``t``.
+
+Ray offsets are scale-aware (:func:`offset_scale`): no literal epsilons in shading code.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+CHUNK = 65536
+# Origins are offset along the geometric normal by OFFSET_REL times the magnitude of the
+# position (float32 has 24 bits, so 2^-24 is its relative rounding; Embree's own test adds a few
+# ulps). PLATFORM.md measured 0 % self-hits from ~1e-6 relative; this keeps a 20x margin.
+OFFSET_REL = 2.0e-5
+
+
+@dataclass(frozen=True)
+class HitBatch:
+    """Closest hits of n rays.
+
+    tri : (n,) int64 global triangle index, -1 for a miss ; u, v : (n,) barycentrics of
+    vertices 1 and 2 ; t : (n,) distance along the (unit) direction, inf for a miss.
+    """
+
+    tri: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    t: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.tri)
+
+
+def offset_scale(p: np.ndarray, extent: float) -> np.ndarray:
+    """Scale-aware offset distance for points p (n, 3): OFFSET_REL x (|p|_inf + extent / 64)."""
+    return OFFSET_REL * (np.max(np.abs(p), axis=1) + extent / 64.0)
+
+
+def spawn_origin(p: np.ndarray, ng: np.ndarray, d: np.ndarray, extent: float) -> np.ndarray:
+    """Offset p along the geometric normal ng, to the side that direction d leaves through."""
+    side = np.where(np.einsum("ij,ij->i", d, ng) >= 0.0, 1.0, -1.0)
+    return p + (side * offset_scale(p, extent))[:, None] * ng
+
+
+class EmbreeTracer:
+    """Embree 4 via embreex; one geometry per shape.
+
+    Parameters
+    ----------
+    scene : Scene
+    threads : int, default ``min(2, os.cpu_count())``
+    """
+
+    def __init__(self, scene, threads: int | None = None):
+        from embreex import rtcore_scene as rtcs
+        from embreex.mesh_construction import TriangleMesh
+
+        self.threads = threads or min(2, os.cpu_count() or 1)
+        self._scene = rtcs.EmbreeScene()
+        self._meshes = []
+        offsets = []
+        for s in scene.shapes:
+            tris = scene.tri_p[s.tri_start:s.tri_start + s.tri_count].astype(np.float32)
+            self._meshes.append(TriangleMesh(self._scene, np.ascontiguousarray(tris)))
+            offsets.append(s.tri_start)
+        self._tri_offset = np.array(offsets, dtype=np.int64)
+        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        # Commit the BVH once before sharing the scene between threads.
+        self._scene.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
+        self.rays_traced = 0
+
+    def _map(self, fn, n):
+        chunks = [(a, min(a + CHUNK, n)) for a in range(0, n, CHUNK)]
+        if self._pool is None or len(chunks) == 1:
+            return [fn(a, b) for a, b in chunks]
+        return list(self._pool.map(lambda ab: fn(*ab), chunks))
+
+    def intersect(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray | None = None) -> HitBatch:
+        """Closest hit of rays with unit directions; o, d : (n, 3) ; tmax : (n,) or None."""
+        n = len(o)
+        o32 = np.ascontiguousarray(o, dtype=np.float32)
+        d32 = np.ascontiguousarray(d, dtype=np.float32)
+        far = np.full(n, np.inf, np.float32) if tmax is None else np.ascontiguousarray(tmax, np.float32)
+        tri = np.empty(n, np.int64)
+        u = np.empty(n, np.float64)
+        v = np.empty(n, np.float64)
+        t = np.empty(n, np.float64)
+
+        def run(a, b):
+            r = self._scene.run(o32[a:b], d32[a:b], dists=far[a:b].copy(), output=1)
+            geom = r["geomID"]
+            hit = geom >= 0
+            tri[a:b] = np.where(hit, self._tri_offset[np.where(hit, geom, 0)] + r["primID"], -1)
+            u[a:b] = r["u"]
+            v[a:b] = r["v"]
+            t[a:b] = np.where(hit, r["tfar"], np.inf)
+
+        self._map(run, n)
+        self.rays_traced += n
+        return HitBatch(tri, u, v, t)
+
+    def occluded(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray) -> np.ndarray:
+        """True where something blocks the segment o + t d, 0 < t < tmax. (n,) bool"""
+        n = len(o)
+        o32 = np.ascontiguousarray(o, dtype=np.float32)
+        d32 = np.ascontiguousarray(d, dtype=np.float32)
+        far = np.ascontiguousarray(tmax, np.float32)
+        out = np.empty(n, bool)
+
+        def run(a, b):
+            r = self._scene.run(o32[a:b], d32[a:b], dists=far[a:b].copy(), query="OCCLUDED")
+            out[a:b] = r != -1
+
+        self._map(run, n)
+        self.rays_traced += n
+        return out
+
+
+class NumpyTracer:
+    """Exact Moeller-Trumbore intersection against every triangle (float64). For tests only."""
+
+    def __init__(self, scene, block: int = 4096):
+        self.p = scene.tri_p
+        self.block = block
+        self.rays_traced = 0
+
+    def intersect(self, o, d, tmax=None) -> HitBatch:
+        n = len(o)
+        best_t = np.full(n, np.inf) if tmax is None else np.asarray(tmax, np.float64).copy()
+        best = np.full(n, -1, np.int64)
+        bu = np.zeros(n)
+        bv = np.zeros(n)
+        for a in range(0, len(self.p), self.block):
+            p = self.p[a:a + self.block]
+            e1 = p[:, 1] - p[:, 0]
+            e2 = p[:, 2] - p[:, 0]
+            pv = np.cross(d[:, None, :], e2[None])
+            det = np.einsum("rtk,tk->rt", pv, e1)
+            ok = np.abs(det) > 1e-300
+            inv = 1.0 / np.where(ok, det, 1.0)
+            tv = o[:, None, :] - p[None, :, 0]
+            u = np.einsum("rtk,rtk->rt", tv, pv) * inv
+            qv = np.cross(tv, e1[None])
+            v = np.einsum("rk,rtk->rt", d, qv) * inv
+            t = np.einsum("rtk,tk->rt", qv, e2) * inv
+            ok &= (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+            t = np.where(ok, t, np.inf)
+            j = np.argmin(t, axis=1)
+            tj = t[np.arange(n), j]
+            better = tj < best_t
+            best_t = np.where(better, tj, best_t)
+            best = np.where(better, a + j, best)
+            bu = np.where(better, u[np.arange(n), j], bu)
+            bv = np.where(better, v[np.arange(n), j], bv)
+        best_t = np.where(best >= 0, best_t, np.inf)
+        self.rays_traced += n
+        return HitBatch(best, bu, bv, best_t)
+
+    def occluded(self, o, d, tmax):
+        h = self.intersect(o, d, tmax)
+        return h.tri >= 0

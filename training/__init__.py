@@ -1,0 +1,1 @@
+"""Run configs, training loops, comparisons and the command line."""
