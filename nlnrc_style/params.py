@@ -49,18 +49,19 @@ def _fmt(v) -> str:
     return s if len(s) < 60 else s[:57] + "..."
 
 
-def _check_range(x: np.ndarray, spec: ParamSpec, key: str) -> None:
+def _check_range(x: np.ndarray, spec: ParamSpec, key: str, shown=None) -> None:
+    shown = x.tolist() if shown is None else shown
     if not np.all(np.isfinite(x)):
-        raise ConfigError(f"must be finite, got {_fmt(x.tolist())}", key)
+        raise ConfigError(f"must be finite, got {_fmt(shown)}", key)
     if spec.lo is not None:
         bad = x <= spec.lo if spec.lo_open else x < spec.lo
         if np.any(bad):
             op = ">" if spec.lo_open else ">="
             hi = f" and <= {spec.hi}" if spec.hi is not None else ""
-            raise ConfigError(f"must be {op} {spec.lo}{hi}, got {_fmt(x.tolist())}", key)
+            raise ConfigError(f"must be {op} {spec.lo}{hi}, got {_fmt(shown)}", key)
     if spec.hi is not None and np.any(x > spec.hi):
         lo = f">= {spec.lo} and " if spec.lo is not None else ""
-        raise ConfigError(f"must be {lo}<= {spec.hi}, got {_fmt(x.tolist())}", key)
+        raise ConfigError(f"must be {lo}<= {spec.hi}, got {_fmt(shown)}", key)
 
 
 def parse_rgb(value, key: str) -> np.ndarray:
@@ -131,7 +132,7 @@ def parse_value(spec: ParamSpec, value, key: str):
         x = float(value)
         if math.isnan(x) or math.isinf(x):
             raise ConfigError(f"must be finite, got {value}", key)
-        _check_range(np.array([x]), spec, key)
+        _check_range(np.array([x]), spec, key, shown=value)
         return int(x) if k == "int" else x
     raise AssertionError(f"unknown spec kind {k}")
 

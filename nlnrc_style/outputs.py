@@ -1,0 +1,114 @@
+"""Writing results: multi-layer EXR, PNG preview, JSON reports, all written atomically.
+
+EXR channel names (readable by tev, Blender, OIIO):
+
+==============  ============================================================
+``R, G, B``     linear radiance, box-filtered mean over the pixel's samples
+``albedo.R/G/B`` first-hit BSDF albedo (view independent, in [0, 1])
+``N.X/Y/Z``     first-hit world-space shading normal (unit, averaged)
+``Z``           first-hit camera-space depth (along the view axis), 0 = miss
+``shape_id``    UINT: index of the shape hit by the pixel's sample 0, 2^32-1 = miss
+==============  ============================================================
+
+Header attributes: ``seed``, ``spp``, ``config_hash``, ``config``, ``renderer``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from contextlib import contextmanager
+
+import numpy as np
+
+MISS_ID = 0xFFFFFFFF
+
+
+@contextmanager
+def atomic_path(path: str):
+    """Yield a temporary path next to ``path``; rename it over ``path`` only on success."""
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.splitext(path)[1])
+    os.close(fd)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def write_exr(path: str, images: dict[str, np.ndarray], meta: dict | None = None) -> None:
+    """Write the film images of :meth:`Film.images` as one multi-layer EXR (float32)."""
+    import OpenEXR
+
+    c = np.ascontiguousarray
+    rgb = images["rgb"].astype(np.float32)
+    channels = {"RGB": c(rgb), "albedo": c(images["albedo"].astype(np.float32))}
+    n = images["normal"].astype(np.float32)
+    for i, ax in enumerate("XYZ"):
+        channels[f"N.{ax}"] = c(n[..., i])
+    channels["Z"] = c(images["depth"].astype(np.float32))
+    sid = images["shape_id"].astype(np.int64)
+    channels["shape_id"] = c(np.where(sid < 0, MISS_ID, sid).astype(np.uint32))
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    for k, v in (meta or {}).items():
+        header[k] = v if isinstance(v, (int, float)) else str(v)
+    with atomic_path(path) as tmp:
+        with OpenEXR.File(header, channels) as f:
+            f.write(tmp)
+
+
+def read_exr(path: str) -> tuple[dict[str, np.ndarray], dict]:
+    """Read an EXR written by :func:`write_exr`: (channels by name, header)."""
+    import OpenEXR
+
+    with OpenEXR.File(path, separate_channels=True) as f:
+        ch = {k: np.array(v.pixels) for k, v in f.channels().items()}
+        header = dict(f.header())
+    return ch, header
+
+
+def read_exr_rgb(path: str) -> np.ndarray:
+    """The (H, W, 3) float32 RGB layer of an EXR."""
+    ch, _ = read_exr(path)
+    return np.stack([ch["R"], ch["G"], ch["B"]], axis=-1).astype(np.float32)
+
+
+def to_srgb8(rgb: np.ndarray, exposure: float = 0.0) -> np.ndarray:
+    """Linear RGB -> 8-bit sRGB (clipped), (H, W, 3) uint8."""
+    x = np.clip(np.nan_to_num(rgb * 2.0**exposure, nan=0.0), 0.0, 1.0)
+    s = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+    return (s * 255.0 + 0.5).astype(np.uint8)
+
+
+def write_png(path: str, rgb: np.ndarray) -> None:
+    from PIL import Image
+
+    with atomic_path(path) as tmp:
+        Image.fromarray(to_srgb8(rgb)).save(tmp, format="PNG")
+
+
+def write_json(path: str, data: dict) -> None:
+    with atomic_path(path) as tmp:
+        with open(tmp, "w") as f:
+            json.dump(data, f, indent=2, default=_json_default)
+            f.write("\n")
+
+
+def write_text(path: str, text: str) -> None:
+    with atomic_path(path) as tmp:
+        with open(tmp, "w") as f:
+            f.write(text)
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    return str(o)

@@ -1,0 +1,143 @@
+"""Render jobs: resolve a config, render it, write EXR + PNG + report.json (+ resolved config)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import yaml
+
+from . import __version__
+from .errors import ConfigError
+from .integrators import PathTracer, RenderStats
+from .outputs import write_exr, write_json, write_png, write_text
+from .scene_loader import load_scene_dict, read_config_file, set_dotted
+from .tracing import EmbreeTracer
+
+BUILTIN_DIR = os.path.join(os.path.dirname(__file__), "builtin_configs")
+
+
+def builtin_configs() -> list[str]:
+    return sorted(f[:-5] for f in os.listdir(BUILTIN_DIR) if f.endswith(".yaml"))
+
+
+def resolve_config_path(name: str) -> str:
+    """A path as given, else ``configs/<name>.yaml``, else a built-in config by name."""
+    if os.path.isfile(name):
+        return name
+    for cand in (os.path.join("configs", name + ".yaml"), os.path.join(BUILTIN_DIR, name + ".yaml")):
+        if os.path.isfile(cand):
+            return cand
+    raise ConfigError(f"config not found (not a file, not in configs/, built-ins: {', '.join(builtin_configs())})",
+                      source=name)
+
+
+def config_hash(d: dict) -> str:
+    """Stable short hash of a config dict."""
+    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+@dataclass
+class RenderOptions:
+    spp: int | None = None
+    seed: int = 0
+    width: int | None = None
+    height: int | None = None
+    out: str | None = None
+    overrides: dict | None = None
+    threads: int | None = None
+    progress: bool = True
+
+
+def apply_cli_overrides(d: dict, opts: RenderOptions, source: str) -> dict:
+    """Apply ``--set`` pairs, then ``--spp/--width/--height`` to a scene dict (in place)."""
+    for k, v in (opts.overrides or {}).items():
+        try:
+            set_dotted(d, k, v)
+        except ConfigError as e:
+            raise e.with_source(source) from None
+    sensor = next((v for v in d.values() if isinstance(v, dict) and v.get("type") in ("perspective", "thinlens")),
+                  None)
+    if sensor is not None:
+        if opts.spp is not None:
+            sensor.setdefault("sampler", {"type": "independent"})["sample_count"] = opts.spp
+        for k in ("width", "height"):
+            val = getattr(opts, k)
+            if val is not None:
+                sensor.setdefault("film", {"type": "hdrfilm"})[k] = val
+    return d
+
+
+def default_out(config_path: str) -> str:
+    stem = os.path.splitext(os.path.basename(config_path))[0]
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return os.path.join("runs", stem, stamp, "render.exr")
+
+
+def render_config(config: str, opts: RenderOptions, log=print) -> dict:
+    """Render a scene config end to end. Returns the report dict (also written to disk)."""
+    if opts.spp is not None and opts.spp < 1:
+        raise ConfigError(f"must be >= 1, got {opts.spp}", "--spp")
+    for k in ("width", "height"):
+        v = getattr(opts, k)
+        if v is not None and v < 1:
+            raise ConfigError(f"must be >= 1, got {v}", f"--{k}")
+    path = resolve_config_path(config)
+    d = apply_cli_overrides(read_config_file(path), opts, path)
+    t_load = time.perf_counter()
+    scene = load_scene_dict(d, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
+    tracer = EmbreeTracer(scene, threads=opts.threads)
+    t_load = time.perf_counter() - t_load
+    spp = scene.spp
+    total = scene.width * scene.height * spp
+    for w in scene.warnings:
+        log(f"warning: {w}")
+    stats = RenderStats()
+    bar = None
+    if opts.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="spl", unit_scale=True, desc=f"render {os.path.basename(path)}",
+                   dynamic_ncols=True, leave=False)
+    t0 = time.perf_counter()
+    try:
+        film = PathTracer(scene, tracer).render(spp, opts.seed, progress=bar.update if bar else None,
+                                                stats=stats)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - t0
+    images = film.images()
+    out = opts.out or default_out(path)
+    if not out.endswith(".exr"):
+        raise ConfigError(f"output must end in .exr, got {out!r}", "--out")
+    stem = out[:-4]
+    chash = config_hash(d)
+    meta = {"seed": int(opts.seed), "spp": int(spp), "config_hash": chash, "config": os.path.abspath(path),
+            "renderer": f"nlnrc-style {__version__}"}
+    write_exr(out, images, meta)
+    write_png(stem + ".png", images["rgb"])
+    report_path = os.path.join(os.path.dirname(out), "report.json") if opts.out is None else stem + ".report.json"
+    write_text(stem + ".config.yaml" if opts.out else os.path.join(os.path.dirname(out), "config.yaml"),
+               yaml.safe_dump(d, sort_keys=False))
+    s = stats.as_dict()
+    rays = s["rays_total"]
+    report = {
+        "config": os.path.abspath(path), "config_hash": chash, "seed": opts.seed, "spp": spp,
+        "width": scene.width, "height": scene.height, "mode": "plain",
+        "scene": scene.summary(), "warnings": scene.warnings,
+        "interrupted": stats.interrupted, "samples_done": film.samples_done, "samples_requested": total,
+        "timings_s": {"load": t_load, "render": wall, **s["timings_s"]},
+        "rays": s["rays"], "rays_total": rays,
+        "rays_per_s": rays / wall if wall > 0 else 0.0,
+        "samples_per_s": film.samples_done / wall if wall > 0 else 0.0,
+        "counters": {"nan_caught": s["nan_caught"], "vertices": s["vertices"]},
+        "image_mean_rgb": images["rgb"].reshape(-1, 3).mean(axis=0).tolist(),
+        "outputs": {"exr": out, "png": stem + ".png", "report": report_path},
+    }
+    write_json(report_path, report)
+    return report
