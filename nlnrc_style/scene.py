@@ -92,6 +92,51 @@ class Scene:
                                           for e in self.emitters])
         self.emitter_radiance = np.array([getattr(e, "radiance", np.zeros(3)) for e in self.emitters]
                                          ).reshape(-1, 3)
+        self._pack_kernel_tables()
+
+    def _pack_kernel_tables(self) -> None:
+        """Flat per-material and per-emitter tables for the compiled kernels."""
+        mt = self.materials
+        nm = len(mt.names)
+        from .kernels.bsdf_kernels import NPARAM
+
+        self.mat_code = np.zeros(nm, np.int64)
+        self.mat_prm = np.zeros((nm, NPARAM))
+        self.mat_albedo = np.zeros((nm, 3))
+        self.mat_roughness = np.zeros(nm)
+        self.mat_smooth = np.zeros(nm, bool)
+        for m in range(nm):
+            kind = mt.kinds[mt.mat_kind[m]]
+            r = mt.mat_row[m]
+            self.mat_code[m] = kind.code
+            self.mat_prm[m] = kind.packed[r]
+            self.mat_albedo[m] = kind.albedo_table[r]
+            self.mat_roughness[m] = kind.roughness_table[r]
+            self.mat_smooth[m] = kind.has_smooth
+        ne = len(self.emitters)
+        self.em_type = np.zeros(ne, np.int64)
+        self.em_pos = np.zeros((ne, 3))
+        self.em_area = np.ones(ne)
+        self.em_tri_start = np.zeros(ne, np.int64)
+        self.em_tri_count = np.zeros(ne, np.int64)
+        tris, cdfs = [np.zeros(0, np.int64)], [np.zeros(0)]
+        start = 0
+        for i, e in enumerate(self.emitters):
+            if isinstance(e, AreaEmitter):
+                self.em_type[i] = 0
+                self.em_area[i] = e.area
+                self.em_tri_start[i], self.em_tri_count[i] = start, len(e.tris)
+                tris.append(e.tris)
+                cdfs.append(e.cdf / e.cdf[-1])
+                start += len(e.tris)
+            elif isinstance(e, ConstantEmitter):
+                self.em_type[i] = 1
+            else:
+                self.em_type[i] = 2
+                self.em_pos[i] = e.position
+                self.emitter_radiance[i] = e.intensity
+        self.em_tris = np.concatenate(tris).astype(np.int64)
+        self.em_cdf = np.concatenate(cdfs)
 
     @property
     def width(self) -> int:

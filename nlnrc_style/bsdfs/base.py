@@ -12,9 +12,10 @@ Conventions (written once, used by every BSDF):
 * Radiance transport: refraction scales by ``1 / eta_it**2``; ``eta`` is the relative index the
   path crossed (1 for reflection), used by Russian roulette.
 
-A *kind* (one class per plugin, e.g. ``diffuse``) holds the parameter tables of all materials of
-that kind; calls take ``m`` (n,) int, the row of each hit's material in those tables, so one call
-shades every hit of a kind.
+A *kind* (one class per plugin, e.g. ``diffuse``) parses its parameters (:meth:`resolve`) and
+packs each material into one row of floats (:meth:`pack`, layout in
+:mod:`..kernels.bsdf_kernels`). The maths runs in compiled per-ray functions shared with the
+integrators; the methods here are their batch front-ends, taking ``m`` (n,) int, each hit's row.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..kernels import bsdf_kernels as K
 from ..params import ParamSpec
 
 
@@ -42,9 +44,10 @@ class BSDFSample:
 
 
 class BSDFKind:
-    """Base class of a BSDF plugin. Subclasses set ``name``, ``params`` and the three methods."""
+    """Base class of a BSDF plugin. Subclasses set ``name``, ``code``, ``params``, ``resolve``, ``pack``."""
 
     name: ClassVar[str] = ""
+    code: ClassVar[int] = -1
     #: Parameter specs of the plugin, Mitsuba names.
     params: ClassVar[dict[str, ParamSpec]] = {}
     #: True if the BSDF has a non-delta lobe, so light sampling (NEE) is worth doing.
@@ -52,35 +55,58 @@ class BSDFKind:
 
     def __init__(self, materials: list[dict[str, np.ndarray]]):
         self.count = len(materials)
-        self.tables = {k: np.stack([np.asarray(m[k], dtype=np.float64) for m in materials])
-                       for k in materials[0]}
+        self.packed = np.stack([self.pack(m) for m in materials])
+        self.albedo_table = np.stack([np.clip(np.asarray(m["albedo_aov"], np.float64), 0.0, 1.0)
+                                      for m in materials])
+        self.roughness_table = np.array([float(self.roughness_of(m)) for m in materials])
 
     @classmethod
     def resolve(cls, values: dict, key: str) -> dict[str, np.ndarray]:
-        """Turn parsed parameters into the numeric table row of one material (override to derive)."""
-        return {k: np.asarray(v, dtype=np.float64) for k, v in values.items()}
-
-    def sample(self, m, wo, u_lobe, u2) -> BSDFSample:  # pragma: no cover - interface
+        """Turn parsed parameters into the named values of one material (plus ``albedo_aov``)."""
         raise NotImplementedError
 
-    def eval(self, m, wo, wi) -> np.ndarray:  # pragma: no cover - interface
+    @classmethod
+    def pack(cls, row: dict) -> np.ndarray:
+        """Pack resolved values into a float row of length ``NPARAM``."""
         raise NotImplementedError
 
-    def pdf(self, m, wo, wi) -> np.ndarray:  # pragma: no cover - interface
-        raise NotImplementedError
+    @classmethod
+    def roughness_of(cls, row: dict) -> float:
+        """Scalar roughness in [0, 1]: 0 for delta lobes, 1 for diffuse."""
+        return 1.0
+
+    def _args(self, m):
+        m = np.asarray(m, dtype=np.int64)
+        return np.full(len(m), self.code, dtype=np.int64), np.ascontiguousarray(self.packed[m])
+
+    def sample(self, m, wo, u_lobe, u2) -> BSDFSample:
+        codes, prms = self._args(m)
+        wi, w, pdf, delta, eta = K.sample_batch(codes, prms, np.ascontiguousarray(wo, np.float64),
+                                                np.ascontiguousarray(u_lobe, np.float64),
+                                                np.ascontiguousarray(u2, np.float64))
+        return BSDFSample(wi, w, pdf, delta, eta)
+
+    def eval_pdf(self, m, wo, wi) -> tuple[np.ndarray, np.ndarray]:
+        codes, prms = self._args(m)
+        return K.eval_pdf_batch(codes, prms, np.ascontiguousarray(wo, np.float64),
+                                np.ascontiguousarray(wi, np.float64))
+
+    def eval(self, m, wo, wi) -> np.ndarray:
+        return self.eval_pdf(m, wo, wi)[0]
+
+    def pdf(self, m, wo, wi) -> np.ndarray:
+        return self.eval_pdf(m, wo, wi)[1]
 
     def albedo(self, m) -> np.ndarray:
         """View-independent albedo AOV in [0, 1], (n, 3)."""
-        return np.clip(self.tables.get("albedo_aov", np.ones((self.count, 3)))[m], 0.0, 1.0)
+        return self.albedo_table[m]
 
     def roughness(self, m) -> np.ndarray:
-        """Scalar roughness in [0, 1] per hit, (n,); 0 for delta lobes, 1 for diffuse."""
-        return np.ones(len(m))
-
-    def _t(self, key: str, m: np.ndarray) -> np.ndarray:
-        return self.tables[key][m]
+        return self.roughness_table[m]
 
 
-def zero_sample(n: int) -> BSDFSample:
-    """A batch of failed samples (weight 0)."""
-    return BSDFSample(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.zeros(n, bool), np.ones(n))
+def _row(*parts) -> np.ndarray:
+    out = np.zeros(K.NPARAM)
+    flat = np.concatenate([np.atleast_1d(np.asarray(p, dtype=np.float64)) for p in parts])
+    out[:len(flat)] = flat
+    return out

@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError
-from ..microfacet import fresnel_conductor, ggx_D, pdf_visible, reflect, sample_visible, smith_g1
+from ..kernels import bsdf_kernels as K
 from ..params import ParamSpec
-from .base import BSDFKind, BSDFSample
+from .base import BSDFKind, _row
 
 # RGB complex IOR of named metals (eta, k), as Mitsuba 3 scalar_rgb uses them.
 METALS = {
@@ -49,6 +49,7 @@ def _normal_reflectance(eta, k, spec):
 
 class Conductor(BSDFKind):
     name = "conductor"
+    code = K.CONDUCTOR
     params = dict(_COMMON)
     has_smooth = False
 
@@ -58,25 +59,18 @@ class Conductor(BSDFKind):
         spec = np.asarray(values["specular_reflectance"])
         return {"eta": eta, "k": k, "spec": spec, "albedo_aov": _normal_reflectance(eta, k, spec)}
 
-    def sample(self, m, wo, u_lobe, u2):
-        n = len(m)
-        wi = np.stack([-wo[:, 0], -wo[:, 1], wo[:, 2]], axis=-1)
-        f = fresnel_conductor(wo[:, 2], self._t("eta", m), self._t("k", m)) * self._t("spec", m)
-        weight = np.where((wo[:, 2] > 0.0)[:, None], f, 0.0)
-        return BSDFSample(wi, weight, np.ones(n), np.ones(n, bool), np.ones(n))
+    @classmethod
+    def pack(cls, row):
+        return _row(row["eta"], row["k"], row["spec"])
 
-    def eval(self, m, wo, wi):
-        return np.zeros((len(m), 3))
-
-    def pdf(self, m, wo, wi):
-        return np.zeros(len(m))
-
-    def roughness(self, m):
-        return np.zeros(len(m))
+    @classmethod
+    def roughness_of(cls, row):
+        return 0.0
 
 
 class RoughConductor(BSDFKind):
     name = "roughconductor"
+    code = K.ROUGHCONDUCTOR
     params = dict(_COMMON) | {
         "alpha": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True, doc="isotropic GGX roughness"),
         "alpha_u": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
@@ -99,47 +93,10 @@ class RoughConductor(BSDFKind):
         return {"eta": eta, "k": k, "spec": spec, "au": np.float64(au), "av": np.float64(av),
                 "albedo_aov": _normal_reflectance(eta, k, spec)}
 
-    def _alpha(self, m):
-        return self._t("au", m), self._t("av", m)
+    @classmethod
+    def pack(cls, row):
+        return _row(row["eta"], row["k"], row["spec"], row["au"], row["av"])
 
-    def sample(self, m, wo, u_lobe, u2):
-        n = len(m)
-        au, av = self._alpha(m)
-        ok = wo[:, 2] > 0.0
-        wo_up = np.where(ok[:, None], wo, np.array([0.0, 0.0, 1.0]))
-        h = sample_visible(wo_up, au, av, u2)
-        wi = reflect(wo_up, h)
-        woh = np.einsum("ij,ij->i", wo_up, h)
-        ok &= (wi[:, 2] > 0.0) & (woh > 0.0)
-        f = fresnel_conductor(woh, self._t("eta", m), self._t("k", m)) * self._t("spec", m)
-        weight = f * smith_g1(wi, h, au, av)[:, None]
-        pdf = pdf_visible(wo_up, h, au, av) / (4.0 * np.where(woh > 0.0, woh, 1.0))
-        ok &= pdf > 0.0
-        return BSDFSample(wi, np.where(ok[:, None], weight, 0.0), np.where(ok, pdf, 0.0),
-                          np.zeros(n, bool), np.ones(n))
-
-    def eval(self, m, wo, wi):
-        au, av = self._alpha(m)
-        ok = (wo[:, 2] > 0.0) & (wi[:, 2] > 0.0)
-        h = wo + wi
-        h /= np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-300)
-        woh = np.einsum("ij,ij->i", wo, h)
-        d = ggx_D(h, au, av)
-        g = smith_g1(wo, h, au, av) * smith_g1(wi, h, au, av)
-        f = fresnel_conductor(woh, self._t("eta", m), self._t("k", m)) * self._t("spec", m)
-        val = f * (d * g / (4.0 * np.where(ok, wo[:, 2], 1.0)))[:, None]
-        return np.where(ok[:, None], val, 0.0)
-
-    def pdf(self, m, wo, wi):
-        au, av = self._alpha(m)
-        ok = (wo[:, 2] > 0.0) & (wi[:, 2] > 0.0)
-        h = wo + wi
-        h /= np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-300)
-        woh = np.einsum("ij,ij->i", wo, h)
-        ok &= woh > 0.0
-        p = pdf_visible(wo, h, au, av) / (4.0 * np.where(ok, woh, 1.0))
-        return np.where(ok, p, 0.0)
-
-    def roughness(self, m):
-        au, av = self._alpha(m)
-        return np.minimum(np.sqrt(au * av), 1.0)
+    @classmethod
+    def roughness_of(cls, row):
+        return min(float(np.sqrt(row["au"] * row["av"])), 1.0)

@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..microfacet import fresnel_diffuse_reflectance, fresnel_dielectric
+from ..kernels import bsdf_kernels as K
+from ..microfacet import fresnel_diffuse_reflectance
 from ..params import ParamSpec
-from ..warps import INV_PI, square_to_cosine_hemisphere
-from .base import BSDFKind, BSDFSample
+from .base import BSDFKind, _row
 
 
 class Plastic(BSDFKind):
     name = "plastic"
+    code = K.PLASTIC
     params = {
         "diffuse_reflectance": ParamSpec("rgb", np.full(3, 0.5), lo=0.0, hi=1.0),
         "specular_reflectance": ParamSpec("rgb", np.ones(3), lo=0.0, hi=1.0),
@@ -36,41 +37,6 @@ class Plastic(BSDFKind):
         return {"eta": np.float64(eta), "diff": d / denom, "spec": s,
                 "spec_weight": np.float64(s.mean() / (d.mean() + s.mean())), "albedo_aov": d}
 
-    def _probs(self, m, cos_o):
-        f_o = fresnel_dielectric(np.clip(cos_o, 0.0, 1.0), self._t("eta", m))[0]
-        sw = self._t("spec_weight", m)
-        ps = f_o * sw
-        pd = (1.0 - f_o) * (1.0 - sw)
-        tot = ps + pd
-        ps = np.where(tot > 0.0, ps / np.where(tot > 0.0, tot, 1.0), 0.0)
-        return f_o, ps, 1.0 - ps
-
-    def sample(self, m, wo, u_lobe, u2):
-        n = len(m)
-        eta = self._t("eta", m)
-        ok = wo[:, 2] > 0.0
-        f_o, ps, pd = self._probs(m, wo[:, 2])
-        is_s = u_lobe < ps
-        wi_d = square_to_cosine_hemisphere(u2)
-        wi_s = np.stack([-wo[:, 0], -wo[:, 1], wo[:, 2]], axis=-1)
-        wi = np.where(is_s[:, None], wi_s, wi_d)
-        f_i = fresnel_dielectric(np.clip(wi_d[:, 2], 0.0, 1.0), eta)[0]
-        w_s = self._t("spec", m) * (f_o / np.where(ps > 0.0, ps, 1.0))[:, None]
-        w_d = self._t("diff", m) * ((1.0 - f_o) * (1.0 - f_i) / (eta * eta * np.where(pd > 0.0, pd, 1.0)))[:, None]
-        weight = np.where(is_s[:, None], w_s, w_d)
-        pdf = np.where(is_s, 1.0, pd * wi_d[:, 2] * INV_PI)
-        ok &= np.where(is_s, ps > 0.0, (pd > 0.0) & (wi_d[:, 2] > 0.0))
-        return BSDFSample(wi, np.where(ok[:, None], weight, 0.0), np.where(ok, pdf, 0.0), is_s, np.ones(n))
-
-    def eval(self, m, wo, wi):
-        eta = self._t("eta", m)
-        ok = (wo[:, 2] > 0.0) & (wi[:, 2] > 0.0)
-        f_o = fresnel_dielectric(np.clip(wo[:, 2], 0.0, 1.0), eta)[0]
-        f_i = fresnel_dielectric(np.clip(wi[:, 2], 0.0, 1.0), eta)[0]
-        val = self._t("diff", m) * ((1.0 - f_o) * (1.0 - f_i) * INV_PI * wi[:, 2] / (eta * eta))[:, None]
-        return np.where(ok[:, None], val, 0.0)
-
-    def pdf(self, m, wo, wi):
-        ok = (wo[:, 2] > 0.0) & (wi[:, 2] > 0.0)
-        _, _, pd = self._probs(m, wo[:, 2])
-        return np.where(ok, pd * wi[:, 2] * INV_PI, 0.0)
+    @classmethod
+    def pack(cls, row):
+        return _row(row["eta"], row["diff"], row["spec"], row["spec_weight"])

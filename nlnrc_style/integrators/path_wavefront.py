@@ -18,8 +18,8 @@ import numpy as np
 
 from .. import rng
 from ..film import Film
-from ..interaction import emitter_pdf_area, power_heuristic, sample_lights, surface_interaction
-from ..tracing import spawn_origin
+from ..interaction import power_heuristic
+from ..kernels import path_kernels as K
 
 DEFAULT_BATCH = 1 << 18
 
@@ -138,125 +138,78 @@ class PathTracer:
             with _Timer(st, "intersect"):
                 hits = self.tracer.intersect(o, d, tmax)
                 st.rays["camera" if depth == 0 else "bounce"] += len(idx)
+            visible = not (integ.hide_emitters and depth == 0)
             miss = hits.tri < 0
 
             # Emission from the environment for escaped rays.
             with _Timer(st, "emission"):
-                if sc.env is not None and np.any(miss) and not (integ.hide_emitters and depth == 0):
+                if sc.env is not None and visible and np.any(miss):
                     mi = np.nonzero(miss)[0]
                     w = np.where(prev_delta[mi], 1.0,
                                  power_heuristic(prev_pdf[mi], np.full(len(mi), 0.25 / np.pi / n_em)))
                     L[idx[mi]] += beta[mi] * sc.env.radiance * w[:, None]
 
             # Compact: drop escaped paths.
-            hit = np.nonzero(~miss)[0]
-            if len(hit) < len(miss):
-                idx, key, d, beta, eta = idx[hit], key[hit], d[hit], beta[hit], eta[hit]
-                prev_pdf, prev_delta = prev_pdf[hit], prev_delta[hit]
-                hits = type(hits)(hits.tri[hit], hits.u[hit], hits.v[hit], hits.t[hit])
+            with _Timer(st, "compact"):
+                hit = np.nonzero(~miss)[0]
+                if len(hit) < len(miss):
+                    idx, key, d, beta, eta = idx[hit], key[hit], d[hit], beta[hit], eta[hit]
+                    prev_pdf, prev_delta = prev_pdf[hit], prev_delta[hit]
+                    hits = type(hits)(hits.tri[hit], hits.u[hit], hits.v[hit], hits.t[hit])
             if not len(idx):
                 break
             st.vertices += len(idx)
-            with _Timer(st, "interaction"):
-                si = surface_interaction(sc, hits, d)
-            if depth == 0:
-                self._write_aovs(si, idx, aovs)
 
-            # Emission of area lights hit by BSDF sampling, MIS-weighted against light sampling.
-            with _Timer(st, "emission"):
-                em = si.emitter
-                has_em = em >= 0
-                if np.any(has_em) and not (integ.hide_emitters and depth == 0):
-                    ei = np.nonzero(has_em)[0]
-                    cos_l = np.einsum("ij,ij->i", si.wo[ei], si.ns[ei])
-                    le = np.where((cos_l > 0.0)[:, None], sc.emitter_radiance[em[ei]], 0.0)
-                    pdf_l = emitter_pdf_area(sc, em[ei], si.t[ei], cos_l)
-                    w = np.where(prev_delta[ei], 1.0, power_heuristic(prev_pdf[ei], pdf_l))
-                    L[idx[ei]] += beta[ei] * le * w[:, None]
+            # Surface interaction and emission of area lights hit by BSDF sampling (MIS-weighted).
+            with _Timer(st, "interaction"):
+                p, ng, frame, wo_l, mat, le = K.interact_emit(
+                    hits.tri, hits.u, hits.v, hits.t, d, beta, prev_pdf, prev_delta, visible,
+                    sc.tri_p, sc.tri_n, sc.tri_ng, sc.tri_shape, sc.tri_sphere, sc.shape_center,
+                    sc.shape_radius, sc.shape_flip, sc.shape_material, sc.materials.twosided,
+                    sc.tri_emitter, sc.emitter_radiance, sc.em_area, max(n_em, 1))
+                L[idx] += le
+            if depth == 0:
+                self._write_aovs(p, frame, mat, hits.tri, idx, aovs)
 
             # Continue tracing the path at this point?
             if depth + 1 >= max_depth:
                 break
 
-            nh = len(idx)
-            kinds = sc.materials.kinds
-            wi_local = np.zeros((nh, 3))
-            weight = np.zeros((nh, 3))
-            bs_pdf = np.zeros(nh)
-            bs_delta = np.zeros(nh, bool)
-            bs_eta = np.ones(nh)
-            groups = [(k, np.nonzero(si.kind == k)[0]) if len(kinds) > 1 else (k, np.arange(nh))
-                      for k in range(len(kinds))]
-            groups = [(k, g) for k, g in groups if len(g)]
-
-            # Light sampling (next-event estimation) at vertices with a non-delta lobe.
+            # Light sampling (next-event estimation) with shadow rays.
             if n_em:
                 with _Timer(st, "light_sampling"):
-                    smooth = [(k, g) for k, g in groups if kinds[k].has_smooth]
-                    nee = np.concatenate([g for _, g in smooth]) if smooth else np.zeros(0, np.int64)
-                    if len(nee):
-                        kd = key[nee]
-                        ls = sample_lights(sc, si.p[nee], rng.uniform(kd, rng.bounce_dim(depth, rng.OFF_LIGHT_SELECT)),
-                                           rng.uniform2(kd, rng.bounce_dim(depth, rng.OFF_LIGHT_U)))
-                        contrib = np.zeros((len(nee), 3))
-                        start = 0
-                        for k, g in smooth:
-                            sl = slice(start, start + len(g))
-                            wl = si.frame.subset(g).to_local(ls.wi[sl])
-                            f = kinds[k].eval(si.row[g], si.wo_local[g], wl)
-                            pb = kinds[k].pdf(si.row[g], si.wo_local[g], wl)
-                            w = np.where(ls.delta[sl], 1.0, power_heuristic(ls.pdf[sl], pb))
-                            contrib[sl] = f * ls.Le_over_pdf[sl] * w[:, None]
-                            start += len(g)
-                        contrib *= beta[nee]
-                        live = np.nonzero(np.any(contrib > 0.0, axis=1))[0]
-                if n_em and len(nee) and len(live):
-                    with _Timer(st, "shadow"):
-                        j = nee[live]
-                        so = spawn_origin(si.p[j], si.ng[j], ls.wi[live], sc.extent)
-                        occ = self.tracer.occluded(so, ls.wi[live], ls.dist[live])
+                    contrib, so, sd, stmax, valid = K.light_sample(
+                        key, depth, p, ng, frame, wo_l, mat, beta, sc.mat_code, sc.mat_prm, sc.mat_smooth,
+                        sc.em_type, sc.emitter_radiance, sc.em_pos, sc.em_area, sc.em_tri_start,
+                        sc.em_tri_count, sc.em_tris, sc.em_cdf, sc.tri_p, sc.tri_ng, sc.extent)
+                    live = np.nonzero(valid)[0]
+                with _Timer(st, "shadow"):
+                    if len(live):
+                        occ = self.tracer.occluded(so[live], sd[live], stmax[live])
                         st.rays["shadow"] += len(live)
                         vis = live[~occ]
-                        L[idx[nee[vis]]] += contrib[vis]
+                        L[idx[vis]] += contrib[vis]
 
-            # BSDF sampling for the next direction.
+            # BSDF sampling for the next direction, then Russian roulette.
             with _Timer(st, "bsdf_sampling"):
-                u_lobe = rng.uniform(key, rng.bounce_dim(depth, rng.OFF_BSDF_LOBE))
-                u2 = rng.uniform2(key, rng.bounce_dim(depth, rng.OFF_BSDF_U))
-                for k, g in groups:
-                    bs = kinds[k].sample(si.row[g], si.wo_local[g], u_lobe[g], u2[g])
-                    wi_local[g], weight[g], bs_pdf[g], bs_delta[g], bs_eta[g] = (
-                        bs.wi, bs.weight, bs.pdf, bs.delta, bs.eta)
-                wi = si.frame.to_world(wi_local)
-                beta = beta * weight
-                eta = eta * bs_eta
+                o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
+                    key, depth, p, ng, frame, wo_l, mat, beta, eta, sc.mat_code, sc.mat_prm,
+                    depth + 1 >= integ.rr_depth, sc.extent)
 
-            # Russian roulette once the path has rr_depth segments.
-            with _Timer(st, "roulette"):
-                bmax = np.max(beta, axis=1)
-                alive = bmax > 0.0
-                if depth + 1 >= integ.rr_depth:
-                    q = np.minimum(bmax * eta * eta, 0.95)
-                    alive &= rng.uniform(key, rng.bounce_dim(depth, rng.OFF_RR)) < q
-                    beta = beta / np.where(q > 0.0, q, 1.0)[:, None]
-
-            # Spawn the continuation rays and compact the live paths.
+            # Compact the live paths.
             with _Timer(st, "compact"):
                 keep = np.nonzero(alive)[0]
-                d = wi[keep]
-                o = spawn_origin(si.p[keep], si.ng[keep], d, sc.extent)
-                idx, key, beta, eta = idx[keep], key[keep], beta[keep], eta[keep]
-                prev_pdf, prev_delta = bs_pdf[keep], bs_delta[keep]
+                if len(keep) < len(alive):
+                    o, d, beta, eta, prev_pdf, prev_delta = (o[keep], d[keep], beta[keep], eta[keep],
+                                                             prev_pdf[keep], prev_delta[keep])
+                    idx, key = idx[keep], key[keep]
                 tmax = None
             depth += 1
 
-    def _write_aovs(self, si, idx, aovs):
+    def _write_aovs(self, p, frame, mat, tri, idx, aovs):
         albedo, normal, zdepth, shape = aovs
-        kinds = self.scene.materials.kinds
-        for k in range(len(kinds)):
-            g = np.nonzero(si.kind == k)[0]
-            if len(g):
-                albedo[idx[g]] = kinds[k].albedo(si.row[g])
-        normal[idx] = si.ns
-        zdepth[idx] = self.scene.camera.depth(si.p)
-        shape[idx] = si.shape
+        sc = self.scene
+        albedo[idx] = sc.mat_albedo[mat]
+        normal[idx] = frame[:, 2]
+        zdepth[idx] = sc.camera.depth(p)
+        shape[idx] = sc.tri_shape[tri]

@@ -1,0 +1,173 @@
+"""Cornell box throughput: nlnrc-style vs raw embreex vs Mitsuba 3 scalar_rgb, in one run.
+
+Renders the built-in Cornell box (256x256, 64 spp, max_depth 8) and prints samples/s and rays/s.
+Then traces the same rays the renderer traced (recorded from its first wavefront and replayed
+to the same total count, same chunking and threads) with embreex alone, and prints the ratio.
+When ``mitsuba`` is installed it renders the same scene dict with ``scalar_rgb`` and prints the
+time ratio and the image difference.
+
+    python benchmarks/bench_cornell.py [--spp 64] [--size 256] [--no-mitsuba]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from nlnrc_style import tracing
+from nlnrc_style.integrators import PathTracer, RenderStats
+from nlnrc_style.render import BUILTIN_DIR
+from nlnrc_style.scene_loader import load_scene_dict, read_config_file
+
+
+class RecordingTracer:
+    """Wraps a tracer and keeps copies of the first ``limit`` rays of each query type."""
+
+    def __init__(self, inner, limit=1 << 20):
+        self.inner, self.limit = inner, limit
+        self.closest, self.shadow = [], []
+        self.n_closest = self.n_shadow = 0
+
+    def intersect(self, o, d, tmax=None):
+        if self.n_closest < self.limit:
+            t = np.full(len(o), np.inf) if tmax is None else tmax
+            self.closest.append((o.copy(), d.copy(), np.asarray(t).copy()))
+            self.n_closest += len(o)
+        return self.inner.intersect(o, d, tmax)
+
+    def occluded(self, o, d, tmax):
+        if self.n_shadow < self.limit:
+            self.shadow.append((o.copy(), d.copy(), tmax.copy()))
+            self.n_shadow += len(o)
+        return self.inner.occluded(o, d, tmax)
+
+
+def raw_embree(scene, recorded, total_closest, total_shadow, threads=2, chunk=tracing.CHUNK):
+    """Time embreex alone on the recorded rays, replayed up to the given totals."""
+    from embreex import rtcore_scene as rtcs
+    from embreex.mesh_construction import TriangleMesh
+
+    es = rtcs.EmbreeScene()
+    for s in scene.shapes:
+        TriangleMesh(es, np.ascontiguousarray(scene.tri_p[s.tri_start:s.tri_start + s.tri_count], np.float32))
+    es.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
+
+    def prep(lst):
+        o = np.concatenate([x[0] for x in lst]).astype(np.float32)
+        d = np.concatenate([x[1] for x in lst]).astype(np.float32)
+        t = np.concatenate([x[2] for x in lst]).astype(np.float32)
+        return o, d, t
+
+    co, cd, ct = prep(recorded.closest)
+    so, sd, st = prep(recorded.shadow)
+    pool = ThreadPoolExecutor(threads)
+
+    def run_all(o, d, t, total, occluded):
+        done = 0
+        while done < total:
+            n = min(len(o), total - done)
+            jobs = []
+            for a in range(0, n, chunk):
+                b = min(n, a + chunk)
+                if occluded:
+                    jobs.append(pool.submit(es.run, o[a:b], d[a:b], dists=t[a:b].copy(), query="OCCLUDED"))
+                else:
+                    jobs.append(pool.submit(es.run, o[a:b], d[a:b], dists=t[a:b].copy(), output=1))
+            for j in jobs:
+                j.result()
+            done += n
+
+    t0 = time.perf_counter()
+    run_all(co, cd, ct, total_closest, False)
+    t1 = time.perf_counter()
+    run_all(so, sd, st, total_shadow, True)
+    t2 = time.perf_counter()
+    return t1 - t0, t2 - t1
+
+
+def mitsuba_render(scene_dict, spp):
+    try:
+        import mitsuba as mi
+    except ImportError:
+        return None
+    mi.set_variant("scalar_rgb")
+    T = mi.ScalarTransform4f
+    d = mi.cornell_box()
+    d["sensor"]["film"]["rfilter"] = {"type": "box"}
+    d["sensor"]["film"]["width"] = scene_dict["sensor"]["film"]["width"]
+    d["sensor"]["film"]["height"] = scene_dict["sensor"]["film"]["height"]
+    d["sensor"]["sampler"]["sample_count"] = spp
+    d["integrator"]["max_depth"] = scene_dict["integrator"]["max_depth"]
+    del T
+    sc = mi.load_dict(d)
+    mi.render(sc, spp=1)  # warm up
+    t0 = time.perf_counter()
+    img = np.array(mi.render(sc, spp=spp))
+    return img, time.perf_counter() - t0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--spp", type=int, default=64)
+    ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--no-mitsuba", action="store_true")
+    args = ap.parse_args(argv)
+
+    d = read_config_file(os.path.join(BUILTIN_DIR, "cornell-box.yaml"))
+    d["sensor"]["film"]["width"] = d["sensor"]["film"]["height"] = args.size
+    d["integrator"]["max_depth"] = 8
+    scene = load_scene_dict(d)
+    tracer = RecordingTracer(tracing.EmbreeTracer(scene))
+    pt = PathTracer(scene, tracer)
+    pt.render(1, 1)  # compile kernels / warm caches outside the timing
+    tracer.closest.clear(), tracer.shadow.clear()
+    tracer.n_closest = tracer.n_shadow = 0
+    stats = RenderStats()
+    t0 = time.perf_counter()
+    film = pt.render(args.spp, 0, stats=stats)
+    wall = time.perf_counter() - t0
+    img = film.images()["rgb"]
+    n_samples = args.size * args.size * args.spp
+    rays = dict(stats.rays)
+    n_closest = rays.get("camera", 0) + rays.get("bounce", 0)
+    n_shadow = rays.get("shadow", 0)
+    n_rays = n_closest + n_shadow
+    print(f"nlnrc-style: {args.size}x{args.size}, {args.spp} spp, max_depth 8: {wall:.2f} s, "
+          f"{n_samples / wall / 1e6:.3f} M samples/s, {n_rays / wall / 1e6:.2f} M rays/s "
+          f"({n_rays / n_samples:.2f} rays/sample)")
+    print("  stage seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in stats.timings.items()))
+    mean = img.reshape(-1, 3).mean(axis=0)
+    print(f"  image mean RGB: {mean[0]:.5f} {mean[1]:.5f} {mean[2]:.5f}")
+
+    tc, ts = raw_embree(scene, tracer, n_closest, n_shadow)
+    raw_rate = n_rays / (tc + ts)
+    print(f"raw embreex on the same {n_rays / 1e6:.2f} M rays ({tc:.2f} s closest, {ts:.2f} s occluded): "
+          f"{raw_rate / 1e6:.2f} M rays/s")
+    ratio = (n_rays / wall) / raw_rate
+    print(f"path tracer rays/s / raw embreex rays/s = {ratio:.2f} (target >= 0.60)")
+
+    if not args.no_mitsuba:
+        res = mitsuba_render(d, args.spp)
+        if res is None:
+            print("mitsuba not installed: skipped the Mitsuba 3 comparison (pip install '.[mitsuba]')")
+        else:
+            mimg, mwall = res
+            mmean = mimg.reshape(-1, 3).mean(axis=0)
+            rel = (mean - mmean) / mmean
+            print(f"mitsuba scalar_rgb: {mwall:.2f} s, {n_samples / mwall / 1e6:.3f} M samples/s, "
+                  f"image mean RGB {mmean[0]:.5f} {mmean[1]:.5f} {mmean[2]:.5f}")
+            print(f"  time ratio mitsuba/nlnrc-style = {mwall / wall:.2f} (target >= 1.0)")
+            print(f"  image mean difference per channel: {rel[0] * 100:+.3f} % {rel[1] * 100:+.3f} % "
+                  f"{rel[2] * 100:+.3f} % (target within 0.5 %)")
+            print(f"  per-pixel RMSE {np.sqrt(np.mean((img - mimg) ** 2)):.4f}, "
+                  f"mean abs difference {np.mean(np.abs(img - mimg)):.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,8 @@
+"""Compiled (numba) kernels of the renderer's hot loops.
+
+Scalar device functions (one ray) are written once and called from batch kernels that loop
+over rays with ``prange``. The numpy-facing APIs (``bsdfs``, ``interaction``, ``rng``) call these
+kernels, so tests of those APIs test the code the integrators run.
+"""
+
+JIT = dict(cache=True, fastmath=False, nogil=True)

@@ -1,0 +1,268 @@
+"""Per-vertex stages of the wavefront path tracer, compiled.
+
+Each kernel processes one wavefront (n live paths at the same depth) with ``prange``:
+
+* :func:`interact_emit` - hit point, normals, frame, material, and MIS-weighted emission of
+  area lights reached by BSDF sampling;
+* :func:`light_sample` - next-event estimation: pick an emitter, sample it, evaluate the BSDF,
+  weight with the power heuristic; returns the unoccluded contribution and the shadow ray;
+* :func:`scatter` - BSDF sampling, throughput update, Russian roulette and the spawned ray.
+
+Scene data arrive as the arrays of :class:`SceneArrays`. Random dimensions follow
+:mod:`nlnrc_style.rng`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from . import JIT
+from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample
+from .rng_kernels import uniform
+
+EM_AREA, EM_CONSTANT, EM_POINT = 0, 1, 2
+# Must match nlnrc_style.rng.
+DIM_BOUNCE0, DIMS_PER_BOUNCE = 4, 8
+OFF_LIGHT_SELECT, OFF_LIGHT_U, OFF_BSDF_LOBE, OFF_BSDF_U, OFF_RR = 0, 1, 3, 4, 6
+INV_FOUR_PI = 0.25 / math.pi
+OFFSET_REL = 2.0e-5  # see nlnrc_style.tracing
+
+
+@nb.njit(**JIT)
+def offset_scale(px, py, pz, extent):
+    return OFFSET_REL * (max(abs(px), abs(py), abs(pz)) + extent / 64.0)
+
+
+@nb.njit(**JIT)
+def power_heuristic(a, b):
+    a2 = a * a
+    s = a2 + b * b
+    return a2 / s if s > 0.0 else 0.0
+
+
+@nb.njit(**JIT)
+def basis(nx, ny, nz):
+    """Duff et al. 2017 orthonormal basis (s, t) for unit n."""
+    sign = 1.0 if nz >= 0.0 else -1.0
+    a = -1.0 / (sign + nz)
+    b = nx * ny * a
+    return (1.0 + sign * nx * nx * a, sign * b, -sign * nx), (b, sign + ny * ny * a, -ny)
+
+
+@nb.njit(parallel=True, **JIT)
+def interact_emit(tri, u, v, t, d, beta, prev_pdf, prev_delta, count_emission,
+                  tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip,
+                  shape_material, mat_twosided, tri_emitter, em_radiance, em_area, n_emitters):
+    """Surface interactions of hit rays and the emission they see.
+
+    Returns p (n, 3), ng (n, 3), frame (n, 3, 3) rows s, t, n (n = shading normal, flipped to the
+    viewer for two-sided materials), wo_local (n, 3), material (n,), Le contribution (n, 3)."""
+    n = tri.shape[0]
+    p = np.empty((n, 3))
+    ng = np.empty((n, 3))
+    frame = np.empty((n, 3, 3))
+    wo_l = np.empty((n, 3))
+    mat = np.empty(n, np.int64)
+    le = np.zeros((n, 3))
+    for i in nb.prange(n):
+        f = tri[i]
+        b1, b2 = u[i], v[i]
+        b0 = 1.0 - b1 - b2
+        px = b0 * tri_p[f, 0, 0] + b1 * tri_p[f, 1, 0] + b2 * tri_p[f, 2, 0]
+        py = b0 * tri_p[f, 0, 1] + b1 * tri_p[f, 1, 1] + b2 * tri_p[f, 2, 1]
+        pz = b0 * tri_p[f, 0, 2] + b1 * tri_p[f, 1, 2] + b2 * tri_p[f, 2, 2]
+        sh = tri_shape[f]
+        if tri_sphere[f]:
+            # Analytic sphere: project onto the true surface, exact normal.
+            cx, cy, cz = px - shape_center[sh, 0], py - shape_center[sh, 1], pz - shape_center[sh, 2]
+            ln = math.sqrt(cx * cx + cy * cy + cz * cz)
+            cx, cy, cz = cx / ln, cy / ln, cz / ln
+            r = shape_radius[sh]
+            px, py, pz = shape_center[sh, 0] + r * cx, shape_center[sh, 1] + r * cy, shape_center[sh, 2] + r * cz
+            fl = shape_flip[sh]
+            nx, ny, nz = cx * fl, cy * fl, cz * fl
+        else:
+            nx = b0 * tri_n[f, 0, 0] + b1 * tri_n[f, 1, 0] + b2 * tri_n[f, 2, 0]
+            ny = b0 * tri_n[f, 0, 1] + b1 * tri_n[f, 1, 1] + b2 * tri_n[f, 2, 1]
+            nz = b0 * tri_n[f, 0, 2] + b1 * tri_n[f, 1, 2] + b2 * tri_n[f, 2, 2]
+            ln = math.sqrt(nx * nx + ny * ny + nz * nz)
+            nx, ny, nz = nx / ln, ny / ln, nz / ln
+        wox, woy, woz = -d[i, 0], -d[i, 1], -d[i, 2]
+        m = shape_material[sh]
+        cos_o = wox * nx + woy * ny + woz * nz
+        # Emission is seen on the front side of the (oriented) shading normal.
+        e = tri_emitter[f]
+        if count_emission and e >= 0 and cos_o > 0.0:
+            w = 1.0
+            if not prev_delta[i]:
+                pdf_l = t[i] * t[i] / (cos_o * em_area[e] * n_emitters)
+                w = power_heuristic(prev_pdf[i], pdf_l)
+            for c in range(3):
+                le[i, c] = beta[i, c] * em_radiance[e, c] * w
+        if mat_twosided[m] and cos_o < 0.0:
+            nx, ny, nz = -nx, -ny, -nz
+        s, tt = basis(nx, ny, nz)
+        p[i, 0], p[i, 1], p[i, 2] = px, py, pz
+        ng[i, 0], ng[i, 1], ng[i, 2] = tri_ng[f, 0], tri_ng[f, 1], tri_ng[f, 2]
+        frame[i, 0, 0], frame[i, 0, 1], frame[i, 0, 2] = s
+        frame[i, 1, 0], frame[i, 1, 1], frame[i, 1, 2] = tt
+        frame[i, 2, 0], frame[i, 2, 1], frame[i, 2, 2] = nx, ny, nz
+        wo_l[i, 0] = wox * s[0] + woy * s[1] + woz * s[2]
+        wo_l[i, 1] = wox * tt[0] + woy * tt[1] + woz * tt[2]
+        wo_l[i, 2] = wox * nx + woy * ny + woz * nz
+        mat[i] = m
+    return p, ng, frame, wo_l, mat, le
+
+
+@nb.njit(**JIT)
+def _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent):
+    side = 1.0 if dx * ngx + dy * ngy + dz * ngz >= 0.0 else -1.0
+    o = side * offset_scale(px, py, pz, extent)
+    return px + o * ngx, py + o * ngy, pz + o * ngz
+
+
+@nb.njit(parallel=True, **JIT)
+def light_sample(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, mat_smooth,
+                 em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf,
+                 tri_p, tri_ng, extent):
+    """Next-event estimation at n vertices.
+
+    Returns contrib (n, 3) (0 where not applicable), shadow origins (n, 3), directions (n, 3),
+    tmax (n,) and ``valid`` (n,) bool (a shadow ray must be traced)."""
+    n = p.shape[0]
+    ne = em_type.shape[0]
+    contrib = np.zeros((n, 3))
+    so = np.empty((n, 3))
+    sd = np.empty((n, 3))
+    tmax = np.zeros(n)
+    valid = np.zeros(n, np.bool_)
+    base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
+    for i in nb.prange(n):
+        m = mat[i]
+        if ne == 0 or not mat_smooth[m]:
+            continue
+        k = key[i]
+        us = uniform(k, base + OFF_LIGHT_SELECT)
+        u1 = uniform(k, base + OFF_LIGHT_U)
+        u2 = uniform(k, base + OFF_LIGHT_U + 1)
+        e = min(int(us * ne), ne - 1)
+        ure = us * ne - e
+        px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+        et = em_type[e]
+        if et == EM_AREA:
+            # Pick a triangle by area, then a uniform point on it.
+            a0, cnt = em_tri_start[e], em_tri_count[e]
+            lo, hi = 0, cnt - 1
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if em_cdf[a0 + mid] <= ure:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            f = em_tris[a0 + lo]
+            su = math.sqrt(u1)
+            b1 = 1.0 - su
+            b2 = u2 * su
+            b0 = 1.0 - b1 - b2
+            qx = b0 * tri_p[f, 0, 0] + b1 * tri_p[f, 1, 0] + b2 * tri_p[f, 2, 0]
+            qy = b0 * tri_p[f, 0, 1] + b1 * tri_p[f, 1, 1] + b2 * tri_p[f, 2, 1]
+            qz = b0 * tri_p[f, 0, 2] + b1 * tri_p[f, 1, 2] + b2 * tri_p[f, 2, 2]
+            dx, dy, dz = qx - px, qy - py, qz - pz
+            d2 = dx * dx + dy * dy + dz * dz
+            dd = math.sqrt(d2)
+            if dd <= 0.0:
+                continue
+            dx, dy, dz = dx / dd, dy / dd, dz / dd
+            cos_l = -(dx * tri_ng[f, 0] + dy * tri_ng[f, 1] + dz * tri_ng[f, 2])
+            if cos_l <= 0.0:
+                continue
+            pdf = d2 / (cos_l * em_area[e] * ne)
+            lr, lg, lb = em_radiance[e, 0] / pdf, em_radiance[e, 1] / pdf, em_radiance[e, 2] / pdf
+            dist = dd - 4.0 * offset_scale(qx, qy, qz, extent)
+            delta = False
+        elif et == EM_CONSTANT:
+            z = 1.0 - 2.0 * u2
+            r = math.sqrt(max(0.0, 1.0 - z * z))
+            phi = 2.0 * math.pi * u1
+            dx, dy, dz = r * math.cos(phi), r * math.sin(phi), z
+            pdf = INV_FOUR_PI / ne
+            lr, lg, lb = em_radiance[e, 0] / pdf, em_radiance[e, 1] / pdf, em_radiance[e, 2] / pdf
+            dist = np.inf
+            delta = False
+        else:
+            dx, dy, dz = em_pos[e, 0] - px, em_pos[e, 1] - py, em_pos[e, 2] - pz
+            d2 = dx * dx + dy * dy + dz * dz
+            dd = math.sqrt(d2)
+            if dd <= 0.0:
+                continue
+            dx, dy, dz = dx / dd, dy / dd, dz / dd
+            s = ne / d2
+            lr, lg, lb = em_radiance[e, 0] * s, em_radiance[e, 1] * s, em_radiance[e, 2] * s
+            pdf = 0.0
+            dist = dd
+            delta = True
+        wix = dx * frame[i, 0, 0] + dy * frame[i, 0, 1] + dz * frame[i, 0, 2]
+        wiy = dx * frame[i, 1, 0] + dy * frame[i, 1, 1] + dz * frame[i, 1, 2]
+        wiz = dx * frame[i, 2, 0] + dy * frame[i, 2, 1] + dz * frame[i, 2, 2]
+        fr, fg, fb, pb = bsdf_eval_pdf(mat_code[m], mat_prm[m], wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], wix, wiy, wiz)
+        w = 1.0 if delta else power_heuristic(pdf, pb)
+        cr, cg, cb = beta[i, 0] * fr * lr * w, beta[i, 1] * fg * lg * w, beta[i, 2] * fb * lb * w
+        if cr > 0.0 or cg > 0.0 or cb > 0.0:
+            contrib[i, 0], contrib[i, 1], contrib[i, 2] = cr, cg, cb
+            ox, oy, oz = _spawn(px, py, pz, ng[i, 0], ng[i, 1], ng[i, 2], dx, dy, dz, extent)
+            so[i, 0], so[i, 1], so[i, 2] = ox, oy, oz
+            sd[i, 0], sd[i, 1], sd[i, 2] = dx, dy, dz
+            tmax[i] = dist
+            valid[i] = True
+    return contrib, so, sd, tmax, valid
+
+
+@nb.njit(parallel=True, **JIT)
+def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mat_code, mat_prm, rr_active, extent):
+    """BSDF sampling, throughput update and Russian roulette.
+
+    Returns new origins (n, 3), directions (n, 3), beta (n, 3), eta (n,), pdf (n,), delta (n,)
+    and ``alive`` (n,) bool. Roulette (when ``rr_active``) keeps a path with probability
+    min(max(beta) eta^2, 0.95) and divides beta by it."""
+    n = p.shape[0]
+    o_new = np.empty((n, 3))
+    d_new = np.empty((n, 3))
+    b_new = np.empty((n, 3))
+    e_new = np.empty(n)
+    pdf = np.empty(n)
+    delta = np.empty(n, np.bool_)
+    alive = np.empty(n, np.bool_)
+    base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
+    for i in nb.prange(n):
+        k = key[i]
+        m = mat[i]
+        ul = uniform(k, base + OFF_BSDF_LOBE)
+        u1 = uniform(k, base + OFF_BSDF_U)
+        u2 = uniform(k, base + OFF_BSDF_U + 1)
+        r = bsdf_sample(mat_code[m], mat_prm[m], wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], ul, u1, u2)
+        wx, wy, wz = r[0], r[1], r[2]
+        dx = wx * frame[i, 0, 0] + wy * frame[i, 1, 0] + wz * frame[i, 2, 0]
+        dy = wx * frame[i, 0, 1] + wy * frame[i, 1, 1] + wz * frame[i, 2, 1]
+        dz = wx * frame[i, 0, 2] + wy * frame[i, 1, 2] + wz * frame[i, 2, 2]
+        br, bg, bb = beta[i, 0] * r[3], beta[i, 1] * r[4], beta[i, 2] * r[5]
+        et = eta[i] * r[8]
+        bmax = max(br, bg, bb)
+        ok = bmax > 0.0
+        if ok and rr_active:
+            q = min(bmax * et * et, 0.95)
+            if uniform(k, base + OFF_RR) < q:
+                br, bg, bb = br / q, bg / q, bb / q
+            else:
+                ok = False
+        ox, oy, oz = _spawn(p[i, 0], p[i, 1], p[i, 2], ng[i, 0], ng[i, 1], ng[i, 2], dx, dy, dz, extent)
+        o_new[i, 0], o_new[i, 1], o_new[i, 2] = ox, oy, oz
+        d_new[i, 0], d_new[i, 1], d_new[i, 2] = dx, dy, dz
+        b_new[i, 0], b_new[i, 1], b_new[i, 2] = br, bg, bb
+        e_new[i] = et
+        pdf[i] = r[6]
+        delta[i] = r[7]
+        alive[i] = ok
+    return o_new, d_new, b_new, e_new, pdf, delta, alive
