@@ -10,7 +10,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
+
+from .kernels import JIT
 
 
 def block_size(spp: int, cap: int = 16) -> int:
@@ -18,13 +21,31 @@ def block_size(spp: int, cap: int = 16) -> int:
     return max(b for b in range(1, min(spp, cap) + 1) if spp % b == 0)
 
 
-def _seq_block_sum(x: np.ndarray, block: int) -> np.ndarray:
-    """Sum consecutive groups of ``block`` rows in a fixed, sequential order. (n*block, ...) -> (n, ...)"""
-    xb = x.reshape(-1, block, *x.shape[1:])
-    acc = xb[:, 0].copy()
-    for j in range(1, block):
-        acc += xb[:, j]
-    return acc
+@nb.njit(**JIT)
+def _accumulate(flat_start, block, spp, rgb, albedo, normal, depth, shape_id,
+                f_rgb, f_albedo, f_normal, f_depth, f_count, f_shape):
+    """Sum each block of ``block`` samples in sample order, then add it to its pixel."""
+    n = rgb.shape[0]
+    for b0 in range(0, n, block):
+        pix = (flat_start + b0) // spp
+        if (flat_start + b0) % spp == 0:
+            f_shape[pix] = shape_id[b0]
+        for c in range(3):
+            a_r = 0.0
+            a_a = 0.0
+            a_n = 0.0
+            for j in range(b0, b0 + block):
+                a_r += rgb[j, c]
+                a_a += albedo[j, c]
+                a_n += normal[j, c]
+            f_rgb[pix, c] += a_r
+            f_albedo[pix, c] += a_a
+            f_normal[pix, c] += a_n
+        a_d = 0.0
+        for j in range(b0, b0 + block):
+            a_d += depth[j]
+        f_depth[pix] += a_d
+        f_count[pix] += block
 
 
 @dataclass
@@ -53,17 +74,8 @@ class Film:
         n = len(rgb)
         b = self.block
         assert flat_start % b == 0 and n % b == 0, "batches must cover whole blocks"
-        blocks = np.arange(flat_start // b, (flat_start + n) // b)
-        pix = (blocks * b) // self.spp
-        # Each pixel appears at most once per call unless the batch covers several of its blocks;
-        # np.add.at applies repeated indices in order, so block order is kept.
-        np.add.at(self.rgb, pix, _seq_block_sum(rgb, b))
-        np.add.at(self.albedo, pix, _seq_block_sum(albedo, b))
-        np.add.at(self.normal, pix, _seq_block_sum(normal, b))
-        np.add.at(self.depth, pix, _seq_block_sum(depth, b))
-        np.add.at(self.count, pix, b)
-        first = (np.arange(flat_start, flat_start + n) % self.spp) == 0
-        self.shape_id[np.arange(flat_start, flat_start + n)[first] // self.spp] = shape_id[first]
+        _accumulate(flat_start, b, self.spp, rgb, albedo, normal, depth, shape_id, self.rgb, self.albedo,
+                    self.normal, self.depth, self.count, self.shape_id)
 
     def images(self) -> dict[str, np.ndarray]:
         """Averages as (H, W, c) float32 arrays: rgb, albedo, normal, depth, shape_id (int32)."""

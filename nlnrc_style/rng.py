@@ -47,6 +47,11 @@ def mix64(x: np.ndarray) -> np.ndarray:
     return z
 
 
+def seed_mix(seed: int) -> np.uint64:
+    """The hashed seed that :func:`path_keys` starts from."""
+    return mix64(np.array([seed & 0xFFFFFFFFFFFFFFFF], dtype=np.uint64) + _GOLDEN)[0]
+
+
 def path_keys(seed: int, pixel: np.ndarray, sample: np.ndarray) -> np.ndarray:
     """Keys of camera paths.
 
@@ -60,7 +65,7 @@ def path_keys(seed: int, pixel: np.ndarray, sample: np.ndarray) -> np.ndarray:
     -------
     (n,) uint64
     """
-    s = mix64(np.array([seed & 0xFFFFFFFFFFFFFFFF], dtype=np.uint64) + _GOLDEN)
+    s = seed_mix(seed)
     p = np.asarray(pixel, dtype=np.uint64)
     k = np.asarray(sample, dtype=np.uint64)
     return mix64(mix64(s ^ (p * _GOLDEN)) + k)

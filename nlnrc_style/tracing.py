@@ -14,7 +14,10 @@ import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
+
+from .kernels import JIT
 
 CHUNK = 65536
 # Origins are offset along the geometric normal by OFFSET_REL times the magnitude of the
@@ -79,30 +82,32 @@ class EmbreeTracer:
         self.rays_traced = 0
 
     def _map(self, fn, n):
-        chunks = [(a, min(a + CHUNK, n)) for a in range(0, n, CHUNK)]
+        # Even chunks, at least one per thread, at most CHUNK rays each.
+        k = max(self.threads, -(-n // CHUNK))
+        k = -(-k // self.threads) * self.threads
+        step = max(1, -(-n // k))
+        chunks = [(a, min(a + step, n)) for a in range(0, n, step)]
         if self._pool is None or len(chunks) == 1:
             return [fn(a, b) for a, b in chunks]
         return list(self._pool.map(lambda ab: fn(*ab), chunks))
 
     def intersect(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray | None = None) -> HitBatch:
-        """Closest hit of rays with unit directions; o, d : (n, 3) ; tmax : (n,) or None."""
+        """Closest hit of rays with unit directions; o, d : (n, 3) ; tmax : (n,) or None.
+
+        float32 C-contiguous inputs are used as they are (no copy); ``tmax`` is not modified."""
         n = len(o)
         o32 = np.ascontiguousarray(o, dtype=np.float32)
         d32 = np.ascontiguousarray(d, dtype=np.float32)
-        far = np.full(n, np.inf, np.float32) if tmax is None else np.ascontiguousarray(tmax, np.float32)
+        far = np.full(n, np.inf, np.float32) if tmax is None else np.array(tmax, dtype=np.float32)
         tri = np.empty(n, np.int64)
         u = np.empty(n, np.float64)
         v = np.empty(n, np.float64)
         t = np.empty(n, np.float64)
 
         def run(a, b):
-            r = self._scene.run(o32[a:b], d32[a:b], dists=far[a:b].copy(), output=1)
-            geom = r["geomID"]
-            hit = geom >= 0
-            tri[a:b] = np.where(hit, self._tri_offset[np.where(hit, geom, 0)] + r["primID"], -1)
-            u[a:b] = r["u"]
-            v[a:b] = r["v"]
-            t[a:b] = np.where(hit, r["tfar"], np.inf)
+            r = self._scene.run(o32[a:b], d32[a:b], dists=far[a:b], output=1)
+            _map_hits(r["geomID"], r["primID"], r["u"], r["v"], r["tfar"], self._tri_offset,
+                      tri[a:b], u[a:b], v[a:b], t[a:b])
 
         self._map(run, n)
         self.rays_traced += n
@@ -113,16 +118,33 @@ class EmbreeTracer:
         n = len(o)
         o32 = np.ascontiguousarray(o, dtype=np.float32)
         d32 = np.ascontiguousarray(d, dtype=np.float32)
-        far = np.ascontiguousarray(tmax, np.float32)
+        far = np.array(tmax, dtype=np.float32)  # a copy: Embree overwrites it
         out = np.empty(n, bool)
 
         def run(a, b):
-            r = self._scene.run(o32[a:b], d32[a:b], dists=far[a:b].copy(), query="OCCLUDED")
+            r = self._scene.run(o32[a:b], d32[a:b], dists=far[a:b], query="OCCLUDED")
             out[a:b] = r != -1
 
         self._map(run, n)
         self.rays_traced += n
         return out
+
+
+@nb.njit(**JIT)
+def _map_hits(geom, prim, u_in, v_in, tfar, tri_offset, tri, u, v, t):
+    """Embree's per-geometry ids -> global triangle index; misses get -1 and t = inf."""
+    for i in range(geom.shape[0]):
+        g = geom[i]
+        if g >= 0:
+            tri[i] = tri_offset[g] + prim[i]
+            u[i] = u_in[i]
+            v[i] = v_in[i]
+            t[i] = tfar[i]
+        else:
+            tri[i] = -1
+            u[i] = 0.0
+            v[i] = 0.0
+            t[i] = np.inf
 
 
 class NumpyTracer:

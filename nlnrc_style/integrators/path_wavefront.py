@@ -1,8 +1,8 @@
 """Wavefront unidirectional path tracer (Mitsuba's ``path``): NEE + BSDF sampling with MIS.
 
 One iteration of the loop advances every live path by one vertex, in named stages over
-compacted arrays: ``camera`` -> (``intersect`` -> ``emission`` -> ``light_sampling`` (shadow
-rays) -> ``bsdf_sampling`` -> ``roulette`` -> ``compact``) per depth. ``max_depth`` counts path
+compacted arrays: ``camera`` -> (``intersect`` -> ``interaction`` (with emission) -> ``light_sampling`` ->
+``shadow`` -> ``bsdf_sampling`` (with Russian roulette) -> ``compact``) per depth. ``max_depth`` counts path
 segments (1 = emitters seen directly); Russian roulette starts when the path has ``rr_depth``
 segments, survival ``min(max(beta) * eta^2, 0.95)``. Random numbers come from
 :mod:`nlnrc_style.rng` keyed by (seed, pixel, sample, dimension).
@@ -18,7 +18,6 @@ import numpy as np
 
 from .. import rng
 from ..film import Film
-from ..interaction import power_heuristic
 from ..kernels import path_kernels as K
 
 DEFAULT_BATCH = 1 << 18
@@ -98,29 +97,25 @@ class PathTracer:
         st = self.stats
         cam = sc.camera
         n = len(flat)
-        pixel = flat // spp
-        key = rng.path_keys(seed, pixel, flat % spp)
         with _Timer(st, "camera"):
-            px = (pixel % sc.width).astype(np.float64)
-            py = (pixel // sc.width).astype(np.float64)
-            fx = (px + rng.uniform(key, rng.DIM_FILM_X)) / sc.width
-            fy = (py + rng.uniform(key, rng.DIM_FILM_Y)) / sc.height
-            lens = rng.uniform2(key, rng.DIM_LENS_X) if cam.aperture_radius > 0 else None
-            o, d, tmax = cam.generate_rays(fx, fy, lens)
+            o, d, o32, d32, t32, key = K.camera_rays(
+                flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
+                cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
         L = np.zeros((n, 3))
-        aov_albedo = np.zeros((n, 3))
-        aov_normal = np.zeros((n, 3))
-        aov_depth = np.zeros(n)
-        aov_shape = np.full(n, -1, dtype=np.int64)
-        self._trace(o, d, tmax, key, np.arange(n), L, (aov_albedo, aov_normal, aov_depth, aov_shape))
+        aovs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.full(n, -1, dtype=np.int64))
+        self._trace(o, d, o32, d32, t32, key, np.arange(n), L, aovs)
         bad = ~np.all(np.isfinite(L), axis=1)
         if np.any(bad):
             st.nan_caught += int(bad.sum())
             L[bad] = 0.0
-        return L, aov_albedo, aov_normal, aov_depth, aov_shape
+        return (L, *aovs)
 
     # -- the loop -------------------------------------------------------------------------
-    def _trace(self, o, d, tmax, key, idx, L, aovs):
+    def _trace(self, o, d, o32, d32, tmax32, key, idx, L, aovs):
+        """Advance the wavefront one vertex per iteration until every path has ended.
+
+        o, d : (n, 3) float64 rays (o32, d32 their float32 copies for Embree) ; key : (n,) uint64 ;
+        idx : (n,) rows of ``L`` (n_samples, 3) and ``aovs`` the paths write to."""
         sc = self.scene
         st = self.stats
         integ = sc.integrator
@@ -131,64 +126,44 @@ class PathTracer:
         prev_pdf = np.ones(n)
         prev_delta = np.ones(n, bool)  # camera rays: emission seen directly has MIS weight 1
         n_em = len(sc.emitters)
+        env = sc.env.radiance if sc.env is not None else np.zeros(3)
+        cam = sc.camera
         depth = 0
-        if max_depth == 0:
-            return
-        while len(idx):
+        while len(idx) and depth < max_depth:
             with _Timer(st, "intersect"):
-                hits = self.tracer.intersect(o, d, tmax)
+                hits = self.tracer.intersect(o32, d32, tmax32)
                 st.rays["camera" if depth == 0 else "bounce"] += len(idx)
-            visible = not (integ.hide_emitters and depth == 0)
-            miss = hits.tri < 0
 
-            # Emission from the environment for escaped rays.
-            with _Timer(st, "emission"):
-                if sc.env is not None and visible and np.any(miss):
-                    mi = np.nonzero(miss)[0]
-                    w = np.where(prev_delta[mi], 1.0,
-                                 power_heuristic(prev_pdf[mi], np.full(len(mi), 0.25 / np.pi / n_em)))
-                    L[idx[mi]] += beta[mi] * sc.env.radiance * w[:, None]
-
-            # Compact: drop escaped paths.
-            with _Timer(st, "compact"):
-                hit = np.nonzero(~miss)[0]
-                if len(hit) < len(miss):
-                    idx, key, d, beta, eta = idx[hit], key[hit], d[hit], beta[hit], eta[hit]
-                    prev_pdf, prev_delta = prev_pdf[hit], prev_delta[hit]
-                    hits = type(hits)(hits.tri[hit], hits.u[hit], hits.v[hit], hits.t[hit])
-            if not len(idx):
-                break
-            st.vertices += len(idx)
-
-            # Surface interaction and emission of area lights hit by BSDF sampling (MIS-weighted).
+            # Surface interaction; emission of area lights hit by BSDF sampling and of the
+            # environment for escaped rays, MIS-weighted against light sampling.
             with _Timer(st, "interaction"):
-                p, ng, frame, wo_l, mat, le = K.interact_emit(
-                    hits.tri, hits.u, hits.v, hits.t, d, beta, prev_pdf, prev_delta, visible,
+                visible = not (integ.hide_emitters and depth == 0)
+                p, ng, frame, wo_l, mat = K.interact_emit(
+                    hits.tri, hits.u, hits.v, hits.t, d, beta, prev_pdf, prev_delta, visible, L, idx,
                     sc.tri_p, sc.tri_n, sc.tri_ng, sc.tri_shape, sc.tri_sphere, sc.shape_center,
                     sc.shape_radius, sc.shape_flip, sc.shape_material, sc.materials.twosided,
-                    sc.tri_emitter, sc.emitter_radiance, sc.em_area, max(n_em, 1))
-                L[idx] += le
-            if depth == 0:
-                self._write_aovs(p, frame, mat, hits.tri, idx, aovs)
+                    sc.tri_emitter, sc.emitter_radiance, sc.em_area, max(n_em, 1), env, sc.env is not None,
+                    depth == 0, *aovs, sc.mat_albedo, cam.origin, cam.forward)
+            st.vertices += int(np.count_nonzero(hits.tri >= 0))
 
             # Continue tracing the path at this point?
             if depth + 1 >= max_depth:
                 break
 
-            # Light sampling (next-event estimation) with shadow rays.
+            # Light sampling (next-event estimation) and shadow rays.
             if n_em:
                 with _Timer(st, "light_sampling"):
                     contrib, so, sd, stmax, valid = K.light_sample(
                         key, depth, p, ng, frame, wo_l, mat, beta, sc.mat_code, sc.mat_prm, sc.mat_smooth,
                         sc.em_type, sc.emitter_radiance, sc.em_pos, sc.em_area, sc.em_tri_start,
                         sc.em_tri_count, sc.em_tris, sc.em_cdf, sc.tri_p, sc.tri_ng, sc.extent)
-                    live = np.nonzero(valid)[0]
+                    live = K.compact_index(valid)
+                    so32, sd32, st32 = K.gather_rays(live, so, sd, stmax)
                 with _Timer(st, "shadow"):
                     if len(live):
-                        occ = self.tracer.occluded(so[live], sd[live], stmax[live])
+                        occ = self.tracer.occluded(so32, sd32, st32)
                         st.rays["shadow"] += len(live)
-                        vis = live[~occ]
-                        L[idx[vis]] += contrib[vis]
+                        K.add_unoccluded(L, idx, live, occ, contrib)
 
             # BSDF sampling for the next direction, then Russian roulette.
             with _Timer(st, "bsdf_sampling"):
@@ -198,18 +173,8 @@ class PathTracer:
 
             # Compact the live paths.
             with _Timer(st, "compact"):
-                keep = np.nonzero(alive)[0]
-                if len(keep) < len(alive):
-                    o, d, beta, eta, prev_pdf, prev_delta = (o[keep], d[keep], beta[keep], eta[keep],
-                                                             prev_pdf[keep], prev_delta[keep])
-                    idx, key = idx[keep], key[keep]
-                tmax = None
+                keep = K.compact_index(alive)
+                o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, key = K.compact_paths(
+                    keep, o, d, beta, eta, prev_pdf, prev_delta, idx, key)
+                tmax32 = None
             depth += 1
-
-    def _write_aovs(self, p, frame, mat, tri, idx, aovs):
-        albedo, normal, zdepth, shape = aovs
-        sc = self.scene
-        albedo[idx] = sc.mat_albedo[mat]
-        normal[idx] = frame[:, 2]
-        zdepth[idx] = sc.camera.depth(p)
-        shape[idx] = sc.tri_shape[tri]

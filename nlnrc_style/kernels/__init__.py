@@ -5,4 +5,5 @@ over rays with ``prange``. The numpy-facing APIs (``bsdfs``, ``interaction``, ``
 kernels, so tests of those APIs test the code the integrators run.
 """
 
-JIT = dict(cache=True, fastmath=False, nogil=True)
+# fastmath without 'nnan'/'ninf', so NaN and Inf checks keep their meaning.
+JIT = dict(cache=True, fastmath={"nsz", "arcp", "contract", "afn"}, nogil=True)

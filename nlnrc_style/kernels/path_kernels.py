@@ -21,7 +21,7 @@ import numpy as np
 
 from . import JIT
 from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample
-from .rng_kernels import uniform
+from .rng_kernels import GOLDEN, mix64, uniform
 
 EM_AREA, EM_CONSTANT, EM_POINT = 0, 1, 2
 # Must match nlnrc_style.rng.
@@ -53,22 +53,33 @@ def basis(nx, ny, nz):
 
 
 @nb.njit(parallel=True, **JIT)
-def interact_emit(tri, u, v, t, d, beta, prev_pdf, prev_delta, count_emission,
+def interact_emit(tri, u, v, t, d, beta, prev_pdf, prev_delta, count_emission, L, idx,
                   tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip,
-                  shape_material, mat_twosided, tri_emitter, em_radiance, em_area, n_emitters):
-    """Surface interactions of hit rays and the emission they see.
+                  shape_material, mat_twosided, tri_emitter, em_radiance, em_area, n_emitters,
+                  env_radiance, has_env, write_aov, aov_albedo, aov_normal, aov_depth, aov_shape,
+                  mat_albedo, cam_origin, cam_forward):
+    """Surface interactions of the rays of a wavefront and the emission they see.
 
+    Adds MIS-weighted emission (area lights hit by BSDF sampling, the environment for escaped
+    rays) times ``beta`` to ``L[idx]``; at the camera vertex (``write_aov``) fills the AOVs.
     Returns p (n, 3), ng (n, 3), frame (n, 3, 3) rows s, t, n (n = shading normal, flipped to the
-    viewer for two-sided materials), wo_local (n, 3), material (n,), Le contribution (n, 3)."""
+    viewer for two-sided materials), wo_local (n, 3), material (n,) (-1 for a miss)."""
     n = tri.shape[0]
     p = np.empty((n, 3))
     ng = np.empty((n, 3))
     frame = np.empty((n, 3, 3))
     wo_l = np.empty((n, 3))
     mat = np.empty(n, np.int64)
-    le = np.zeros((n, 3))
     for i in nb.prange(n):
         f = tri[i]
+        j = idx[i]
+        if f < 0:
+            mat[i] = -1
+            if has_env and count_emission:
+                w = 1.0 if prev_delta[i] else power_heuristic(prev_pdf[i], INV_FOUR_PI / n_emitters)
+                for c in range(3):
+                    L[j, c] += beta[i, c] * env_radiance[c] * w
+            continue
         b1, b2 = u[i], v[i]
         b0 = 1.0 - b1 - b2
         px = b0 * tri_p[f, 0, 0] + b1 * tri_p[f, 1, 0] + b2 * tri_p[f, 2, 0]
@@ -101,7 +112,7 @@ def interact_emit(tri, u, v, t, d, beta, prev_pdf, prev_delta, count_emission,
                 pdf_l = t[i] * t[i] / (cos_o * em_area[e] * n_emitters)
                 w = power_heuristic(prev_pdf[i], pdf_l)
             for c in range(3):
-                le[i, c] = beta[i, c] * em_radiance[e, c] * w
+                L[j, c] += beta[i, c] * em_radiance[e, c] * w
         if mat_twosided[m] and cos_o < 0.0:
             nx, ny, nz = -nx, -ny, -nz
         s, tt = basis(nx, ny, nz)
@@ -114,7 +125,14 @@ def interact_emit(tri, u, v, t, d, beta, prev_pdf, prev_delta, count_emission,
         wo_l[i, 1] = wox * tt[0] + woy * tt[1] + woz * tt[2]
         wo_l[i, 2] = wox * nx + woy * ny + woz * nz
         mat[i] = m
-    return p, ng, frame, wo_l, mat, le
+        if write_aov:
+            for c in range(3):
+                aov_albedo[j, c] = mat_albedo[m, c]
+            aov_normal[j, 0], aov_normal[j, 1], aov_normal[j, 2] = nx, ny, nz
+            aov_depth[j] = ((px - cam_origin[0]) * cam_forward[0] + (py - cam_origin[1]) * cam_forward[1]
+                            + (pz - cam_origin[2]) * cam_forward[2])
+            aov_shape[j] = sh
+    return p, ng, frame, wo_l, mat
 
 
 @nb.njit(**JIT)
@@ -142,7 +160,7 @@ def light_sample(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, m
     base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
     for i in nb.prange(n):
         m = mat[i]
-        if ne == 0 or not mat_smooth[m]:
+        if ne == 0 or m < 0 or not mat_smooth[m]:
             continue
         k = key[i]
         us = uniform(k, base + OFF_LIGHT_SELECT)
@@ -239,6 +257,9 @@ def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mat_code, mat_prm, r
     for i in nb.prange(n):
         k = key[i]
         m = mat[i]
+        if m < 0:
+            alive[i] = False
+            continue
         ul = uniform(k, base + OFF_BSDF_LOBE)
         u1 = uniform(k, base + OFF_BSDF_U)
         u2 = uniform(k, base + OFF_BSDF_U + 1)
@@ -266,3 +287,130 @@ def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mat_code, mat_prm, r
         delta[i] = r[7]
         alive[i] = ok
     return o_new, d_new, b_new, e_new, pdf, delta, alive
+
+
+@nb.njit(**JIT)
+def compact_index(mask):
+    """Indices where ``mask`` is true (serial prefix pass)."""
+    n = mask.shape[0]
+    out = np.empty(n, np.int64)
+    c = 0
+    for i in range(n):
+        if mask[i]:
+            out[c] = i
+            c += 1
+    return out[:c]
+
+
+@nb.njit(parallel=True, **JIT)
+def gather_rays(sel, o, d, tmax):
+    """float32 ray arrays (and float32 tmax) of the selected rows, for Embree."""
+    n = sel.shape[0]
+    o32 = np.empty((n, 3), np.float32)
+    d32 = np.empty((n, 3), np.float32)
+    t32 = np.empty(n, np.float32)
+    for i in nb.prange(n):
+        j = sel[i]
+        for c in range(3):
+            o32[i, c] = o[j, c]
+            d32[i, c] = d[j, c]
+        t32[i] = tmax[j]
+    return o32, d32, t32
+
+
+@nb.njit(parallel=True, **JIT)
+def add_unoccluded(L, idx, sel, occluded, contrib):
+    """L[idx[sel[i]]] += contrib[sel[i]] where the shadow ray i was not blocked."""
+    for i in nb.prange(sel.shape[0]):
+        if not occluded[i]:
+            j = sel[i]
+            for c in range(3):
+                L[idx[j], c] += contrib[j, c]
+
+
+@nb.njit(parallel=True, **JIT)
+def compact_paths(keep, o, d, beta, eta, pdf, delta, idx, key):
+    """Gather the live paths' state; also float32 copies of the rays for Embree."""
+    n = keep.shape[0]
+    o2 = np.empty((n, 3))
+    d2 = np.empty((n, 3))
+    o32 = np.empty((n, 3), np.float32)
+    d32 = np.empty((n, 3), np.float32)
+    b2 = np.empty((n, 3))
+    e2 = np.empty(n)
+    p2 = np.empty(n)
+    dl2 = np.empty(n, np.bool_)
+    i2 = np.empty(n, np.int64)
+    k2 = np.empty(n, np.uint64)
+    for i in nb.prange(n):
+        j = keep[i]
+        for c in range(3):
+            o2[i, c] = o[j, c]
+            d2[i, c] = d[j, c]
+            o32[i, c] = o[j, c]
+            d32[i, c] = d[j, c]
+            b2[i, c] = beta[j, c]
+        e2[i] = eta[j]
+        p2[i] = pdf[j]
+        dl2[i] = delta[j]
+        i2[i] = idx[j]
+        k2[i] = key[j]
+    return o2, d2, o32, d32, b2, e2, p2, dl2, i2, k2
+
+
+@nb.njit(parallel=True, **JIT)
+def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, near_clip, far_clip,
+                aperture, focus):
+    """Primary rays and path keys of flat sample indices (pixel * spp + sample).
+
+    Same maths as :meth:`nlnrc_style.camera.Camera.generate_rays`. Returns o, d (n, 3) float64,
+    their float32 copies, tmax (n,) float32 and keys (n,) uint64."""
+    n = flat.shape[0]
+    o = np.empty((n, 3))
+    d = np.empty((n, 3))
+    o32 = np.empty((n, 3), np.float32)
+    d32 = np.empty((n, 3), np.float32)
+    t32 = np.empty(n, np.float32)
+    keys = np.empty(n, np.uint64)
+    for i in nb.prange(n):
+        pix = flat[i] // spp
+        smp = flat[i] % spp
+        k = mix64(mix64(seed_mix ^ (np.uint64(pix) * GOLDEN)) + np.uint64(smp))
+        keys[i] = k
+        fx = ((pix % width) + uniform(k, 0)) / width
+        fy = ((pix // width) + uniform(k, 1)) / height
+        x = (1.0 - 2.0 * fx) * tan_x
+        y = (1.0 - 2.0 * fy) * tan_y
+        z = 1.0
+        ox = oy = 0.0
+        if aperture > 0.0:
+            a = 2.0 * uniform(k, 2) - 1.0
+            b = 2.0 * uniform(k, 3) - 1.0
+            if a == 0.0 and b == 0.0:
+                r = phi = 0.0
+            elif abs(a) > abs(b):
+                r = a
+                phi = (math.pi / 4.0) * (b / a)
+            else:
+                r = b
+                phi = (math.pi / 2.0) - (math.pi / 4.0) * (a / b)
+            ox, oy = aperture * r * math.cos(phi), aperture * r * math.sin(phi)
+            x, y, z = x * focus - ox, y * focus - oy, focus
+        ln = math.sqrt(x * x + y * y + z * z)
+        x, y, z = x / ln, y / ln, z / ln
+        near_t = near_clip / z
+        wx = R[0, 0] * x + R[0, 1] * y + R[0, 2] * z
+        wy = R[1, 0] * x + R[1, 1] * y + R[1, 2] * z
+        wz = R[2, 0] * x + R[2, 1] * y + R[2, 2] * z
+        ln = math.sqrt(wx * wx + wy * wy + wz * wz)
+        wx, wy, wz = wx / ln, wy / ln, wz / ln
+        px = R[0, 0] * ox + R[0, 1] * oy + origin[0] + wx * near_t
+        py = R[1, 0] * ox + R[1, 1] * oy + origin[1] + wy * near_t
+        pz = R[2, 0] * ox + R[2, 1] * oy + origin[2] + wz * near_t
+        o[i, 0], o[i, 1], o[i, 2] = px, py, pz
+        d[i, 0], d[i, 1], d[i, 2] = wx, wy, wz
+        for c in range(3):
+            o32[i, c] = o[i, c]
+            d32[i, c] = d[i, c]
+        t32[i] = far_clip / z - near_t
+    return o, d, o32, d32, t32, keys
