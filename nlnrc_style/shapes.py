@@ -103,11 +103,34 @@ def load_mesh_file(path: str, key: str) -> TriMesh:
         raise ConfigError(f"mesh file {path} has no triangles", key)
     V = np.asarray(mesh.vertices, dtype=np.float64)
     F = np.asarray(mesh.faces, dtype=np.int64)
-    N = None
-    cached = mesh._cache.cache.get("vertex_normals") if hasattr(mesh, "_cache") else None
-    if cached is not None and len(cached) == len(V):
-        N = np.asarray(cached, dtype=np.float64)
-    return TriMesh(V, F, N)
+    return TriMesh(V, F, _file_normals(path, V, F))
+
+
+def _file_normals(path: str, V: np.ndarray, F: np.ndarray) -> np.ndarray | None:
+    """Vertex normals stored in an OBJ / PLY file (None if absent), matching ``V`` row for row.
+
+    ``trimesh.load`` does not say whether normals came from the file or were computed, so the
+    raw loader is asked; without file normals the mesh is shaded flat, as Mitsuba does."""
+    from trimesh.exchange.load import mesh_loaders
+
+    ext = os.path.splitext(path)[1].lower().lstrip(".")
+    if ext not in ("obj", "ply"):
+        return None
+    try:
+        with open(path, "rb") as f:
+            raw = mesh_loaders[ext](f, file_type=ext)
+    except Exception:
+        return None
+    geoms = list(raw["geometry"].values()) if "geometry" in raw else [raw]
+    if len(geoms) != 1:
+        return None
+    g = geoms[0]
+    n = g.get("vertex_normals")
+    if n is None or len(n) != len(V) or not np.array_equal(np.asarray(g["faces"]), F):
+        return None
+    n = np.asarray(n, dtype=np.float64)
+    ln = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.where(ln > 0, n / np.where(ln > 0, ln, 1.0), 0.0)
 
 
 def to_world(mesh: TriMesh, m: np.ndarray, key: str) -> TriMesh:
