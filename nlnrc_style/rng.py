@@ -39,11 +39,12 @@ OFF_RR = 6
 
 def mix64(x: np.ndarray) -> np.ndarray:
     """splitmix64 finaliser. ``x`` : uint64 array (not modified). Returns a new uint64 array."""
-    z = x ^ (x >> _S30)
-    z = z * _M1
-    z ^= z >> _S27
-    z *= _M2
-    z ^= z >> _S31
+    with np.errstate(over="ignore"):
+        z = x ^ (x >> _S30)
+        z = z * _M1
+        z ^= z >> _S27
+        z *= _M2
+        z ^= z >> _S31
     return z
 
 
@@ -75,8 +76,9 @@ def child_key(key: np.ndarray, child: int | np.ndarray, salt: int = 0) -> np.nda
     """Key of child stream ``child`` (e.g. inner sample j) of the streams ``key``.
 
     ``salt`` separates families of children (inner samples vs auxiliary paths)."""
-    c = np.asarray(child, dtype=np.uint64) + np.uint64(salt) * np.uint64(0x100000001B3)
-    return mix64(key ^ mix64(c + _GOLDEN + np.uint64(1)))
+    with np.errstate(over="ignore"):
+        c = np.asarray(child, dtype=np.uint64) + np.uint64(salt) * np.uint64(0x100000001B3)
+        return mix64(key ^ mix64(c + _GOLDEN + np.uint64(1)))
 
 
 def uniform(key: np.ndarray, dim: int | np.ndarray) -> np.ndarray:
