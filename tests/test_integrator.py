@@ -110,14 +110,14 @@ def test_cornell_box_conventions(cornell_dict):
 
 
 def test_hide_emitters_and_max_depth_semantics(cornell_dict):
-    s1 = cornell(cornell_dict, width=16, height=16, spp=8, max_depth=1)
+    s1 = cornell(cornell_dict, width=48, height=48, spp=4, max_depth=1)
     img, st = render(s1)
     # max_depth 1: only emitters seen directly; nothing else is traced.
     lit = img["rgb"].max(axis=2) > 0
     light = np.array([18.387, 13.9873, 6.75357], dtype=np.float32)
-    assert lit.any() and np.mean(img["shape_id"][lit] == 0) > 0.5  # edge pixels are partly covered
-    assert np.all(img["rgb"][lit] <= light * (1 + 1e-6))
-    assert np.any(np.all(np.isclose(img["rgb"][lit], light), axis=1))
+    assert np.all(img["rgb"][lit] <= light * (1 + 1e-6))  # edge pixels are partly covered
+    full = np.all(np.isclose(img["rgb"], light), axis=2)
+    assert full.any() and np.all(img["shape_id"][full] == 0)
     assert "shadow" not in st.rays and "bounce" not in st.rays
     s2 = cornell(cornell_dict, width=16, height=16, spp=8, max_depth=1, hide_emitters=True)
     assert np.all(render(s2)[0]["rgb"] == 0)
