@@ -61,10 +61,10 @@ class PathTracer:
     batch_size : int, samples per wavefront (rounded down to whole film blocks)
     """
 
-    def __init__(self, scene, tracer, batch_size: int = DEFAULT_BATCH):
+    def __init__(self, scene, tracer, batch_size: int | None = None):
         self.scene = scene
         self.tracer = tracer
-        self.batch_size = batch_size
+        self.batch_size = batch_size or DEFAULT_BATCH
 
     # -- public ---------------------------------------------------------------------------
     def render(self, spp: int, seed: int = 0, progress=None, stats: RenderStats | None = None) -> Film:
