@@ -8,7 +8,6 @@ import os
 import time
 from dataclasses import dataclass
 
-import numpy as np
 import yaml
 
 from . import __version__

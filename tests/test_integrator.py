@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import camera, cornell
+
 from nlnrc_style.integrators import PathTracer, RenderStats, render_reference_paths
 from nlnrc_style.scene_loader import load_scene_dict
 from nlnrc_style.tracing import EmbreeTracer

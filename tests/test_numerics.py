@@ -4,8 +4,8 @@ import copy
 
 import numpy as np
 import pytest
-
 from conftest import camera, cornell
+
 from nlnrc_style.integrators import PathTracer, RenderStats
 from nlnrc_style.scene_loader import load_scene_dict
 from nlnrc_style.tracing import EmbreeTracer, spawn_origin
@@ -19,7 +19,7 @@ def render(scene, spp=None, seed=0):
 
 def scaled_cornell(d, s):
     d = copy.deepcopy(d)
-    for k, v in d.items():
+    for v in d.values():
         if isinstance(v, dict) and v.get("type") in ("rectangle", "cube"):
             tw = v["to_world"]
             v["to_world"] = [{"scale": s}] + (tw if isinstance(tw, list) else [tw])

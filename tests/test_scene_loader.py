@@ -4,8 +4,8 @@ import os
 import numpy as np
 import pytest
 import trimesh
-
 from conftest import camera
+
 from nlnrc_style.errors import ConfigError
 from nlnrc_style.scene_loader import load_scene_dict, load_scene_file
 from nlnrc_style.transforms import parse_transform

@@ -1,6 +1,6 @@
 import numpy as np
-
 from conftest import cornell
+
 from nlnrc_style.tracing import EmbreeTracer, NumpyTracer, spawn_origin
 
 
@@ -21,7 +21,6 @@ def test_embree_and_numpy_agree_on_closest_hits(cornell_dict, rng):
     # The same point; the shape may differ only where surfaces coincide (the boxes stand on the
     # floor: their bottom faces are coplanar with it), and triangle ids on a quad's diagonal.
     pa = o[hit] + a.t[hit, None] * d[hit]
-    pb = o[hit] + b.t[hit, None] * d[hit]
     assert np.max(np.abs(a.t[hit] - b.t[hit]) / np.maximum(b.t[hit], 1e-3)) < 1e-4
     differ = s.tri_shape[a.tri[hit]] != s.tri_shape[b.tri[hit]]
     assert differ.mean() < 0.005
