@@ -1,8 +1,9 @@
 """Cornell box throughput: nlnrc-style vs raw embreex vs Mitsuba 3 scalar_rgb, in one run.
 
 Renders the built-in Cornell box (256x256, 64 spp, max_depth 8) and prints samples/s and rays/s.
-Then traces the same rays the renderer traced (recorded from its first wavefront and replayed
-to the same total count, same chunking and threads) with embreex alone, and prints the ratio.
+Then traces the same rays the renderer traced (every 4th ray of every call is recorded and
+replayed 4 times, so the mix of camera, bounce and shadow rays is the render's; 64k chunks on 2
+threads) with embreex alone, and prints the ratio.
 When ``mitsuba`` is installed it renders the same scene dict with ``scalar_rgb`` and prints the
 time ratio and the image difference.
 
@@ -26,24 +27,22 @@ from nlnrc_style.scene_loader import load_scene_dict, read_config_file
 
 
 class RecordingTracer:
-    """Wraps a tracer and keeps copies of the first ``limit`` rays of each query type."""
+    """Wraps a tracer and keeps every ``stride``-th ray of every call, so the recorded set has the
+    same mix of camera, bounce and shadow rays (and depths) as the whole render."""
 
-    def __init__(self, inner, limit=1 << 20):
-        self.inner, self.limit = inner, limit
+    def __init__(self, inner, stride=4):
+        self.inner, self.stride = inner, stride
         self.closest, self.shadow = [], []
-        self.n_closest = self.n_shadow = 0
 
     def intersect(self, o, d, tmax=None):
-        if self.n_closest < self.limit:
-            t = np.full(len(o), np.inf) if tmax is None else tmax
-            self.closest.append((o.copy(), d.copy(), np.asarray(t).copy()))
-            self.n_closest += len(o)
+        k = self.stride
+        t = np.full(len(o), np.inf, np.float32) if tmax is None else tmax
+        self.closest.append((o[::k].copy(), d[::k].copy(), np.asarray(t)[::k].copy()))
         return self.inner.intersect(o, d, tmax)
 
     def occluded(self, o, d, tmax):
-        if self.n_shadow < self.limit:
-            self.shadow.append((o.copy(), d.copy(), tmax.copy()))
-            self.n_shadow += len(o)
+        k = self.stride
+        self.shadow.append((o[::k].copy(), d[::k].copy(), tmax[::k].copy()))
         return self.inner.occluded(o, d, tmax)
 
 
@@ -126,7 +125,6 @@ def main(argv=None):
     pt = PathTracer(scene, tracer)
     pt.render(1, 1)  # compile kernels / warm caches outside the timing
     tracer.closest.clear(), tracer.shadow.clear()
-    tracer.n_closest = tracer.n_shadow = 0
     stats = RenderStats()
     t0 = time.perf_counter()
     film = pt.render(args.spp, 0, stats=stats)

@@ -102,10 +102,11 @@ def render_config(config: str, opts: RenderOptions, log=print) -> dict:
 
         bar = tqdm(total=total, unit="spl", unit_scale=True, desc=f"render {os.path.basename(path)}",
                    dynamic_ncols=True, leave=False)
+    pt = PathTracer(scene, tracer)
+    t_warm = pt.warm_up()
     t0 = time.perf_counter()
     try:
-        film = PathTracer(scene, tracer).render(spp, opts.seed, progress=bar.update if bar else None,
-                                                stats=stats)
+        film = pt.render(spp, opts.seed, progress=bar.update if bar else None, stats=stats)
     finally:
         if bar is not None:
             bar.close()
@@ -130,7 +131,7 @@ def render_config(config: str, opts: RenderOptions, log=print) -> dict:
         "width": scene.width, "height": scene.height, "mode": "plain",
         "scene": scene.summary(), "warnings": scene.warnings,
         "interrupted": stats.interrupted, "samples_done": film.samples_done, "samples_requested": total,
-        "timings_s": {"load": t_load, "render": wall, **s["timings_s"]},
+        "timings_s": {"load": t_load, "kernel_warm_up": t_warm, "render": wall, **s["timings_s"]},
         "rays": s["rays"], "rays_total": rays,
         "rays_per_s": rays / wall if wall > 0 else 0.0,
         "samples_per_s": film.samples_done / wall if wall > 0 else 0.0,

@@ -72,8 +72,23 @@ def _render(args) -> int:
     return 0
 
 
+def tune_malloc() -> None:
+    """Keep large buffers mapped between calls (glibc), as GLIBC_TUNABLES in the Makefile does.
+
+    PLATFORM.md measured ~2x torch and ~10 % numpy throughput from this; a no-op off glibc."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(-3, 1 << 30)  # M_MMAP_THRESHOLD
+        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError):
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    tune_malloc()
     try:
         if args.command == "render":
             return _render(args)

@@ -67,6 +67,13 @@ class PathTracer:
         self.batch_size = batch_size or DEFAULT_BATCH
 
     # -- public ---------------------------------------------------------------------------
+    def warm_up(self) -> float:
+        """Load / compile the kernels on a few samples (not counted in a render). Returns seconds."""
+        t0 = time.perf_counter()
+        self.stats = RenderStats()
+        self.trace_samples(np.arange(min(16, self.scene.width * self.scene.height)), 1, 0)
+        return time.perf_counter() - t0
+
     def render(self, spp: int, seed: int = 0, progress=None, stats: RenderStats | None = None) -> Film:
         """Render ``spp`` samples per pixel. ``progress(n)`` is called after each batch with the
         number of samples done. Ctrl-C stops after the current stage and keeps the film so far
