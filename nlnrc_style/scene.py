@@ -137,6 +137,11 @@ class Scene:
                 self.emitter_radiance[i] = e.intensity
         self.em_tris = np.concatenate(tris).astype(np.int64)
         self.em_cdf = np.concatenate(cdfs)
+        # Argument bundles of the compiled kernels (see kernels.path_kernels.surface / sample_emitter).
+        self.geo = (self.tri_p, self.tri_n, self.tri_ng, self.tri_shape, self.tri_sphere, self.shape_center,
+                    self.shape_radius, self.shape_flip, self.shape_material, mt.twosided, self.tri_emitter)
+        self.lights = (self.em_type, self.emitter_radiance, self.em_pos, self.em_area, self.em_tri_start,
+                       self.em_tri_count, self.em_tris, self.em_cdf)
 
     @property
     def width(self) -> int:

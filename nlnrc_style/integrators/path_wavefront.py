@@ -146,10 +146,8 @@ class PathTracer:
             with _Timer(st, "interaction"):
                 visible = not (integ.hide_emitters and depth == 0)
                 p, ng, frame, wo_l, mat = K.interact_emit(
-                    hits.tri, hits.u, hits.v, hits.t, d, beta, prev_pdf, prev_delta, visible, L, idx,
-                    sc.tri_p, sc.tri_n, sc.tri_ng, sc.tri_shape, sc.tri_sphere, sc.shape_center,
-                    sc.shape_radius, sc.shape_flip, sc.shape_material, sc.materials.twosided,
-                    sc.tri_emitter, sc.emitter_radiance, sc.em_area, max(n_em, 1), env, sc.env is not None,
+                    hits.tri, hits.u, hits.v, hits.t, d, beta, prev_pdf, prev_delta, visible, L, idx, sc.geo,
+                    sc.emitter_radiance, sc.em_area, max(n_em, 1), env, sc.env is not None,
                     depth == 0, *aovs, sc.mat_albedo, cam.origin, cam.forward)
             st.vertices += int(np.count_nonzero(hits.tri >= 0))
 
@@ -162,8 +160,7 @@ class PathTracer:
                 with _Timer(st, "light_sampling"):
                     contrib, so, sd, stmax, valid = K.light_sample(
                         key, depth, p, ng, frame, wo_l, mat, beta, sc.mat_code, sc.mat_prm, sc.mat_smooth,
-                        sc.em_type, sc.emitter_radiance, sc.em_pos, sc.em_area, sc.em_tri_start,
-                        sc.em_tri_count, sc.em_tris, sc.em_cdf, sc.tri_p, sc.tri_ng, sc.extent)
+                        sc.lights, sc.tri_p, sc.tri_ng, sc.extent)
                     live = K.compact_index(valid)
                     so32, sd32, st32 = K.gather_rays(live, so, sd, stmax)
                 with _Timer(st, "shadow"):

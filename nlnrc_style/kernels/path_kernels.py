@@ -52,12 +52,71 @@ def basis(nx, ny, nz):
     return (1.0 + sign * nx * nx * a, sign * b, -sign * nx), (b, sign + ny * ny * a, -ny)
 
 
+@nb.njit(**JIT)
+def surface(geo, f, b1, b2, dx, dy, dz):
+    """Hit point and oriented shading normal on triangle ``f`` at barycentrics (b1, b2).
+
+    ``geo`` = (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip,
+    shape_material, mat_twosided, tri_emitter). Returns (px, py, pz, nx, ny, nz, cos_o, shape,
+    material, emitter); n is the mesh-oriented shading normal, cos_o = n . (-d)."""
+    tri_p, tri_n, tri_shape, tri_sphere = geo[0], geo[1], geo[3], geo[4]
+    shape_center, shape_radius, shape_flip, shape_material, tri_emitter = geo[5], geo[6], geo[7], geo[8], geo[10]
+    b0 = 1.0 - b1 - b2
+    px = b0 * tri_p[f, 0, 0] + b1 * tri_p[f, 1, 0] + b2 * tri_p[f, 2, 0]
+    py = b0 * tri_p[f, 0, 1] + b1 * tri_p[f, 1, 1] + b2 * tri_p[f, 2, 1]
+    pz = b0 * tri_p[f, 0, 2] + b1 * tri_p[f, 1, 2] + b2 * tri_p[f, 2, 2]
+    sh = tri_shape[f]
+    if tri_sphere[f]:
+        # Analytic sphere: project onto the true surface, exact normal.
+        cx, cy, cz = px - shape_center[sh, 0], py - shape_center[sh, 1], pz - shape_center[sh, 2]
+        ln = math.sqrt(cx * cx + cy * cy + cz * cz)
+        cx, cy, cz = cx / ln, cy / ln, cz / ln
+        r = shape_radius[sh]
+        px, py, pz = shape_center[sh, 0] + r * cx, shape_center[sh, 1] + r * cy, shape_center[sh, 2] + r * cz
+        fl = shape_flip[sh]
+        nx, ny, nz = cx * fl, cy * fl, cz * fl
+    else:
+        nx = b0 * tri_n[f, 0, 0] + b1 * tri_n[f, 1, 0] + b2 * tri_n[f, 2, 0]
+        ny = b0 * tri_n[f, 0, 1] + b1 * tri_n[f, 1, 1] + b2 * tri_n[f, 2, 1]
+        nz = b0 * tri_n[f, 0, 2] + b1 * tri_n[f, 1, 2] + b2 * tri_n[f, 2, 2]
+        ln = math.sqrt(nx * nx + ny * ny + nz * nz)
+        nx, ny, nz = nx / ln, ny / ln, nz / ln
+    cos_o = -(dx * nx + dy * ny + dz * nz)
+    return px, py, pz, nx, ny, nz, cos_o, sh, shape_material[sh], tri_emitter[f]
+
+
+@nb.njit(**JIT)
+def store_vertex(i, geo, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l):
+    """Write vertex i: position, geometric normal, shading frame (normal flipped to the viewer
+    for two-sided materials) and the local direction to the viewer. Returns the final normal."""
+    tri_ng, mat_twosided = geo[2], geo[9]
+    if mat_twosided[m] and cos_o < 0.0:
+        nx, ny, nz = -nx, -ny, -nz
+    s, tt = basis(nx, ny, nz)
+    wox, woy, woz = -d[i, 0], -d[i, 1], -d[i, 2]
+    p[i, 0], p[i, 1], p[i, 2] = px, py, pz
+    ng[i, 0], ng[i, 1], ng[i, 2] = tri_ng[f, 0], tri_ng[f, 1], tri_ng[f, 2]
+    frame[i, 0, 0], frame[i, 0, 1], frame[i, 0, 2] = s
+    frame[i, 1, 0], frame[i, 1, 1], frame[i, 1, 2] = tt
+    frame[i, 2, 0], frame[i, 2, 1], frame[i, 2, 2] = nx, ny, nz
+    wo_l[i, 0] = wox * s[0] + woy * s[1] + woz * s[2]
+    wo_l[i, 1] = wox * tt[0] + woy * tt[1] + woz * tt[2]
+    wo_l[i, 2] = wox * nx + woy * ny + woz * nz
+    return nx, ny, nz
+
+
+@nb.njit(**JIT)
+def emission_mis(prev_delta, prev_pdf, t, cos_o, area, n_emitters):
+    """MIS weight of emission reached by BSDF sampling against light sampling."""
+    if prev_delta:
+        return 1.0
+    return power_heuristic(prev_pdf, t * t / (cos_o * area * n_emitters))
+
+
 @nb.njit(parallel=True, **JIT)
-def interact_emit(tri, u, v, t, d, beta, prev_pdf, prev_delta, count_emission, L, idx,
-                  tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip,
-                  shape_material, mat_twosided, tri_emitter, em_radiance, em_area, n_emitters,
-                  env_radiance, has_env, write_aov, aov_albedo, aov_normal, aov_depth, aov_shape,
-                  mat_albedo, cam_origin, cam_forward):
+def interact_emit(tri, u, v, t, d, beta, prev_pdf, prev_delta, count_emission, L, idx, geo,
+                  em_radiance, em_area, n_emitters, env_radiance, has_env, write_aov,
+                  aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo, cam_origin, cam_forward):
     """Surface interactions of the rays of a wavefront and the emission they see.
 
     Adds MIS-weighted emission (area lights hit by BSDF sampling, the environment for escaped
@@ -80,50 +139,13 @@ def interact_emit(tri, u, v, t, d, beta, prev_pdf, prev_delta, count_emission, L
                 for c in range(3):
                     L[j, c] += beta[i, c] * env_radiance[c] * w
             continue
-        b1, b2 = u[i], v[i]
-        b0 = 1.0 - b1 - b2
-        px = b0 * tri_p[f, 0, 0] + b1 * tri_p[f, 1, 0] + b2 * tri_p[f, 2, 0]
-        py = b0 * tri_p[f, 0, 1] + b1 * tri_p[f, 1, 1] + b2 * tri_p[f, 2, 1]
-        pz = b0 * tri_p[f, 0, 2] + b1 * tri_p[f, 1, 2] + b2 * tri_p[f, 2, 2]
-        sh = tri_shape[f]
-        if tri_sphere[f]:
-            # Analytic sphere: project onto the true surface, exact normal.
-            cx, cy, cz = px - shape_center[sh, 0], py - shape_center[sh, 1], pz - shape_center[sh, 2]
-            ln = math.sqrt(cx * cx + cy * cy + cz * cz)
-            cx, cy, cz = cx / ln, cy / ln, cz / ln
-            r = shape_radius[sh]
-            px, py, pz = shape_center[sh, 0] + r * cx, shape_center[sh, 1] + r * cy, shape_center[sh, 2] + r * cz
-            fl = shape_flip[sh]
-            nx, ny, nz = cx * fl, cy * fl, cz * fl
-        else:
-            nx = b0 * tri_n[f, 0, 0] + b1 * tri_n[f, 1, 0] + b2 * tri_n[f, 2, 0]
-            ny = b0 * tri_n[f, 0, 1] + b1 * tri_n[f, 1, 1] + b2 * tri_n[f, 2, 1]
-            nz = b0 * tri_n[f, 0, 2] + b1 * tri_n[f, 1, 2] + b2 * tri_n[f, 2, 2]
-            ln = math.sqrt(nx * nx + ny * ny + nz * nz)
-            nx, ny, nz = nx / ln, ny / ln, nz / ln
-        wox, woy, woz = -d[i, 0], -d[i, 1], -d[i, 2]
-        m = shape_material[sh]
-        cos_o = wox * nx + woy * ny + woz * nz
+        px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(geo, f, u[i], v[i], d[i, 0], d[i, 1], d[i, 2])
         # Emission is seen on the front side of the (oriented) shading normal.
-        e = tri_emitter[f]
         if count_emission and e >= 0 and cos_o > 0.0:
-            w = 1.0
-            if not prev_delta[i]:
-                pdf_l = t[i] * t[i] / (cos_o * em_area[e] * n_emitters)
-                w = power_heuristic(prev_pdf[i], pdf_l)
+            w = emission_mis(prev_delta[i], prev_pdf[i], t[i], cos_o, em_area[e], n_emitters)
             for c in range(3):
                 L[j, c] += beta[i, c] * em_radiance[e, c] * w
-        if mat_twosided[m] and cos_o < 0.0:
-            nx, ny, nz = -nx, -ny, -nz
-        s, tt = basis(nx, ny, nz)
-        p[i, 0], p[i, 1], p[i, 2] = px, py, pz
-        ng[i, 0], ng[i, 1], ng[i, 2] = tri_ng[f, 0], tri_ng[f, 1], tri_ng[f, 2]
-        frame[i, 0, 0], frame[i, 0, 1], frame[i, 0, 2] = s
-        frame[i, 1, 0], frame[i, 1, 1], frame[i, 1, 2] = tt
-        frame[i, 2, 0], frame[i, 2, 1], frame[i, 2, 2] = nx, ny, nz
-        wo_l[i, 0] = wox * s[0] + woy * s[1] + woz * s[2]
-        wo_l[i, 1] = wox * tt[0] + woy * tt[1] + woz * tt[2]
-        wo_l[i, 2] = wox * nx + woy * ny + woz * nz
+        nx, ny, nz = store_vertex(i, geo, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l)
         mat[i] = m
         if write_aov:
             for c in range(3):
@@ -142,16 +164,90 @@ def _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent):
     return px + o * ngx, py + o * ngy, pz + o * ngz
 
 
+@nb.njit(**JIT)
+def sample_emitter(lights, k, base, px, py, pz, tri_p, tri_ng, extent):
+    """Pick an emitter uniformly and sample it from point p.
+
+    ``lights`` = (em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf).
+    Returns (ok, dx, dy, dz, Le/pdf (3), pdf, dist, delta, emitter, triangle, qx, qy, qz): direction to
+    the light, shadow-ray length, solid-angle pdf (0 for delta lights) and the sampled point."""
+    em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf = lights
+    ne = em_type.shape[0]
+    us = uniform(k, base + OFF_LIGHT_SELECT)
+    u1 = uniform(k, base + OFF_LIGHT_U)
+    u2 = uniform(k, base + OFF_LIGHT_U + 1)
+    e = min(int(us * ne), ne - 1)
+    ure = us * ne - e
+    et = em_type[e]
+    if et == EM_AREA:
+        # Pick a triangle by area, then a uniform point on it.
+        a0, cnt = em_tri_start[e], em_tri_count[e]
+        lo, hi = 0, cnt - 1
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if em_cdf[a0 + mid] <= ure:
+                lo = mid + 1
+            else:
+                hi = mid
+        f = em_tris[a0 + lo]
+        su = math.sqrt(u1)
+        b1 = 1.0 - su
+        b2 = u2 * su
+        b0 = 1.0 - b1 - b2
+        qx = b0 * tri_p[f, 0, 0] + b1 * tri_p[f, 1, 0] + b2 * tri_p[f, 2, 0]
+        qy = b0 * tri_p[f, 0, 1] + b1 * tri_p[f, 1, 1] + b2 * tri_p[f, 2, 1]
+        qz = b0 * tri_p[f, 0, 2] + b1 * tri_p[f, 1, 2] + b2 * tri_p[f, 2, 2]
+        dx, dy, dz = qx - px, qy - py, qz - pz
+        d2 = dx * dx + dy * dy + dz * dz
+        dd = math.sqrt(d2)
+        if dd <= 0.0:
+            return False, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, e, f, qx, qy, qz
+        dx, dy, dz = dx / dd, dy / dd, dz / dd
+        cos_l = -(dx * tri_ng[f, 0] + dy * tri_ng[f, 1] + dz * tri_ng[f, 2])
+        if cos_l <= 0.0:
+            return False, dx, dy, dz, 0.0, 0.0, 0.0, 0.0, 0.0, False, e, f, qx, qy, qz
+        pdf = d2 / (cos_l * em_area[e] * ne)
+        return (True, dx, dy, dz, em_radiance[e, 0] / pdf, em_radiance[e, 1] / pdf, em_radiance[e, 2] / pdf,
+                pdf, dd - 4.0 * offset_scale(qx, qy, qz, extent), False, e, f, qx, qy, qz)
+    if et == EM_CONSTANT:
+        z = 1.0 - 2.0 * u2
+        r = math.sqrt(max(0.0, 1.0 - z * z))
+        phi = 2.0 * math.pi * u1
+        pdf = INV_FOUR_PI / ne
+        return (True, r * math.cos(phi), r * math.sin(phi), z, em_radiance[e, 0] / pdf,
+                em_radiance[e, 1] / pdf, em_radiance[e, 2] / pdf, pdf, np.inf, False, e, -1, 0.0, 0.0, 0.0)
+    dx, dy, dz = em_pos[e, 0] - px, em_pos[e, 1] - py, em_pos[e, 2] - pz
+    d2 = dx * dx + dy * dy + dz * dz
+    dd = math.sqrt(d2)
+    if dd <= 0.0:
+        return False, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2]
+    s = ne / d2
+    return (True, dx / dd, dy / dd, dz / dd, em_radiance[e, 0] * s, em_radiance[e, 1] * s, em_radiance[e, 2] * s,
+            0.0, dd, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2])
+
+
+@nb.njit(**JIT)
+def nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, code, prm):
+    """BSDF value times the MIS weight for light direction d at vertex i: (fr, fg, fb)."""
+    if not ok:
+        return 0.0, 0.0, 0.0
+    wix = dx * frame[i, 0, 0] + dy * frame[i, 0, 1] + dz * frame[i, 0, 2]
+    wiy = dx * frame[i, 1, 0] + dy * frame[i, 1, 1] + dz * frame[i, 1, 2]
+    wiz = dx * frame[i, 2, 0] + dy * frame[i, 2, 1] + dz * frame[i, 2, 2]
+    fr, fg, fb, pb = bsdf_eval_pdf(code, prm, wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], wix, wiy, wiz)
+    w = 1.0 if delta else power_heuristic(pdf, pb)
+    return fr * w, fg * w, fb * w
+
+
 @nb.njit(parallel=True, **JIT)
-def light_sample(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, mat_smooth,
-                 em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf,
+def light_sample(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, mat_smooth, lights,
                  tri_p, tri_ng, extent):
     """Next-event estimation at n vertices.
 
     Returns contrib (n, 3) (0 where not applicable), shadow origins (n, 3), directions (n, 3),
     tmax (n,) and ``valid`` (n,) bool (a shadow ray must be traced)."""
     n = p.shape[0]
-    ne = em_type.shape[0]
+    ne = lights[0].shape[0]
     contrib = np.zeros((n, 3))
     so = np.empty((n, 3))
     sd = np.empty((n, 3))
@@ -162,72 +258,11 @@ def light_sample(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, m
         m = mat[i]
         if ne == 0 or m < 0 or not mat_smooth[m]:
             continue
-        k = key[i]
-        us = uniform(k, base + OFF_LIGHT_SELECT)
-        u1 = uniform(k, base + OFF_LIGHT_U)
-        u2 = uniform(k, base + OFF_LIGHT_U + 1)
-        e = min(int(us * ne), ne - 1)
-        ure = us * ne - e
         px, py, pz = p[i, 0], p[i, 1], p[i, 2]
-        et = em_type[e]
-        if et == EM_AREA:
-            # Pick a triangle by area, then a uniform point on it.
-            a0, cnt = em_tri_start[e], em_tri_count[e]
-            lo, hi = 0, cnt - 1
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if em_cdf[a0 + mid] <= ure:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            f = em_tris[a0 + lo]
-            su = math.sqrt(u1)
-            b1 = 1.0 - su
-            b2 = u2 * su
-            b0 = 1.0 - b1 - b2
-            qx = b0 * tri_p[f, 0, 0] + b1 * tri_p[f, 1, 0] + b2 * tri_p[f, 2, 0]
-            qy = b0 * tri_p[f, 0, 1] + b1 * tri_p[f, 1, 1] + b2 * tri_p[f, 2, 1]
-            qz = b0 * tri_p[f, 0, 2] + b1 * tri_p[f, 1, 2] + b2 * tri_p[f, 2, 2]
-            dx, dy, dz = qx - px, qy - py, qz - pz
-            d2 = dx * dx + dy * dy + dz * dz
-            dd = math.sqrt(d2)
-            if dd <= 0.0:
-                continue
-            dx, dy, dz = dx / dd, dy / dd, dz / dd
-            cos_l = -(dx * tri_ng[f, 0] + dy * tri_ng[f, 1] + dz * tri_ng[f, 2])
-            if cos_l <= 0.0:
-                continue
-            pdf = d2 / (cos_l * em_area[e] * ne)
-            lr, lg, lb = em_radiance[e, 0] / pdf, em_radiance[e, 1] / pdf, em_radiance[e, 2] / pdf
-            dist = dd - 4.0 * offset_scale(qx, qy, qz, extent)
-            delta = False
-        elif et == EM_CONSTANT:
-            z = 1.0 - 2.0 * u2
-            r = math.sqrt(max(0.0, 1.0 - z * z))
-            phi = 2.0 * math.pi * u1
-            dx, dy, dz = r * math.cos(phi), r * math.sin(phi), z
-            pdf = INV_FOUR_PI / ne
-            lr, lg, lb = em_radiance[e, 0] / pdf, em_radiance[e, 1] / pdf, em_radiance[e, 2] / pdf
-            dist = np.inf
-            delta = False
-        else:
-            dx, dy, dz = em_pos[e, 0] - px, em_pos[e, 1] - py, em_pos[e, 2] - pz
-            d2 = dx * dx + dy * dy + dz * dz
-            dd = math.sqrt(d2)
-            if dd <= 0.0:
-                continue
-            dx, dy, dz = dx / dd, dy / dd, dz / dd
-            s = ne / d2
-            lr, lg, lb = em_radiance[e, 0] * s, em_radiance[e, 1] * s, em_radiance[e, 2] * s
-            pdf = 0.0
-            dist = dd
-            delta = True
-        wix = dx * frame[i, 0, 0] + dy * frame[i, 0, 1] + dz * frame[i, 0, 2]
-        wiy = dx * frame[i, 1, 0] + dy * frame[i, 1, 1] + dz * frame[i, 1, 2]
-        wiz = dx * frame[i, 2, 0] + dy * frame[i, 2, 1] + dz * frame[i, 2, 2]
-        fr, fg, fb, pb = bsdf_eval_pdf(mat_code[m], mat_prm[m], wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], wix, wiy, wiz)
-        w = 1.0 if delta else power_heuristic(pdf, pb)
-        cr, cg, cb = beta[i, 0] * fr * lr * w, beta[i, 1] * fg * lg * w, beta[i, 2] * fb * lb * w
+        ok, dx, dy, dz, lr, lg, lb, pdf, dist, delta, e, f, qx, qy, qz = sample_emitter(
+            lights, key[i], base, px, py, pz, tri_p, tri_ng, extent)
+        fr, fg, fb = nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, mat_code[m], mat_prm[m])
+        cr, cg, cb = beta[i, 0] * fr * lr, beta[i, 1] * fg * lg, beta[i, 2] * fb * lb
         if cr > 0.0 or cg > 0.0 or cb > 0.0:
             contrib[i, 0], contrib[i, 1], contrib[i, 2] = cr, cg, cb
             ox, oy, oz = _spawn(px, py, pz, ng[i, 0], ng[i, 1], ng[i, 2], dx, dy, dz, extent)
