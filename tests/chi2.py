@@ -25,11 +25,17 @@ import numpy as np
 from scipy import stats
 
 MIN_EXPECTED = 5.0
+#: Upper bound on the number of chi-square tests in test_warps.py + test_bsdfs.py; each test uses
+#: the Sidak-corrected level P_MIN so that the family-wise false-alarm rate stays below 1%.
+N_CHI2_TESTS = 30
 
 
 def sidak(alpha: float, n_tests: int) -> float:
     """Per-test significance level so that n_tests independent tests have family-wise level alpha."""
     return 1.0 - (1.0 - alpha) ** (1.0 / n_tests)
+
+
+P_MIN = sidak(0.01, N_CHI2_TESTS)
 
 
 @dataclass
@@ -141,7 +147,7 @@ def sphere_integrate(pdf, res_z: int, res_phi: int, sub_z: int, sub_phi: int,
 
 
 def sphere_chi2(samples: np.ndarray, valid: np.ndarray | None, pdf, res_z: int = 20, res_phi: int = 40,
-                sub_z: int = 48, sub_phi: int = 12) -> Chi2Result:
+                sub_z: int = 128, sub_phi: int = 16) -> Chi2Result:
     """Chi-square test of directions ``samples`` (n, 3) against the solid-angle density ``pdf``.
 
     ``valid`` (n,) bool selects the samples that are histogrammed (None: all); expected counts are

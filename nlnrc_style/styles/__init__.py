@@ -1,0 +1,6 @@
+"""Style functions (SRE) and their estimators."""
+
+from . import library  # noqa: F401  (registers the library)
+from .base import THETA_FIELDS, Style, Theta, luminance, make_style, register, style_types
+
+__all__ = ["THETA_FIELDS", "Style", "Theta", "luminance", "make_style", "register", "style_types"]

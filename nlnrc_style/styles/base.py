@@ -1,0 +1,162 @@
+"""Style functions of the Stylized Rendering Equation: the plugin contract and theta.
+
+A style is a function ``g(I; theta)`` applied at a vertex (West and Mukherjee 2024, SRE "Eq. 6"):
+
+* ``I`` : (n, 3) linear RGB, the inner expectation at the vertex, emission included
+  (``Le + integral f L cos``);
+* ``theta`` : a :class:`Theta` holding the per-vertex parameters the style declared in ``needs``;
+* returns (n, 3) outgoing radiance.
+
+Styles are registered by ``type`` name (:func:`register`), take typed parameters (a pydantic
+model, unknown keys rejected) and cite the paper and equation they implement. A style that is a
+per-channel scalar function ``h`` (``channelwise = True``) also implements :meth:`Style.scalar`,
+which the polynomial and power-series estimators fit. The common parameter ``indirect_scale``
+(NL-NRC) divides I by it at depth > 0, stylizes, then multiplies back, so a style designed for
+[0, 1] also behaves on indirect radiance.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from ..errors import ConfigError
+
+#: Every field a style may ask for. ``aux_frame`` (auxiliary paths of feature lines) and
+#: ``lifted_s`` (the lifted image coordinate of tone) are slots filled by later modules.
+THETA_FIELDS = {
+    "position": "(n, 3) world position",
+    "normal": "(n, 3) shading normal (facing the viewer for two-sided materials)",
+    "wo": "(n, 3) unit world direction toward the previous vertex",
+    "uv": "(n, 2) surface texture coordinates",
+    "shape_id": "(n,) int index of the shape in scene order",
+    "material_id": "(n,) int index of the material (BSDF) in scene order",
+    "depth": "(n,) int path depth of the vertex (0 = seen from the camera)",
+    "occurrence": "(n,) int times the vertex's material occurs on the branch so far, this vertex included",
+    "first_hit": "(n,) bool depth == 0",
+    "flags": "(n,) int path state written by earlier vertices (0 normal, -1 disabled, k+1 switched to style k)",
+    "pixel": "(n, 2) image coordinate (x, y) in pixels of the camera sample",
+    "aux_frame": "auxiliary-path frame of feature lines (not available yet)",
+    "lifted_s": "(n, 2) lifted image coordinate of tone (not available yet)",
+}
+
+
+class Theta:
+    """Per-vertex style parameters, holding only the fields that were requested.
+
+    Reading a field that was not requested raises ``AttributeError``, so a style cannot depend
+    on something it did not declare."""
+
+    def __init__(self, n: int, fields: dict[str, Any]):
+        self.n = n
+        self._fields = fields
+
+    def __getattr__(self, name):
+        f = self.__dict__.get("_fields", {})
+        if name in f:
+            return f[name]
+        if name in THETA_FIELDS:
+            raise AttributeError(f"theta field {name!r} was not declared in the style's 'needs'")
+        raise AttributeError(name)
+
+    def fields(self) -> set[str]:
+        return set(self._fields)
+
+    def subset(self, idx: np.ndarray) -> "Theta":
+        return Theta(len(idx), {k: (v[idx] if isinstance(v, np.ndarray) else v) for k, v in self._fields.items()})
+
+
+class StyleParams(BaseModel):
+    """Parameters common to every style."""
+
+    model_config = ConfigDict(extra="forbid")
+    #: At depth > 0 stylize I / indirect_scale and multiply back (NL-NRC's indirect normalisation).
+    indirect_scale: float = 1.0
+
+
+_REGISTRY: dict[str, type["Style"]] = {}
+
+
+def register(cls: type["Style"]) -> type["Style"]:
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def style_types() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+class Style:
+    """Base class: subclasses set ``name``, ``citation``, ``Params``, ``needs`` and :meth:`apply`."""
+
+    name: ClassVar[str] = ""
+    citation: ClassVar[str] = ""
+    Params: ClassVar[type[StyleParams]] = StyleParams
+    needs: ClassVar[frozenset[str]] = frozenset()
+    channelwise: ClassVar[bool] = False
+    #: True for the identity: vertices styled with it do not branch (cost nothing extra).
+    is_identity: ClassVar[bool] = False
+
+    def __init__(self, params: StyleParams, label: str = ""):
+        self.p = params
+        self.label = label or self.name
+
+    def required_fields(self) -> frozenset[str]:
+        extra = {"depth"} if self.p.indirect_scale != 1.0 else set()
+        return frozenset(self.needs) | extra
+
+    def __call__(self, I: np.ndarray, theta: Theta) -> np.ndarray:
+        """Apply the style, with indirect normalisation at depth > 0."""
+        s = self.p.indirect_scale
+        if s == 1.0:
+            return self.apply(I, theta)
+        scale = np.where(np.asarray(theta.depth) > 0, s, 1.0)
+        scale = np.broadcast_to(scale, (len(I),))[:, None]
+        return self.apply(I / scale, theta) * scale
+
+    def apply(self, I: np.ndarray, theta: Theta) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def scalar(self, x: np.ndarray) -> np.ndarray:
+        """Per-channel scalar map (channelwise styles only)."""
+        raise NotImplementedError(f"style {self.name!r} is not channelwise")
+
+
+def make_style(d: dict, key: str, label: str = "") -> Style:
+    """Build a style from ``{type: name, ...params}``; errors name ``key``."""
+    if not isinstance(d, dict) or "type" not in d:
+        raise ConfigError(f"expected a style object with a 'type' (one of {', '.join(style_types())})", key)
+    t = d["type"]
+    if t not in _REGISTRY:
+        raise ConfigError(f"unknown style type {t!r} (allowed: {', '.join(style_types())})", key + ".type")
+    cls = _REGISTRY[t]
+    body = {k: v for k, v in d.items() if k != "type"}
+    try:
+        params = cls.Params(**body)
+    except ValidationError as e:
+        raise pydantic_error(e, key, cls.Params) from None
+    return cls(params, label)
+
+
+def pydantic_error(e: ValidationError, key: str, model: type[BaseModel] | None = None) -> ConfigError:
+    """The first pydantic error as a one-line ConfigError with the dotted path, the value and,
+    for unknown keys, the allowed ones."""
+    err = e.errors()[0]
+    loc = ".".join(str(x) for x in err["loc"])
+    where = f"{key}.{loc}" if key and loc else (key or loc)
+    if err["type"] == "extra_forbidden":
+        allowed = ""
+        if model is not None and len(err["loc"]) == 1:
+            allowed = f" (allowed: {', '.join(model.model_fields)})"
+        return ConfigError(f"unknown key {err['loc'][-1]!r}{allowed}", where)
+    msg = err["msg"]
+    if "input" in err and err["type"] != "missing":
+        msg += f", got {err['input']!r}"
+    return ConfigError(msg, where)
+
+
+def luminance(I: np.ndarray) -> np.ndarray:
+    """Rec. 709 luminance of linear RGB (n, 3) -> (n,)."""
+    return I @ np.array([0.2126, 0.7152, 0.0722])
