@@ -48,16 +48,29 @@ def _accumulate(flat_start, block, spp, rgb, albedo, normal, depth, shape_id,
         f_count[pix] += block
 
 
+@nb.njit(**JIT)
+def _accumulate_scalar(flat_start, block, spp, x, f_x):
+    """Block sums (in sample order) of a per-sample scalar into its pixel."""
+    for b0 in range(0, x.shape[0], block):
+        a = 0.0
+        for j in range(b0, b0 + block):
+            a += x[j]
+        f_x[(flat_start + b0) // spp] += a
+
+
 @dataclass
 class Film:
     """Per-pixel sums (float64). ``count`` is the number of samples that reached each pixel.
 
     AOVs (first hit): ``albedo`` (3), ``normal`` (3, shading normal), ``depth`` (camera-space z,
-    0 for misses), ``shape_id`` (of sample 0, -1 for a miss)."""
+    0 for misses), ``shape_id`` (of sample 0, -1 for a miss); ``extras`` are per-sample scalars
+    averaged over the pixel's samples."""
 
     width: int
     height: int
     spp: int
+    #: Names of extra per-sample scalar AOVs (summed per pixel), e.g. path-tree counters.
+    extras: tuple[str, ...] = ()
 
     def __post_init__(self):
         P = self.width * self.height
@@ -68,14 +81,17 @@ class Film:
         self.depth = np.zeros(P)
         self.count = np.zeros(P, dtype=np.int64)
         self.shape_id = np.full(P, -1, dtype=np.int64)
+        self.extra = {k: np.zeros(P) for k in self.extras}
 
-    def add(self, flat_start: int, rgb, albedo, normal, depth, shape_id) -> None:
+    def add(self, flat_start: int, rgb, albedo, normal, depth, shape_id, extra: dict | None = None) -> None:
         """Add samples ``flat_start ..`` (whole blocks; arrays have one row per sample)."""
         n = len(rgb)
         b = self.block
         assert flat_start % b == 0 and n % b == 0, "batches must cover whole blocks"
         _accumulate(flat_start, b, self.spp, rgb, albedo, normal, depth, shape_id, self.rgb, self.albedo,
                     self.normal, self.depth, self.count, self.shape_id)
+        for k in self.extras:
+            _accumulate_scalar(flat_start, b, self.spp, np.ascontiguousarray(extra[k], np.float64), self.extra[k])
 
     def images(self) -> dict[str, np.ndarray]:
         """Averages as (H, W, c) float32 arrays: rgb, albedo, normal, depth, shape_id (int32)."""
@@ -90,6 +106,7 @@ class Film:
             "normal": nrm.reshape(H, W, 3).astype(np.float32),
             "depth": (self.depth / c[:, 0]).reshape(H, W).astype(np.float32),
             "shape_id": self.shape_id.reshape(H, W).astype(np.int32),
+            **{k: (v / c[:, 0]).reshape(H, W).astype(np.float32) for k, v in self.extra.items()},
         }
 
     @property

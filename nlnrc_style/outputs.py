@@ -8,6 +8,10 @@ EXR channel names (readable by tev, Blender, OIIO):
 ``N.X/Y/Z``     first-hit world-space shading normal (unit, averaged)
 ``Z``           first-hit camera-space depth (along the view axis), 0 = miss
 ``shape_id``    UINT: index of the shape hit by the pixel's sample 0, 2^32-1 = miss
+``tree_nodes``  path tree only: vertices traced per camera sample (pixel mean)
+``style_evals`` path tree only: style-function evaluations per camera sample
+``inner_variance`` path tree only: sample variance of the inner samples at the
+                camera vertex (mean over channels), 0 where it is not styled
 ==============  ============================================================
 
 Header attributes: ``seed``, ``spp``, ``config_hash``, ``config``, ``renderer``.
@@ -53,6 +57,9 @@ def write_exr(path: str, images: dict[str, np.ndarray], meta: dict | None = None
     channels["Z"] = c(images["depth"].astype(np.float32))
     sid = images["shape_id"].astype(np.int64)
     channels["shape_id"] = c(np.where(sid < 0, MISS_ID, sid).astype(np.uint32))
+    for k, v in images.items():
+        if k not in ("rgb", "albedo", "normal", "depth", "shape_id"):
+            channels[k] = c(v.astype(np.float32))
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     for k, v in (meta or {}).items():
         header[k] = v if isinstance(v, (int, float)) else str(v)

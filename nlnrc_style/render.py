@@ -43,7 +43,7 @@ def config_hash(d: dict) -> str:
 @dataclass
 class RenderOptions:
     spp: int | None = None
-    seed: int = 0
+    seed: int | None = None
     width: int | None = None
     height: int | None = None
     out: str | None = None
@@ -77,20 +77,71 @@ def default_out(config_path: str) -> str:
     return os.path.join("runs", stem, stamp, "render.exr")
 
 
+def prepare(config: str, opts: RenderOptions):
+    """Resolve a config into (path, scene, integrator factory, resolved dicts, mode, seed).
+
+    A run config (top-level ``scene``) renders with the SRE path tree; a bare scene with the
+    plain path tracer. ``--set`` keys address the run config; ``scene.*`` keys reach into a
+    scene referenced by path."""
+    from .integrators import PathTreeIntegrator
+    from .run_config import is_run_config, parse_run_config, resolve_scene_ref
+    from .styles import make_style
+    from .styles.binding import BindingSpec, StyleSet
+
+    path = resolve_config_path(config)
+    raw = read_config_file(path)
+    if not is_run_config(raw):
+        d = apply_cli_overrides(raw, opts, path)
+        scene = load_scene_dict(d, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
+        return path, scene, (lambda sc, tr: PathTracer(sc, tr)), {"scene": d}, "plain", opts.seed or 0
+    run_over, scene_over = {}, {}
+    for k, v in (opts.overrides or {}).items():
+        (scene_over if k.startswith("scene.") and not isinstance(raw.get("scene"), dict) else run_over)[k] = v
+    for k, v in run_over.items():
+        try:
+            set_dotted(raw, k, v)
+        except ConfigError as e:
+            raise e.with_source(path) from None
+    cfg = parse_run_config(raw, path)
+    sd, scene_src, base_dir = resolve_scene_ref(cfg, path)
+    r = cfg.render
+    sopts = RenderOptions(spp=opts.spp or r.spp, width=opts.width or r.width, height=opts.height or r.height,
+                          overrides={k[len("scene."):]: v for k, v in scene_over.items()})
+    sd = apply_cli_overrides(sd, sopts, scene_src)
+    scene = load_scene_dict(sd, source=scene_src, base_dir=base_dir)
+    styles = {name: make_style(sdict, f"styles.{name}", name) for name, sdict in cfg.styles.items()}
+    try:
+        styleset = StyleSet(scene, styles, [BindingSpec(**b.model_dump()) for b in cfg.bindings],
+                            cfg.global_style, cfg.exact.stylize_emitters, source=path)
+    except ConfigError as e:
+        raise e.with_source(path) from None
+
+    def make(sc, tr):
+        try:
+            return PathTreeIntegrator(sc, tr, styleset, cfg.exact)
+        except ConfigError as e:
+            raise e.with_source(path) from None
+
+    seed = opts.seed if opts.seed is not None else r.seed
+    return path, scene, make, {"run": raw, "scene": sd}, "exact", seed
+
+
 def render_config(config: str, opts: RenderOptions, log=print) -> dict:
-    """Render a scene config end to end. Returns the report dict (also written to disk)."""
+    """Render a scene or run config end to end. Returns the report dict (also written to disk)."""
     if opts.spp is not None and opts.spp < 1:
         raise ConfigError(f"must be >= 1, got {opts.spp}", "--spp")
     for k in ("width", "height"):
         v = getattr(opts, k)
         if v is not None and v < 1:
             raise ConfigError(f"must be >= 1, got {v}", f"--{k}")
-    path = resolve_config_path(config)
-    d = apply_cli_overrides(read_config_file(path), opts, path)
+    if opts.out is not None and not opts.out.endswith(".exr"):
+        raise ConfigError(f"output must end in .exr, got {opts.out!r}", "--out")
     t_load = time.perf_counter()
-    scene = load_scene_dict(d, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
+    path, scene, make_integrator, resolved, mode, seed = prepare(config, opts)
+    out = opts.out or default_out(path)
     tracer = EmbreeTracer(scene, threads=opts.threads)
     t_load = time.perf_counter() - t_load
+    d = resolved
     spp = scene.spp
     total = scene.width * scene.height * spp
     for w in scene.warnings:
@@ -102,33 +153,32 @@ def render_config(config: str, opts: RenderOptions, log=print) -> dict:
 
         bar = tqdm(total=total, unit="spl", unit_scale=True, desc=f"render {os.path.basename(path)}",
                    dynamic_ncols=True, leave=False)
-    pt = PathTracer(scene, tracer)
+    pt = make_integrator(scene, tracer)
     t_warm = pt.warm_up()
     t0 = time.perf_counter()
     try:
-        film = pt.render(spp, opts.seed, progress=bar.update if bar else None, stats=stats)
+        film = pt.render(spp, seed, progress=bar.update if bar else None, stats=stats)
     finally:
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
     images = film.images()
-    out = opts.out or default_out(path)
-    if not out.endswith(".exr"):
-        raise ConfigError(f"output must end in .exr, got {out!r}", "--out")
     stem = out[:-4]
     chash = config_hash(d)
-    meta = {"seed": int(opts.seed), "spp": int(spp), "config_hash": chash, "config": os.path.abspath(path),
+    meta = {"seed": int(seed), "spp": int(spp), "mode": mode, "config_hash": chash, "config": os.path.abspath(path),
             "renderer": f"nlnrc-style {__version__}"}
     write_exr(out, images, meta)
     write_png(stem + ".png", images["rgb"])
     report_path = os.path.join(os.path.dirname(out), "report.json") if opts.out is None else stem + ".report.json"
+    # The resolved config, self-contained: a run config carries its scene inline.
+    resolved_cfg = {**d["run"], "scene": d["scene"]} if mode == "exact" else d["scene"]
     write_text(stem + ".config.yaml" if opts.out else os.path.join(os.path.dirname(out), "config.yaml"),
-               yaml.safe_dump(d, sort_keys=False))
+               yaml.safe_dump(resolved_cfg, sort_keys=False))
     s = stats.as_dict()
     rays = s["rays_total"]
     report = {
-        "config": os.path.abspath(path), "config_hash": chash, "seed": opts.seed, "spp": spp,
-        "width": scene.width, "height": scene.height, "mode": "plain",
+        "config": os.path.abspath(path), "config_hash": chash, "seed": seed, "spp": spp,
+        "width": scene.width, "height": scene.height, "mode": mode,
         "scene": scene.summary(), "warnings": scene.warnings,
         "interrupted": stats.interrupted, "samples_done": film.samples_done, "samples_requested": total,
         "timings_s": {"load": t_load, "kernel_warm_up": t_warm, "render": wall, **s["timings_s"]},
@@ -137,6 +187,11 @@ def render_config(config: str, opts: RenderOptions, log=print) -> dict:
         "samples_per_s": film.samples_done / wall if wall > 0 else 0.0,
         "counters": {"nan_caught": s["nan_caught"], "vertices": s["vertices"]},
         "image_mean_rgb": images["rgb"].reshape(-1, 3).mean(axis=0).tolist(),
+        **({"path_tree": {"tree_nodes_per_sample": float(images["tree_nodes"].mean()),
+                          "style_evals_per_sample": float(images["style_evals"].mean()),
+                          "inner_samples": pt.exact.inner_samples, "estimator": pt.exact.estimator,
+                          "styles": {n: s.name for n, s in zip(pt.styleset.names, pt.styleset.styles, strict=True)},
+                          "theta_fields": sorted(pt.needs)}} if mode == "exact" else {}),
         "outputs": {"exr": out, "png": stem + ".png", "report": report_path},
     }
     write_json(report_path, report)

@@ -71,6 +71,7 @@ class Scene:
     seed: int = 0
     warnings: list[str] = field(default_factory=list)
     dropped_triangles: int = 0
+    tri_uv: np.ndarray | None = None  # (nf, 3, 2) texture coordinates of the vertices
 
     def __post_init__(self):
         self.shape_material = np.array([s.material for s in self.shapes], dtype=np.int64)

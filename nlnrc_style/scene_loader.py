@@ -201,7 +201,8 @@ class _Builder:
             c_world = transform_points(m, center[None])[0]
             r_world = float(radius) * float(sv[0])
             V, F = shp.icosphere()
-            mesh = shp.TriMesh(V * r_world + c_world, F, V.copy(), (c_world, r_world))
+            uv = np.stack([0.5 + np.arctan2(V[:, 0], V[:, 2]) / (2 * np.pi), np.arccos(np.clip(V[:, 1], -1, 1)) / np.pi], -1)
+            mesh = shp.TriMesh(V * r_world + c_world, F, V.copy(), (c_world, r_world), uv)
         else:
             local = {"rectangle": shp.rectangle, "cube": shp.cube, "disk": shp.disk}[t]()
             mesh = shp.to_world(local, m, key)
@@ -253,7 +254,7 @@ class _Builder:
             raise ConfigError("scene has no shapes", "type")
 
         emitter_objs: list = []
-        infos, tri_p, tri_n, sphere_flags, tri_shape = [], [], [], [], []
+        infos, tri_p, tri_n, sphere_flags, tri_shape, tri_uv = [], [], [], [], [], []
         dropped = 0
         n_tri = 0
         for si, k in enumerate(shapes_in):
@@ -285,6 +286,7 @@ class _Builder:
             infos.append(ShapeInfo(k, t, mat, em_idx, n_tri, len(area), mesh.sphere, flip))
             tri_p.append(p)
             tri_n.append(nv)
+            tri_uv.append(mesh.UV[mesh.F] if mesh.UV is not None else np.zeros((len(area), 3, 2)))
             sphere_flags.append(np.full(len(area), mesh.sphere is not None))
             tri_shape.append(np.full(len(area), si, dtype=np.int32))
             n_tri += len(area)
@@ -321,7 +323,8 @@ class _Builder:
                      tri_n=np.concatenate(tri_n), tri_ng=None, tri_area=None,
                      tri_shape=np.concatenate(tri_shape), tri_sphere=np.concatenate(sphere_flags),
                      materials=self.material_table(), emitters=emitter_objs, env=env, camera=camera,
-                     integrator=integ, spp=spp, warnings=self.warnings, dropped_triangles=dropped)
+                     integrator=integ, spp=spp, warnings=self.warnings, dropped_triangles=dropped,
+                     tri_uv=np.concatenate(tri_uv))
 
     def sensor(self, v: dict, key: str) -> tuple[Camera, int]:
         t = v["type"]

@@ -31,12 +31,13 @@ class TriMesh:
     F: np.ndarray
     N: np.ndarray | None = None
     sphere: tuple[np.ndarray, float] | None = None
+    UV: np.ndarray | None = None  # (nv, 2) texture coordinates
 
 
 def rectangle() -> TriMesh:
     """[-1, 1]^2 in the local z = 0 plane, normal +z."""
     V = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float64)
-    return TriMesh(V, np.array([[0, 1, 2], [0, 2, 3]]))
+    return TriMesh(V, np.array([[0, 1, 2], [0, 2, 3]]), UV=(V[:, :2] + 1.0) / 2.0)
 
 
 def cube() -> TriMesh:
@@ -55,7 +56,9 @@ def cube() -> TriMesh:
             # (u, v, axis) is right-handed, so the CCW quad faces +axis; flip it for -axis.
             Fs.append([[base, base + 1, base + 2], [base, base + 2, base + 3]] if sign > 0 else
                       [[base, base + 2, base + 1], [base, base + 3, base + 2]])
-    return TriMesh(np.concatenate(Vs), np.array(Fs).reshape(-1, 3))
+    V = np.concatenate(Vs)
+    uv = np.tile(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]), (6, 1))
+    return TriMesh(V, np.array(Fs).reshape(-1, 3), UV=uv)
 
 
 def disk(segments: int = 128) -> TriMesh:
@@ -64,7 +67,7 @@ def disk(segments: int = 128) -> TriMesh:
     V = np.concatenate([[[0.0, 0.0, 0.0]], np.stack([np.cos(phi), np.sin(phi), np.zeros(segments)], -1)])
     i = np.arange(segments)
     F = np.stack([np.zeros(segments, int), 1 + i, 1 + (i + 1) % segments], -1)
-    return TriMesh(V, F)
+    return TriMesh(V, F, UV=(V[:, :2] + 1.0) / 2.0)
 
 
 def icosphere(level: int = SPHERE_SUBDIVISIONS) -> tuple[np.ndarray, np.ndarray]:
@@ -103,7 +106,9 @@ def load_mesh_file(path: str, key: str) -> TriMesh:
         raise ConfigError(f"mesh file {path} has no triangles", key)
     V = np.asarray(mesh.vertices, dtype=np.float64)
     F = np.asarray(mesh.faces, dtype=np.int64)
-    return TriMesh(V, F, _file_normals(path, V, F))
+    uv = getattr(mesh.visual, "uv", None)
+    uv = np.asarray(uv, dtype=np.float64) if uv is not None and len(uv) == len(V) else None
+    return TriMesh(V, F, _file_normals(path, V, F), UV=uv)
 
 
 def _file_normals(path: str, V: np.ndarray, F: np.ndarray) -> np.ndarray | None:
@@ -143,12 +148,12 @@ def to_world(mesh: TriMesh, m: np.ndarray, key: str) -> TriMesh:
     if det < 0:
         F = F[:, ::-1].copy()
     N = transform_normals(m, mesh.N) if mesh.N is not None else None
-    return TriMesh(V, F, N)
+    return TriMesh(V, F, N, UV=mesh.UV)
 
 
 def flip(mesh: TriMesh) -> TriMesh:
     """Reverse the orientation (``flip_normals``)."""
-    return TriMesh(mesh.V, mesh.F[:, ::-1].copy(), -mesh.N if mesh.N is not None else None, mesh.sphere)
+    return TriMesh(mesh.V, mesh.F[:, ::-1].copy(), -mesh.N if mesh.N is not None else None, mesh.sphere, mesh.UV)
 
 
 def clean(mesh: TriMesh, key: str) -> tuple[TriMesh, int]:
@@ -166,4 +171,4 @@ def clean(mesh: TriMesh, key: str) -> tuple[TriMesh, int]:
     keep = area2 > (scale * 1e-12) ** 2
     if not np.any(keep):
         raise ConfigError("degenerate geometry: every triangle has zero area", key)
-    return TriMesh(mesh.V, mesh.F[keep], mesh.N, mesh.sphere), int(np.sum(~keep))
+    return TriMesh(mesh.V, mesh.F[keep], mesh.N, mesh.sphere, mesh.UV), int(np.sum(~keep))

@@ -84,7 +84,7 @@ def chi2_statistic(observed: np.ndarray, expected: np.ndarray,
     bins_o: list[float] = []
     bins_e: list[float] = []
     pool_o = pool_e = 0.0
-    for oi, ei in zip(o, e):
+    for oi, ei in zip(o, e, strict=True):
         if ei < min_expected:
             pool_o += oi
             pool_e += ei

@@ -283,7 +283,7 @@ def test_rough_conductor_furnace():
         assert np.all(w <= 1.0 + 1e-12), "a single sample weight F*G1 exceeds 1"
         means.append((mean, se))
     assert means[1][0] > 0.9, f"alpha=0.1 albedo {means[1][0]} too low"
-    for (m0, s0), (m1, s1) in zip(means, means[1:]):
+    for (m0, s0), (m1, s1) in zip(means[:-1], means[1:], strict=True):
         assert m1 < m0 - 3 * np.hypot(s0, s1), f"albedo not decreasing with alpha: {means}"
 
 

@@ -70,7 +70,7 @@ def test_interrupt_writes_the_image_so_far(tmp_path, monkeypatch, capsys):
 
     def interrupted(self, *a):
         calls["n"] += 1
-        if calls["n"] == 2:
+        if calls["n"] == 3:  # call 1 is the kernel warm-up, call 2 the first batch
             raise KeyboardInterrupt
         return orig(self, *a)
 

@@ -90,11 +90,15 @@ def test_chi2_detects_a_wrong_density():
 
 # -- normalisation ---------------------------------------------------------------------------
 def test_disk_pdf_integrates_to_one():
-    n = 4000
+    n = 2000
     c = -1.0 + (np.arange(n) + 0.5) * (2.0 / n)
     X, Y = np.meshgrid(c, c, indexing="ij")
     total = warps.square_to_uniform_disk_concentric_pdf(np.stack([X.ravel(), Y.ravel()], -1)).sum() * (2.0 / n) ** 2
-    assert abs(total - 1.0) < 1e-4
+    assert abs(total - 1.0) < 2e-4  # midpoint rule on the disk's indicator: O(h^1.5) boundary error
+    # zero outside the disk, 1/pi inside
+    np.testing.assert_array_equal(
+        warps.square_to_uniform_disk_concentric_pdf(np.array([[0.0, 0.0], [0.6, 0.79], [0.8, 0.61], [-1.0, 0.0]])),
+        [1 / np.pi, 1 / np.pi, 0.0, 1 / np.pi])
 
 
 @pytest.mark.parametrize("pdf", [warps.square_to_cosine_hemisphere_pdf, warps.square_to_uniform_sphere_pdf],

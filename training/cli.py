@@ -41,7 +41,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--mode", choices=("exact", "cached"), default="exact")
     r.add_argument("--checkpoint", default=None)
     r.add_argument("--spp", type=int, default=None, help="samples per pixel (overrides sampler.sample_count)")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seed", type=int, default=None, help="random seed (default: the config's, else 0)")
     r.add_argument("--width", type=int, default=None)
     r.add_argument("--height", type=int, default=None)
     r.add_argument("--out", default=None, help="output EXR (default runs/<config>/<timestamp>/render.exr)")

@@ -52,6 +52,9 @@ class _Timer:
 
 
 class PathTracer:
+    #: Extra per-sample AOVs that :meth:`trace_samples` returns (a dict) after the standard five.
+    film_extras: tuple[str, ...] = ()
+
     """Render a scene with the wavefront path tracer.
 
     Parameters
@@ -79,7 +82,7 @@ class PathTracer:
         number of samples done. Ctrl-C stops after the current stage and keeps the film so far
         (``stats.interrupted``)."""
         sc = self.scene
-        film = Film(sc.width, sc.height, spp)
+        film = Film(sc.width, sc.height, spp, self.film_extras)
         stats = stats if stats is not None else RenderStats()
         self.stats = stats
         total = sc.width * sc.height * spp

@@ -6,4 +6,6 @@ kernels, so tests of those APIs test the code the integrators run.
 """
 
 # fastmath without 'nnan'/'ninf', so NaN and Inf checks keep their meaning.
-JIT = dict(cache=True, fastmath={"nsz", "arcp", "contract", "afn"}, nogil=True)
+# error_model "numpy": a division by zero gives inf / nan (caught and counted downstream) instead
+# of raising inside a batch.
+JIT = dict(cache=True, fastmath={"nsz", "arcp", "contract", "afn"}, nogil=True, error_model="numpy")

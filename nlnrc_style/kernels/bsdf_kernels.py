@@ -43,7 +43,10 @@ def smith_g1(vx, vy, vz, mx, my, mz, au, av):
     xy = (au * vx) ** 2 + (av * vy) ** 2
     if xy == 0.0:
         return 1.0
-    return 2.0 / (1.0 + math.sqrt(1.0 + xy / (vz * vz)))
+    z2 = vz * vz
+    if z2 == 0.0:  # tan(theta) overflows: fully masked
+        return 0.0
+    return 2.0 / (1.0 + math.sqrt(1.0 + xy / z2))
 
 
 @nb.njit(**JIT)

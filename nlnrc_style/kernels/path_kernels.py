@@ -449,3 +449,101 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
             d32[i, c] = d[i, c]
         t32[i] = far_clip / z - near_t
     return o, d, o32, d32, t32, keys
+
+
+# -- path-tree (SRE) stages: emission and light terms kept apart, so styles can see them --------
+@nb.njit(parallel=True, **JIT)
+def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, em_radiance, em_area,
+                   n_emitters, write_aov, root, aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo,
+                   cam_origin, cam_forward):
+    """Like :func:`interact_emit`, but returns the emission instead of accumulating it.
+
+    Returns p, ng, frame, wo_local, material (-1 = miss), shape, emitter, Le (n, 3) (unweighted,
+    0 when not seen) and w_bsdf (n,), the MIS weight of BSDF sampling for that emission."""
+    n = tri.shape[0]
+    p = np.empty((n, 3))
+    ng = np.empty((n, 3))
+    frame = np.empty((n, 3, 3))
+    wo_l = np.empty((n, 3))
+    mat = np.full(n, -1, np.int64)
+    shape = np.full(n, -1, np.int64)
+    emit = np.full(n, -1, np.int64)
+    le = np.zeros((n, 3))
+    w_b = np.ones(n)
+    for i in nb.prange(n):
+        f = tri[i]
+        if f < 0:
+            continue
+        px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(geo, f, u[i], v[i], d[i, 0], d[i, 1], d[i, 2])
+        if count_emission and e >= 0 and cos_o > 0.0:
+            w_b[i] = emission_mis(prev_delta[i], prev_pdf[i], t[i], cos_o, em_area[e], n_emitters)
+            for c in range(3):
+                le[i, c] = em_radiance[e, c]
+            emit[i] = e
+        nx, ny, nz = store_vertex(i, geo, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l)
+        mat[i] = m
+        shape[i] = sh
+        if write_aov:
+            j = root[i]
+            for c in range(3):
+                aov_albedo[j, c] = mat_albedo[m, c]
+            aov_normal[j, 0], aov_normal[j, 1], aov_normal[j, 2] = nx, ny, nz
+            aov_depth[j] = ((px - cam_origin[0]) * cam_forward[0] + (py - cam_origin[1]) * cam_forward[1]
+                            + (pz - cam_origin[2]) * cam_forward[2])
+            aov_shape[j] = sh
+    return p, ng, frame, wo_l, mat, shape, emit, le, w_b
+
+
+@nb.njit(parallel=True, **JIT)
+def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, mat_smooth, lights,
+                tri_p, tri_ng, extent):
+    """Next-event estimation with the emitted radiance kept apart: contribution = fw * Le.
+
+    Returns fw (n, 3) (beta f w_MIS / pdf, or beta f n_emitters / d^2 for point lights), Le (n, 3),
+    the sampled emitter triangle (n,) (-1 unless an area light), the sampled point (n, 3), shadow
+    origins, directions, tmax and ``valid``."""
+    n = p.shape[0]
+    ne = lights[0].shape[0]
+    em_radiance = lights[1]
+    fw = np.zeros((n, 3))
+    le = np.zeros((n, 3))
+    ytri = np.full(n, -1, np.int64)
+    y = np.zeros((n, 3))
+    so = np.empty((n, 3))
+    sd = np.empty((n, 3))
+    tmax = np.zeros(n)
+    valid = np.zeros(n, np.bool_)
+    base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
+    for i in nb.prange(n):
+        m = mat[i]
+        if ne == 0 or m < 0 or not mat_smooth[m]:
+            continue
+        px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+        ok, dx, dy, dz, lr, lg, lb, pdf, dist, delta, e, f, qx, qy, qz = sample_emitter(
+            lights, key[i], base, px, py, pz, tri_p, tri_ng, extent)
+        fr, fg, fb = nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, mat_code[m], mat_prm[m])
+        if not (fr > 0.0 or fg > 0.0 or fb > 0.0):
+            continue
+        ratio = ne / (dist * dist) if delta else 1.0 / pdf
+        fw[i, 0], fw[i, 1], fw[i, 2] = beta[i, 0] * fr * ratio, beta[i, 1] * fg * ratio, beta[i, 2] * fb * ratio
+        for c in range(3):
+            le[i, c] = em_radiance[e, c]
+        ytri[i] = f
+        y[i, 0], y[i, 1], y[i, 2] = qx, qy, qz
+        ox, oy, oz = _spawn(px, py, pz, ng[i, 0], ng[i, 1], ng[i, 2], dx, dy, dz, extent)
+        so[i, 0], so[i, 1], so[i, 2] = ox, oy, oz
+        sd[i, 0], sd[i, 1], sd[i, 2] = dx, dy, dz
+        tmax[i] = dist
+        valid[i] = True
+    return fw, le, ytri, y, so, sd, tmax, valid
+
+
+@nb.njit(parallel=True, **JIT)
+def child_keys(keys, child, salt):
+    """Keys of child stream ``child`` (same hash as :func:`nlnrc_style.rng.child_key`)."""
+    n = keys.shape[0]
+    out = np.empty(n, np.uint64)
+    c = mix64(np.uint64(child) + np.uint64(salt) * np.uint64(0x100000001B3) + GOLDEN + np.uint64(1))
+    for i in nb.prange(n):
+        out[i] = mix64(keys[i] ^ c)
+    return out

@@ -1,0 +1,379 @@
+"""The exact side: the SRE path tree (West and Mukherjee 2024, Alg. 1) in a wavefront.
+
+At a vertex with a style g and N_d inner samples, L(v) = estimate of g(I(v)) from N_d i.i.d.
+samples X_j = Le(v) + D_j + beta_j L(child_j), each child a full recursive sub-path. Children
+are processed depth-first by child index and breadth-first over all the vertices of a wavefront,
+with online accumulators, so memory grows with the number of styled depths, not with N.
+Unstyled vertices (no style, or identity with one sample) do not branch: they are the base
+path tracer's vertices.
+
+Conventions (ARCHITECTURE decision 4, THEORY.md 8.10):
+
+* emission is inside g; hide_emitters removes it at the camera vertex;
+* light sampling reaches an emitter point y and returns g_y(Le(y)) (NL-NRC's rule), y's style
+  applied with y's theta;
+* MIS: a vertex v reached by BSDF sampling adds beta (L(v) - w_light(v) g_v(Le(v))), where
+  w_light = 1 - w_bsdf is the light-sampling MIS weight of v's emission. Light sampling adds
+  w_light g_y(Le(y)), so the sum is an unbiased estimate of the BSDF-sampling one (light
+  sampling acts as a control variate), and for the identity style it is exactly the base
+  tracer's MIS.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..kernels import path_kernels as K
+from ..styles.base import Theta
+from ..styles.estimators import Chebyshev, Direct, PowerSeries, inner_variance
+from .path_wavefront import PathTracer, _Timer
+
+SALT_CHILD = 0x7EE
+
+
+class PathState:
+    """Per-path state carried down a branch: path-state flags, material occurrence counts,
+    camera image coordinate. Each field is None unless a style or binding needs it."""
+
+    __slots__ = ("flags", "occ", "pixel")
+
+    def __init__(self, flags, occ, pixel):
+        self.flags, self.occ, self.pixel = flags, occ, pixel
+
+    def take(self, idx) -> "PathState":
+        return PathState(*(None if a is None else a[idx] for a in (self.flags, self.occ, self.pixel)))
+
+
+class PathTreeIntegrator(PathTracer):
+    """Exact SRE renderer.
+
+    Parameters
+    ----------
+    scene : Scene
+    tracer : EmbreeTracer or NumpyTracer
+    styles : StyleSet
+    exact : ExactConfig (estimator, inner samples per depth)
+    """
+
+    film_extras = ("tree_nodes", "style_evals", "inner_variance")
+
+    def __init__(self, scene, tracer, styles, exact, batch_size: int | None = None):
+        super().__init__(scene, tracer, batch_size)
+        self.styleset = styles
+        self.exact = exact
+        self.needs = styles.needs()
+        self.theta_computed: dict[str, int] = {}
+        self._estimators: dict = {}
+        for s in styles.styles:
+            if exact.estimator != "direct" and not s.channelwise:
+                from ..errors import ConfigError
+
+                raise ConfigError(f"estimator {exact.estimator!r} needs a per-channel style; "
+                                  f"{s.label!r} ({s.name}) works with 'direct' only", "exact.estimator")
+
+    # -- estimators -------------------------------------------------------------------------
+    def estimator(self, k: int, depth: int):
+        n = self.exact.n_at(depth)
+        key = (k, n)
+        if key not in self._estimators:
+            style = self.styleset.styles[k]
+            e = self.exact
+            if e.estimator == "direct":
+                est = Direct(n, style)
+            elif e.estimator == "chebyshev":
+                c = e.chebyshev
+                est = Chebyshev(style.scalar, c.degree, c.lo, c.hi, max(n, c.degree))
+            else:
+                if not hasattr(style, "taylor"):
+                    from ..errors import ConfigError
+
+                    raise ConfigError(f"power_series needs a style with Taylor coefficients (gamma); got "
+                                      f"{style.name!r}", "exact.estimator")
+                c = e.power_series
+                est = PowerSeries(style.taylor, c.q, c.oversample, c.pilot, c.floor)
+            self._estimators[key] = est
+        return self._estimators[key]
+
+    # -- theta --------------------------------------------------------------------------------
+    def theta(self, needs, n, get) -> Theta:
+        """Build theta with exactly the fields in ``needs``; ``get(field)`` computes one."""
+        fields = {}
+        for f in needs:
+            fields[f] = get(f)
+            self.theta_computed[f] = self.theta_computed.get(f, 0) + 1
+        return Theta(n, fields)
+
+    def _vertex_field(self, f, sel, depth, p, frame, d, tri, u, v, mat, shape, ps):
+        sc = self.scene
+        if f == "position":
+            return p[sel]
+        if f == "normal":
+            return frame[sel, 2]
+        if f == "wo":
+            return -d[sel]
+        if f == "uv":
+            t = tri[sel]
+            uv = sc.tri_uv[t]
+            b1, b2 = u[sel, None], v[sel, None]
+            return (1 - b1 - b2) * uv[:, 0] + b1 * uv[:, 1] + b2 * uv[:, 2]
+        if f == "shape_id":
+            return shape[sel]
+        if f == "material_id":
+            return mat[sel]
+        if f == "depth":
+            return np.full(len(sel), depth)
+        if f == "first_hit":
+            return np.full(len(sel), depth == 0)
+        if f == "occurrence":
+            return ps.occ[sel, mat[sel]]
+        if f == "flags":
+            return ps.flags[sel]
+        if f == "pixel":
+            return ps.pixel[sel]
+        return None  # aux_frame, lifted_s: slots for feature lines and tone
+
+    # -- samples --------------------------------------------------------------------------------
+    def trace_samples(self, flat: np.ndarray, spp: int, seed: int):
+        sc = self.scene
+        st = self.stats
+        cam = sc.camera
+        n = len(flat)
+        from .. import rng
+
+        with _Timer(st, "camera"):
+            o, d, o32, d32, t32, key = K.camera_rays(
+                flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
+                cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
+        ss = self.styleset
+        flags = np.zeros(n, np.int64) if (ss.any_flags or "flags" in self.needs) else None
+        occ = np.zeros((n, len(sc.materials.names)), np.int32) if "occurrence" in self.needs else None
+        pixel = None
+        if "pixel" in self.needs:
+            pix = flat // spp
+            pixel = np.stack([(pix % sc.width) + rng.uniform(key, rng.DIM_FILM_X),
+                              (pix // sc.width) + rng.uniform(key, rng.DIM_FILM_Y)], axis=-1)
+        self._aovs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.full(n, -1, dtype=np.int64))
+        self._extra = {k: np.zeros(n) for k in self.film_extras}
+        root = np.arange(n)
+        L = self._subpaths(o, d, o32, d32, t32, key, root, 0, PathState(flags, occ, pixel), np.ones((n, 3)),
+                           np.ones(n), np.ones(n, bool), top=True)
+        bad = ~np.all(np.isfinite(L), axis=1)
+        if np.any(bad):
+            st.nan_caught += int(bad.sum())
+            L[bad] = 0.0
+        return (L, *self._aovs, self._extra)
+
+    def _subpaths(self, o, d, o32, d32, tmax32, key, root, depth, ps, beta, prev_pdf, prev_delta, top=False):
+        """Radiance (n, 3) carried back to the start of n sub-paths that begin at ``depth``,
+        ``beta`` included. Styled vertices branch (:meth:`_styled`); the rest continue here."""
+        sc = self.scene
+        st = self.stats
+        ss = self.styleset
+        integ = sc.integrator
+        max_depth = integ.max_depth if integ.max_depth >= 0 else 1 << 30
+        n = len(o)
+        value = np.zeros((n, 3))
+        slot = np.arange(n)
+        eta = np.ones(n)
+        n_em = len(sc.emitters)
+        cam = sc.camera
+        while len(slot) and depth < max_depth:
+            with _Timer(st, "intersect"):
+                hits = self.tracer.intersect(o32, d32, tmax32)
+                st.rays["camera" if depth == 0 else "bounce"] += len(slot)
+            count_em = not (integ.hide_emitters and depth == 0)
+            with _Timer(st, "interaction"):
+                p, ng, frame, wo_l, mat, shape, emit, le, w_b = K.interact_terms(
+                    hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo,
+                    sc.emitter_radiance, sc.em_area, max(n_em, 1), top and depth == 0, root, *self._aovs,
+                    sc.mat_albedo, cam.origin, cam.forward)
+                hit = mat >= 0
+                np.add.at(self._extra["tree_nodes"], root[hit], 1.0)
+                st.vertices += int(hit.sum())
+                if sc.env is not None and count_em and not np.all(hit):
+                    mi = np.nonzero(~hit)[0]
+                    w = np.where(prev_delta[mi], 1.0, _power(prev_pdf[mi], 0.25 / np.pi / n_em))
+                    value[slot[mi]] += beta[mi] * sc.env.radiance * w[:, None]
+                if ps.occ is not None:
+                    hi = np.nonzero(hit)[0]
+                    ps.occ[hi, mat[hi]] += 1
+                sid = np.full(len(slot), -1, np.int64)
+                if ss.active:
+                    sid[hit] = ss.resolve(mat[hit], shape[hit], depth, None if ps.flags is None else ps.flags[hit])
+                    for k, s in enumerate(ss.styles):
+                        if s.is_identity and self.exact.n_at(depth) == 1:
+                            sid[sid == k] = -1
+                styled = np.nonzero(sid >= 0)[0]
+                plain = np.nonzero(hit & (sid < 0))[0]
+                value[slot[plain]] += beta[plain] * (w_b[plain, None] * le[plain])
+
+            # Path state written here holds for the later vertices (children included).
+            if ps.flags is not None and ss.any_flags:
+                ps.flags[hit] = ss.update_flags(mat[hit], shape[hit], ps.flags[hit])
+
+            if len(styled):
+                Ls = self._styled(styled, sid[styled], depth, p, ng, frame, wo_l, mat, shape, emit, le, w_b,
+                                  d, hits, key, root, ps)
+                value[slot[styled]] += beta[styled] * Ls
+            if depth + 1 >= max_depth:
+                break
+            mat_c = mat.copy()
+            mat_c[styled] = -1  # styled vertices were handled by their children
+
+            if n_em:
+                self._nee(key, depth, p, ng, frame, wo_l, mat_c, beta, value, slot, root, ps)
+
+            with _Timer(st, "bsdf_sampling"):
+                o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
+                    key, depth, p, ng, frame, wo_l, mat_c, beta, eta, sc.mat_code, sc.mat_prm,
+                    depth + 1 >= integ.rr_depth, sc.extent)
+            with _Timer(st, "compact"):
+                keep = K.compact_index(alive)
+                o, d, o32, d32, beta, eta, prev_pdf, prev_delta, slot, key = K.compact_paths(
+                    keep, o, d, beta, eta, prev_pdf, prev_delta, slot, key)
+                root = root[keep]
+                ps = ps.take(keep)
+                tmax32 = None
+            depth += 1
+        return value
+
+    def _nee(self, key, depth, p, ng, frame, wo_l, mat, beta, value, slot, root, ps):
+        """Light sampling at vertices with mat >= 0; adds fw * g_y(Le) to value[slot]."""
+        sc = self.scene
+        st = self.stats
+        with _Timer(st, "light_sampling"):
+            fw, le, ytri, y, so, sd, stmax, valid = K.light_terms(
+                key, depth, p, ng, frame, wo_l, mat, beta, sc.mat_code, sc.mat_prm, sc.mat_smooth, sc.lights,
+                sc.tri_p, sc.tri_ng, sc.extent)
+            live = K.compact_index(valid)
+            if len(live) and self.styleset.active and self.styleset.stylize_emitters:
+                le = self._stylize_emitted(live, le, ytri, y, sd, depth + 1, root, ps)
+            so32, sd32, st32 = K.gather_rays(live, so, sd, stmax)
+        with _Timer(st, "shadow"):
+            if len(live):
+                occ = self.tracer.occluded(so32, sd32, st32)
+                st.rays["shadow"] += len(live)
+                vis = live[~occ]
+                value[slot[vis]] += fw[vis] * le[vis]
+
+    def _stylize_emitted(self, live, le, ytri, y, sd, depth, root, ps):
+        """g_y(Le(y)) for light samples on styled area emitters (y's style, theta at y)."""
+        sc = self.scene
+        ss = self.styleset
+        area = live[ytri[live] >= 0]
+        if not len(area):
+            return le
+        t = ytri[area]
+        shape = sc.tri_shape[t].astype(np.int64)
+        mat = sc.shape_material[shape]
+        flags = None if ps.flags is None else ps.flags[area]
+        sid = ss.resolve(mat, shape, depth, flags)
+        le = le.copy()
+        for k in np.unique(sid[sid >= 0]):
+            g = np.nonzero(sid == k)[0]
+            i = area[g]
+            style = ss.styles[k]
+
+            def get(f, g=g, i=i):
+                if f == "position":
+                    return y[i]
+                if f == "normal":
+                    return sc.tri_ng[t[g]]
+                if f == "wo":
+                    return -sd[i]
+                if f == "uv":
+                    return sc.tri_uv[t[g]].mean(axis=1)
+                if f == "shape_id":
+                    return shape[g]
+                if f == "material_id":
+                    return mat[g]
+                if f == "depth":
+                    return np.full(len(g), depth)
+                if f == "first_hit":
+                    return np.zeros(len(g), bool)
+                if f == "occurrence":
+                    return ps.occ[i, mat[g]] + 1
+                if f == "flags":
+                    return ps.flags[i]
+                if f == "pixel":
+                    return ps.pixel[i]
+                return None
+
+            th = self.theta(style.required_fields(), len(g), get)
+            le[i] = style(le[i], th)
+            np.add.at(self._extra["style_evals"], root[i], 1.0)
+        return le
+
+    def _styled(self, sel, sid, depth, p, ng, frame, wo_l, mat, shape, emit, le, w_b, d, hits, key, root, ps):
+        """L(v) - w_light g(Le) at styled vertices ``sel`` of the current wavefront, (m, 3)."""
+        sc = self.scene
+        st = self.stats
+        integ = sc.integrator
+        max_depth = integ.max_depth if integ.max_depth >= 0 else 1 << 30
+        out = np.zeros((len(sel), 3))
+        for k in np.unique(sid):
+            gi = np.nonzero(sid == k)[0]
+            v = sel[gi]
+            style = self.styleset.styles[k]
+            th = self.theta(style.required_fields(), len(v),
+                            lambda f, v=v: self._vertex_field(f, v, depth, p, frame, d, hits.tri, hits.u, hits.v,
+                                                              mat, shape, ps))
+            r = root[v]
+            if depth + 1 >= max_depth:
+                # No further bounce: I = Le exactly, one evaluation.
+                Lv = style(le[v], th)
+                np.add.at(self._extra["style_evals"], r, 1.0)
+            else:
+                Lv = self._inner(k, style, v, th, depth, p, ng, frame, wo_l, mat, le, key, r, ps)
+            # Light sampling already covers w_light g(Le) of emitters (control variate).
+            em = emit[v] >= 0
+            if np.any(em):
+                ei = np.nonzero(em)[0]
+                g_le = style(le[v[ei]], th.subset(ei))
+                np.add.at(self._extra["style_evals"], r[ei], 1.0)
+                Lv[ei] -= (1.0 - w_b[v[ei]])[:, None] * g_le
+            out[gi] = Lv
+        return out
+
+    def _inner(self, k, style, v, th, depth, p, ng, frame, wo_l, mat, le, key, r, ps):
+        """Run the estimator of style k at vertices v: N_d children, one child index at a time."""
+        sc = self.scene
+        st = self.stats
+        integ = sc.integrator
+        est = self.estimator(k, depth)
+        state = est.begin(len(v), key[v])
+        counts = est.counts(state)
+        pv, ngv, frv, wov, matv = p[v], ng[v], frame[v], wo_l[v], mat[v]
+        psv = ps.take(v)
+        for j in range(int(counts.max())):
+            act = np.nonzero(counts > j)[0]
+            kj = K.child_keys(key[v[act]], j, SALT_CHILD + depth)
+            x = le[v[act]].copy()
+            slot = np.arange(len(act))
+            ones = np.ones((len(act), 3))
+            mat_a = matv[act]
+            if len(sc.emitters):
+                self._nee(kj, depth, pv[act], ngv[act], frv[act], wov[act], mat_a, ones, x, slot, r[act],
+                          psv.take(act))
+            with _Timer(st, "bsdf_sampling"):
+                o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
+                    kj, depth, pv[act], ngv[act], frv[act], wov[act], mat_a, ones, np.ones(len(act)),
+                    sc.mat_code, sc.mat_prm, depth + 1 >= integ.rr_depth, sc.extent)
+                keep = K.compact_index(alive)
+            if len(keep):
+                o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, kk = K.compact_paths(
+                    keep, o, d, beta, eta, prev_pdf, prev_delta, slot, kj)
+                x[idx] += self._subpaths(o, d, o32, d32, None, kk, r[act][keep], depth + 1,
+                                         psv.take(act[keep]), beta, prev_pdf, prev_delta)
+            est.push(state, j, x, act)
+        Lv = est.finish(state, th)
+        np.add.at(self._extra["style_evals"], r, 1.0)
+        if depth == 0:
+            self._extra["inner_variance"][r] = inner_variance(state)
+        return Lv
+
+
+def _power(a, b):
+    a2 = a * a
+    s = a2 + b * b
+    return np.where(s > 0.0, a2 / np.where(s > 0.0, s, 1.0), 0.0)

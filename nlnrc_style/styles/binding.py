@@ -1,0 +1,128 @@
+"""Binding styles to a scene: by BSDF id, with shape-level overrides, or globally; path state.
+
+:class:`StyleSet` turns the run config's ``styles`` / ``bindings`` / ``global_style`` into
+lookup tables indexed by material and shape, resolves the style of each vertex, and updates
+the path-state flags that a binding writes for the *later* vertices of its branch:
+``then: disable`` (later vertices unstyled), ``then: enable`` (back to normal),
+``then: {switch: <style>}`` (later vertices use that style).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+from .base import Style
+
+NO_OVERRIDE = -2
+UNSTYLED = -1
+ACT_NONE, ACT_DISABLE, ACT_ENABLE, ACT_SWITCH = 0, 1, 2, 3
+
+
+@dataclass
+class BindingSpec:
+    """One binding: ``style`` on a BSDF id (``bsdf``) or a shape id (``shape``, overrides)."""
+
+    style: str
+    bsdf: str | None = None
+    shape: str | None = None
+    skip_first_hit: bool = False
+    then: str | None = None  # None, "disable", "enable", "switch"
+    switch: str | None = None
+
+
+class StyleSet:
+    """Styles of a scene. ``styles[k]`` is the style with index k.
+
+    Parameters
+    ----------
+    scene : Scene
+    styles : name -> Style
+    bindings : list of BindingSpec
+    global_style : name or None, applied to every vertex without a binding
+    stylize_emitters : apply the emitter's style to radiance reached by light sampling (NL-NRC)
+    """
+
+    def __init__(self, scene, styles: dict[str, Style], bindings: list[BindingSpec], global_style: str | None,
+                 stylize_emitters: bool = True, source: str = "<config>"):
+        self.names = list(styles)
+        self.styles = [styles[n] for n in self.names]
+        nm, ns = len(scene.materials.names), len(scene.shapes)
+        self.mat_style = np.full(nm, UNSTYLED, np.int64)
+        self.shape_style = np.full(ns, NO_OVERRIDE, np.int64)
+        self.mat_skip = np.zeros(nm, bool)
+        self.shape_skip = np.zeros(ns, bool)
+        self.mat_act = np.zeros(nm, np.int64)
+        self.shape_act = np.zeros(ns, np.int64)
+        self.mat_switch = np.zeros(nm, np.int64)
+        self.shape_switch = np.zeros(ns, np.int64)
+        mat_ids = {n: i for i, n in enumerate(scene.materials.names)}
+        shape_ids = {s.name: i for i, s in enumerate(scene.shapes)}
+
+        def style_index(name, key):
+            if name == "identity" and name not in self.names:
+                return UNSTYLED
+            if name not in self.names:
+                raise ConfigError(f"unknown style {name!r} (defined: {', '.join(self.names) or 'none'})", key, source)
+            return self.names.index(name)
+
+        for i, b in enumerate(bindings):
+            key = f"bindings[{i}]"
+            sidx = style_index(b.style, key + ".style")
+            act = {None: ACT_NONE, "disable": ACT_DISABLE, "enable": ACT_ENABLE, "switch": ACT_SWITCH}[b.then]
+            sw = style_index(b.switch, key + ".switch") if act == ACT_SWITCH else 0
+            if (b.bsdf is None) == (b.shape is None):
+                raise ConfigError("give exactly one of 'bsdf' or 'shape'", key, source)
+            if b.bsdf is not None:
+                if b.bsdf not in mat_ids:
+                    raise ConfigError(f"unknown BSDF id {b.bsdf!r} (scene has: {', '.join(mat_ids)})",
+                                      key + ".bsdf", source)
+                m = mat_ids[b.bsdf]
+                self.mat_style[m], self.mat_skip[m], self.mat_act[m], self.mat_switch[m] = sidx, b.skip_first_hit, act, sw
+            else:
+                if b.shape not in shape_ids:
+                    raise ConfigError(f"unknown shape id {b.shape!r} (scene has: {', '.join(shape_ids)})",
+                                      key + ".shape", source)
+                s = shape_ids[b.shape]
+                self.shape_style[s], self.shape_skip[s], self.shape_act[s] = sidx, b.skip_first_hit, act
+                self.shape_switch[s] = sw
+        self.global_style = style_index(global_style, "global_style") if global_style else UNSTYLED
+        self.stylize_emitters = stylize_emitters
+        self.any_flags = bool(np.any(self.mat_act) or np.any(self.shape_act))
+
+    @property
+    def active(self) -> bool:
+        """True if any vertex can be styled."""
+        return bool(np.any(self.mat_style >= 0) or np.any(self.shape_style >= 0) or self.global_style >= 0
+                    or np.any(self.mat_switch[self.mat_act == ACT_SWITCH] >= 0))
+
+    def needs(self) -> frozenset[str]:
+        out: set[str] = set()
+        for s in self.styles:
+            out |= s.required_fields()
+        return frozenset(out)
+
+    def resolve(self, mat: np.ndarray, shape: np.ndarray, depth: int, flags: np.ndarray | None) -> np.ndarray:
+        """Style index per vertex (UNSTYLED = -1). mat, shape : (n,) int ; flags : (n,) path state."""
+        sid = np.where(self.mat_style[mat] >= 0, self.mat_style[mat], self.global_style)
+        skip = self.mat_skip[mat]
+        ov = self.shape_style[shape]
+        has = ov != NO_OVERRIDE
+        sid = np.where(has, ov, sid)
+        skip = np.where(has, self.shape_skip[shape], skip)
+        if depth == 0:
+            sid = np.where(skip, UNSTYLED, sid)
+        if flags is not None:
+            sid = np.where(flags == -1, UNSTYLED, np.where(flags > 0, flags - 1, sid))
+        return sid
+
+    def update_flags(self, mat: np.ndarray, shape: np.ndarray, flags: np.ndarray) -> np.ndarray:
+        """Path state after passing the vertices (for their later vertices)."""
+        has = self.shape_style[shape] != NO_OVERRIDE
+        act = np.where(has, self.shape_act[shape], self.mat_act[mat])
+        sw = np.where(has, self.shape_switch[shape], self.mat_switch[mat])
+        out = np.where(act == ACT_DISABLE, -1, flags)
+        out = np.where(act == ACT_ENABLE, 0, out)
+        return np.where(act == ACT_SWITCH, sw + 1, out)
