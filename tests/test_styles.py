@@ -1,0 +1,120 @@
+"""Style library: formulas on constructed inputs, contract, config errors."""
+
+import numpy as np
+import pytest
+
+from nlnrc_style.errors import ConfigError
+from nlnrc_style.styles import THETA_FIELDS, Theta, luminance, make_style, style_types
+
+
+def th(n, **f):
+    return Theta(n, f)
+
+
+def test_every_style_cites_its_source_and_returns_rgb():
+    I = np.random.default_rng(0).random((7, 3)) * 1.5
+    t = th(7, position=np.random.default_rng(1).random((7, 3)), depth=np.zeros(7, int))
+    assert len(style_types()) >= 12
+    for name in style_types():
+        s = make_style({"type": name}, "styles.x")
+        assert s.citation, name
+        out = s(I, t)
+        assert out.shape == (7, 3) and np.all(np.isfinite(out)), name
+        assert set(s.required_fields()) <= set(THETA_FIELDS)
+
+
+def test_identity_and_gamma_and_tiedye():
+    I = np.array([[0.25, 1.0, 4.0]])
+    assert np.array_equal(make_style({"type": "identity"}, "s")(I, th(1)), I)
+    assert np.allclose(make_style({"type": "gamma", "gamma": 2.0}, "s")(I, th(1)), [[0.5, 1.0, 2.0]])
+    td = make_style({"type": "tiedye", "frequency": 0.5}, "s")
+    assert np.allclose(td(np.array([[0.0, 1.0, 2.0]]), th(1)), [[0.0, 1.0, 0.0]])
+
+
+def test_cel_scales_colour_to_the_band_level():
+    s = make_style({"type": "cel", "thresholds": [0.5], "levels": [0.2, 0.9]}, "s")
+    I = np.array([[0.3, 0.3, 0.3], [0.6, 0.9, 0.6], [0.0, 0.0, 0.0], [0.1, 0.2, 0.3]])
+    out = s(I, th(4))
+    assert np.allclose(out[0], 0.2) and np.allclose(out[2], 0.0)
+    assert np.allclose(out[1].mean(), 0.9) and np.allclose(out[1] / out[1].sum(), I[1] / I[1].sum())
+    assert np.allclose(out[3].mean(), 0.2)
+
+
+def test_toon_quantises_luminance_and_keeps_hue():
+    s = make_style({"type": "toon", "width": 0.5}, "s")
+    I = np.array([[1.2, 1.2, 1.2], [3.0, 1.5, 0.3]])
+    out = s(I, th(2))
+    assert np.allclose(luminance(out[:1]), 1.0)
+    assert np.allclose(luminance(out[1:]), np.floor(luminance(I[1:]) / 0.5) * 0.5)
+    assert np.allclose(out[1] / out[1].sum(), I[1] / I[1].sum())
+
+
+def test_ramp_interpolates_stops():
+    s = make_style({"type": "ramp", "stops": [[0, [0, 0, 0]], [0.5, [1, 0, 0]], [1, [1, 1, 1]]]}, "s")
+    out = s(np.array([[0.25] * 3, [0.75] * 3, [5.0] * 3, [0.0] * 3]), th(4))
+    assert np.allclose(out, [[0.5, 0, 0], [1, 0.5, 0.5], [1, 1, 1], [0, 0, 0]])
+
+
+def test_saturation_follows_hsv_power():
+    s = make_style({"type": "saturation", "power": 2.0}, "s")
+    out = s(np.array([[1.0, 0.5, 0.5]]), th(1))  # V = 1, S = 0.5 -> 0.25
+    assert np.allclose(out, [[1.0, 0.75, 0.75]])
+
+
+def test_hatching_draws_only_dark_layers_in_stroke_bands():
+    s = make_style({"type": "hatching", "grow": False, "ink": [0, 0, 0], "paper": [1, 1, 1],
+                    "layers": [{"direction": [1, 0, 0], "period": 1.0, "threshold": 0.5, "width": 0.25}]}, "s")
+    pos = np.array([[0.1, 0, 0], [0.6, 0, 0], [0.1, 0, 0], [2.1, 5, 7]])
+    I = np.array([[0.1] * 3, [0.1] * 3, [0.9] * 3, [0.1] * 3])
+    out = s(I, th(4, position=pos))
+    assert np.allclose(out[:, 0], [0, 1, 1, 0])  # stroke; gap; too bright; periodic stroke
+
+
+def test_halftone_dots_grow_with_darkness():
+    s = make_style({"type": "halftone", "spacing": 1.0, "radius": 1.0, "dark_tone": 0.0}, "s")
+    pos = np.array([[0.3, 0.0, 0.0]] * 3)
+    I = np.array([[0.05] * 3, [0.5] * 3, [0.9] * 3])  # radius 0.475, 0.25, 0.05
+    out = s(I, th(3, position=pos))
+    assert out[0, 0] == 0.0 and out[1, 0] == 0.5 and out[2, 0] == 0.9
+
+
+def test_palette_and_eightbit_quantise():
+    p = make_style({"type": "palette", "colors": [[0, 0, 0], [1, 0, 0]]}, "s")
+    out = p(np.array([[0.9, 0.1, 0.1], [0.01, 0.01, 0.01]]), th(2, depth=np.array([0, 0])))
+    assert np.allclose(out, [[1, 0, 0], [0, 0, 0]])
+    deep = p(np.array([[0.45, 0.05, 0.05]]), th(1, depth=np.array([2])))
+    assert np.allclose(luminance(deep), luminance(np.array([[0.45, 0.05, 0.05]])))
+    e = make_style({"type": "eightbit", "levels": [2, 2, 2]}, "s")
+    assert np.allclose(e(np.array([[0.9, 0.1, 0.3]]), th(1)), [[1, 0, 1]])
+
+
+def test_gooch_blends_cool_to_warm():
+    g = make_style({"type": "gooch", "cool": [0, 0, 1], "warm": [1, 1, 0]}, "s")
+    out = g(np.array([[0.0] * 3, [1.0] * 3, [0.5] * 3]), th(3))
+    assert np.allclose(out, [[0, 0, 1], [1, 1, 0], [0.5, 0.5, 0.5]])
+
+
+def test_indirect_scale_normalises_at_depth_only():
+    s = make_style({"type": "cel", "thresholds": [0.5], "levels": [0.2, 0.9], "indirect_scale": 10.0}, "s")
+    assert "depth" in s.required_fields()
+    I = np.array([[3.0] * 3, [3.0] * 3])
+    out = s(I, th(2, depth=np.array([0, 1])))
+    assert np.allclose(out[0], 0.9) and np.allclose(out[1], 2.0)  # 10 * cel(0.3)
+
+
+def test_theta_refuses_undeclared_fields():
+    t = th(2, depth=np.zeros(2))
+    with pytest.raises(AttributeError, match="not declared"):
+        t.position
+
+
+@pytest.mark.parametrize("d, match", [
+    ({"type": "nope"}, r"styles.x.type: unknown style type 'nope' \(allowed: cel"),
+    ({"type": "cel", "thresholds": [0.5, 0.2], "levels": [1, 2, 3]}, "thresholds must increase"),
+    ({"type": "toon", "width": -1}, r"styles.x.width: Input should be greater than 0, got -1"),
+    ({"type": "ramp", "color": 1}, r"styles.x.color: unknown key 'color' \(allowed: indirect_scale, stops"),
+    ({"cel": 1}, "expected a style object"),
+])
+def test_style_config_errors(d, match):
+    with pytest.raises(ConfigError, match=match):
+        make_style(d, "styles.x")
