@@ -7,9 +7,9 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import camera, cornell
-from nlnrc_style.integrators import PathTracer, PathTreeIntegrator, RenderStats
+
+from nlnrc_style.integrators import PathTracer, PathTreeIntegrator
 from nlnrc_style.run_config import ExactConfig
 from nlnrc_style.scene_loader import load_scene_dict
 from nlnrc_style.styles import Style, make_style, register
@@ -199,7 +199,15 @@ def test_tree_aovs_count_nodes_and_variance(cornell_dict):
 
 
 MEM_SCRIPT = r"""
-import json, resource, sys
+import json, sys
+
+
+def hwm_kb():
+    # VmHWM is this process's own peak RSS (ru_maxrss would include the parent's from before exec).
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
+
 from nlnrc_style.render import BUILTIN_DIR
 from nlnrc_style.scene_loader import load_scene_dict, read_config_file
 from nlnrc_style.tracing import EmbreeTracer
@@ -210,12 +218,13 @@ from nlnrc_style.styles.binding import BindingSpec, StyleSet
 d = read_config_file(BUILTIN_DIR + "/cornell-box.yaml")
 d["sensor"]["film"]["width"] = d["sensor"]["film"]["height"] = 64
 s = load_scene_dict(d)
-ss = StyleSet(s, {"c": make_style({"type": "cel"}, "c", "c")}, [BindingSpec("c", bsdf=b) for b in ("white", "red", "green")], None)
+binds = [BindingSpec("c", bsdf=b) for b in ("white", "red", "green")]
+ss = StyleSet(s, {"c": make_style({"type": "cel"}, "c", "c")}, binds, None)
 it = PathTreeIntegrator(s, EmbreeTracer(s), ss, ExactConfig(inner_samples=[int(sys.argv[1]), 1]), batch_size=1 << 16)
 it.warm_up()
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+base = hwm_kb()
 it.render(16, 0)
-print(json.dumps({"delta_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base}))
+print(json.dumps({"delta_kb": hwm_kb() - base}))
 """
 
 

@@ -14,8 +14,9 @@ def th(n, **f):
 def test_every_style_cites_its_source_and_returns_rgb():
     I = np.random.default_rng(0).random((7, 3)) * 1.5
     t = th(7, position=np.random.default_rng(1).random((7, 3)), depth=np.zeros(7, int))
-    assert len(style_types()) >= 12
-    for name in style_types():
+    library = [n for n in style_types() if n not in ("probe_all", "probe_depth")]  # test probes excluded
+    assert len(library) >= 12
+    for name in library:
         s = make_style({"type": name}, "styles.x")
         assert s.citation, name
         out = s(I, t)
@@ -105,7 +106,7 @@ def test_indirect_scale_normalises_at_depth_only():
 def test_theta_refuses_undeclared_fields():
     t = th(2, depth=np.zeros(2))
     with pytest.raises(AttributeError, match="not declared"):
-        t.position
+        _ = t.position
 
 
 @pytest.mark.parametrize("d, match", [

@@ -307,7 +307,6 @@ class PathTreeIntegrator(PathTracer):
     def _styled(self, sel, sid, depth, p, ng, frame, wo_l, mat, shape, emit, le, w_b, d, hits, key, root, ps):
         """L(v) - w_light g(Le) at styled vertices ``sel`` of the current wavefront, (m, 3)."""
         sc = self.scene
-        st = self.stats
         integ = sc.integrator
         max_depth = integ.max_depth if integ.max_depth >= 0 else 1 << 30
         out = np.zeros((len(sel), 3))
@@ -336,36 +335,50 @@ class PathTreeIntegrator(PathTracer):
         return out
 
     def _inner(self, k, style, v, th, depth, p, ng, frame, wo_l, mat, le, key, r, ps):
-        """Run the estimator of style k at vertices v: N_d children, one child index at a time."""
+        """Run the estimator of style k at vertices v: N_d children each.
+
+        Child indices are taken in groups of G = batch_size // len(v) (at least 1), so each
+        child wavefront has about ``batch_size`` rays; within a group the children are
+        concatenated, and their samples are pushed to the online estimator in child order.
+        Memory is bounded by the batch size whatever N_d is."""
         sc = self.scene
         st = self.stats
         integ = sc.integrator
         est = self.estimator(k, depth)
         state = est.begin(len(v), key[v])
         counts = est.counts(state)
-        pv, ngv, frv, wov, matv = p[v], ng[v], frame[v], wo_l[v], mat[v]
+        jmax = int(counts.max())
+        group = max(1, self.batch_size // max(len(v), 1))
+        pv, ngv, frv, wov, matv, lev, kv = p[v], ng[v], frame[v], wo_l[v], mat[v], le[v], key[v]
         psv = ps.take(v)
-        for j in range(int(counts.max())):
-            act = np.nonzero(counts > j)[0]
-            kj = K.child_keys(key[v[act]], j, SALT_CHILD + depth)
-            x = le[v[act]].copy()
-            slot = np.arange(len(act))
-            ones = np.ones((len(act), 3))
-            mat_a = matv[act]
+        for j0 in range(0, jmax, group):
+            js = range(j0, min(j0 + group, jmax))
+            acts = [np.nonzero(counts > j)[0] for j in js]
+            rows = np.concatenate(acts)
+            child = np.concatenate([np.full(len(a), j, np.int64) for a, j in zip(acts, js, strict=True)])
+            kj = K.child_keys(kv[rows], child, SALT_CHILD + depth)
+            x = lev[rows].copy()
+            m = len(rows)
+            slot = np.arange(m)
+            ones = np.ones((m, 3))
+            mat_a = matv[rows]
+            ps_a = psv.take(rows)
             if len(sc.emitters):
-                self._nee(kj, depth, pv[act], ngv[act], frv[act], wov[act], mat_a, ones, x, slot, r[act],
-                          psv.take(act))
+                self._nee(kj, depth, pv[rows], ngv[rows], frv[rows], wov[rows], mat_a, ones, x, slot, r[rows], ps_a)
             with _Timer(st, "bsdf_sampling"):
                 o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
-                    kj, depth, pv[act], ngv[act], frv[act], wov[act], mat_a, ones, np.ones(len(act)),
+                    kj, depth, pv[rows], ngv[rows], frv[rows], wov[rows], mat_a, ones, np.ones(m),
                     sc.mat_code, sc.mat_prm, depth + 1 >= integ.rr_depth, sc.extent)
                 keep = K.compact_index(alive)
             if len(keep):
                 o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, kk = K.compact_paths(
                     keep, o, d, beta, eta, prev_pdf, prev_delta, slot, kj)
-                x[idx] += self._subpaths(o, d, o32, d32, None, kk, r[act][keep], depth + 1,
-                                         psv.take(act[keep]), beta, prev_pdf, prev_delta)
-            est.push(state, j, x, act)
+                x[idx] += self._subpaths(o, d, o32, d32, None, kk, r[rows][keep], depth + 1, ps_a.take(keep),
+                                         beta, prev_pdf, prev_delta)
+            start = 0
+            for a, j in zip(acts, js, strict=True):
+                est.push(state, j, x[start:start + len(a)], a)
+                start += len(a)
         Lv = est.finish(state, th)
         np.add.at(self._extra["style_evals"], r, 1.0)
         if depth == 0:

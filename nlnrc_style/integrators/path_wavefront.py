@@ -74,7 +74,9 @@ class PathTracer:
         """Load / compile the kernels on a few samples (not counted in a render). Returns seconds."""
         t0 = time.perf_counter()
         self.stats = RenderStats()
-        self.trace_samples(np.arange(min(16, self.scene.width * self.scene.height)), 1, 0)
+        # A few pixels spread over the image, so every stage (and every kernel) runs once.
+        n_pix = self.scene.width * self.scene.height
+        self.trace_samples(np.unique(np.linspace(0, n_pix - 1, min(64, n_pix)).astype(np.int64)), 1, 0)
         return time.perf_counter() - t0
 
     def render(self, spp: int, seed: int = 0, progress=None, stats: RenderStats | None = None) -> Film:

@@ -540,10 +540,10 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, ma
 
 @nb.njit(parallel=True, **JIT)
 def child_keys(keys, child, salt):
-    """Keys of child stream ``child`` (same hash as :func:`nlnrc_style.rng.child_key`)."""
+    """Keys of child streams ``child`` (n,) (same hash as :func:`nlnrc_style.rng.child_key`)."""
     n = keys.shape[0]
     out = np.empty(n, np.uint64)
-    c = mix64(np.uint64(child) + np.uint64(salt) * np.uint64(0x100000001B3) + GOLDEN + np.uint64(1))
     for i in nb.prange(n):
+        c = mix64(np.uint64(child[i]) + np.uint64(salt) * np.uint64(0x100000001B3) + GOLDEN + np.uint64(1))
         out[i] = mix64(keys[i] ^ c)
     return out
