@@ -52,9 +52,12 @@ def basis(nx, ny, nz):
     return (1.0 + sign * nx * nx * a, sign * b, -sign * nx), (b, sign + ny * ny * a, -ny)
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def surface(geo, f, b1, b2, dx, dy, dz):
     """Hit point and oriented shading normal on triangle ``f`` at barycentrics (b1, b2).
+
+    Functions taking array bundles are inlined: a call would incref / decref every array per
+    ray, and the atomic reference counts make the two threads fight over cache lines.
 
     ``geo`` = (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip,
     shape_material, mat_twosided, tri_emitter). Returns (px, py, pz, nx, ny, nz, cos_o, shape,
@@ -85,7 +88,7 @@ def surface(geo, f, b1, b2, dx, dy, dz):
     return px, py, pz, nx, ny, nz, cos_o, sh, shape_material[sh], tri_emitter[f]
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def store_vertex(i, geo, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l):
     """Write vertex i: position, geometric normal, shading frame (normal flipped to the viewer
     for two-sided materials) and the local direction to the viewer. Returns the final normal."""
@@ -164,7 +167,7 @@ def _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent):
     return px + o * ngx, py + o * ngy, pz + o * ngz
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def sample_emitter(lights, k, base, px, py, pz, tri_p, tri_ng, extent):
     """Pick an emitter uniformly and sample it from point p.
 
@@ -226,7 +229,7 @@ def sample_emitter(lights, k, base, px, py, pz, tri_p, tri_ng, extent):
             0.0, dd, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2])
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, code, prm):
     """BSDF value times the MIS weight for light direction d at vertex i: (fr, fg, fb)."""
     if not ok:
