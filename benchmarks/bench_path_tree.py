@@ -7,7 +7,7 @@ and the mean absolute error against an N = 256 reference with the same camera sa
 base path tracer renders the same scene with enough samples for a comparable ray count.
 Target: path-tree rays/s >= 80 % of the base tracer's.
 
-    python benchmarks/bench_path_tree.py [--size 64] [--spp 4]
+    python benchmarks/bench_path_tree.py [--size 128] [--spp 4]
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ def run(integrator, spp, seed=0):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--size", type=int, default=64)
+    ap.add_argument("--size", type=int, default=128)
     ap.add_argument("--spp", type=int, default=4)
     args = ap.parse_args(argv)
     d = read_config_file(os.path.join(BUILTIN_DIR, "cornell-box.yaml"))

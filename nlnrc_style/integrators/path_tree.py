@@ -94,6 +94,16 @@ class PathTreeIntegrator(PathTracer):
             self._estimators[key] = est
         return self._estimators[key]
 
+    def _no_aovs(self, n):
+        """AOV sinks for paths that start below the camera vertex (never written)."""
+        return (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.zeros(n, np.int64))
+
+    def _may_style(self, ps) -> bool:
+        """False when no vertex of these paths can be styled (no styles, or all disabled)."""
+        if not self.styleset.active:
+            return False
+        return ps.flags is None or bool(np.any(ps.flags != -1))
+
     # -- theta --------------------------------------------------------------------------------
     def theta(self, needs, n, get) -> Theta:
         """Build theta with exactly the fields in ``needs``; ``get(field)`` computes one."""
@@ -178,6 +188,11 @@ class PathTreeIntegrator(PathTracer):
         n_em = len(sc.emitters)
         cam = sc.camera
         while len(slot) and depth < max_depth:
+            if not self._may_style(ps):
+                # Nothing on these paths can be styled: they are plain paths (branching 1).
+                self._trace(o, d, o32, d32, tmax32, key, slot, value, self._aovs if top else self._no_aovs(n),
+                            beta, eta, prev_pdf, prev_delta, depth, (self._extra["tree_nodes"], root))
+                break
             with _Timer(st, "intersect"):
                 hits = self.tracer.intersect(o32, d32, tmax32)
                 st.rays["camera" if depth == 0 else "bounce"] += len(slot)
@@ -188,7 +203,7 @@ class PathTreeIntegrator(PathTracer):
                     sc.emitter_radiance, sc.em_area, max(n_em, 1), top and depth == 0, root, *self._aovs,
                     sc.mat_albedo, cam.origin, cam.forward)
                 hit = mat >= 0
-                np.add.at(self._extra["tree_nodes"], root[hit], 1.0)
+                K.count_into(self._extra["tree_nodes"], root[hit])
                 st.vertices += int(hit.sum())
                 if sc.env is not None and count_em and not np.all(hit):
                     mi = np.nonzero(~hit)[0]
@@ -198,14 +213,15 @@ class PathTreeIntegrator(PathTracer):
                     hi = np.nonzero(hit)[0]
                     ps.occ[hi, mat[hi]] += 1
                 sid = np.full(len(slot), -1, np.int64)
-                if ss.active:
+                if self._may_style(ps):
                     sid[hit] = ss.resolve(mat[hit], shape[hit], depth, None if ps.flags is None else ps.flags[hit])
                     for k, s in enumerate(ss.styles):
                         if s.is_identity and self.exact.n_at(depth) == 1:
                             sid[sid == k] = -1
                 styled = np.nonzero(sid >= 0)[0]
-                plain = np.nonzero(hit & (sid < 0))[0]
-                value[slot[plain]] += beta[plain] * (w_b[plain, None] * le[plain])
+                # Emission of unstyled vertices (only emitter hits carry any).
+                plain_em = np.nonzero((emit >= 0) & (sid < 0))[0]
+                value[slot[plain_em]] += beta[plain_em] * (w_b[plain_em, None] * le[plain_em])
 
             # Path state written here holds for the later vertices (children included).
             if ps.flags is not None and ss.any_flags:
@@ -246,15 +262,14 @@ class PathTreeIntegrator(PathTracer):
                 key, depth, p, ng, frame, wo_l, mat, beta, sc.mat_code, sc.mat_prm, sc.mat_smooth, sc.lights,
                 sc.tri_p, sc.tri_ng, sc.extent)
             live = K.compact_index(valid)
-            if len(live) and self.styleset.active and self.styleset.stylize_emitters:
+            if len(live) and self.styleset.stylize_emitters and self._may_style(ps):
                 le = self._stylize_emitted(live, le, ytri, y, sd, depth + 1, root, ps)
             so32, sd32, st32 = K.gather_rays(live, so, sd, stmax)
         with _Timer(st, "shadow"):
             if len(live):
                 occ = self.tracer.occluded(so32, sd32, st32)
                 st.rays["shadow"] += len(live)
-                vis = live[~occ]
-                value[slot[vis]] += fw[vis] * le[vis]
+                K.add_unoccluded_product(value, slot, live, occ, fw, le)
 
     def _stylize_emitted(self, live, le, ytri, y, sd, depth, root, ps):
         """g_y(Le(y)) for light samples on styled area emitters (y's style, theta at y)."""
@@ -301,7 +316,7 @@ class PathTreeIntegrator(PathTracer):
 
             th = self.theta(style.required_fields(), len(g), get)
             le[i] = style(le[i], th)
-            np.add.at(self._extra["style_evals"], root[i], 1.0)
+            K.count_into(self._extra["style_evals"], root[i])
         return le
 
     def _styled(self, sel, sid, depth, p, ng, frame, wo_l, mat, shape, emit, le, w_b, d, hits, key, root, ps):
@@ -321,7 +336,7 @@ class PathTreeIntegrator(PathTracer):
             if depth + 1 >= max_depth:
                 # No further bounce: I = Le exactly, one evaluation.
                 Lv = style(le[v], th)
-                np.add.at(self._extra["style_evals"], r, 1.0)
+                K.count_into(self._extra["style_evals"], r)
             else:
                 Lv = self._inner(k, style, v, th, depth, p, ng, frame, wo_l, mat, le, key, r, ps)
             # Light sampling already covers w_light g(Le) of emitters (control variate).
@@ -329,7 +344,7 @@ class PathTreeIntegrator(PathTracer):
             if np.any(em):
                 ei = np.nonzero(em)[0]
                 g_le = style(le[v[ei]], th.subset(ei))
-                np.add.at(self._extra["style_evals"], r[ei], 1.0)
+                K.count_into(self._extra["style_evals"], r[ei])
                 Lv[ei] -= (1.0 - w_b[v[ei]])[:, None] * g_le
             out[gi] = Lv
         return out
@@ -349,25 +364,24 @@ class PathTreeIntegrator(PathTracer):
         counts = est.counts(state)
         jmax = int(counts.max())
         group = max(1, self.batch_size // max(len(v), 1))
-        pv, ngv, frv, wov, matv, lev, kv = p[v], ng[v], frame[v], wo_l[v], mat[v], le[v], key[v]
         psv = ps.take(v)
         for j0 in range(0, jmax, group):
             js = range(j0, min(j0 + group, jmax))
             acts = [np.nonzero(counts > j)[0] for j in js]
             rows = np.concatenate(acts)
             child = np.concatenate([np.full(len(a), j, np.int64) for a, j in zip(acts, js, strict=True)])
-            kj = K.child_keys(kv[rows], child, SALT_CHILD + depth)
-            x = lev[rows].copy()
-            m = len(rows)
-            slot = np.arange(m)
-            ones = np.ones((m, 3))
-            mat_a = matv[rows]
-            ps_a = psv.take(rows)
+            with _Timer(st, "tree_gather"):
+                pa, nga, fra, woa, mat_a, x, ka = K.gather_vertices(v[rows], p, ng, frame, wo_l, mat, le, key)
+                kj = K.child_keys(ka, child, SALT_CHILD + depth)
+                m = len(rows)
+                slot = np.arange(m)
+                ones = np.ones((m, 3))
+                ps_a = psv.take(rows)
             if len(sc.emitters):
-                self._nee(kj, depth, pv[rows], ngv[rows], frv[rows], wov[rows], mat_a, ones, x, slot, r[rows], ps_a)
+                self._nee(kj, depth, pa, nga, fra, woa, mat_a, ones, x, slot, r[rows], ps_a)
             with _Timer(st, "bsdf_sampling"):
                 o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
-                    kj, depth, pv[rows], ngv[rows], frv[rows], wov[rows], mat_a, ones, np.ones(m),
+                    kj, depth, pa, nga, fra, woa, mat_a, ones, np.ones(m),
                     sc.mat_code, sc.mat_prm, depth + 1 >= integ.rr_depth, sc.extent)
                 keep = K.compact_index(alive)
             if len(keep):
@@ -380,7 +394,7 @@ class PathTreeIntegrator(PathTracer):
                 est.push(state, j, x[start:start + len(a)], a)
                 start += len(a)
         Lv = est.finish(state, th)
-        np.add.at(self._extra["style_evals"], r, 1.0)
+        K.count_into(self._extra["style_evals"], r)
         if depth == 0:
             self._extra["inner_variance"][r] = inner_variance(state)
         return Lv

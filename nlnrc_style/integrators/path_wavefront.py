@@ -123,24 +123,28 @@ class PathTracer:
         return (L, *aovs)
 
     # -- the loop -------------------------------------------------------------------------
-    def _trace(self, o, d, o32, d32, tmax32, key, idx, L, aovs):
+    def _trace(self, o, d, o32, d32, tmax32, key, idx, L, aovs, beta=None, eta=None, prev_pdf=None,
+               prev_delta=None, depth=0, nodes=None):
         """Advance the wavefront one vertex per iteration until every path has ended.
 
         o, d : (n, 3) float64 rays (o32, d32 their float32 copies for Embree) ; key : (n,) uint64 ;
-        idx : (n,) rows of ``L`` (n_samples, 3) and ``aovs`` the paths write to."""
+        idx : (n,) rows of ``L`` (n_samples, 3) and ``aovs`` the paths write to. Paths start at
+        ``depth`` with throughput ``beta`` (default: camera paths). ``nodes = (counts, root)``
+        counts each path's vertices into ``counts[root]``."""
         sc = self.scene
         st = self.stats
         integ = sc.integrator
         max_depth = integ.max_depth if integ.max_depth >= 0 else 1 << 30
         n = len(o)
-        beta = np.ones((n, 3))
-        eta = np.ones(n)
-        prev_pdf = np.ones(n)
-        prev_delta = np.ones(n, bool)  # camera rays: emission seen directly has MIS weight 1
+        beta = np.ones((n, 3)) if beta is None else beta
+        eta = np.ones(n) if eta is None else eta
+        prev_pdf = np.ones(n) if prev_pdf is None else prev_pdf
+        # Camera rays: emission seen directly has MIS weight 1.
+        prev_delta = np.ones(n, bool) if prev_delta is None else prev_delta
         n_em = len(sc.emitters)
         env = sc.env.radiance if sc.env is not None else np.zeros(3)
         cam = sc.camera
-        depth = 0
+        counts, root = nodes if nodes is not None else (None, None)
         while len(idx) and depth < max_depth:
             with _Timer(st, "intersect"):
                 hits = self.tracer.intersect(o32, d32, tmax32)
@@ -155,6 +159,8 @@ class PathTracer:
                     sc.emitter_radiance, sc.em_area, max(n_em, 1), env, sc.env is not None,
                     depth == 0, *aovs, sc.mat_albedo, cam.origin, cam.forward)
             st.vertices += int(np.count_nonzero(hits.tri >= 0))
+            if counts is not None:
+                K.count_into(counts, root[hits.tri >= 0])
 
             # Continue tracing the path at this point?
             if depth + 1 >= max_depth:
@@ -185,5 +191,7 @@ class PathTracer:
                 keep = K.compact_index(alive)
                 o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, key = K.compact_paths(
                     keep, o, d, beta, eta, prev_pdf, prev_delta, idx, key)
+                if root is not None:
+                    root = root[keep]
                 tmax32 = None
             depth += 1

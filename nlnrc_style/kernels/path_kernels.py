@@ -550,3 +550,45 @@ def child_keys(keys, child, salt):
         c = mix64(np.uint64(child[i]) + np.uint64(salt) * np.uint64(0x100000001B3) + GOLDEN + np.uint64(1))
         out[i] = mix64(keys[i] ^ c)
     return out
+
+
+@nb.njit(parallel=True, **JIT)
+def gather_vertices(rows, p, ng, frame, wo_l, mat, le, key):
+    """Vertex records of ``rows`` (children of styled vertices reuse their parent's vertex)."""
+    n = rows.shape[0]
+    p2 = np.empty((n, 3))
+    ng2 = np.empty((n, 3))
+    fr2 = np.empty((n, 3, 3))
+    wo2 = np.empty((n, 3))
+    m2 = np.empty(n, np.int64)
+    le2 = np.empty((n, 3))
+    k2 = np.empty(n, np.uint64)
+    for i in nb.prange(n):
+        j = rows[i]
+        for c in range(3):
+            p2[i, c] = p[j, c]
+            ng2[i, c] = ng[j, c]
+            wo2[i, c] = wo_l[j, c]
+            le2[i, c] = le[j, c]
+            for r in range(3):
+                fr2[i, r, c] = frame[j, r, c]
+        m2[i] = mat[j]
+        k2[i] = key[j]
+    return p2, ng2, fr2, wo2, m2, le2, k2
+
+
+@nb.njit(**JIT)
+def count_into(acc, idx):
+    """acc[idx[i]] += 1 for every i (serial, repeated indices allowed)."""
+    for i in range(idx.shape[0]):
+        acc[idx[i]] += 1.0
+
+
+@nb.njit(parallel=True, **JIT)
+def add_unoccluded_product(value, slot, sel, occluded, fw, le):
+    """value[slot[sel[i]]] += fw[sel[i]] * le[sel[i]] where shadow ray i was not blocked."""
+    for i in nb.prange(sel.shape[0]):
+        if not occluded[i]:
+            j = sel[i]
+            for c in range(3):
+                value[slot[j], c] += fw[j, c] * le[j, c]
