@@ -99,7 +99,7 @@ def prepare(config: str, opts: RenderOptions):
         (scene_over if k.startswith("scene.") and not isinstance(raw.get("scene"), dict) else run_over)[k] = v
     for k, v in run_over.items():
         try:
-            set_dotted(raw, k, v)
+            set_dotted(raw, k, v, create=True)
         except ConfigError as e:
             raise e.with_source(path) from None
     cfg = parse_run_config(raw, path)
@@ -122,12 +122,16 @@ def prepare(config: str, opts: RenderOptions):
         except ConfigError as e:
             raise e.with_source(path) from None
 
+    make.cfg, make.styleset = cfg, styleset
     seed = opts.seed if opts.seed is not None else r.seed
     return path, scene, make, {"run": raw, "scene": sd}, "exact", seed
 
 
-def render_config(config: str, opts: RenderOptions, log=print) -> dict:
-    """Render a scene or run config end to end. Returns the report dict (also written to disk)."""
+def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=None) -> dict:
+    """Render a scene or run config end to end. Returns the report dict (also written to disk).
+
+    ``integrator_hook(scene, tracer, make, mode) -> (integrator, mode, extra_report)`` lets a
+    caller substitute the integrator (the cached render of ``training``)."""
     if opts.spp is not None and opts.spp < 1:
         raise ConfigError(f"must be >= 1, got {opts.spp}", "--spp")
     for k in ("width", "height"):
@@ -153,7 +157,11 @@ def render_config(config: str, opts: RenderOptions, log=print) -> dict:
 
         bar = tqdm(total=total, unit="spl", unit_scale=True, desc=f"render {os.path.basename(path)}",
                    dynamic_ncols=True, leave=False)
-    pt = make_integrator(scene, tracer)
+    extra_report = {}
+    if integrator_hook is not None:
+        pt, mode, extra_report = integrator_hook(scene, tracer, make_integrator, mode)
+    else:
+        pt = make_integrator(scene, tracer)
     t_warm = pt.warm_up()
     t0 = time.perf_counter()
     try:
@@ -171,7 +179,7 @@ def render_config(config: str, opts: RenderOptions, log=print) -> dict:
     write_png(stem + ".png", images["rgb"])
     report_path = os.path.join(os.path.dirname(out), "report.json") if opts.out is None else stem + ".report.json"
     # The resolved config, self-contained: a run config carries its scene inline.
-    resolved_cfg = {**d["run"], "scene": d["scene"]} if mode == "exact" else d["scene"]
+    resolved_cfg = {**d["run"], "scene": d["scene"]} if "run" in d else d["scene"]
     write_text(stem + ".config.yaml" if opts.out else os.path.join(os.path.dirname(out), "config.yaml"),
                yaml.safe_dump(resolved_cfg, sort_keys=False))
     s = stats.as_dict()
@@ -192,6 +200,7 @@ def render_config(config: str, opts: RenderOptions, log=print) -> dict:
                           "inner_samples": pt.exact.inner_samples, "estimator": pt.exact.estimator,
                           "styles": {n: s.name for n, s in zip(pt.styleset.names, pt.styleset.styles, strict=True)},
                           "theta_fields": sorted(pt.needs)}} if mode == "exact" else {}),
+        **extra_report,
         "outputs": {"exr": out, "png": stem + ".png", "report": report_path},
     }
     write_json(report_path, report)

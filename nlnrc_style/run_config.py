@@ -98,6 +98,11 @@ class RunConfig(_Model):
     global_style: str | None = None
     exact: ExactConfig = Field(default_factory=ExactConfig)
     render: RenderConfig = Field(default_factory=RenderConfig)
+    #: Neural cache, training, cached-render and comparison settings: validated by ``training``.
+    cache: dict[str, Any] = Field(default_factory=dict)
+    training: dict[str, Any] = Field(default_factory=dict)
+    cached: dict[str, Any] = Field(default_factory=dict)
+    compare: dict[str, Any] = Field(default_factory=dict)
     #: Free text.
     description: str = ""
 

@@ -71,11 +71,14 @@ def read_config_file(path: str) -> dict:
     return data
 
 
-def set_dotted(d: dict, dotted: str, value: Any, source: str = "--set") -> None:
-    """Set ``d[a][b][c] = value`` for ``dotted = "a.b.c"``, creating nothing but the last key."""
+def set_dotted(d: dict, dotted: str, value: Any, source: str = "--set", create: bool = False) -> None:
+    """Set ``d[a][b][c] = value`` for ``dotted = "a.b.c"``. Missing parents fail, unless
+    ``create`` (typed run configs, whose validation then rejects unknown keys)."""
     parts = dotted.split(".")
     cur = d
     for i, p in enumerate(parts[:-1]):
+        if isinstance(cur, dict) and p not in cur and create:
+            cur[p] = {}
         if not isinstance(cur, dict) or p not in cur:
             raise ConfigError(f"no such key {'.'.join(parts[:i + 1])!r} to override", dotted, source)
         cur = cur[p]

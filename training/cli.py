@@ -49,17 +49,36 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--threads", type=int, default=None, help="tracing threads (default 2)")
     r.add_argument("--no-progress", action="store_true")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    for name, hlp in (("train", "train the neural radiance cache of a run config (NL-NRC)"),
+                      ("compare", "exact vs cached: speed against error, report.json and report.html")):
+        c = sub.add_parser(name, help=hlp)
+        c.add_argument("config")
+        c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
+        c.add_argument("--width", type=int, default=None)
+        c.add_argument("--height", type=int, default=None)
+        c.add_argument("--out", default=None, help="run directory (default runs/<config>/<timestamp>)")
+        c.add_argument("--no-progress", action="store_true")
+        c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+        if name == "train":
+            c.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
     return ap
 
 
 def _render(args) -> int:
     from nlnrc_style.render import RenderOptions, render_config
 
-    if args.mode == "cached" or args.checkpoint is not None:
-        raise ConfigError("cached rendering needs the neural radiance cache, which is not built yet", "--mode")
     opts = RenderOptions(spp=args.spp, seed=args.seed, width=args.width, height=args.height, out=args.out,
                          overrides=_parse_set(args.set), threads=args.threads, progress=not args.no_progress)
-    rep = render_config(args.config, opts, log=lambda m: print(m, file=sys.stderr))
+    hook = None
+    if args.mode == "cached":
+        if args.checkpoint is None:
+            raise ConfigError("--mode cached needs --checkpoint CKPT (from nlnrc-style train)", "--checkpoint")
+        from .cached import cached_hook
+
+        hook = cached_hook(args.config, opts, args.checkpoint)
+    elif args.checkpoint is not None:
+        raise ConfigError("--checkpoint goes with --mode cached", "--checkpoint")
+    rep = render_config(args.config, opts, log=lambda m: print(m, file=sys.stderr), integrator_hook=hook)
     o = rep["outputs"]
     print(f"wrote {o['exr']}, {o['png']}, {o['report']}")
     print(f"{rep['samples_done']} samples in {rep['timings_s']['render']:.2f} s "
@@ -86,12 +105,85 @@ def tune_malloc() -> None:
         pass
 
 
+def _run_dir(config: str, out: str | None) -> str:
+    import os
+    import time
+
+    if out:
+        return out
+    stem = os.path.splitext(os.path.basename(config))[0]
+    return os.path.join("runs", stem, time.strftime("%Y%m%d-%H%M%S"))
+
+
+def _train(args) -> int:
+    import json
+    import os
+
+    from nlnrc_style.outputs import write_json, write_text
+    from nlnrc_style.render import RenderOptions
+
+    from .session import open_session
+    from .trainer import Trainer
+
+    s = open_session(args.config, RenderOptions(width=args.width, height=args.height,
+                                                overrides=_parse_set(args.set)))
+    run_dir = _run_dir(args.config, args.out)
+    tr = Trainer(s, run_dir)
+    if args.resume:
+        ck = tr.resume()
+        if ck is None:
+            raise ConfigError(f"no checkpoint to resume in {run_dir}/checkpoints", "--resume")
+        print(f"resumed from {ck} (iteration {tr.iteration})", file=sys.stderr)
+    print(f"cache inputs: {tr.cache.spec.fields} (width {tr.cache.spec.width})", file=sys.stderr)
+    try:
+        tr.run(progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))
+    except KeyboardInterrupt:
+        return 130
+    ck = tr.save()
+    import yaml
+
+    write_text(os.path.join(run_dir, "config.yaml"), yaml.safe_dump({**s.resolved["run"], "scene": s.resolved["scene"]},
+                                                                    sort_keys=False))
+    last = tr.history[-1]
+    write_json(os.path.join(run_dir, "report.json"), {
+        "config": s.path, "scene_hash": s.scene_hash, "feature_spec": tr.cache.spec.to_dict(),
+        "iterations": tr.iteration, "steps": tr.cache.step, "final_loss": last["loss"],
+        "train_seconds": tr.train_seconds, "checkpoint": ck, "history": tr.history})
+    print(f"wrote {ck}, {os.path.join(run_dir, 'loss.csv')}, {os.path.join(run_dir, 'loss.png')}, "
+          f"{os.path.join(run_dir, 'report.json')}")
+    print(json.dumps({"iterations": tr.iteration, "final_loss": round(last["loss"], 6),
+                      "train_seconds": round(tr.train_seconds, 2)}))
+    return 0
+
+
+def _compare(args) -> int:
+    import os
+
+    from nlnrc_style.render import RenderOptions
+
+    from .compare import run_compare
+    from .session import open_session
+
+    s = open_session(args.config, RenderOptions(width=args.width, height=args.height,
+                                                overrides=_parse_set(args.set)))
+    run_dir = _run_dir(args.config, args.out)
+    rep = run_compare(s, run_dir, progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))
+    print(f"wrote {os.path.join(run_dir, 'report.json')}, {os.path.join(run_dir, 'report.html')}")
+    cross = rep["crossover_seconds"]
+    print(f"cached wins from {cross:.2f} s" if cross is not None else "cached did not win in the measured range")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     tune_malloc()
     try:
         if args.command == "render":
             return _render(args)
+        if args.command == "train":
+            return _train(args)
+        if args.command == "compare":
+            return _compare(args)
         raise AssertionError(args.command)
     except NlnrcError as e:
         if args.debug:

@@ -316,7 +316,8 @@ class PathTreeIntegrator(PathTracer):
 
             th = self.theta(style.required_fields(), len(g), get)
             le[i] = style(le[i], th)
-            K.count_into(self._extra["style_evals"], root[i])
+            if "style_evals" in self._extra:
+                K.count_into(self._extra["style_evals"], root[i])
         return le
 
     def _styled(self, sel, sid, depth, p, ng, frame, wo_l, mat, shape, emit, le, w_b, d, hits, key, root, ps):

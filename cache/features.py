@@ -1,0 +1,122 @@
+"""Cache inputs derived from the scene and its styles: only what the scene needs.
+
+=============  =====  ===========================================================
+field          width  contents
+=============  =====  ===========================================================
+position       3      world position normalised to the scene bounds, [0, 1]
+normal         3      shading normal * 0.5 + 0.5
+wo             3      direction to the viewer * 0.5 + 0.5
+roughness      1      BSDF roughness in [0, 1]
+albedo         3      BSDF albedo
+depth          D      one-hot path depth (D = max_depth, capped at 16), if the depth matters
+flags          S      one-hot path state (disabled, normal, switched to style k), if bindings write it
+pixel          2      camera image coordinate / resolution, if a style reads ``pixel``
+occurrence     1      min(occurrence, 8) / 8, if a style reads it
+uv             2      texture coordinates, if a style reads them
+=============  =====  ===========================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+MAX_DEPTH_CAP = 16
+DEFAULT_ENCODINGS = {
+    "position": {"otype": "TriangleWave", "n_frequencies": 12},
+    "normal": {"otype": "OneBlob", "n_bins": 4},
+    "wo": {"otype": "OneBlob", "n_bins": 4},
+    "roughness": {"otype": "OneBlob", "n_bins": 4},
+}
+
+
+@dataclass
+class FeatureSpec:
+    """Which inputs the cache sees, in order, with their widths."""
+
+    fields: list[tuple[str, int]]
+    bounds: list[list[float]]
+    width_px: int = 1
+    height_px: int = 1
+    n_styles: int = 0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def width(self) -> int:
+        return sum(w for _, w in self.fields)
+
+    def names(self) -> list[str]:
+        return [n for n, _ in self.fields]
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "FeatureSpec":
+        return cls(fields=[tuple(f) for f in d["fields"]], bounds=d["bounds"], width_px=d["width_px"],
+                   height_px=d["height_px"], n_styles=d["n_styles"], extra=d.get("extra", {}))
+
+    @classmethod
+    def for_scene(cls, scene, styleset) -> "FeatureSpec":
+        """Derive the inputs from the scene (depth bound) and the styles (theta they read, flags)."""
+        needs = styleset.needs() if styleset is not None else frozenset()
+        fields = [("position", 3), ("normal", 3), ("wo", 3), ("roughness", 1), ("albedo", 3)]
+        md = scene.integrator.max_depth
+        if md >= 0 or "depth" in needs:
+            fields.append(("depth", min(md if md >= 1 else MAX_DEPTH_CAP, MAX_DEPTH_CAP)))
+        n_styles = len(styleset.styles) if styleset is not None else 0
+        if styleset is not None and (styleset.any_flags or "flags" in needs):
+            fields.append(("flags", 2 + n_styles))
+        if "pixel" in needs:
+            fields.append(("pixel", 2))
+        if "occurrence" in needs:
+            fields.append(("occurrence", 1))
+        if "uv" in needs:
+            fields.append(("uv", 2))
+        lo, hi = scene.bounds
+        pad = 1e-3 * max(scene.extent, 1e-12)
+        return cls(fields, [list(lo - pad), list(hi + pad)], scene.width, scene.height, n_styles)
+
+    def build(self, rec) -> np.ndarray:
+        """Inputs (n, width) float32 for :class:`~nlnrc_style.integrators.nrc.VertexRecords`."""
+        n = len(rec)
+        out = np.zeros((n, self.width), np.float32)
+        lo = np.asarray(self.bounds[0])
+        hi = np.asarray(self.bounds[1])
+        c = 0
+        for name, w in self.fields:
+            if name == "position":
+                out[:, c:c + 3] = np.clip((rec.p - lo) / (hi - lo), 0.0, 1.0)
+            elif name == "normal":
+                out[:, c:c + 3] = rec.normal * 0.5 + 0.5
+            elif name == "wo":
+                out[:, c:c + 3] = rec.wo * 0.5 + 0.5
+            elif name == "roughness":
+                out[:, c] = rec.roughness
+            elif name == "albedo":
+                out[:, c:c + 3] = rec.albedo
+            elif name == "depth":
+                out[np.arange(n), c + np.minimum(rec.depth, w - 1)] = 1.0
+            elif name == "flags":
+                # -1 disabled -> 0, 0 normal -> 1, k + 1 switched to style k -> k + 2
+                out[np.arange(n), c + np.clip(rec.flags + 1, 0, w - 1)] = 1.0
+            elif name == "pixel":
+                out[:, c] = rec.pixel[:, 0] / self.width_px
+                out[:, c + 1] = rec.pixel[:, 1] / self.height_px
+            elif name == "occurrence":
+                out[:, c] = np.minimum(rec.occurrence, 8) / 8.0
+            elif name == "uv":
+                out[:, c:c + 2] = rec.uv
+            c += w
+        return out
+
+    def default_encoding(self, overrides: dict | None = None) -> dict:
+        """A tiny-cuda-nn ``Composite`` encoding over the fields (per-field overrides by name)."""
+        overrides = overrides or {}
+        nested = []
+        for name, w in self.fields:
+            enc = dict(overrides.get(name, DEFAULT_ENCODINGS.get(name, {"otype": "Identity"})))
+            enc["n_dims_to_encode"] = w
+            nested.append(enc)
+        return {"otype": "Composite", "nested": nested}

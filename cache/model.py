@@ -1,0 +1,179 @@
+"""The neural radiance cache: encoding + MLP, trained with Adam, queried with EMA weights.
+
+``NeuralRadianceCache.query(records)`` implements the renderer's ``RadianceCache`` protocol:
+it predicts the unstylized inner expectation I(v) (n, 3) with the EMA weights.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+
+import numpy as np
+import torch
+from torch import nn
+
+from nlnrc_style.errors import ConfigError
+
+from .encodings import make_encoding
+from .features import FeatureSpec
+from .network import EMA, make_loss, make_mlp, parse_optimizer
+
+DEFAULT_NETWORK = {"otype": "FullyFusedMLP", "activation": "ReLU", "output_activation": "None", "n_neurons": 64,
+                   "n_hidden_layers": 4}
+DEFAULT_OPTIMIZER = {"otype": "EMA", "decay": 0.95, "nested": {
+    "otype": "ExponentialDecay", "decay_start": 0, "decay_interval": 50, "decay_base": 0.995,
+    "nested": {"otype": "Adam", "learning_rate": 1e-3, "beta1": 0.9, "beta2": 0.99, "epsilon": 1e-8}}}
+INFER_CHUNK = 1 << 16
+
+
+class Model(nn.Module):
+    def __init__(self, encoding: nn.Module, mlp: nn.Module):
+        super().__init__()
+        self.encoding, self.mlp = encoding, mlp
+
+    def forward(self, x):
+        return self.mlp(self.encoding(x))
+
+
+def bf16_supported() -> bool:
+    """True when this CPU runs bfloat16 matmuls natively (AMX / AVX512-BF16)."""
+    try:
+        flags = open("/proc/cpuinfo").read()
+    except OSError:
+        return False
+    return "avx512_bf16" in flags or "amx_bf16" in flags
+
+
+class NeuralRadianceCache:
+    """Parameters
+    ----------
+    spec : FeatureSpec
+    encoding, network, loss, optimizer : tiny-cuda-nn JSON dicts (None = defaults)
+    seed : int, parameter initialisation
+    """
+
+    def __init__(self, spec: FeatureSpec, encoding: dict | None = None, network: dict | None = None,
+                 loss: dict | None = None, optimizer: dict | None = None, seed: int = 0, bfloat16: bool = False):
+        self.spec = spec
+        self.cfg = {"encoding": encoding or spec.default_encoding(), "network": network or DEFAULT_NETWORK,
+                    "loss": loss or {"otype": "RelativeL2"}, "optimizer": optimizer or DEFAULT_OPTIMIZER}
+        torch.manual_seed(seed)
+        enc = make_encoding(self.cfg["encoding"], spec.width)
+        self.model = Model(enc, make_mlp(self.cfg["network"], enc.n_output_dims))
+        self.ema_model = copy.deepcopy(self.model)
+        o = parse_optimizer(self.cfg["optimizer"])
+        self.opt_cfg = o
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=o["lr"], betas=o["betas"], eps=o["eps"],
+                                          weight_decay=o["l2_reg"])
+        self.loss_fn = make_loss(self.cfg["loss"])
+        self.ema = EMA(self.model, o["ema"]) if o["ema"] > 0 else None
+        self.step = 0
+        self._ema_dirty = True
+        if bfloat16 and not bf16_supported():
+            raise ConfigError("bfloat16 inference needs a CPU with AVX512-BF16 or AMX", "cached.bfloat16")
+        self.bfloat16 = bfloat16
+
+    @property
+    def n_inputs(self) -> int:
+        return self.spec.width
+
+    # -- training -------------------------------------------------------------------------------
+    def lr(self) -> float:
+        o = self.opt_cfg
+        k = max(0, self.step - o["decay_start"]) // o["decay_interval"]
+        return o["lr"] * o["decay_base"] ** k
+
+    def train_step(self, x: torch.Tensor, y: torch.Tensor) -> float:
+        """One Adam step on inputs x (b, F) and targets y (b, 3); returns the loss."""
+        for g in self.optimizer.param_groups:
+            g["lr"] = self.lr()
+        self.model.train()
+        self.optimizer.zero_grad(set_to_none=True)
+        loss = self.loss_fn(self.model(x), y)
+        loss.backward()
+        self.optimizer.step()
+        if self.ema is not None:
+            self.ema.update(self.model)
+        self.step += 1
+        self._ema_dirty = True
+        return float(loss.detach())
+
+    # -- inference -------------------------------------------------------------------------------
+    def features(self, records) -> torch.Tensor:
+        return torch.from_numpy(self.spec.build(records))
+
+    @torch.no_grad()
+    def predict(self, x: torch.Tensor, use_ema: bool = True) -> torch.Tensor:
+        model = self.model
+        if use_ema and self.ema is not None:
+            if self._ema_dirty:
+                self.ema.copy_to(self.ema_model)
+                self._ema_dirty = False
+            model = self.ema_model
+        model.eval()
+        outs = []
+        for a in range(0, len(x), INFER_CHUNK):
+            xb = x[a:a + INFER_CHUNK]
+            if self.bfloat16:
+                with torch.autocast("cpu", dtype=torch.bfloat16):
+                    outs.append(model(xb).float())
+            else:
+                outs.append(model(xb))
+        return torch.cat(outs) if outs else torch.zeros((0, 3))
+
+    def query(self, records) -> np.ndarray:
+        """RadianceCache protocol: predicted I(v) (n, 3) with the EMA weights."""
+        return self.predict(self.features(records)).numpy().astype(np.float64)
+
+    def query_current(self, records) -> np.ndarray:
+        """Prediction of the current (non-EMA) weights, used for bootstrapped targets."""
+        return self.predict(self.features(records), use_ema=False).numpy().astype(np.float64)
+
+    # -- checkpoints ------------------------------------------------------------------------------
+    def state(self) -> dict:
+        return {"model": self.model.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "ema": self.ema.state_dict() if self.ema is not None else None, "step": self.step,
+                "spec": self.spec.to_dict(), "cache_cfg": self.cfg}
+
+    def load_state(self, st: dict) -> None:
+        self.model.load_state_dict(st["model"])
+        self.optimizer.load_state_dict(st["optimizer"])
+        if self.ema is not None and st["ema"] is not None:
+            self.ema.load_state_dict(st["ema"])
+        self.step = st["step"]
+        self._ema_dirty = True
+
+
+def save_checkpoint(path: str, cache: NeuralRadianceCache, scene_hash: str, config: dict, extra: dict | None = None):
+    """Write a checkpoint atomically: network, optimiser, EMA, feature spec, scene hash, config."""
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    tmp = path + ".tmp"
+    torch.save({**cache.state(), "scene_hash": scene_hash, "config": config, "extra": extra or {},
+                "format": "nlnrc-style-cache-1"}, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str, spec: FeatureSpec | None = None, scene_hash: str | None = None,
+                    seed: int = 0, bfloat16: bool = False) -> tuple[NeuralRadianceCache, dict]:
+    """Load a checkpoint; fails with one line if it belongs to another scene or feature spec."""
+    if not os.path.isfile(path):
+        raise ConfigError("checkpoint not found", source=path)
+    try:
+        st = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:  # corrupt or foreign file
+        raise ConfigError(f"cannot read checkpoint: {e}", source=path) from None
+    if not isinstance(st, dict) or st.get("format") != "nlnrc-style-cache-1":
+        raise ConfigError("not an nlnrc-style cache checkpoint", source=path)
+    if scene_hash is not None and st["scene_hash"] != scene_hash:
+        raise ConfigError(f"checkpoint was trained on another scene or styles (hash {st['scene_hash']}, "
+                          f"this config {scene_hash})", source=path)
+    saved = FeatureSpec.from_dict(st["spec"])
+    if spec is not None and (saved.fields != spec.fields or not np.allclose(saved.bounds, spec.bounds)):
+        raise ConfigError(f"checkpoint's cache inputs {saved.names()} (width {saved.width}) differ from this "
+                          f"scene's {spec.names()} (width {spec.width})", source=path)
+    c = st["cache_cfg"]
+    cache = NeuralRadianceCache(saved, c["encoding"], c["network"], c["loss"], c["optimizer"], seed, bfloat16)
+    cache.load_state(st)
+    return cache, st

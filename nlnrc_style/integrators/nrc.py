@@ -1,0 +1,426 @@
+"""NL-NRC on the renderer side (Tong and Hachisuka 2025): training paths and cached renders.
+
+The renderer never sees torch: a *radiance cache* is any object with
+
+    cache.query(records: VertexRecords) -> (n, 3) float array   # predicted I(v), unstylized
+
+where I(v) = Le(v) + integral f L cos is the inner expectation (ARCHITECTURE decision 5); styles
+are applied to the prediction, L(v) = g(I(v); theta_v).
+
+* :meth:`NRCSampler.training_paths` traces full paths (no Russian roulette) from random pixels
+  and returns, per vertex, the cache inputs and the ingredients of the bootstrapped target
+  T_i = Le_i + D_i + E_i + beta_{i+1} (G_{i+1} - (1 - w_{i+1}) g_{i+1}(Le_{i+1})), with D the
+  light-sampling estimate (the emitter's style applied to its radiance), E escaped environment
+  light, G = g(cache(v_{i+1})) and w the MIS weight of BSDF sampling for v_{i+1}'s emission
+  (the control-variate convention of the path tree).
+* :class:`CachedIntegrator` traces delta-specular chains explicitly, gathers K one-bounce
+  samples at the first rough vertex (roughness > 0.05) with the cache at the next vertex, applies
+  the style there and propagates back up the chain.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import rng
+from ..kernels import path_kernels as K
+from ..styles.base import Theta
+from .path_tree import PathState, PathTreeIntegrator
+from .path_wavefront import _Timer
+
+ROUGH = 0.05
+
+
+@dataclass
+class VertexRecords:
+    """Vertices for cache queries; every array has one row per vertex.
+
+    p, normal, wo : (n, 3) ; roughness : (n,) ; albedo : (n, 3) ; depth : (n,) int ;
+    material, shape : (n,) int ; flags : (n,) int or None ; pixel : (n, 2) or None ;
+    occurrence : (n,) int or None ; uv : (n, 2) or None."""
+
+    p: np.ndarray
+    normal: np.ndarray
+    wo: np.ndarray
+    roughness: np.ndarray
+    albedo: np.ndarray
+    depth: np.ndarray
+    material: np.ndarray
+    shape: np.ndarray
+    flags: np.ndarray | None = None
+    pixel: np.ndarray | None = None
+    occurrence: np.ndarray | None = None
+    uv: np.ndarray | None = None
+
+    def __len__(self):
+        return len(self.p)
+
+    def take(self, idx) -> "VertexRecords":
+        return VertexRecords(*(None if a is None else a[idx] for a in self._fields()))
+
+    def _fields(self):
+        return (self.p, self.normal, self.wo, self.roughness, self.albedo, self.depth, self.material, self.shape,
+                self.flags, self.pixel, self.occurrence, self.uv)
+
+    @staticmethod
+    def concat(parts: list["VertexRecords"]) -> "VertexRecords":
+        cols = list(zip(*(r._fields() for r in parts), strict=True))
+        return VertexRecords(*(None if c[0] is None else np.concatenate(c) for c in cols))
+
+    def theta_get(self, f):
+        return {"position": self.p, "normal": self.normal, "wo": self.wo, "uv": self.uv, "shape_id": self.shape,
+                "material_id": self.material, "depth": self.depth, "first_hit": self.depth == 0,
+                "occurrence": self.occurrence, "flags": self.flags, "pixel": self.pixel}.get(f)
+
+
+@dataclass
+class TrainingPaths:
+    """Vertices of training paths and their target ingredients (rows = vertices).
+
+    le : (n, 3) emission seen ; w_bsdf : (n,) MIS weight of that emission for BSDF sampling ;
+    direct : (n, 3) light sampling D ; escaped : (n, 3) environment light of the bounce that
+    escaped ; nxt : (n,) row of the next vertex or -1 ; beta_next : (n, 3) BSDF weight to it ;
+    style : (n,) style index at the vertex (-1 unstyled)."""
+
+    records: VertexRecords
+    le: np.ndarray
+    w_bsdf: np.ndarray
+    direct: np.ndarray
+    escaped: np.ndarray
+    nxt: np.ndarray
+    beta_next: np.ndarray
+    style: np.ndarray
+    stats: dict = field(default_factory=dict)
+
+
+class NRCSampler(PathTreeIntegrator):
+    """Training-path sampler and shared helpers of the cached side (a path tree that never branches)."""
+
+    film_extras = ()
+
+    def __init__(self, *a, **k):
+        super().__init__(*a, **k)
+        self._extra = {}
+
+    def records_of(self, p, frame, d, mat, shape, depth, ps, hits, sel) -> VertexRecords:
+        sc = self.scene
+        need = self.needs
+        uv = None
+        if "uv" in need:
+            uv = self._vertex_field("uv", sel, depth, p, frame, d, hits.tri, hits.u, hits.v, mat, shape, ps)
+        m = mat[sel]
+        return VertexRecords(
+            p=p[sel], normal=frame[sel, 2], wo=-d[sel], roughness=sc.mat_roughness[m], albedo=sc.mat_albedo[m],
+            depth=np.full(len(sel), depth), material=m, shape=shape[sel],
+            flags=None if ps.flags is None else ps.flags[sel].copy(),
+            pixel=None if ps.pixel is None else ps.pixel[sel],
+            occurrence=None if ps.occ is None else ps.occ[sel, m], uv=uv)
+
+    def styles_at(self, mat, shape, depth, flags) -> np.ndarray:
+        ss = self.styleset
+        if not ss.active:
+            return np.full(len(mat), -1, np.int64)
+        return ss.resolve(mat, shape, depth, flags)
+
+    def apply_styles(self, style: np.ndarray, I: np.ndarray, rec: VertexRecords) -> np.ndarray:
+        """g(I; theta) per vertex; unstyled rows unchanged. I : (n, 3)."""
+        out = I.copy()
+        for k in np.unique(style[style >= 0]):
+            g = np.nonzero(style == k)[0]
+            s = self.styleset.styles[k]
+            sub = rec.take(g)
+            out[g] = s(I[g], Theta(len(g), {f: sub.theta_get(f) for f in s.required_fields()}))
+        return out
+
+    # -- training paths -----------------------------------------------------------------------
+    def training_paths(self, n_paths: int, seed: int, iteration: int) -> TrainingPaths:
+        """Trace ``n_paths`` full paths from uniformly random pixels (no Russian roulette)."""
+        sc = self.scene
+        self.stats = self.stats if hasattr(self, "stats") else None
+        from .path_wavefront import RenderStats
+
+        st = self.stats = RenderStats()
+        cam = sc.camera
+        integ = sc.integrator
+        max_depth = integ.max_depth if integ.max_depth >= 0 else 16
+        n_pix = sc.width * sc.height
+        # Random pixels: a counter-based stream of the iteration.
+        ikey = rng.path_keys(seed ^ 0x5EED, np.arange(n_paths), np.full(n_paths, iteration))
+        pix = np.minimum((rng.uniform(ikey, 0) * n_pix).astype(np.int64), n_pix - 1)
+        flat = pix * (1 << 20) + iteration  # spp = 2^20 slots: distinct camera samples per iteration
+        o, d, o32, d32, t32, key = K.camera_rays(
+            flat, 1 << 20, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
+            cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
+        n = n_paths
+        ss = self.styleset
+        flags = np.zeros(n, np.int64) if (ss.any_flags or "flags" in self.needs) else None
+        occ = np.zeros((n, len(sc.materials.names)), np.int32) if "occurrence" in self.needs else None
+        pixel = None
+        if "pixel" in self.needs:
+            pixel = np.stack([(pix % sc.width) + rng.uniform(key, rng.DIM_FILM_X),
+                              (pix // sc.width) + rng.uniform(key, rng.DIM_FILM_Y)], axis=-1)
+        ps = PathState(flags, occ, pixel)
+        beta = np.ones((n, 3))
+        eta = np.ones(n)
+        prev_pdf = np.ones(n)
+        prev_delta = np.ones(n, bool)
+        slot = np.arange(n)  # row of each live path's previous vertex in the output, -1 at the camera
+        prev_row = np.full(n, -1, np.int64)
+        n_em = len(sc.emitters)
+        parts, les, wbs, dirs, styles = [], [], [], [], []
+        nxt_parts, esc_parts, bnext_parts = [], [], []
+        base = 0
+        depth = 0
+        while len(slot) and depth < max_depth:
+            hits = self.tracer.intersect(o32, d32, t32)
+            count_em = not (integ.hide_emitters and depth == 0)
+            p, ng, frame, wo_l, mat, shape, emit, le, w_b = K.interact_terms(
+                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo, sc.emitter_radiance,
+                sc.em_area, max(n_em, 1), False, slot, *self._no_aovs(1), sc.mat_albedo, cam.origin, cam.forward)
+            hit = np.nonzero(mat >= 0)[0]
+            miss = np.nonzero(mat < 0)[0]
+            # Escaped rays: environment light for the previous vertex.
+            if sc.env is not None and count_em and len(miss):
+                w = np.where(prev_delta[miss], 1.0, _power(prev_pdf[miss], 0.25 / np.pi / n_em))
+                has_prev = prev_row[miss] >= 0
+                esc_parts.append((prev_row[miss][has_prev], (beta[miss] * sc.env.radiance * w[:, None])[has_prev]))
+            if ps.occ is not None:
+                ps.occ[hit, mat[hit]] += 1
+            rows = base + np.arange(len(hit))
+            # Link the previous vertices to these.
+            has_prev = prev_row[hit] >= 0
+            nxt_parts.append((prev_row[hit][has_prev], rows[has_prev]))
+            bnext_parts.append((prev_row[hit][has_prev], beta[hit][has_prev]))
+            rec = self.records_of(p, frame, d, mat, shape, depth, ps, hits, hit)
+            parts.append(rec)
+            les.append(le[hit])
+            wbs.append(w_b[hit])
+            styles.append(self.styles_at(mat[hit], shape[hit], depth, rec.flags))
+            if ps.flags is not None and ss.any_flags:
+                ps.flags[hit] = ss.update_flags(mat[hit], shape[hit], ps.flags[hit])
+            D = np.zeros((len(slot), 3))
+            if depth + 1 < max_depth:
+                if n_em:
+                    self._nee(key, depth, p, ng, frame, wo_l, mat, np.ones((len(slot), 3)), D,
+                              np.arange(len(slot)), np.arange(len(slot)), ps)
+                o, d, bnew, eta, prev_pdf, prev_delta, alive = K.scatter(
+                    key, depth, p, ng, frame, wo_l, mat, np.ones((len(slot), 3)), eta, sc.mat_code, sc.mat_prm,
+                    False, sc.extent)
+            else:
+                alive = np.zeros(len(slot), bool)
+                bnew = np.zeros((len(slot), 3))
+            dirs.append(D[hit])
+            # Next iteration: the live paths, whose previous vertex is this one.
+            row_of = np.full(len(slot), -1, np.int64)
+            row_of[hit] = rows
+            keep = K.compact_index(alive)
+            o, d, o32, d32, beta, eta, prev_pdf, prev_delta, slot, key = K.compact_paths(
+                keep, o, d, bnew, eta, prev_pdf, prev_delta, slot, key)
+            prev_row = row_of[keep]
+            ps = ps.take(keep)
+            t32 = None
+            base += len(hit)
+            depth += 1
+        total = base
+        nxt = np.full(total, -1, np.int64)
+        beta_next = np.zeros((total, 3))
+        escaped = np.zeros((total, 3))
+        for (src, dst), (_, b) in zip(nxt_parts, bnext_parts, strict=True):
+            nxt[src] = dst
+            beta_next[src] = b
+        for src, e in esc_parts:
+            escaped[src] += e
+            # The escaped bounce's weight is already in e.
+        records = VertexRecords.concat(parts) if parts else None
+        return TrainingPaths(records, np.concatenate(les), np.concatenate(wbs), np.concatenate(dirs), escaped, nxt,
+                             beta_next, np.concatenate(styles), {"rays": dict(st.rays), "vertices": total})
+
+    def targets(self, tp: TrainingPaths, predicted: np.ndarray) -> np.ndarray:
+        """Bootstrapped targets T_i (n, 3) from the cache's predictions at every vertex."""
+        G = self.apply_styles(tp.style, np.maximum(predicted, 0.0), tp.records)
+        g_le = self.apply_styles(tp.style, tp.le, tp.records)
+        cont = G - (1.0 - tp.w_bsdf)[:, None] * g_le  # what v contributes to its parent
+        T = tp.le + tp.direct + tp.escaped
+        has = tp.nxt >= 0
+        T[has] += tp.beta_next[has] * cont[tp.nxt[has]]
+        return T
+
+
+class CachedIntegrator(NRCSampler):
+    """Cached render: explicit delta chains, K-sample gather at the first rough vertex.
+
+    Parameters
+    ----------
+    cache : object with ``query(VertexRecords) -> (n, 3)``
+    gather : K, one-bounce samples at the gather vertex
+    """
+
+    film_extras = ()
+
+    def __init__(self, scene, tracer, styles, exact, cache, gather: int = 16, batch_size: int | None = None):
+        super().__init__(scene, tracer, styles, exact, batch_size)
+        self.cache = cache
+        self.gather = gather
+
+    def trace_samples(self, flat, spp, seed):
+        sc = self.scene
+        st = self.stats
+        cam = sc.camera
+        n = len(flat)
+        with _Timer(st, "camera"):
+            o, d, o32, d32, t32, key = K.camera_rays(
+                flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
+                cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
+        ss = self.styleset
+        flags = np.zeros(n, np.int64) if (ss.any_flags or "flags" in self.needs) else None
+        occ = np.zeros((n, len(sc.materials.names)), np.int32) if "occurrence" in self.needs else None
+        pixel = None
+        if "pixel" in self.needs:
+            pix = flat // spp
+            pixel = np.stack([(pix % sc.width) + rng.uniform(key, rng.DIM_FILM_X),
+                              (pix // sc.width) + rng.uniform(key, rng.DIM_FILM_Y)], axis=-1)
+        self._aovs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.full(n, -1, dtype=np.int64))
+        L = self._chain(o, d, o32, d32, t32, key, np.arange(n), PathState(flags, occ, pixel), 0)
+        bad = ~np.all(np.isfinite(L), axis=1)
+        if np.any(bad):
+            st.nan_caught += int(bad.sum())
+            L[bad] = 0.0
+        return (L, *self._aovs)
+
+    def _chain(self, o, d, o32, d32, t32, key, root, ps, depth, prev_pdf=None, prev_delta=None):
+        """Outgoing radiance L (n, 3) at the first vertex of each ray (styles applied)."""
+        sc = self.scene
+        st = self.stats
+        integ = sc.integrator
+        n = len(o)
+        prev_pdf = np.ones(n) if prev_pdf is None else prev_pdf
+        prev_delta = np.ones(n, bool) if prev_delta is None else prev_delta
+        max_depth = integ.max_depth if integ.max_depth >= 0 else 16
+        n_em = len(sc.emitters)
+        cam = sc.camera
+        out = np.zeros((n, 3))
+        if depth >= max_depth:
+            return out
+        with _Timer(st, "intersect"):
+            hits = self.tracer.intersect(o32, d32, t32)
+            st.rays["camera" if depth == 0 else "bounce"] += n
+        count_em = not (integ.hide_emitters and depth == 0)
+        with _Timer(st, "interaction"):
+            p, ng, frame, wo_l, mat, shape, emit, le, w_b = K.interact_terms(
+                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo, sc.emitter_radiance,
+                sc.em_area, max(n_em, 1), depth == 0, root, *self._aovs, sc.mat_albedo, cam.origin, cam.forward)
+        hit = np.nonzero(mat >= 0)[0]
+        miss = np.nonzero(mat < 0)[0]
+        if sc.env is not None and count_em and len(miss):
+            w = np.where(prev_delta[miss], 1.0, _power(prev_pdf[miss], 0.25 / np.pi / n_em))
+            out[miss] = sc.env.radiance * w[:, None]
+        if not len(hit):
+            return out
+        if ps.occ is not None:
+            ps.occ[hit, mat[hit]] += 1
+        rec = self.records_of(p, frame, d, mat, shape, depth, ps, hits, hit)
+        style = self.styles_at(mat[hit], shape[hit], depth, rec.flags)
+        if ps.flags is not None and self.styleset.any_flags:
+            ps.flags[hit] = self.styleset.update_flags(mat[hit], shape[hit], ps.flags[hit])
+        I = le[hit].copy()
+        if depth + 1 < max_depth:
+            rough = sc.mat_roughness[mat[hit]] > ROUGH
+            gi = hit[rough]
+            si = hit[~rough]
+            if len(gi):
+                I[rough] += self._gather(gi, depth, p, ng, frame, wo_l, mat, key, root, ps)
+            if len(si):
+                I[~rough] += self._continue(si, depth, p, ng, frame, wo_l, mat, key, root, ps)
+        L_hit = self.apply_styles(style, I, rec)
+        # Light sampling at the parent already covered w_light g(Le) (control variate).
+        em = emit[hit] >= 0
+        if np.any(em):
+            g_le = self.apply_styles(style, le[hit], rec)
+            L_hit[em] -= (1.0 - w_b[hit][em])[:, None] * g_le[em]
+        out[hit] = L_hit
+        return out
+
+    def _continue(self, sel, depth, p, ng, frame, wo_l, mat, key, root, ps):
+        """Smooth vertex of a chain: light sampling + one BSDF sample, traced on explicitly."""
+        sc = self.scene
+        m = len(sel)
+        x = np.zeros((m, 3))
+        pa, nga, fra, woa, mat_a, _, ka = K.gather_vertices(sel, p, ng, frame, wo_l, mat, np.zeros((len(p), 3)), key)
+        ps_a = ps.take(sel)
+        if len(sc.emitters):
+            self._nee(ka, depth, pa, nga, fra, woa, mat_a, np.ones((m, 3)), x, np.arange(m), root[sel], ps_a)
+        o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
+            ka, depth, pa, nga, fra, woa, mat_a, np.ones((m, 3)), np.ones(m), sc.mat_code, sc.mat_prm, False,
+            sc.extent)
+        keep = K.compact_index(alive)
+        if len(keep):
+            o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, kk = K.compact_paths(
+                keep, o, d, beta, eta, prev_pdf, prev_delta, np.arange(m), ka)
+            x[idx] += beta * self._chain(o, d, o32, d32, None, kk, root[sel][keep], ps_a.take(keep), depth + 1,
+                                         prev_pdf, prev_delta)
+        return x
+
+    def _gather(self, sel, depth, p, ng, frame, wo_l, mat, key, root, ps):
+        """Mean over K samples of D + beta (g(cache(next)) - w_light g(Le(next))) + escaped light."""
+        sc = self.scene
+        st = self.stats
+        integ = sc.integrator
+        K_ = self.gather
+        m = len(sel)
+        rows = np.tile(np.arange(m), K_)
+        child = np.repeat(np.arange(K_), m)
+        pa, nga, fra, woa, mat_a, _, ka = K.gather_vertices(sel[rows], p, ng, frame, wo_l, mat,
+                                                            np.zeros((len(p), 3)), key)
+        kj = K.child_keys(ka, child, 0xCAC4E + depth)
+        mm = len(rows)
+        x = np.zeros((mm, 3))
+        ps_a = ps.take(sel[rows])
+        if len(sc.emitters):
+            self._nee(kj, depth, pa, nga, fra, woa, mat_a, np.ones((mm, 3)), x, np.arange(mm), root[sel][rows], ps_a)
+        o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
+            kj, depth, pa, nga, fra, woa, mat_a, np.ones((mm, 3)), np.ones(mm), sc.mat_code, sc.mat_prm, False,
+            sc.extent)
+        keep = K.compact_index(alive)
+        if len(keep):
+            o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, kk = K.compact_paths(
+                keep, o, d, beta, eta, prev_pdf, prev_delta, np.arange(mm), kj)
+            with _Timer(st, "intersect"):
+                hits = self.tracer.intersect(o32, d32, None)
+                st.rays["bounce"] += len(keep)
+            nd = depth + 1
+            count_em = True
+            n_em = len(sc.emitters)
+            cam = sc.camera
+            p2, ng2, fr2, wo2, mat2, shape2, emit2, le2, w_b2 = K.interact_terms(
+                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo, sc.emitter_radiance,
+                sc.em_area, max(n_em, 1), False, idx, *self._no_aovs(1), sc.mat_albedo, cam.origin, cam.forward)
+            psk = ps_a.take(keep)  # flags already hold what the gather vertex wrote
+            h = np.nonzero(mat2 >= 0)[0]
+            miss = np.nonzero(mat2 < 0)[0]
+            if sc.env is not None and len(miss):
+                w = np.where(prev_delta[miss], 1.0, _power(prev_pdf[miss], 0.25 / np.pi / n_em))
+                x[idx[miss]] += beta[miss] * sc.env.radiance * w[:, None]
+            if len(h):
+                if psk.occ is not None:
+                    psk.occ[h, mat2[h]] += 1
+                rec = self.records_of(p2, fr2, d, mat2, shape2, nd, psk, hits, h)
+                with _Timer(st, "cache_query"):
+                    pred = np.maximum(np.asarray(self.cache.query(rec), dtype=np.float64), 0.0)
+                if nd + 1 >= (integ.max_depth if integ.max_depth >= 0 else 16):
+                    pred = le2[h]  # the last vertex has only its emission
+                style = self.styles_at(mat2[h], shape2[h], nd, rec.flags)
+                G = self.apply_styles(style, pred, rec)
+                em = emit2[h] >= 0
+                if np.any(em):
+                    g_le = self.apply_styles(style, le2[h], rec)
+                    G[em] -= (1.0 - w_b2[h][em])[:, None] * g_le[em]
+                x[idx[h]] += beta[h] * G
+        return x.reshape(K_, m, 3).mean(axis=0)
+
+
+def _power(a, b):
+    a2 = a * a
+    s = a2 + b * b
+    return np.where(s > 0.0, a2 / np.where(s > 0.0, s, 1.0), 0.0)

@@ -1,0 +1,183 @@
+"""``nlnrc-style compare``: exact vs cached on speed and error, written as JSON and HTML.
+
+Renders a reference (an EXR, or an exact render with a high budget), exact renders at several
+spp, and cached renders after several training budgets (the cache keeps training between
+budgets). Wall time is recorded for each; cached times include all training so far. The error
+is relMSE = mean((x - ref)^2 / (ref^2 + 0.01)).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import os
+import time
+
+import numpy as np
+
+from nlnrc_style.integrators import CachedIntegrator, PathTreeIntegrator, RenderStats
+from nlnrc_style.outputs import read_exr_rgb, to_srgb8, write_exr, write_json, write_png, write_text
+
+from .session import Session
+from .trainer import Trainer
+
+
+def rel_mse(img: np.ndarray, ref: np.ndarray) -> float:
+    return float(np.mean((img - ref) ** 2 / (ref**2 + 1e-2)))
+
+
+def _render(integrator, spp, seed):
+    st = RenderStats()
+    integrator.warm_up()
+    t0 = time.perf_counter()
+    film = integrator.render(spp, seed, stats=st)
+    return film.images(), time.perf_counter() - t0, st
+
+
+def run_compare(session: Session, run_dir: str, progress: bool = True, log=print) -> dict:
+    sc, ss, cfg, side = session.scene, session.styleset, session.cfg, session.side
+    cmp = side.compare
+    os.makedirs(run_dir, exist_ok=True)
+    entries = []
+    # Reference.
+    if cmp.reference_exr:
+        ref = read_exr_rgb(cmp.reference_exr)
+        if ref.shape[:2] != (sc.height, sc.width):
+            from nlnrc_style.errors import ConfigError
+
+            raise ConfigError(f"reference is {ref.shape[1]}x{ref.shape[0]}, render is {sc.width}x{sc.height}",
+                              "compare.reference_exr", session.path)
+        ref_info = {"exr": cmp.reference_exr}
+    else:
+        ex = cfg.exact.model_copy(update={"inner_samples": cmp.reference_inner_samples or
+                                          [4 * n for n in cfg.exact.inner_samples]})
+        log(f"reference: exact, {cmp.reference_spp} spp, inner samples {ex.inner_samples}")
+        imgs, t, _ = _render(PathTreeIntegrator(sc, session.tracer, ss, ex), cmp.reference_spp, session.seed + 1000)
+        ref = imgs["rgb"]
+        ref_info = {"spp": cmp.reference_spp, "inner_samples": ex.inner_samples, "seconds": t}
+        write_exr(os.path.join(run_dir, "reference.exr"), imgs)
+    write_png(os.path.join(run_dir, "reference.png"), ref)
+    # Exact at several budgets.
+    for spp in cmp.exact_spp:
+        imgs, t, st = _render(PathTreeIntegrator(sc, session.tracer, ss, cfg.exact), spp, session.seed)
+        e = {"mode": "exact", "spp": spp, "seconds": t, "rel_mse": rel_mse(imgs["rgb"], ref),
+             "rays": int(sum(st.rays.values())), "image": f"exact-{spp}spp.png"}
+        write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
+        entries.append(e)
+        log(f"exact {spp:>4} spp: {t:7.2f} s, relMSE {e['rel_mse']:.5f}")
+        e["_img"] = imgs["rgb"]
+    # Cached after several training budgets.
+    trainer = Trainer(session, run_dir)
+    for it in sorted(cmp.train_iterations):
+        trainer.run(it, progress=progress, log=log)
+        ci = CachedIntegrator(sc, session.tracer, ss, cfg.exact, trainer.cache, side.cached.gather)
+        imgs, t, st = _render(ci, cmp.cached_spp, session.seed)
+        e = {"mode": "cached", "iterations": it, "spp": cmp.cached_spp, "gather": side.cached.gather,
+             "train_seconds": trainer.train_seconds, "render_seconds": t, "seconds": trainer.train_seconds + t,
+             "rel_mse": rel_mse(imgs["rgb"], ref), "rays": int(sum(st.rays.values())),
+             "image": f"cached-{it}it.png"}
+        write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
+        entries.append(e)
+        e["_img"] = imgs["rgb"]
+        log(f"cached {it:>4} it: {e['seconds']:7.2f} s (training {trainer.train_seconds:.2f} s), relMSE "
+            f"{e['rel_mse']:.5f}")
+    trainer.save()
+    report = {"config": session.path, "scene_hash": session.scene_hash, "width": sc.width, "height": sc.height,
+              "reference": ref_info, "entries": [{k: v for k, v in e.items() if k != "_img"} for e in entries],
+              "crossover_seconds": crossover(entries)}
+    write_json(os.path.join(run_dir, "report.json"), report)
+    write_text(os.path.join(run_dir, "report.html"), html_report(report, entries, ref))
+    return report
+
+
+def crossover(entries: list[dict]) -> float | None:
+    """Earliest time from which the best cached error is below the exact error at equal time,
+    interpolating the exact curve log-log (None if cached never wins in the measured range)."""
+    ex = sorted((e["seconds"], e["rel_mse"]) for e in entries if e["mode"] == "exact")
+    ca = sorted((e["seconds"], e["rel_mse"]) for e in entries if e["mode"] == "cached")
+    if len(ex) < 2 or not ca:
+        return None
+    lt, le = np.log([t for t, _ in ex]), np.log([m for _, m in ex])
+    for t, m in ca:
+        exact_at_t = np.exp(np.interp(np.log(t), lt, le, left=np.inf, right=None))
+        if np.log(t) > lt[-1]:  # extrapolate the exact curve's last slope
+            slope = (le[-1] - le[-2]) / (lt[-1] - lt[-2])
+            exact_at_t = np.exp(le[-1] + slope * (np.log(t) - lt[-1]))
+        if m < exact_at_t:
+            return float(t)
+    return None
+
+
+def _png_b64(img8: np.ndarray) -> str:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(img8).save(buf, format="PNG")
+    return base64.b64encode(buf.getvalue()).decode()
+
+
+def _heat(err: np.ndarray, vmax: float) -> np.ndarray:
+    import matplotlib
+
+    cmap = matplotlib.colormaps["inferno"]
+    return (cmap(np.clip(err / max(vmax, 1e-12), 0, 1))[..., :3] * 255).astype(np.uint8)
+
+
+def _plot(entries) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=100)
+    for mode, mk in (("exact", "o-"), ("cached", "s-")):
+        pts = sorted((e["seconds"], e["rel_mse"]) for e in entries if e["mode"] == mode)
+        if pts:
+            ax.loglog(*zip(*pts, strict=True), mk, label=mode)
+    ax.set_xlabel("wall time (s), training included for cached")
+    ax.set_ylabel("relMSE vs reference")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return base64.b64encode(buf.getvalue()).decode()
+
+
+def html_report(report: dict, entries: list[dict], ref: np.ndarray) -> str:
+    """Self-contained HTML: side-by-side exact | cached | reference, error maps, speed-vs-error."""
+    best = {m: min((e for e in entries if e["mode"] == m), key=lambda e: e["rel_mse"], default=None)
+            for m in ("exact", "cached")}
+    errs = {m: np.mean((e["_img"] - ref) ** 2 / (ref**2 + 1e-2), axis=2) for m, e in best.items() if e}
+    vmax = max((np.percentile(v, 99) for v in errs.values()), default=1.0)
+    cells, heat = [], []
+    for m in ("exact", "cached"):
+        e = best[m]
+        if e is None:
+            continue
+        label = f"{m}: {e['seconds']:.1f} s, relMSE {e['rel_mse']:.4f}"
+        cells.append(f'<figure><img src="data:image/png;base64,{_png_b64(to_srgb8(e["_img"]))}">'
+                     f"<figcaption>{html.escape(label)}</figcaption></figure>")
+        heat.append(f'<figure><img src="data:image/png;base64,{_png_b64(_heat(errs[m], vmax))}">'
+                    f"<figcaption>{m} relative squared error (0 to {vmax:.3g})</figcaption></figure>")
+    cells.append(f'<figure><img src="data:image/png;base64,{_png_b64(to_srgb8(ref))}">'
+                 f"<figcaption>reference</figcaption></figure>")
+    rows = "".join(
+        f"<tr><td>{e['mode']}</td><td>{e.get('spp', '')}</td><td>{e.get('iterations', '')}</td>"
+        f"<td>{e['seconds']:.2f}</td><td>{e['rel_mse']:.5f}</td></tr>" for e in entries)
+    cross = report["crossover_seconds"]
+    cross_txt = f"{cross:.2f} s" if cross is not None else "not reached in the measured range"
+    return f"""<!doctype html><html><head><meta charset="utf-8"><title>nlnrc-style compare</title>
+<style>body{{font-family:sans-serif;margin:1.5em}} figure{{display:inline-block;margin:0 1em 1em 0}}
+img{{image-rendering:pixelated;width:320px}} td,th{{padding:0 1em;text-align:right}}</style></head><body>
+<h1>Exact vs cached: {html.escape(os.path.basename(report['config']))}</h1>
+<p>{report['width']}x{report['height']}; reference {html.escape(str(report['reference']))}.
+Cached wins from {cross_txt}.</p>
+<h2>Best of each</h2>{''.join(cells)}
+<h2>Error maps</h2>{''.join(heat)}
+<h2>Speed against error</h2><img style="width:550px" src="data:image/png;base64,{_plot(entries)}">
+<h2>All runs</h2><table><tr><th>mode</th><th>spp</th><th>iterations</th><th>seconds</th><th>relMSE</th></tr>
+{rows}</table></body></html>
+"""

@@ -1,0 +1,155 @@
+"""NL-NRC self-training (Tong and Hachisuka 2025; THEORY.md 2.3-2.4).
+
+Each iteration traces ``paths_per_iter`` full paths from random pixels, predicts I at every
+vertex with the current network, builds the bootstrapped targets T_i (non-finite ones dropped),
+and takes ``batches_per_iter`` Adam steps on batches drawn with replacement from the vertex
+buffer; EMA weights are kept for inference. Checkpoints every K iterations; a run resumes from
+its last checkpoint. Same seed, same result.
+"""
+
+from __future__ import annotations
+
+import csv
+import glob
+import os
+import time
+
+import numpy as np
+import torch
+
+from cache.features import FeatureSpec
+from cache.model import NeuralRadianceCache, load_checkpoint, save_checkpoint
+from nlnrc_style.integrators import NRCSampler
+from nlnrc_style.outputs import atomic_path
+
+from .session import Session
+
+
+def make_cache(session: Session) -> NeuralRadianceCache:
+    c = session.side.cache
+    spec = FeatureSpec.for_scene(session.scene, session.styleset)
+    enc = c.encoding or spec.default_encoding(c.encodings)
+    return NeuralRadianceCache(spec, enc, c.network, c.loss, c.optimizer, seed=c.seed,
+                               bfloat16=session.side.cached.bfloat16)
+
+
+class Trainer:
+    """Parameters
+    ----------
+    session : Session
+    run_dir : where checkpoints/, loss.csv and loss.png go
+    cache : an existing cache to continue (default: a new one)
+    """
+
+    def __init__(self, session: Session, run_dir: str, cache: NeuralRadianceCache | None = None):
+        self.s = session
+        self.run_dir = run_dir
+        t = session.side.training
+        torch.set_num_threads(t.threads)
+        self.cache = cache or make_cache(session)
+        self.sampler = NRCSampler(session.scene, session.tracer, session.styleset, session.cfg.exact)
+        self.iteration = 0
+        self.history: list[dict] = []
+        self.train_seconds = 0.0
+
+    # -- checkpoints ----------------------------------------------------------------------------
+    def checkpoint_path(self) -> str:
+        return os.path.join(self.run_dir, "checkpoints", f"step-{self.cache.step:09d}.ckpt")
+
+    def save(self) -> str:
+        path = self.checkpoint_path()
+        save_checkpoint(path, self.cache, self.s.scene_hash, self.s.resolved,
+                        {"iteration": self.iteration, "history": self.history, "train_seconds": self.train_seconds})
+        self.write_curve()
+        return path
+
+    def resume(self) -> str | None:
+        """Continue from the newest checkpoint in run_dir/checkpoints (None if there is none)."""
+        ckpts = sorted(glob.glob(os.path.join(self.run_dir, "checkpoints", "step-*.ckpt")))
+        if not ckpts:
+            return None
+        spec = FeatureSpec.for_scene(self.s.scene, self.s.styleset)
+        cache, st = load_checkpoint(ckpts[-1], spec, self.s.scene_hash, bfloat16=self.s.side.cached.bfloat16)
+        self.cache = cache
+        self.iteration = st["extra"]["iteration"]
+        self.history = st["extra"]["history"]
+        self.train_seconds = st["extra"].get("train_seconds", 0.0)
+        return ckpts[-1]
+
+    # -- training -------------------------------------------------------------------------------
+    def iterate(self) -> dict:
+        """One training iteration; returns its log row."""
+        t = self.s.side.training
+        t0 = time.perf_counter()
+        tp = self.sampler.training_paths(t.paths_per_iter, t.seed, self.iteration)
+        x = torch.from_numpy(self.cache.spec.build(tp.records))
+        pred = self.cache.predict(x, use_ema=False).numpy().astype(np.float64)
+        T = self.sampler.targets(tp, pred)
+        ok = np.all(np.isfinite(T), axis=1)
+        x, y = x[torch.from_numpy(ok)], torch.from_numpy(T[ok].astype(np.float32))
+        gen = np.random.default_rng([t.seed, self.iteration])
+        losses = []
+        for _ in range(t.batches_per_iter):
+            idx = torch.from_numpy(gen.integers(0, len(y), min(t.batch_size, len(y)) if len(y) else 0))
+            if len(idx):
+                losses.append(self.cache.train_step(x[idx], y[idx]))
+        dt = time.perf_counter() - t0
+        self.train_seconds += dt
+        self.iteration += 1
+        row = {"iteration": self.iteration, "step": self.cache.step, "loss": float(np.mean(losses)) if losses else 0.0,
+               "lr": self.cache.lr(), "vertices": int(len(ok)), "dropped": int((~ok).sum()), "seconds": dt,
+               "train_seconds": self.train_seconds}
+        self.history.append(row)
+        return row
+
+    def run(self, iterations: int | None = None, progress: bool = True, log=print) -> list[dict]:
+        """Train until ``iterations`` (default: the config's) are done, checkpointing every K."""
+        t = self.s.side.training
+        target = iterations if iterations is not None else t.iterations
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=target, initial=self.iteration, desc="train", unit="it", dynamic_ncols=True, leave=False)
+        try:
+            while self.iteration < target:
+                row = self.iterate()
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(loss=f"{row['loss']:.4f}", lr=f"{row['lr']:.1e}")
+                if self.iteration % t.checkpoint_every == 0:
+                    self.save()
+        except KeyboardInterrupt:
+            path = self.save()
+            log(f"interrupted: saved {path}; continue with --resume")
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+        return self.history
+
+    def write_curve(self) -> None:
+        """loss.csv and loss.png in the run directory."""
+        if not self.history:
+            return
+        os.makedirs(self.run_dir, exist_ok=True)
+        path = os.path.join(self.run_dir, "loss.csv")
+        with atomic_path(path) as tmp:
+            with open(tmp, "w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=list(self.history[0]))
+                w.writeheader()
+                w.writerows(self.history)
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(5, 3.2), dpi=100)
+        ax.semilogy([r["iteration"] for r in self.history], [max(r["loss"], 1e-12) for r in self.history])
+        ax.set_xlabel("iteration")
+        ax.set_ylabel("relative L2 loss")
+        ax.grid(True, alpha=0.3)
+        fig.tight_layout()
+        with atomic_path(os.path.join(self.run_dir, "loss.png")) as tmp:
+            fig.savefig(tmp, format="png")
+        plt.close(fig)
