@@ -11,3 +11,15 @@ exact:
   estimator: direct
   inner_samples: [16, 4, 1]
 render: {spp: 16, width: 128, height: 128}
+# The cached side (NL-NRC) and the exact-vs-cached comparison.
+cache:
+  network: {otype: FullyFusedMLP, activation: ReLU, output_activation: None, n_neurons: 64, n_hidden_layers: 4}
+  loss: {otype: RelativeL2}
+training: {iterations: 200, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
+cached: {gather: 16}
+compare:
+  reference_spp: 16
+  reference_inner_samples: [64, 4, 1]
+  exact_spp: [1, 2, 4, 8, 16]
+  train_iterations: [25, 50, 100, 200]
+  cached_spp: 4

@@ -100,7 +100,9 @@ def crossover(entries: list[dict]) -> float | None:
         return None
     lt, le = np.log([t for t, _ in ex]), np.log([m for _, m in ex])
     for t, m in ca:
-        exact_at_t = np.exp(np.interp(np.log(t), lt, le, left=np.inf, right=None))
+        if np.log(t) < lt[0]:
+            continue  # no exact render that fast to compare with
+        exact_at_t = np.exp(np.interp(np.log(t), lt, le))
         if np.log(t) > lt[-1]:  # extrapolate the exact curve's last slope
             slope = (le[-1] - le[-2]) / (lt[-1] - lt[-2])
             exact_at_t = np.exp(le[-1] + slope * (np.log(t) - lt[-1]))

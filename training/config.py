@@ -49,8 +49,9 @@ class TrainingConfig(_Model):
 class CachedConfig(_Model):
     """The cached render."""
 
-    #: One-bounce samples at the first rough vertex.
-    gather: int = Field(16, ge=1)
+    #: One-bounce samples at the first rough vertex; 0 queries the cache at that vertex itself
+    #: (no noise inside the style, so no mollification; NL-NRC without final gather).
+    gather: int = Field(16, ge=0)
     #: bfloat16 inference (needs AVX512-BF16 / AMX).
     bfloat16: bool = False
 

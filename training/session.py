@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from nlnrc_style.errors import ConfigError
 from nlnrc_style.render import RenderOptions, config_hash, prepare
 from nlnrc_style.tracing import EmbreeTracer
 
@@ -26,11 +25,31 @@ class Session:
 
 def open_session(config: str, opts: RenderOptions | None = None) -> Session:
     """Resolve a run config (a bare scene is rejected: the cache needs a run config)."""
+    import dataclasses
+
+    from nlnrc_style.run_config import RunConfig, is_run_config, parse_run_config
+    from nlnrc_style.scene_loader import read_config_file, set_dotted
+    from nlnrc_style.styles.binding import StyleSet
+
     opts = opts or RenderOptions()
+    run_over = {}
+    from nlnrc_style.render import resolve_config_path
+
+    if not is_run_config(read_config_file(resolve_config_path(config))):
+        # A bare scene: a run config without styles (the cache learns plain radiance). Keys of
+        # run-config sections go to that run config, the rest to the scene.
+        sections = set(RunConfig.model_fields) - {"scene"}
+        over = opts.overrides or {}
+        run_over = {k: v for k, v in over.items() if k.split(".")[0] in sections}
+        opts = dataclasses.replace(opts, overrides={k: v for k, v in over.items() if k not in run_over})
     path, scene, make, resolved, mode, seed = prepare(config, opts)
     if mode != "exact":
-        raise ConfigError("train / compare / cached renders need a run config (a YAML with 'scene:'), "
-                          "not a bare scene", source=path)
+        raw = {"scene": resolved["scene"]}
+        for k, v in run_over.items():
+            set_dotted(raw, k, v, create=True)
+        make.cfg = parse_run_config(raw, path)
+        make.styleset = StyleSet(scene, {}, [], None)
+        resolved = {"run": raw, "scene": resolved["scene"]}
     cfg = make.cfg
     side = parse_cached_side(cfg, path)
     # The cache learns I(v) under these styles: the hash covers the scene (without the camera and

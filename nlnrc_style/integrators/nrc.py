@@ -254,7 +254,7 @@ class CachedIntegrator(NRCSampler):
     Parameters
     ----------
     cache : object with ``query(VertexRecords) -> (n, 3)``
-    gather : K, one-bounce samples at the gather vertex
+    gather : K, one-bounce samples at the gather vertex (0: query the cache at the vertex itself)
     """
 
     film_extras = ()
@@ -263,6 +263,7 @@ class CachedIntegrator(NRCSampler):
         super().__init__(scene, tracer, styles, exact, batch_size)
         self.cache = cache
         self.gather = gather
+        self.cache_queries = 0
 
     def trace_samples(self, flat, spp, seed):
         sc = self.scene
@@ -329,8 +330,14 @@ class CachedIntegrator(NRCSampler):
             rough = sc.mat_roughness[mat[hit]] > ROUGH
             gi = hit[rough]
             si = hit[~rough]
-            if len(gi):
+            if len(gi) and self.gather > 0:
                 I[rough] += self._gather(gi, depth, p, ng, frame, wo_l, mat, key, root, ps)
+            elif len(gi):
+                # No final gather: the cache's prediction of I at the vertex itself (emission included).
+                with _Timer(st, "cache_query"):
+                    I[rough] = np.maximum(np.asarray(self.cache.query(rec.take(np.nonzero(rough)[0])),
+                                                     dtype=np.float64), 0.0)
+                self.cache_queries += len(gi)
             if len(si):
                 I[~rough] += self._continue(si, depth, p, ng, frame, wo_l, mat, key, root, ps)
         L_hit = self.apply_styles(style, I, rec)
@@ -408,6 +415,7 @@ class CachedIntegrator(NRCSampler):
                 rec = self.records_of(p2, fr2, d, mat2, shape2, nd, psk, hits, h)
                 with _Timer(st, "cache_query"):
                     pred = np.maximum(np.asarray(self.cache.query(rec), dtype=np.float64), 0.0)
+                self.cache_queries += len(h)
                 if nd + 1 >= (integ.max_depth if integ.max_depth >= 0 else 16):
                     pred = le2[h]  # the last vertex has only its emission
                 style = self.styles_at(mat2[h], shape2[h], nd, rec.flags)

@@ -1,0 +1,24 @@
+# Exact vs cached on the cel-shaded Cornell box, cel at the first hit (later vertices
+# unstyled), so a near-unbiased exact reference (N = 1024) is affordable. With cel at every
+# depth (configs/cel-cornell.yaml) the exact reference's cost grows exponentially with depth.
+description: Cel-shaded Cornell box for the exact-vs-cached benchmark (128x128).
+scene: cornell-box
+styles:
+  cel: {type: cel, thresholds: [0.15, 0.5], levels: [0.05, 0.3, 0.8]}
+bindings:
+  - {bsdf: white, style: cel, then: disable}
+  - {bsdf: red, style: cel, then: disable}
+  - {bsdf: green, style: cel, then: disable}
+exact:
+  inner_samples: [16]
+render: {spp: 4, width: 128, height: 128}
+cache:
+  network: {otype: FullyFusedMLP, activation: ReLU, output_activation: None, n_neurons: 64, n_hidden_layers: 4}
+training: {iterations: 200, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
+cached: {gather: 0}
+compare:
+  reference_spp: 4
+  reference_inner_samples: [1024]
+  exact_spp: [1, 2, 4, 8, 16]
+  train_iterations: [25, 50, 100, 200, 400]
+  cached_spp: 4

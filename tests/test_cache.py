@@ -1,0 +1,207 @@
+"""The neural radiance cache: encodings, loss, EMA, checkpoints, feature specs, training, cached renders."""
+
+import copy
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from cache.encodings import Composite, Frequency, HashGrid, Identity, OneBlob, TriangleWave, make_encoding
+from cache.features import FeatureSpec
+from cache.model import NeuralRadianceCache, bf16_supported, load_checkpoint, save_checkpoint
+from cache.network import EMA, relative_l2, relative_l2_luminance
+from conftest import camera
+from nlnrc_style.errors import ConfigError
+from nlnrc_style.integrators import CachedIntegrator
+from nlnrc_style.render import RenderOptions
+from training.session import open_session
+from training.trainer import Trainer
+
+CONFIGS = sorted(f[:-5] for f in os.listdir("configs") if f.endswith(".yaml"))
+
+
+def test_encoding_widths_and_values():
+    x = torch.tensor([[0.0, 0.25, 0.5], [0.125, 0.75, 1.0]])
+    assert Identity(3)(x).equal(x)
+    f = Frequency(3, 4)
+    y = f(x)
+    assert f.n_output_dims == y.shape[1] == 24
+    assert torch.allclose(y[1, :4], torch.sin(torch.tensor([1.0, 2, 4, 8]) * torch.pi * 0.125))
+    t = TriangleWave(3, 5)
+    yt = t(x)
+    assert yt.shape[1] == t.n_output_dims == 15 and yt.min() >= -1 and yt.max() <= 1
+    assert torch.allclose(yt[0, 5:10], torch.tensor([0.0, 1.0, -1.0, -1.0, -1.0]))  # x = 0.25
+    ob = OneBlob(3, 8)
+    yo = ob(torch.tensor([[0.5, 0.3, 0.7]]))
+    assert yo.shape[1] == 24 and torch.allclose(yo.view(3, 8).sum(1), torch.ones(3), atol=1e-6)
+    assert torch.argmax(yo.view(3, 8)[1]) == 2  # 0.3 falls in bin [0.25, 0.375)
+
+
+def test_hash_grid_interpolates_and_trains():
+    torch.manual_seed(0)
+    hg = HashGrid(3, n_levels=4, n_features_per_level=2, log2_hashmap_size=10, base_resolution=4)
+    x = torch.rand(64, 3)
+    y = hg(x)
+    assert y.shape == (64, 8) and hg.n_output_dims == 8
+    # Continuity: a tiny move changes the output a little.
+    assert torch.allclose(hg(x + 1e-6), y, atol=1e-6)
+    y.sum().backward()
+    assert hg.tables.grad is not None and hg.tables.grad.abs().sum() > 0
+
+
+def test_composite_splits_inputs_and_checks_widths():
+    c = make_encoding({"otype": "Composite", "nested": [
+        {"otype": "Identity", "n_dims_to_encode": 2}, {"otype": "OneBlob", "n_bins": 4, "n_dims_to_encode": 1}]}, 3)
+    assert isinstance(c, Composite) and c.n_output_dims == 6
+    assert c(torch.tensor([[0.1, 0.2, 0.3]]))[0, :2].allclose(torch.tensor([0.1, 0.2]))
+    with pytest.raises(ConfigError, match="cover 3 dims but the cache has 4"):
+        make_encoding({"otype": "Composite", "nested": [{"otype": "Identity", "n_dims_to_encode": 3}]}, 4)
+    with pytest.raises(ConfigError, match="unknown encoding otype 'Fourier'"):
+        make_encoding({"otype": "Fourier"}, 3)
+
+
+@pytest.mark.parametrize("loss", [relative_l2, relative_l2_luminance])
+def test_relative_loss_treats_the_denominator_as_constant(loss):
+    p = torch.tensor([[0.5, 1.0, 2.0]], requires_grad=True)
+    y = torch.tensor([[1.0, 1.0, 1.0]])
+    loss(p, y).backward()
+    if loss is relative_l2:
+        den = p.detach() ** 2 + 0.01
+    else:
+        den = (p.detach() @ torch.tensor([0.299, 0.587, 0.114]))[:, None] ** 2 + 0.01
+    expected = 2 * (p.detach() - y) / den / p.numel()
+    assert torch.allclose(p.grad, expected)
+
+
+def test_ema_is_bias_corrected_and_follows_the_weights():
+    m = torch.nn.Linear(2, 1, bias=False)
+    with torch.no_grad():
+        m.weight.fill_(2.0)
+    ema = EMA(m, 0.9)
+    ema.update(m)
+    out = torch.nn.Linear(2, 1, bias=False)
+    ema.copy_to(out)
+    assert torch.allclose(out.weight, torch.full((1, 2), 2.0))  # one update: exactly the weights
+    with torch.no_grad():
+        m.weight.fill_(4.0)
+    ema.update(m)
+    ema.copy_to(out)
+    # (0.9 * 0.1 * 2 + 0.1 * 4) / (1 - 0.81)
+    assert torch.allclose(out.weight, torch.full((1, 2), (0.18 + 0.4) / 0.19))
+
+
+def session(name, **over):
+    return open_session(f"configs/{name}.yaml", RenderOptions(width=8, height=8, overrides=over))
+
+
+def test_feature_spec_models_only_what_the_scene_needs():
+    assert session("cel-cornell").styleset is not None
+    s = session("cel-cornell")
+    spec = FeatureSpec.for_scene(s.scene, s.styleset)
+    assert spec.names() == ["position", "normal", "wo", "roughness", "albedo", "depth"] and spec.width == 21
+    h = session("halftone")  # bindings write path state: flags one-hot (disabled, normal, 1 style)
+    sh = FeatureSpec.for_scene(h.scene, h.styleset)
+    assert sh.names()[-1] == "flags" and sh.width == 21 + 3
+    e = session("environment")  # bare scene, max_depth 8, no styles
+    assert FeatureSpec.for_scene(e.scene, e.styleset).width == 21
+
+
+def test_checkpoint_round_trip_and_mismatch(tmp_path):
+    s = session("cel-cornell", **{"training.paths_per_iter": 256, "training.batch_size": 256})
+    tr = Trainer(s, str(tmp_path))
+    tr.iterate()
+    path = tr.save()
+    x = torch.rand(32, tr.cache.spec.width)
+    cache, _ = load_checkpoint(path, tr.cache.spec, s.scene_hash)
+    assert torch.equal(cache.predict(x), tr.cache.predict(x)) and cache.step == tr.cache.step
+    with pytest.raises(ConfigError, match="trained on another scene or styles"):
+        load_checkpoint(path, tr.cache.spec, "0" * 16)
+    other = copy.deepcopy(tr.cache.spec)
+    other.fields = other.fields[:-1]
+    with pytest.raises(ConfigError, match="cache inputs .* differ"):
+        load_checkpoint(path, other, s.scene_hash)
+    (tmp_path / "junk.ckpt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ConfigError, match="cannot read checkpoint"):
+        load_checkpoint(str(tmp_path / "junk.ckpt"))
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+def test_every_config_trains_for_two_steps(name, tmp_path):
+    s = session(name, **{"training.paths_per_iter": 128, "training.batch_size": 128, "training.batches_per_iter": 1})
+    tr = Trainer(s, str(tmp_path))
+    tr.run(2, progress=False)
+    assert tr.cache.step == 2 and np.isfinite(tr.history[-1]["loss"])
+
+
+def test_same_seed_same_training(tmp_path):
+    def train():
+        s = session("cel-cornell", **{"training.paths_per_iter": 512, "training.batch_size": 256})
+        tr = Trainer(s, str(tmp_path))
+        tr.run(3, progress=False)
+        return [r["loss"] for r in tr.history], tr.cache.predict(torch.full((4, 21), 0.5))
+
+    (l1, p1), (l2, p2) = train(), train()
+    assert l1 == l2 and torch.equal(p1, p2)
+
+
+def test_resume_continues_from_the_last_checkpoint(tmp_path):
+    over = {"training.paths_per_iter": 256, "training.batch_size": 256, "training.checkpoint_every": 2}
+    a = Trainer(session("cel-cornell", **over), str(tmp_path / "a"))
+    a.run(4, progress=False)
+    b = Trainer(session("cel-cornell", **over), str(tmp_path / "b"))
+    b.run(2, progress=False)
+    c = Trainer(session("cel-cornell", **over), str(tmp_path / "b"))
+    assert c.resume() is not None and c.iteration == 2
+    c.run(4, progress=False)
+    assert [r["loss"] for r in c.history] == [r["loss"] for r in a.history]
+
+
+@pytest.mark.slow
+def test_cache_learns_the_furnace_radiance(tmp_path):
+    """A diffuse sphere of albedo 0.5 under a constant sky of 1: I(v) = 0.5 everywhere on it."""
+    import yaml
+
+    d = {"scene": {"type": "scene", "sensor": camera([0, 0, 3], [0, 0, 0], fov=30, w=32, h=32, spp=1),
+                   "sky": {"type": "constant", "radiance": 1.0},
+                   "ball": {"type": "sphere", "radius": 1.0, "bsdf": {"type": "diffuse", "reflectance": 0.5}},
+                   "integrator": {"type": "path", "max_depth": 6}},
+         "training": {"iterations": 150, "paths_per_iter": 4096, "batch_size": 4096}}
+    (tmp_path / "furnace.yaml").write_text(yaml.safe_dump(d))
+    s = open_session(str(tmp_path / "furnace.yaml"))
+    tr = Trainer(s, str(tmp_path))
+    tr.run(progress=False)
+    tp = tr.sampler.training_paths(4096, 99, 10 ** 6)
+    pred = tr.cache.query(tp.records)
+    assert np.mean(np.abs(pred - 0.5)) < 0.01  # 2 % of 0.5
+
+
+def test_cached_render_is_deterministic(tmp_path):
+    s = session("cel-cornell", **{"training.paths_per_iter": 256, "training.batch_size": 256})
+    tr = Trainer(s, str(tmp_path))
+    tr.run(2, progress=False)
+    a = CachedIntegrator(s.scene, s.tracer, s.styleset, s.cfg.exact, tr.cache, 4).render(2, 0).images()["rgb"]
+    b = CachedIntegrator(s.scene, s.tracer, s.styleset, s.cfg.exact, tr.cache, 4).render(2, 0).images()["rgb"]
+    assert np.array_equal(a, b) and np.all(np.isfinite(a)) and a.max() > 0
+
+
+def test_bfloat16_inference_matches_float32_or_is_refused():
+    spec = FeatureSpec([("position", 3), ("albedo", 3)], [[0, 0, 0], [1, 1, 1]])
+    if not bf16_supported():
+        with pytest.raises(ConfigError, match="bfloat16 inference needs"):
+            NeuralRadianceCache(spec, bfloat16=True)
+        return
+    a = NeuralRadianceCache(spec, seed=3)
+    b = NeuralRadianceCache(spec, seed=3, bfloat16=True)
+    x = torch.rand(4096, 6)
+    pa, pb = a.predict(x), b.predict(x)
+    rel = ((pa - pb).abs() / (pa.abs() + 1e-2)).median()
+    assert rel < 0.02
+
+
+def test_checkpoint_writes_are_atomic(tmp_path):
+    spec = FeatureSpec([("position", 3)], [[0, 0, 0], [1, 1, 1]])
+    c = NeuralRadianceCache(spec)
+    p = str(tmp_path / "c.ckpt")
+    save_checkpoint(p, c, "h", {})
+    assert os.listdir(tmp_path) == ["c.ckpt"]
