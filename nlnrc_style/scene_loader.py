@@ -204,7 +204,8 @@ class _Builder:
             c_world = transform_points(m, center[None])[0]
             r_world = float(radius) * float(sv[0])
             V, F = shp.icosphere()
-            uv = np.stack([0.5 + np.arctan2(V[:, 0], V[:, 2]) / (2 * np.pi), np.arccos(np.clip(V[:, 1], -1, 1)) / np.pi], -1)
+            uv = np.stack([0.5 + np.arctan2(V[:, 0], V[:, 2]) / (2 * np.pi),
+                           np.arccos(np.clip(V[:, 1], -1, 1)) / np.pi], -1)
             mesh = shp.TriMesh(V * r_world + c_world, F, V.copy(), (c_world, r_world), uv)
         else:
             local = {"rectangle": shp.rectangle, "cube": shp.cube, "disk": shp.disk}[t]()

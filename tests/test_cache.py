@@ -6,12 +6,12 @@ import os
 import numpy as np
 import pytest
 import torch
+from conftest import camera
 
 from cache.encodings import Composite, Frequency, HashGrid, Identity, OneBlob, TriangleWave, make_encoding
 from cache.features import FeatureSpec
 from cache.model import NeuralRadianceCache, bf16_supported, load_checkpoint, save_checkpoint
 from cache.network import EMA, relative_l2, relative_l2_luminance
-from conftest import camera
 from nlnrc_style.errors import ConfigError
 from nlnrc_style.integrators import CachedIntegrator
 from nlnrc_style.render import RenderOptions
@@ -166,7 +166,7 @@ def test_cache_learns_the_furnace_radiance(tmp_path):
                    "sky": {"type": "constant", "radiance": 1.0},
                    "ball": {"type": "sphere", "radius": 1.0, "bsdf": {"type": "diffuse", "reflectance": 0.5}},
                    "integrator": {"type": "path", "max_depth": 6}},
-         "training": {"iterations": 150, "paths_per_iter": 4096, "batch_size": 4096}}
+         "training": {"iterations": 200, "paths_per_iter": 4096, "batch_size": 4096, "batches_per_iter": 8}}
     (tmp_path / "furnace.yaml").write_text(yaml.safe_dump(d))
     s = open_session(str(tmp_path / "furnace.yaml"))
     tr = Trainer(s, str(tmp_path))

@@ -53,7 +53,8 @@ def test_mitsuba_keys_and_forms_load_unchanged():
            "bsdf": {"type": "roughconductor", "material": "Cu", "alpha_u": 0.1, "alpha_v": 0.3,
                     "distribution": "ggx"}},
         r={"type": "rectangle", "to_world": {"matrix": np.eye(4).tolist()}, "flip_normals": True,
-           "bsdf": {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.1, 0.2, 0.3]}}}})
+           "bsdf": {"type": "twosided",
+                    "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.1, 0.2, 0.3]}}}})
     d["sensor"].update({"near_clip": 0.01, "far_clip": 100.0, "focus_distance": 5.0, "fov_axis": "smaller"})
     d["sensor"]["film"].update({"rfilter": {"type": "box"}, "pixel_format": "rgb", "component_format": "float32"})
     s = load_scene_dict(d)

@@ -1,7 +1,7 @@
 """Integrators: the wavefront path tracer and its one-path reference."""
 
-from .path_reference import render_reference_paths
 from .nrc import CachedIntegrator, NRCSampler, TrainingPaths, VertexRecords
+from .path_reference import render_reference_paths
 from .path_tree import PathTreeIntegrator
 from .path_wavefront import PathTracer, RenderStats
 

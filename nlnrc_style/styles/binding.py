@@ -65,7 +65,8 @@ class StyleSet:
             if name == "identity" and name not in self.names:
                 return UNSTYLED
             if name not in self.names:
-                raise ConfigError(f"unknown style {name!r} (defined: {', '.join(self.names) or 'none'})", key, source)
+                defined = ", ".join(self.names) or "none"
+                raise ConfigError(f"unknown style {name!r} (defined: {defined})", key, source)
             return self.names.index(name)
 
         for i, b in enumerate(bindings):
