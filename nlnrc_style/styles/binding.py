@@ -81,7 +81,8 @@ class StyleSet:
                     raise ConfigError(f"unknown BSDF id {b.bsdf!r} (scene has: {', '.join(mat_ids)})",
                                       key + ".bsdf", source)
                 m = mat_ids[b.bsdf]
-                self.mat_style[m], self.mat_skip[m], self.mat_act[m], self.mat_switch[m] = sidx, b.skip_first_hit, act, sw
+                self.mat_style[m], self.mat_skip[m] = sidx, b.skip_first_hit
+                self.mat_act[m], self.mat_switch[m] = act, sw
             else:
                 if b.shape not in shape_ids:
                     raise ConfigError(f"unknown shape id {b.shape!r} (scene has: {', '.join(shape_ids)})",
