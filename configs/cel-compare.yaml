@@ -13,12 +13,23 @@ exact:
   inner_samples: [16]
 render: {spp: 4, width: 128, height: 128}
 cache:
+  encodings:
+    position: {otype: HashGrid, n_levels: 8, n_features_per_level: 2, log2_hashmap_size: 14, base_resolution: 4,
+               per_level_scale: 1.6}
   network: {otype: FullyFusedMLP, activation: ReLU, output_activation: None, n_neurons: 64, n_hidden_layers: 4}
-training: {iterations: 200, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
+  optimizer:
+    otype: EMA
+    decay: 0.95
+    nested:
+      otype: ExponentialDecay
+      decay_interval: 50
+      decay_base: 0.99
+      nested: {otype: Adam, learning_rate: 0.01, beta1: 0.9, beta2: 0.99, epsilon: 1.0e-8}
+training: {iterations: 800, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}
 compare:
   reference_spp: 4
   reference_inner_samples: [1024]
-  exact_spp: [1, 2, 4, 8, 16]
-  train_iterations: [25, 50, 100, 200, 400]
+  exact_spp: [1, 2, 4, 8, 16, 64, 256]
+  train_iterations: [50, 100, 200, 400, 800]
   cached_spp: 4

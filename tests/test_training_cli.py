@@ -1,0 +1,57 @@
+"""train / compare / render --mode cached end to end on tiny budgets."""
+
+import json
+import os
+
+from training.cli import main
+
+TINY = ["--set", "training.paths_per_iter=256", "--set", "training.batch_size=256", "--set",
+        "training.batches_per_iter=1", "--width", "8", "--height", "8", "--no-progress"]
+
+
+def test_train_then_cached_render(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "configs/cel-cornell.yaml", "--set", "training.iterations=3", "--set",
+                 "training.checkpoint_every=2", "--out", str(run)] + TINY) == 0
+    rep = json.loads((run / "report.json").read_text())
+    assert rep["iterations"] == 3 and rep["feature_spec"]["fields"][0] == ["position", 3]
+    assert sorted(os.listdir(run / "checkpoints")) == ["step-000000002.ckpt", "step-000000003.ckpt"]
+    assert (run / "loss.csv").read_text().count("\n") == 4 and (run / "loss.png").stat().st_size > 0
+    assert "cache inputs" in capsys.readouterr().err
+    ck = str(run / "checkpoints" / "step-000000003.ckpt")
+    out = tmp_path / "c.exr"
+    assert main(["render", "configs/cel-cornell.yaml", "--mode", "cached", "--checkpoint", ck, "--spp", "1",
+                 "--width", "8", "--height", "8", "--out", str(out), "--no-progress"]) == 0
+    r = json.loads((tmp_path / "c.report.json").read_text())
+    assert r["mode"] == "cached" and r["cached"]["step"] == 3 and r["counters"]["nan_caught"] == 0
+    # Resume continues to the new iteration count from the newest checkpoint.
+    assert main(["train", "configs/cel-cornell.yaml", "--set", "training.iterations=4", "--out", str(run),
+                 "--resume"] + TINY) == 0
+    assert json.loads((run / "report.json").read_text())["iterations"] == 4
+
+
+def test_cached_render_errors(tmp_path, capsys):
+    assert main(["render", "configs/cel-cornell.yaml", "--mode", "cached", "--no-progress"]) == 2
+    assert "--mode cached needs --checkpoint" in capsys.readouterr().err
+    assert main(["render", "configs/cel-cornell.yaml", "--mode", "cached", "--checkpoint",
+                 str(tmp_path / "none.ckpt"), "--no-progress"]) == 2
+    assert "checkpoint not found" in capsys.readouterr().err
+    assert main(["train", "configs/cel-cornell.yaml", "--set", "training.iterations=0", "--no-progress"]) == 2
+    assert "training.iterations: Input should be greater than or equal to 1" in capsys.readouterr().err
+
+
+def test_compare_writes_json_and_html(tmp_path):
+    out = tmp_path / "cmp"
+    assert main(["compare", "configs/cel-compare.yaml", "--out", str(out), "--set", "compare.reference_spp=2",
+                 "--set", "compare.reference_inner_samples=[32]", "--set", "compare.exact_spp=[1,2]",
+                 "--set", "compare.train_iterations=[1,2]", "--set", "compare.cached_spp=1",
+                 "--set", "exact.inner_samples=[4]"] + TINY) == 0
+    rep = json.loads((out / "report.json").read_text())
+    modes = [e["mode"] for e in rep["entries"]]
+    assert modes == ["exact", "exact", "cached", "cached"]
+    assert all(e["rel_mse"] >= 0 and e["seconds"] > 0 for e in rep["entries"])
+    cached = [e for e in rep["entries"] if e["mode"] == "cached"]
+    assert cached[1]["train_seconds"] > cached[0]["train_seconds"]  # training time accumulates
+    page = (out / "report.html").read_text()
+    assert page.count("data:image/png;base64,") >= 6 and "Speed against error" in page
+    assert (out / "reference.png").exists() and (out / "exact-1spp.png").exists()
