@@ -1,8 +1,8 @@
 """Wavefront unidirectional path tracer (Mitsuba's ``path``): NEE + BSDF sampling with MIS.
 
 One iteration of the loop advances every live path by one vertex, in named stages over
-compacted arrays: ``camera`` -> (``intersect`` -> ``interaction`` (with emission) -> ``light_sampling`` ->
-``shadow`` -> ``bsdf_sampling`` (with Russian roulette) -> ``compact``) per depth. ``max_depth`` counts path
+compacted arrays: ``camera`` -> (``intersect`` -> ``shade`` (interaction, emission, light sampling, BSDF sampling
+and Russian roulette, fused in one compiled kernel) -> ``shadow`` -> ``compact``) per depth. ``max_depth`` counts path
 segments (1 = emitters seen directly); Russian roulette starts when the path has ``rr_depth``
 segments, survival ``min(max(beta) * eta^2, 0.95)``. Random numbers come from
 :mod:`nlnrc_style.rng` keyed by (seed, pixel, sample, dimension).
@@ -150,41 +150,29 @@ class PathTracer:
                 hits = self.tracer.intersect(o32, d32, tmax32)
                 st.rays["camera" if depth == 0 else "bounce"] += len(idx)
 
-            # Surface interaction; emission of area lights hit by BSDF sampling and of the
-            # environment for escaped rays, MIS-weighted against light sampling.
-            with _Timer(st, "interaction"):
-                visible = not (integ.hide_emitters and depth == 0)
-                p, ng, frame, wo_l, mat = K.interact_emit(
-                    hits.tri, hits.u, hits.v, hits.t, d, beta, prev_pdf, prev_delta, visible, L, idx, sc.geo,
-                    sc.emitter_radiance, sc.em_area, max(n_em, 1), env, sc.env is not None,
+            # One fused stage per vertex: interaction, emission (MIS-weighted), light sampling and
+            # BSDF sampling with Russian roulette (kernels.path_kernels.shade).
+            with _Timer(st, "shade"):
+                (so32, sd32, st32, contrib, valid, o, d, beta, eta, prev_pdf, prev_delta, alive) = K.shade(
+                    hits.tri, hits.u, hits.v, hits.t, d, beta, eta, prev_pdf, prev_delta, key, idx, L, depth,
+                    not (integ.hide_emitters and depth == 0), depth + 1 < max_depth, depth + 1 >= integ.rr_depth,
+                    sc.geo, sc.lights, sc.mat_code, sc.mat_prm, sc.mat_smooth, env, sc.env is not None, sc.extent,
                     depth == 0, *aovs, sc.mat_albedo, cam.origin, cam.forward)
-            st.vertices += int(np.count_nonzero(hits.tri >= 0))
+                hit = hits.tri >= 0
+            st.vertices += int(np.count_nonzero(hit))
             if counts is not None:
-                K.count_into(counts, root[hits.tri >= 0])
-
-            # Continue tracing the path at this point?
+                K.count_into(counts, root[hit])
             if depth + 1 >= max_depth:
                 break
 
-            # Light sampling (next-event estimation) and shadow rays.
+            # Shadow rays of the light samples.
             if n_em:
-                with _Timer(st, "light_sampling"):
-                    contrib, so, sd, stmax, valid = K.light_sample(
-                        key, depth, p, ng, frame, wo_l, mat, beta, sc.mat_code, sc.mat_prm, sc.mat_smooth,
-                        sc.lights, sc.tri_p, sc.tri_ng, sc.extent)
-                    live = K.compact_index(valid)
-                    so32, sd32, st32 = K.gather_rays(live, so, sd, stmax)
                 with _Timer(st, "shadow"):
+                    live = K.compact_index(valid)
                     if len(live):
-                        occ = self.tracer.occluded(so32, sd32, st32)
+                        occ = self.tracer.occluded(*K.gather_rays32(live, so32, sd32, st32))
                         st.rays["shadow"] += len(live)
                         K.add_unoccluded(L, idx, live, occ, contrib)
-
-            # BSDF sampling for the next direction, then Russian roulette.
-            with _Timer(st, "bsdf_sampling"):
-                o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
-                    key, depth, p, ng, frame, wo_l, mat, beta, eta, sc.mat_code, sc.mat_prm,
-                    depth + 1 >= integ.rr_depth, sc.extent)
 
             # Compact the live paths.
             with _Timer(st, "compact"):

@@ -592,3 +592,129 @@ def add_unoccluded_product(value, slot, sel, occluded, fw, le):
             j = sel[i]
             for c in range(3):
                 value[slot[j], c] += fw[j, c] * le[j, c]
+
+
+@nb.njit(parallel=True, **JIT)
+def shade(tri, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, L, depth, count_emission, do_continue,
+          rr_active, geo, lights, mat_code, mat_prm, mat_smooth, env_radiance, has_env, extent, write_aov,
+          aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo, cam_origin, cam_forward):
+    """One fused vertex of the plain path tracer: interaction, emission, light sampling and BSDF
+    sampling with Russian roulette, without storing the vertex (same maths as
+    :func:`interact_emit`, :func:`light_sample` and :func:`scatter` in sequence).
+
+    Adds emission to ``L[idx]``. Returns the shadow rays (float32 origins, directions, tmax), their
+    contributions and ``valid`` flags, and the continuation (o, d float64 and float32, beta, eta,
+    pdf, delta, alive)."""
+    n = tri.shape[0]
+    tri_ng, mat_twosided = geo[2], geo[9]
+    ne = lights[0].shape[0]
+    n_em = max(ne, 1)
+    em_radiance, em_area = lights[1], lights[3]
+    so = np.empty((n, 3), np.float32)
+    sd = np.empty((n, 3), np.float32)
+    st = np.empty(n, np.float32)
+    contrib = np.empty((n, 3))
+    valid = np.zeros(n, np.bool_)
+    o_new = np.empty((n, 3))
+    d_new = np.empty((n, 3))
+    b_new = np.empty((n, 3))
+    e_new = np.empty(n)
+    pdf_new = np.empty(n)
+    delta_new = np.empty(n, np.bool_)
+    alive = np.zeros(n, np.bool_)
+    base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
+    for i in nb.prange(n):
+        f = tri[i]
+        j = idx[i]
+        if f < 0:
+            if has_env and count_emission:
+                w = 1.0 if prev_delta[i] else power_heuristic(prev_pdf[i], INV_FOUR_PI / n_em)
+                for c in range(3):
+                    L[j, c] += beta[i, c] * env_radiance[c] * w
+            continue
+        px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(geo, f, u[i], v[i], d[i, 0], d[i, 1], d[i, 2])
+        if count_emission and e >= 0 and cos_o > 0.0:
+            w = emission_mis(prev_delta[i], prev_pdf[i], t[i], cos_o, em_area[e], n_em)
+            for c in range(3):
+                L[j, c] += beta[i, c] * em_radiance[e, c] * w
+        if mat_twosided[m] and cos_o < 0.0:
+            nx, ny, nz = -nx, -ny, -nz
+        if write_aov:
+            for c in range(3):
+                aov_albedo[j, c] = mat_albedo[m, c]
+            aov_normal[j, 0], aov_normal[j, 1], aov_normal[j, 2] = nx, ny, nz
+            aov_depth[j] = ((px - cam_origin[0]) * cam_forward[0] + (py - cam_origin[1]) * cam_forward[1]
+                            + (pz - cam_origin[2]) * cam_forward[2])
+            aov_shape[j] = sh
+        if not do_continue:
+            continue
+        s, tt = basis(nx, ny, nz)
+        wox, woy, woz = -d[i, 0], -d[i, 1], -d[i, 2]
+        wlx = wox * s[0] + woy * s[1] + woz * s[2]
+        wly = wox * tt[0] + woy * tt[1] + woz * tt[2]
+        wlz = wox * nx + woy * ny + woz * nz
+        ngx, ngy, ngz = tri_ng[f, 0], tri_ng[f, 1], tri_ng[f, 2]
+        k = key[i]
+        # Light sampling (next-event estimation).
+        if ne > 0 and mat_smooth[m]:
+            ok, dx, dy, dz, lr, lg, lb, pdf, dist, delta, ei, fi, qx, qy, qz = sample_emitter(
+                lights, k, base, px, py, pz, geo[0], tri_ng, extent)
+            if ok:
+                lix = dx * s[0] + dy * s[1] + dz * s[2]
+                liy = dx * tt[0] + dy * tt[1] + dz * tt[2]
+                liz = dx * nx + dy * ny + dz * nz
+                fr, fg, fb, pb = bsdf_eval_pdf(mat_code[m], mat_prm[m], wlx, wly, wlz, lix, liy, liz)
+                w = 1.0 if delta else power_heuristic(pdf, pb)
+                cr, cg, cb = beta[i, 0] * fr * lr * w, beta[i, 1] * fg * lg * w, beta[i, 2] * fb * lb * w
+                if cr > 0.0 or cg > 0.0 or cb > 0.0:
+                    contrib[i, 0], contrib[i, 1], contrib[i, 2] = cr, cg, cb
+                    ox, oy, oz = _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent)
+                    so[i, 0], so[i, 1], so[i, 2] = ox, oy, oz
+                    sd[i, 0], sd[i, 1], sd[i, 2] = dx, dy, dz
+                    st[i] = dist
+                    valid[i] = True
+        # BSDF sampling, then Russian roulette.
+        ul = uniform(k, base + OFF_BSDF_LOBE)
+        u1 = uniform(k, base + OFF_BSDF_U)
+        u2 = uniform(k, base + OFF_BSDF_U + 1)
+        r = bsdf_sample(mat_code[m], mat_prm[m], wlx, wly, wlz, ul, u1, u2)
+        wx, wy, wz = r[0], r[1], r[2]
+        dx = wx * s[0] + wy * tt[0] + wz * nx
+        dy = wx * s[1] + wy * tt[1] + wz * ny
+        dz = wx * s[2] + wy * tt[2] + wz * nz
+        br, bg, bb = beta[i, 0] * r[3], beta[i, 1] * r[4], beta[i, 2] * r[5]
+        et = eta[i] * r[8]
+        bmax = max(br, bg, bb)
+        ok = bmax > 0.0
+        if ok and rr_active:
+            q = min(bmax * et * et, 0.95)
+            if uniform(k, base + OFF_RR) < q:
+                br, bg, bb = br / q, bg / q, bb / q
+            else:
+                ok = False
+        if ok:
+            ox, oy, oz = _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent)
+            o_new[i, 0], o_new[i, 1], o_new[i, 2] = ox, oy, oz
+            d_new[i, 0], d_new[i, 1], d_new[i, 2] = dx, dy, dz
+            b_new[i, 0], b_new[i, 1], b_new[i, 2] = br, bg, bb
+            e_new[i] = et
+            pdf_new[i] = r[6]
+            delta_new[i] = r[7]
+            alive[i] = True
+    return so, sd, st, contrib, valid, o_new, d_new, b_new, e_new, pdf_new, delta_new, alive
+
+
+@nb.njit(parallel=True, **JIT)
+def gather_rays32(sel, o, d, tmax):
+    """Rows ``sel`` of float32 ray arrays."""
+    n = sel.shape[0]
+    o2 = np.empty((n, 3), np.float32)
+    d2 = np.empty((n, 3), np.float32)
+    t2 = np.empty(n, np.float32)
+    for i in nb.prange(n):
+        j = sel[i]
+        for c in range(3):
+            o2[i, c] = o[j, c]
+            d2[i, c] = d[j, c]
+        t2[i] = tmax[j]
+    return o2, d2, t2
