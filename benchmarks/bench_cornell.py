@@ -40,10 +40,10 @@ class RecordingTracer:
         self.closest.append((o[::k].copy(), d[::k].copy(), np.asarray(t)[::k].copy()))
         return self.inner.intersect(o, d, tmax)
 
-    def occluded(self, o, d, tmax):
+    def occluded(self, o, d, tmax, scratch_tmax=False):
         k = self.stride
         self.shadow.append((o[::k].copy(), d[::k].copy(), tmax[::k].copy()))
-        return self.inner.occluded(o, d, tmax)
+        return self.inner.occluded(o, d, tmax, scratch_tmax)
 
 
 def raw_embree(scene, recorded, total_closest, total_shadow, threads=2, chunk=tracing.CHUNK):

@@ -113,12 +113,16 @@ class EmbreeTracer:
         self.rays_traced += n
         return HitBatch(tri, u, v, t)
 
-    def occluded(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray) -> np.ndarray:
-        """True where something blocks the segment o + t d, 0 < t < tmax. (n,) bool"""
+    def occluded(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray, scratch_tmax: bool = False) -> np.ndarray:
+        """True where something blocks the segment o + t d, 0 < t < tmax. (n,) bool
+
+        Embree overwrites its tmax buffer: ``tmax`` is copied unless ``scratch_tmax`` says the
+        caller does not need it any more (a float32 array it owns)."""
         n = len(o)
         o32 = np.ascontiguousarray(o, dtype=np.float32)
         d32 = np.ascontiguousarray(d, dtype=np.float32)
-        far = np.array(tmax, dtype=np.float32)  # a copy: Embree overwrites it
+        reuse = scratch_tmax and tmax.dtype == np.float32 and tmax.flags.c_contiguous
+        far = tmax if reuse else np.array(tmax, dtype=np.float32)
         out = np.empty(n, bool)
 
         def run(a, b):
@@ -187,6 +191,6 @@ class NumpyTracer:
         self.rays_traced += n
         return HitBatch(best, bu, bv, best_t)
 
-    def occluded(self, o, d, tmax):
+    def occluded(self, o, d, tmax, scratch_tmax: bool = False):
         h = self.intersect(o, d, tmax)
         return h.tri >= 0

@@ -170,7 +170,7 @@ class PathTracer:
                 with _Timer(st, "shadow"):
                     live = K.compact_index(valid)
                     if len(live):
-                        occ = self.tracer.occluded(*K.gather_rays32(live, so32, sd32, st32))
+                        occ = self.tracer.occluded(*K.gather_rays32(live, so32, sd32, st32), scratch_tmax=True)
                         st.rays["shadow"] += len(live)
                         K.add_unoccluded(L, idx, live, occ, contrib)
 
