@@ -27,7 +27,7 @@ import numpy as np
 from .. import rng
 from ..kernels import path_kernels as K
 from ..styles.base import Theta
-from .path_tree import PathState, PathTreeIntegrator
+from .path_tree import PathTreeIntegrator
 from .path_wavefront import _Timer
 
 ROUGH = 0.05
@@ -155,13 +155,7 @@ class NRCSampler(PathTreeIntegrator):
             cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
         n = n_paths
         ss = self.styleset
-        flags = np.zeros(n, np.int64) if (ss.any_flags or "flags" in self.needs) else None
-        occ = np.zeros((n, len(sc.materials.names)), np.int32) if "occurrence" in self.needs else None
-        pixel = None
-        if "pixel" in self.needs:
-            pixel = np.stack([(pix % sc.width) + rng.uniform(key, rng.DIM_FILM_X),
-                              (pix // sc.width) + rng.uniform(key, rng.DIM_FILM_Y)], axis=-1)
-        ps = PathState(flags, occ, pixel)
+        ps = self.path_state(pix, key)
         beta = np.ones((n, 3))
         eta = np.ones(n)
         prev_pdf = np.ones(n)
@@ -266,24 +260,11 @@ class CachedIntegrator(NRCSampler):
         self.cache_queries = 0
 
     def trace_samples(self, flat, spp, seed):
-        sc = self.scene
         st = self.stats
-        cam = sc.camera
         n = len(flat)
-        with _Timer(st, "camera"):
-            o, d, o32, d32, t32, key = K.camera_rays(
-                flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
-                cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
-        ss = self.styleset
-        flags = np.zeros(n, np.int64) if (ss.any_flags or "flags" in self.needs) else None
-        occ = np.zeros((n, len(sc.materials.names)), np.int32) if "occurrence" in self.needs else None
-        pixel = None
-        if "pixel" in self.needs:
-            pix = flat // spp
-            pixel = np.stack([(pix % sc.width) + rng.uniform(key, rng.DIM_FILM_X),
-                              (pix // sc.width) + rng.uniform(key, rng.DIM_FILM_Y)], axis=-1)
+        o, d, o32, d32, t32, key = self.camera_rays(flat, spp, seed)
         self._aovs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.full(n, -1, dtype=np.int64))
-        L = self._chain(o, d, o32, d32, t32, key, np.arange(n), PathState(flags, occ, pixel), 0)
+        L = self._chain(o, d, o32, d32, t32, key, np.arange(n), self.path_state(flat // spp, key), 0)
         bad = ~np.all(np.isfinite(L), axis=1)
         if np.any(bad):
             st.nan_caught += int(bad.sum())

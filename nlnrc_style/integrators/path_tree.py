@@ -143,29 +143,30 @@ class PathTreeIntegrator(PathTracer):
         return None  # aux_frame, lifted_s: slots for feature lines and tone
 
     # -- samples --------------------------------------------------------------------------------
-    def trace_samples(self, flat: np.ndarray, spp: int, seed: int):
-        sc = self.scene
-        st = self.stats
-        cam = sc.camera
-        n = len(flat)
+    def path_state(self, pixel: np.ndarray, key: np.ndarray) -> PathState:
+        """Initial path state of camera paths through flat pixel indices ``pixel`` (n,)."""
         from .. import rng
 
-        with _Timer(st, "camera"):
-            o, d, o32, d32, t32, key = K.camera_rays(
-                flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
-                cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
+        sc = self.scene
+        n = len(pixel)
         ss = self.styleset
         flags = np.zeros(n, np.int64) if (ss.any_flags or "flags" in self.needs) else None
         occ = np.zeros((n, len(sc.materials.names)), np.int32) if "occurrence" in self.needs else None
-        pixel = None
+        film = None
         if "pixel" in self.needs:
-            pix = flat // spp
-            pixel = np.stack([(pix % sc.width) + rng.uniform(key, rng.DIM_FILM_X),
-                              (pix // sc.width) + rng.uniform(key, rng.DIM_FILM_Y)], axis=-1)
+            film = np.stack([(pixel % sc.width) + rng.uniform(key, rng.DIM_FILM_X),
+                             (pixel // sc.width) + rng.uniform(key, rng.DIM_FILM_Y)], axis=-1)
+        return PathState(flags, occ, film)
+
+    def trace_samples(self, flat: np.ndarray, spp: int, seed: int):
+        st = self.stats
+        n = len(flat)
+        o, d, o32, d32, t32, key = self.camera_rays(flat, spp, seed)
+        ps = self.path_state(flat // spp, key)
         self._aovs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.full(n, -1, dtype=np.int64))
         self._extra = {k: np.zeros(n) for k in self.film_extras}
         root = np.arange(n)
-        L = self._subpaths(o, d, o32, d32, t32, key, root, 0, PathState(flags, occ, pixel), np.ones((n, 3)),
+        L = self._subpaths(o, d, o32, d32, t32, key, root, 0, ps, np.ones((n, 3)),
                            np.ones(n), np.ones(n, bool), top=True)
         bad = ~np.all(np.isfinite(L), axis=1)
         if np.any(bad):

@@ -102,17 +102,20 @@ class PathTracer:
             stats.interrupted = True
         return film
 
+    def camera_rays(self, flat: np.ndarray, spp: int, seed: int):
+        """Camera rays and path keys of flat sample indices: (o, d, o32, d32, tmax32, key)."""
+        sc = self.scene
+        cam = sc.camera
+        with _Timer(self.stats, "camera"):
+            return K.camera_rays(flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R,
+                                 cam.origin, cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
+
     def trace_samples(self, flat: np.ndarray, spp: int, seed: int):
         """Trace camera paths for flat sample indices; returns per-sample
         ``(rgb (n, 3), albedo (n, 3), normal (n, 3), depth (n,), shape_id (n,))``."""
-        sc = self.scene
         st = self.stats
-        cam = sc.camera
         n = len(flat)
-        with _Timer(st, "camera"):
-            o, d, o32, d32, t32, key = K.camera_rays(
-                flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
-                cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
+        o, d, o32, d32, t32, key = self.camera_rays(flat, spp, seed)
         L = np.zeros((n, 3))
         aovs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.full(n, -1, dtype=np.int64))
         self._trace(o, d, o32, d32, t32, key, np.arange(n), L, aovs)
@@ -170,7 +173,7 @@ class PathTracer:
                 with _Timer(st, "shadow"):
                     live = K.compact_index(valid)
                     if len(live):
-                        occ = self.tracer.occluded(*K.gather_rays32(live, so32, sd32, st32), scratch_tmax=True)
+                        occ = self.tracer.occluded(*K.gather_rays(live, so32, sd32, st32), scratch_tmax=True)
                         st.rays["shadow"] += len(live)
                         K.add_unoccluded(L, idx, live, occ, contrib)
 

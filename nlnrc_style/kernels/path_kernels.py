@@ -2,11 +2,10 @@
 
 Each kernel processes one wavefront (n live paths at the same depth) with ``prange``:
 
-* :func:`interact_emit` - hit point, normals, frame, material, and MIS-weighted emission of
-  area lights reached by BSDF sampling;
-* :func:`light_sample` - next-event estimation: pick an emitter, sample it, evaluate the BSDF,
-  weight with the power heuristic; returns the unoccluded contribution and the shadow ray;
-* :func:`scatter` - BSDF sampling, throughput update, Russian roulette and the spawned ray.
+* :func:`shade` - the base tracer's whole vertex: interaction, MIS-weighted emission, light
+  sampling (the shadow ray and its contribution), BSDF sampling and Russian roulette;
+* :func:`interact_terms`, :func:`light_terms`, :func:`scatter` - the same steps apart, for the
+  path tree and the cache, which need the emitted radiance and the vertex between them.
 
 Scene data arrive as the arrays of :class:`SceneArrays`. Random dimensions follow
 :mod:`nlnrc_style.rng`.
@@ -116,50 +115,6 @@ def emission_mis(prev_delta, prev_pdf, t, cos_o, area, n_emitters):
     return power_heuristic(prev_pdf, t * t / (cos_o * area * n_emitters))
 
 
-@nb.njit(parallel=True, **JIT)
-def interact_emit(tri, u, v, t, d, beta, prev_pdf, prev_delta, count_emission, L, idx, geo,
-                  em_radiance, em_area, n_emitters, env_radiance, has_env, write_aov,
-                  aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo, cam_origin, cam_forward):
-    """Surface interactions of the rays of a wavefront and the emission they see.
-
-    Adds MIS-weighted emission (area lights hit by BSDF sampling, the environment for escaped
-    rays) times ``beta`` to ``L[idx]``; at the camera vertex (``write_aov``) fills the AOVs.
-    Returns p (n, 3), ng (n, 3), frame (n, 3, 3) rows s, t, n (n = shading normal, flipped to the
-    viewer for two-sided materials), wo_local (n, 3), material (n,) (-1 for a miss)."""
-    n = tri.shape[0]
-    p = np.empty((n, 3))
-    ng = np.empty((n, 3))
-    frame = np.empty((n, 3, 3))
-    wo_l = np.empty((n, 3))
-    mat = np.empty(n, np.int64)
-    for i in nb.prange(n):
-        f = tri[i]
-        j = idx[i]
-        if f < 0:
-            mat[i] = -1
-            if has_env and count_emission:
-                w = 1.0 if prev_delta[i] else power_heuristic(prev_pdf[i], INV_FOUR_PI / n_emitters)
-                for c in range(3):
-                    L[j, c] += beta[i, c] * env_radiance[c] * w
-            continue
-        px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(geo, f, u[i], v[i], d[i, 0], d[i, 1], d[i, 2])
-        # Emission is seen on the front side of the (oriented) shading normal.
-        if count_emission and e >= 0 and cos_o > 0.0:
-            w = emission_mis(prev_delta[i], prev_pdf[i], t[i], cos_o, em_area[e], n_emitters)
-            for c in range(3):
-                L[j, c] += beta[i, c] * em_radiance[e, c] * w
-        nx, ny, nz = store_vertex(i, geo, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l)
-        mat[i] = m
-        if write_aov:
-            for c in range(3):
-                aov_albedo[j, c] = mat_albedo[m, c]
-            aov_normal[j, 0], aov_normal[j, 1], aov_normal[j, 2] = nx, ny, nz
-            aov_depth[j] = ((px - cam_origin[0]) * cam_forward[0] + (py - cam_origin[1]) * cam_forward[1]
-                            + (pz - cam_origin[2]) * cam_forward[2])
-            aov_shape[j] = sh
-    return p, ng, frame, wo_l, mat
-
-
 @nb.njit(**JIT)
 def _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent):
     side = 1.0 if dx * ngx + dy * ngy + dz * ngz >= 0.0 else -1.0
@@ -243,40 +198,6 @@ def nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, code, prm):
 
 
 @nb.njit(parallel=True, **JIT)
-def light_sample(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, mat_smooth, lights,
-                 tri_p, tri_ng, extent):
-    """Next-event estimation at n vertices.
-
-    Returns contrib (n, 3) (0 where not applicable), shadow origins (n, 3), directions (n, 3),
-    tmax (n,) and ``valid`` (n,) bool (a shadow ray must be traced)."""
-    n = p.shape[0]
-    ne = lights[0].shape[0]
-    contrib = np.zeros((n, 3))
-    so = np.empty((n, 3))
-    sd = np.empty((n, 3))
-    tmax = np.zeros(n)
-    valid = np.zeros(n, np.bool_)
-    base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
-    for i in nb.prange(n):
-        m = mat[i]
-        if ne == 0 or m < 0 or not mat_smooth[m]:
-            continue
-        px, py, pz = p[i, 0], p[i, 1], p[i, 2]
-        ok, dx, dy, dz, lr, lg, lb, pdf, dist, delta, e, f, qx, qy, qz = sample_emitter(
-            lights, key[i], base, px, py, pz, tri_p, tri_ng, extent)
-        fr, fg, fb = nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, mat_code[m], mat_prm[m])
-        cr, cg, cb = beta[i, 0] * fr * lr, beta[i, 1] * fg * lg, beta[i, 2] * fb * lb
-        if cr > 0.0 or cg > 0.0 or cb > 0.0:
-            contrib[i, 0], contrib[i, 1], contrib[i, 2] = cr, cg, cb
-            ox, oy, oz = _spawn(px, py, pz, ng[i, 0], ng[i, 1], ng[i, 2], dx, dy, dz, extent)
-            so[i, 0], so[i, 1], so[i, 2] = ox, oy, oz
-            sd[i, 0], sd[i, 1], sd[i, 2] = dx, dy, dz
-            tmax[i] = dist
-            valid[i] = True
-    return contrib, so, sd, tmax, valid
-
-
-@nb.njit(parallel=True, **JIT)
 def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mat_code, mat_prm, rr_active, extent):
     """BSDF sampling, throughput update and Russian roulette.
 
@@ -342,7 +263,7 @@ def compact_index(mask):
 
 @nb.njit(parallel=True, **JIT)
 def gather_rays(sel, o, d, tmax):
-    """float32 ray arrays (and float32 tmax) of the selected rows, for Embree."""
+    """float32 ray arrays (and float32 tmax) of the selected rows (any input precision), for Embree."""
     n = sel.shape[0]
     o32 = np.empty((n, 3), np.float32)
     d32 = np.empty((n, 3), np.float32)
@@ -459,7 +380,7 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
 def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, em_radiance, em_area,
                    n_emitters, write_aov, root, aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo,
                    cam_origin, cam_forward):
-    """Like :func:`interact_emit`, but returns the emission instead of accumulating it.
+    """Surface interactions and the emission they see, kept apart from any accumulator.
 
     Returns p, ng, frame, wo_local, material (-1 = miss), shape, emitter, Le (n, 3) (unweighted,
     0 when not seen) and w_bsdf (n,), the MIS weight of BSDF sampling for that emission."""
@@ -600,7 +521,7 @@ def shade(tri, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, L, depth, 
           aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo, cam_origin, cam_forward):
     """One fused vertex of the plain path tracer: interaction, emission, light sampling and BSDF
     sampling with Russian roulette, without storing the vertex (same maths as
-    :func:`interact_emit`, :func:`light_sample` and :func:`scatter` in sequence).
+:func:`interact_terms`, :func:`light_terms` and :func:`scatter` in sequence).
 
     Adds emission to ``L[idx]``. Returns the shadow rays (float32 origins, directions, tmax), their
     contributions and ``valid`` flags, and the continuation (o, d float64 and float32, beta, eta,
@@ -702,19 +623,3 @@ def shade(tri, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, L, depth, 
             delta_new[i] = r[7]
             alive[i] = True
     return so, sd, st, contrib, valid, o_new, d_new, b_new, e_new, pdf_new, delta_new, alive
-
-
-@nb.njit(parallel=True, **JIT)
-def gather_rays32(sel, o, d, tmax):
-    """Rows ``sel`` of float32 ray arrays."""
-    n = sel.shape[0]
-    o2 = np.empty((n, 3), np.float32)
-    d2 = np.empty((n, 3), np.float32)
-    t2 = np.empty(n, np.float32)
-    for i in nb.prange(n):
-        j = sel[i]
-        for c in range(3):
-            o2[i, c] = o[j, c]
-            d2[i, c] = d[j, c]
-        t2[i] = tmax[j]
-    return o2, d2, t2

@@ -101,25 +101,11 @@ class Direct(Estimator):
         return self.style(state["m_mean"], theta)
 
 
-class Mean(Estimator):
-    """The sample mean: an unbiased estimate of E[X] (the identity g)."""
+class Mean(Direct):
+    """The sample mean: an unbiased estimate of E[X] (direct application of the identity)."""
 
     def __init__(self, n_samples: int):
-        self.n_samples = n_samples
-
-    def begin(self, n, keys):
-        st = {"n": n}
-        _Moments.begin(st, n)
-        return st
-
-    def counts(self, state):
-        return np.full(state["n"], self.n_samples)
-
-    def push(self, state, j, x, sel):
-        _Moments.push(state, x, sel)
-
-    def finish(self, state, theta=None):
-        return state["m_mean"]
+        super().__init__(n_samples, lambda I, theta: I)
 
 
 def _esp_push(e: np.ndarray, x: np.ndarray, sel: np.ndarray, kmax: int) -> None:
