@@ -1,5 +1,5 @@
 # Exact vs cached on the cel-shaded Cornell box, cel at the first hit (later vertices
-# unstyled), so a near-unbiased exact reference (N = 1024) is affordable. With cel at every
+# unstyled), so a near-unbiased exact reference (N = 256, 32 spp) is affordable. With cel at every
 # depth (configs/cel-cornell.yaml) the exact reference's cost grows exponentially with depth.
 description: Cel-shaded Cornell box for the exact-vs-cached benchmark (128x128).
 scene: cornell-box
@@ -19,17 +19,17 @@ cache:
   network: {otype: FullyFusedMLP, activation: ReLU, output_activation: None, n_neurons: 64, n_hidden_layers: 4}
   optimizer:
     otype: EMA
-    decay: 0.95
+    decay: 0.99
     nested:
       otype: ExponentialDecay
       decay_interval: 50
       decay_base: 0.99
-      nested: {otype: Adam, learning_rate: 0.01, beta1: 0.9, beta2: 0.99, epsilon: 1.0e-8}
+      nested: {otype: Adam, learning_rate: 0.005, beta1: 0.9, beta2: 0.99, epsilon: 1.0e-8}
 training: {iterations: 800, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}
 compare:
-  reference_spp: 4
-  reference_inner_samples: [1024]
+  reference_spp: 32
+  reference_inner_samples: [256]
   exact_spp: [1, 2, 4, 8, 16, 64, 256]
-  train_iterations: [50, 100, 200, 400, 800]
-  cached_spp: 4
+  train_iterations: [50, 100, 200, 400]
+  cached_spp: 16
