@@ -92,23 +92,38 @@ class HashGrid(nn.Module):
         self.tables = nn.Parameter(torch.empty(n_levels, self.T, self.F).uniform_(-1e-4, 1e-4))
         corners = torch.tensor([[(c >> k) & 1 for k in range(3)] for c in range(8)], dtype=torch.int64)
         self.register_buffer("corners", corners)
+        self.register_buffer("res_t", torch.tensor(self.res, dtype=torch.float32))
+        self.register_buffer("res1", torch.tensor(self.res, dtype=torch.int64) + 1)
+        self.register_buffer("offs", torch.tensor([0, 1], dtype=torch.int64))
+        # Coarse levels (a prefix, resolutions increase) fit in the table and are indexed densely.
+        self.n_dense = sum(1 for r in self.res if (r + 1) ** 3 <= self.T)
+        self.register_buffer("level_offset", torch.arange(n_levels, dtype=torch.int64) * self.T)
 
     def forward(self, x):
-        outs = []
-        for lvl, r in enumerate(self.res):
-            pos = x * r
-            base = torch.floor(pos).to(torch.int64)
-            frac = pos - base
-            idx = base[:, None, :] + self.corners[None]  # (n, 8, 3)
-            if (r + 1) ** 3 <= self.T:
-                h = idx[..., 0] + (r + 1) * (idx[..., 1] + (r + 1) * idx[..., 2])
-            else:
-                h = (idx[..., 0] * self.PRIMES[0]) ^ (idx[..., 1] * self.PRIMES[1]) ^ (idx[..., 2] * self.PRIMES[2])
-            h = torch.remainder(h, self.T)
-            w = torch.where(self.corners[None].bool(), frac[:, None, :], 1.0 - frac[:, None, :]).prod(-1)
-            feat = self.tables[lvl][h]  # (n, 8, F)
-            outs.append((feat * w[..., None]).sum(1))
-        return torch.cat(outs, dim=-1)
+        # All levels at once. Per level and axis only the two lattice coordinates around x are
+        # formed; the 8 corner indices and trilinear weights come from broadcasting them.
+        pos = x[:, None, :] * self.res_t[None, :, None]  # (n, L, 3)
+        base = torch.floor(pos)
+        frac = pos - base
+        b = base.to(torch.int64)[..., None] + self.offs  # (n, L, 3, 2): lower / upper coordinate
+        bx, by, bz = b[:, :, 0], b[:, :, 1], b[:, :, 2]  # (n, L, 2) each
+        nd = self.n_dense
+        parts = []
+        if nd:
+            r1 = self.res1[:nd][None, :, None]
+            parts.append((bz[:, :nd, :, None, None] * r1[..., None, None] ** 2
+                          + by[:, :nd, None, :, None] * r1[..., None, None]
+                          + bx[:, :nd, None, None, :]).reshape(len(x), nd, 8))
+        if nd < self.n_levels:
+            hx, hy, hz = bx[:, nd:] * self.PRIMES[0], by[:, nd:] * self.PRIMES[1], bz[:, nd:] * self.PRIMES[2]
+            parts.append((hz[:, :, :, None, None] ^ hy[:, :, None, :, None] ^ hx[:, :, None, None, :])
+                         .reshape(len(x), self.n_levels - nd, 8))
+        h = torch.remainder(torch.cat(parts, dim=1), self.T) + self.level_offset[None, :, None]
+        wl = torch.stack([1.0 - frac, frac], dim=-1)  # (n, L, 3, 2)
+        w = (wl[:, :, 2, :, None, None] * wl[:, :, 1, None, :, None] * wl[:, :, 0, None, None, :]).reshape(
+            len(x), self.n_levels, 8)
+        feat = self.tables.view(-1, self.F)[h]  # (n, L, 8, F)
+        return (feat * w[..., None]).sum(2).flatten(1)
 
 
 class Composite(nn.Module):

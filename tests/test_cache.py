@@ -48,6 +48,14 @@ def test_hash_grid_interpolates_and_trains():
     assert torch.allclose(hg(x + 1e-6), y, atol=1e-6)
     y.sum().backward()
     assert hg.tables.grad is not None and hg.tables.grad.abs().sum() > 0
+    # At a lattice point of the dense level 0 (resolution 4) the output is that vertex's entry.
+    with torch.no_grad():
+        hg.tables.uniform_(-1, 1)
+        v = hg(torch.tensor([[1 / 4, 2 / 4, 3 / 4]]))[0, :2]
+        assert torch.allclose(v, hg.tables[0, 1 + 5 * (2 + 5 * 3)], atol=1e-6)
+        # Midway between two lattice points along x: the mean of their entries.
+        m = hg(torch.tensor([[1.5 / 4, 2 / 4, 3 / 4]]))[0, :2]
+        assert torch.allclose(m, 0.5 * (hg.tables[0, 1 + 5 * 17] + hg.tables[0, 2 + 5 * 17]), atol=1e-6)
 
 
 def test_composite_splits_inputs_and_checks_widths():
