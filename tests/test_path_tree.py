@@ -239,3 +239,15 @@ def test_peak_memory_does_not_grow_with_inner_samples():
     # Batches of 65536 samples: storing all 32 children would need ~8x the memory of 4.
     assert d32 < 1.5 * d4 + 20000, (d4, d32)
     assert d4 > 10000  # the measurement sees the render's working memory (> 10 MB)
+
+
+def test_path_tree_output_does_not_depend_on_batch_size(cornell_dict):
+    s = cornell(cornell_dict, width=6, height=5, spp=2, max_depth=4)
+    styles = {"c": {"type": "cel"}}
+    binds = [{"bsdf": b, "style": "c"} for b in ("white", "red", "green")]
+    a = tree(s, styles, binds, inner=(4, 2, 1)).render(2, 3).images()
+    it = tree(s, styles, binds, inner=(4, 2, 1))
+    it.batch_size = 8  # other batches and other groups of child indices
+    b = it.render(2, 3).images()
+    for k in ("rgb", "tree_nodes", "style_evals", "inner_variance"):
+        assert np.array_equal(a[k], b[k]), k
