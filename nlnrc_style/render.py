@@ -109,8 +109,8 @@ def prepare(config: str, opts: RenderOptions):
                           overrides={k[len("scene."):]: v for k, v in scene_over.items()})
     sd = apply_cli_overrides(sd, sopts, scene_src)
     scene = load_scene_dict(sd, source=scene_src, base_dir=base_dir)
-    styles = {name: make_style(sdict, f"styles.{name}", name) for name, sdict in cfg.styles.items()}
     try:
+        styles = {name: make_style(sdict, f"styles.{name}", name) for name, sdict in cfg.styles.items()}
         styleset = StyleSet(scene, styles, [BindingSpec(**b.model_dump()) for b in cfg.bindings],
                             cfg.global_style, cfg.exact.stylize_emitters, source=path)
     except ConfigError as e:

@@ -72,19 +72,35 @@ def read_config_file(path: str) -> dict:
 
 
 def set_dotted(d: dict, dotted: str, value: Any, source: str = "--set", create: bool = False) -> None:
-    """Set ``d[a][b][c] = value`` for ``dotted = "a.b.c"``. Missing parents fail, unless
-    ``create`` (typed run configs, whose validation then rejects unknown keys)."""
-    parts = dotted.split(".")
+    """Set ``d[a][b][c] = value`` for ``dotted = "a.b.c"``; list items as ``a[0].b`` or ``a.0.b``.
+
+    Missing parents fail, unless ``create`` (typed run configs, whose validation then rejects
+    unknown keys)."""
+    import re
+
+    parts = [p for p in re.split(r"\.|\[(\d+)\]", dotted) if p]
     cur = d
-    for i, p in enumerate(parts[:-1]):
-        if isinstance(cur, dict) and p not in cur and create:
+    for i, p in enumerate(parts):
+        last = i == len(parts) - 1
+        where = dotted if last else ".".join(parts[:i + 1])
+        if isinstance(cur, list):
+            if not p.isdigit() or int(p) >= len(cur):
+                raise ConfigError(f"no item {p!r} in a list of {len(cur)}", dotted, source)
+            if last:
+                cur[int(p)] = value
+                return
+            cur = cur[int(p)]
+            continue
+        if not isinstance(cur, dict):
+            raise ConfigError(f"{'.'.join(parts[:i])!r} is not a mapping", dotted, source)
+        if last:
+            cur[p] = value
+            return
+        if p not in cur:
+            if not create:
+                raise ConfigError(f"no such key {where!r} to override", dotted, source)
             cur[p] = {}
-        if not isinstance(cur, dict) or p not in cur:
-            raise ConfigError(f"no such key {'.'.join(parts[:i + 1])!r} to override", dotted, source)
         cur = cur[p]
-    if not isinstance(cur, dict):
-        raise ConfigError(f"{'.'.join(parts[:-1])!r} is not a mapping", dotted, source)
-    cur[parts[-1]] = value
 
 
 def _type_of(d: Any, key: str, allowed: tuple[str, ...], what: str) -> str:

@@ -93,3 +93,14 @@ def test_every_config_renders_as_it_is(name, tmp_path):
                  "--out", str(tmp_path / "c.exr"), "--no-progress"]) == 0
     rep = json.loads((tmp_path / "c.report.json").read_text())
     assert rep["counters"]["nan_caught"] == 0 and max(rep["image_mean_rgb"]) > 0
+
+
+def test_set_reaches_list_items_and_names_them(tmp_path, capsys):
+    assert main(["render", "configs/cel-cornell.yaml", "--set", "bindings[0].style=nope", "--no-progress"]) == 2
+    assert "bindings[0].style: unknown style 'nope' (defined: cel)" in capsys.readouterr().err
+    assert main(["render", "configs/cel-cornell.yaml", "--set", "bindings.5.style=x", "--no-progress"]) == 2
+    assert "no item '5' in a list of 3" in capsys.readouterr().err
+    out = tmp_path / "o.exr"
+    assert main(["render", "cornell-box", "--set", "white.reflectance.value[0]=0.25", "--spp", "1", "--width", "4",
+                 "--height", "4", "--out", str(out), "--no-progress"]) == 0
+    assert "- 0.25" in (tmp_path / "o.config.yaml").read_text()

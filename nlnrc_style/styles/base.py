@@ -144,8 +144,8 @@ def pydantic_error(e: ValidationError, key: str, model: type[BaseModel] | None =
     """The first pydantic error as a one-line ConfigError with the dotted path, the value and,
     for unknown keys, the allowed ones."""
     err = e.errors()[0]
-    loc = ".".join(str(x) for x in err["loc"])
-    where = f"{key}.{loc}" if key and loc else (key or loc)
+    loc = "".join(f"[{x}]" if isinstance(x, int) else f".{x}" for x in err["loc"]).lstrip(".")
+    where = (f"{key}{loc}" if loc.startswith("[") else f"{key}.{loc}") if key and loc else (key or loc)
     if err["type"] == "extra_forbidden":
         allowed = ""
         if model is not None and len(err["loc"]) == 1:
