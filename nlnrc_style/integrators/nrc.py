@@ -137,10 +137,9 @@ class NRCSampler(PathTreeIntegrator):
     # -- training paths -----------------------------------------------------------------------
     def training_paths(self, n_paths: int, seed: int, iteration: int) -> TrainingPaths:
         """Trace ``n_paths`` full paths from uniformly random pixels (no Russian roulette)."""
-        sc = self.scene
-        self.stats = self.stats if hasattr(self, "stats") else None
         from .path_wavefront import RenderStats
 
+        sc = self.scene
         st = self.stats = RenderStats()
         cam = sc.camera
         integ = sc.integrator
@@ -149,10 +148,10 @@ class NRCSampler(PathTreeIntegrator):
         # Random pixels: a counter-based stream of the iteration.
         ikey = rng.path_keys(seed ^ 0x5EED, np.arange(n_paths), np.full(n_paths, iteration))
         pix = np.minimum((rng.uniform(ikey, 0) * n_pix).astype(np.int64), n_pix - 1)
-        flat = pix * (1 << 20) + iteration  # spp = 2^20 slots: distinct camera samples per iteration
-        o, d, o32, d32, t32, key = K.camera_rays(
-            flat, 1 << 20, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
-            cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
+        # A distinct camera sample for every (iteration, path), even when two paths pick one pixel.
+        slots = 1 << 36
+        flat = pix * slots + (iteration * n_paths + np.arange(n_paths)) % slots
+        o, d, o32, d32, t32, key = self.camera_rays(flat, slots, seed)
         n = n_paths
         ss = self.styleset
         ps = self.path_state(pix, key)
