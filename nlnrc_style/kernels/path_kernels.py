@@ -197,6 +197,32 @@ def nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, code, prm):
     return fr * w, fg * w, fb * w
 
 
+@nb.njit(inline="always", **JIT)
+def continue_path(k, base, code, prm, wlx, wly, wlz, s, tt, nx, ny, nz, br, bg, bb, eta, rr_active):
+    """Sample the BSDF in the frame (s, t, n), update throughput and eta, play Russian roulette.
+
+    Returns (dx, dy, dz, br, bg, bb, eta, pdf, delta, alive) with d the world direction."""
+    ul = uniform(k, base + OFF_BSDF_LOBE)
+    u1 = uniform(k, base + OFF_BSDF_U)
+    u2 = uniform(k, base + OFF_BSDF_U + 1)
+    r = bsdf_sample(code, prm, wlx, wly, wlz, ul, u1, u2)
+    wx, wy, wz = r[0], r[1], r[2]
+    dx = wx * s[0] + wy * tt[0] + wz * nx
+    dy = wx * s[1] + wy * tt[1] + wz * ny
+    dz = wx * s[2] + wy * tt[2] + wz * nz
+    br, bg, bb = br * r[3], bg * r[4], bb * r[5]
+    et = eta * r[8]
+    bmax = max(br, bg, bb)
+    ok = bmax > 0.0
+    if ok and rr_active:
+        q = min(bmax * et * et, 0.95)
+        if uniform(k, base + OFF_RR) < q:
+            br, bg, bb = br / q, bg / q, bb / q
+        else:
+            ok = False
+    return dx, dy, dz, br, bg, bb, et, r[6], r[7], ok
+
+
 @nb.njit(parallel=True, **JIT)
 def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mat_code, mat_prm, rr_active, extent):
     """BSDF sampling, throughput update and Russian roulette.
@@ -219,31 +245,18 @@ def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mat_code, mat_prm, r
         if m < 0:
             alive[i] = False
             continue
-        ul = uniform(k, base + OFF_BSDF_LOBE)
-        u1 = uniform(k, base + OFF_BSDF_U)
-        u2 = uniform(k, base + OFF_BSDF_U + 1)
-        r = bsdf_sample(mat_code[m], mat_prm[m], wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], ul, u1, u2)
-        wx, wy, wz = r[0], r[1], r[2]
-        dx = wx * frame[i, 0, 0] + wy * frame[i, 1, 0] + wz * frame[i, 2, 0]
-        dy = wx * frame[i, 0, 1] + wy * frame[i, 1, 1] + wz * frame[i, 2, 1]
-        dz = wx * frame[i, 0, 2] + wy * frame[i, 1, 2] + wz * frame[i, 2, 2]
-        br, bg, bb = beta[i, 0] * r[3], beta[i, 1] * r[4], beta[i, 2] * r[5]
-        et = eta[i] * r[8]
-        bmax = max(br, bg, bb)
-        ok = bmax > 0.0
-        if ok and rr_active:
-            q = min(bmax * et * et, 0.95)
-            if uniform(k, base + OFF_RR) < q:
-                br, bg, bb = br / q, bg / q, bb / q
-            else:
-                ok = False
+        s = (frame[i, 0, 0], frame[i, 0, 1], frame[i, 0, 2])
+        tt = (frame[i, 1, 0], frame[i, 1, 1], frame[i, 1, 2])
+        dx, dy, dz, br, bg, bb, et, pd, dl, ok = continue_path(
+            k, base, mat_code[m], mat_prm[m], wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], s, tt, frame[i, 2, 0],
+            frame[i, 2, 1], frame[i, 2, 2], beta[i, 0], beta[i, 1], beta[i, 2], eta[i], rr_active)
         ox, oy, oz = _spawn(p[i, 0], p[i, 1], p[i, 2], ng[i, 0], ng[i, 1], ng[i, 2], dx, dy, dz, extent)
         o_new[i, 0], o_new[i, 1], o_new[i, 2] = ox, oy, oz
         d_new[i, 0], d_new[i, 1], d_new[i, 2] = dx, dy, dz
         b_new[i, 0], b_new[i, 1], b_new[i, 2] = br, bg, bb
         e_new[i] = et
-        pdf[i] = r[6]
-        delta[i] = r[7]
+        pdf[i] = pd
+        delta[i] = dl
         alive[i] = ok
     return o_new, d_new, b_new, e_new, pdf, delta, alive
 
@@ -595,31 +608,16 @@ def shade(tri, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, L, depth, 
                     st[i] = dist
                     valid[i] = True
         # BSDF sampling, then Russian roulette.
-        ul = uniform(k, base + OFF_BSDF_LOBE)
-        u1 = uniform(k, base + OFF_BSDF_U)
-        u2 = uniform(k, base + OFF_BSDF_U + 1)
-        r = bsdf_sample(mat_code[m], mat_prm[m], wlx, wly, wlz, ul, u1, u2)
-        wx, wy, wz = r[0], r[1], r[2]
-        dx = wx * s[0] + wy * tt[0] + wz * nx
-        dy = wx * s[1] + wy * tt[1] + wz * ny
-        dz = wx * s[2] + wy * tt[2] + wz * nz
-        br, bg, bb = beta[i, 0] * r[3], beta[i, 1] * r[4], beta[i, 2] * r[5]
-        et = eta[i] * r[8]
-        bmax = max(br, bg, bb)
-        ok = bmax > 0.0
-        if ok and rr_active:
-            q = min(bmax * et * et, 0.95)
-            if uniform(k, base + OFF_RR) < q:
-                br, bg, bb = br / q, bg / q, bb / q
-            else:
-                ok = False
+        dx, dy, dz, br, bg, bb, et, pd, dl, ok = continue_path(
+            k, base, mat_code[m], mat_prm[m], wlx, wly, wlz, s, tt, nx, ny, nz, beta[i, 0], beta[i, 1], beta[i, 2],
+            eta[i], rr_active)
         if ok:
             ox, oy, oz = _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent)
             o_new[i, 0], o_new[i, 1], o_new[i, 2] = ox, oy, oz
             d_new[i, 0], d_new[i, 1], d_new[i, 2] = dx, dy, dz
             b_new[i, 0], b_new[i, 1], b_new[i, 2] = br, bg, bb
             e_new[i] = et
-            pdf_new[i] = r[6]
-            delta_new[i] = r[7]
+            pdf_new[i] = pd
+            delta_new[i] = dl
             alive[i] = True
     return so, sd, st, contrib, valid, o_new, d_new, b_new, e_new, pdf_new, delta_new, alive
