@@ -57,6 +57,12 @@ class _Moments:
 
     @staticmethod
     def push(state, x, sel):
+        if len(sel) == len(state["m_n"]):  # every node (sel is sorted, so it is all of them): in place
+            state["m_n"] += 1.0
+            dlt = x - state["m_mean"]
+            state["m_mean"] += dlt / state["m_n"][:, None]
+            state["m_m2"] += dlt * (x - state["m_mean"])
+            return
         k = state["m_n"][sel] + 1.0
         mean = state["m_mean"][sel]
         dlt = x - mean
