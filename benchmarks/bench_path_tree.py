@@ -4,7 +4,8 @@ path tracer's, in one run.
 Cel shading (SRE S5.2) on the Cornell box, styled at the first vertex only (``then: disable``,
 so children are ordinary paths): for N = 1, 4, 16, 64 it prints rays traced, seconds, rays/s
 and the mean absolute error against an N = 256 reference with the same camera samples. The
-base path tracer renders the same scene with enough samples for a comparable ray count.
+base path tracer renders the same scene with enough samples for a comparable ray count. Each
+time is the best of 3 runs.
 Target: path-tree rays/s >= 80 % of the base tracer's.
 
     python benchmarks/bench_path_tree.py [--size 128] [--spp 4]
@@ -28,11 +29,16 @@ from nlnrc_style.styles.binding import BindingSpec, StyleSet
 from nlnrc_style.tracing import EmbreeTracer
 
 
-def run(integrator, spp, seed=0):
-    st = RenderStats()
-    t0 = time.perf_counter()
-    img = integrator.render(spp, seed, stats=st).images()
-    return img, time.perf_counter() - t0, sum(st.rays.values())
+def run(integrator, spp, seed=0, repeat=1):
+    """Render ``repeat`` times; the best time (least disturbed by the shared machine) counts."""
+    best = None
+    for _ in range(repeat):
+        st = RenderStats()
+        t0 = time.perf_counter()
+        img = integrator.render(spp, seed, stats=st).images()
+        t = time.perf_counter() - t0
+        best = t if best is None else min(best, t)
+    return img, best, sum(st.rays.values())
 
 
 def main(argv=None):
@@ -60,12 +66,12 @@ def main(argv=None):
     print(f"{'N':>4} {'rays':>11} {'seconds':>8} {'Mrays/s':>8} {'nodes/spl':>9} {'MAE vs ref':>11}")
     rates = {}
     for n in (1, 4, 16, 64):
-        img, t, rays = run(tree(n), args.spp)
+        img, t, rays = run(tree(n), args.spp, repeat=3)
         rates[n] = rays / t
         mae = np.abs(img["rgb"] - ref["rgb"]).mean()
         print(f"{n:>4} {rays:>11,} {t:>8.2f} {rays / t / 1e6:>8.2f} {img['tree_nodes'].mean():>9.1f} {mae:>11.5f}")
     # The base tracer on about the ray count of N = 16.
-    _, t_b, rays_b = run(base, args.spp * 16)
+    _, t_b, rays_b = run(base, args.spp * 16, repeat=3)
     rate_b = rays_b / t_b
     print(f"base path tracer: {rays_b:,} rays in {t_b:.2f} s = {rate_b / 1e6:.2f} Mrays/s")
     for n in (4, 16, 64):
