@@ -7,7 +7,9 @@ threads) with embreex alone, and prints the ratio.
 When ``mitsuba`` is installed it renders the same scene dict with ``scalar_rgb`` and prints the
 time ratio and the image difference.
 
-    python benchmarks/bench_cornell.py [--spp 64] [--size 256] [--no-mitsuba]
+    python benchmarks/bench_cornell.py [--spp 64] [--size 256] [--repeat 3] [--no-mitsuba]
+
+Each renderer's time is the best of ``--repeat`` runs.
 """
 
 from __future__ import annotations
@@ -89,7 +91,7 @@ def raw_embree(scene, recorded, total_closest, total_shadow, threads=2, chunk=tr
     return t1 - t0, t2 - t1
 
 
-def mitsuba_render(scene_dict, spp):
+def mitsuba_render(scene_dict, spp, repeat=1):
     try:
         import mitsuba as mi
     except ImportError:
@@ -105,9 +107,13 @@ def mitsuba_render(scene_dict, spp):
     del T
     sc = mi.load_dict(d)
     mi.render(sc, spp=1)  # warm up
-    t0 = time.perf_counter()
-    img = np.array(mi.render(sc, spp=spp))
-    return img, time.perf_counter() - t0
+    best = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        img = np.array(mi.render(sc, spp=spp))
+        t = time.perf_counter() - t0
+        best = t if best is None else min(best, t)
+    return img, best
 
 
 def main(argv=None):
@@ -115,6 +121,7 @@ def main(argv=None):
     ap.add_argument("--spp", type=int, default=64)
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--no-mitsuba", action="store_true")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per renderer; the best time counts")
     args = ap.parse_args(argv)
 
     d = read_config_file(os.path.join(BUILTIN_DIR, "cornell-box.yaml"))
@@ -125,10 +132,15 @@ def main(argv=None):
     pt = PathTracer(scene, tracer)
     pt.render(1, 1)  # compile kernels / warm caches outside the timing
     tracer.closest.clear(), tracer.shadow.clear()
-    stats = RenderStats()
-    t0 = time.perf_counter()
-    film = pt.render(args.spp, 0, stats=stats)
-    wall = time.perf_counter() - t0
+    # Best of ``--repeat`` runs for both renderers: the least disturbed by the shared machine.
+    wall = None
+    for _ in range(args.repeat):
+        tracer.closest.clear(), tracer.shadow.clear()
+        stats = RenderStats()
+        t0 = time.perf_counter()
+        film = pt.render(args.spp, 0, stats=stats)
+        t = time.perf_counter() - t0
+        wall = t if wall is None else min(wall, t)
     img = film.images()["rgb"]
     n_samples = args.size * args.size * args.spp
     rays = dict(stats.rays)
@@ -142,7 +154,8 @@ def main(argv=None):
     mean = img.reshape(-1, 3).mean(axis=0)
     print(f"  image mean RGB: {mean[0]:.5f} {mean[1]:.5f} {mean[2]:.5f}")
 
-    tc, ts = raw_embree(scene, tracer, n_closest, n_shadow)
+    raw = [raw_embree(scene, tracer, n_closest, n_shadow) for _ in range(args.repeat)]
+    tc, ts = min(raw, key=sum)
     raw_rate = n_rays / (tc + ts)
     print(f"raw embreex on the same {n_rays / 1e6:.2f} M rays ({tc:.2f} s closest, {ts:.2f} s occluded): "
           f"{raw_rate / 1e6:.2f} M rays/s")
@@ -150,7 +163,7 @@ def main(argv=None):
     print(f"path tracer rays/s / raw embreex rays/s = {ratio:.2f} (target >= 0.60)")
 
     if not args.no_mitsuba:
-        res = mitsuba_render(d, args.spp)
+        res = mitsuba_render(d, args.spp, args.repeat)
         if res is None:
             print("mitsuba not installed: skipped the Mitsuba 3 comparison (pip install '.[mitsuba]')")
         else:
