@@ -81,6 +81,12 @@ def power_heuristic(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(s > 0.0, a2 / np.where(s > 0.0, s, 1.0), 0.0)
 
 
+def env_mis_weight(prev_pdf: np.ndarray, prev_delta: np.ndarray, n_emitters: int) -> np.ndarray:
+    """MIS weight of constant-environment light reached by BSDF sampling, against light sampling
+    (uniform sphere, 1 / n_emitters selection); 1 after a delta lobe or at the camera. (n,)"""
+    return np.where(prev_delta, 1.0, power_heuristic(prev_pdf, np.full(len(prev_pdf), 0.25 / np.pi / n_emitters)))
+
+
 def emitter_pdf_area(scene, emitter: np.ndarray, t: np.ndarray, cos_l: np.ndarray) -> np.ndarray:
     """Solid-angle density with which light sampling would pick a point on area emitter ``emitter``
     seen at distance t with cosine cos_l (includes 1 / n_emitters)."""

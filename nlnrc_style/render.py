@@ -14,7 +14,7 @@ from . import __version__
 from .errors import ConfigError
 from .integrators import PathTracer, RenderStats
 from .outputs import write_exr, write_json, write_png, write_text
-from .scene_loader import load_scene_dict, read_config_file, set_dotted
+from .scene_loader import apply_overrides, load_scene_dict, read_config_file
 from .tracing import EmbreeTracer
 
 BUILTIN_DIR = os.path.join(os.path.dirname(__file__), "builtin_configs")
@@ -54,11 +54,7 @@ class RenderOptions:
 
 def apply_cli_overrides(d: dict, opts: RenderOptions, source: str) -> dict:
     """Apply ``--set`` pairs, then ``--spp/--width/--height`` to a scene dict (in place)."""
-    for k, v in (opts.overrides or {}).items():
-        try:
-            set_dotted(d, k, v)
-        except ConfigError as e:
-            raise e.with_source(source) from None
+    apply_overrides(d, opts.overrides, source)
     sensor = next((v for v in d.values() if isinstance(v, dict) and v.get("type") in ("perspective", "thinlens")),
                   None)
     if sensor is not None:
@@ -97,11 +93,7 @@ def prepare(config: str, opts: RenderOptions):
     run_over, scene_over = {}, {}
     for k, v in (opts.overrides or {}).items():
         (scene_over if k.startswith("scene.") and not isinstance(raw.get("scene"), dict) else run_over)[k] = v
-    for k, v in run_over.items():
-        try:
-            set_dotted(raw, k, v, create=True)
-        except ConfigError as e:
-            raise e.with_source(path) from None
+    apply_overrides(raw, run_over, path, create=True)
     cfg = parse_run_config(raw, path)
     sd, scene_src, base_dir = resolve_scene_ref(cfg, path)
     r = cfg.render

@@ -13,7 +13,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from .errors import ConfigError
-from .scene_loader import read_config_file, set_dotted
+from .scene_loader import read_config_file
 from .styles.base import pydantic_error
 
 
@@ -109,17 +109,6 @@ class RunConfig(_Model):
 
 def is_run_config(d: dict) -> bool:
     return "scene" in d and d.get("type") != "scene"
-
-
-def load_run_config(path: str, overrides: dict | None = None) -> tuple[RunConfig, dict]:
-    """Read and validate a run config (after ``--set`` overrides). Returns (config, raw dict)."""
-    d = read_config_file(path)
-    for k, v in (overrides or {}).items():
-        try:
-            set_dotted(d, k, v)
-        except ConfigError as e:
-            raise e.with_source(path) from None
-    return parse_run_config(d, path), d
 
 
 def parse_run_config(d: dict, source: str = "<dict>") -> RunConfig:

@@ -103,6 +103,16 @@ def set_dotted(d: dict, dotted: str, value: Any, source: str = "--set", create: 
         cur = cur[p]
 
 
+def apply_overrides(d: dict, overrides: dict[str, Any] | None, source: str, create: bool = False) -> dict:
+    """Apply dotted ``--set`` overrides to ``d`` in place; errors name ``source``. Returns ``d``."""
+    for k, v in (overrides or {}).items():
+        try:
+            set_dotted(d, k, v, create=create)
+        except ConfigError as e:
+            raise e.with_source(source) from None
+    return d
+
+
 def _type_of(d: Any, key: str, allowed: tuple[str, ...], what: str) -> str:
     if not isinstance(d, dict):
         raise ConfigError(f"expected a {what} object (a mapping with 'type'), got {d!r}", key)
@@ -410,12 +420,7 @@ def load_scene_dict(d: dict, source: str = "<dict>", base_dir: str = ".") -> Sce
 
 def load_scene_file(path: str, overrides: dict[str, Any] | None = None) -> Scene:
     """Load a YAML / JSON scene file, applying dotted ``overrides`` (``--set``) first."""
-    d = read_config_file(path)
-    for k, v in (overrides or {}).items():
-        try:
-            set_dotted(d, k, v)
-        except ConfigError as e:
-            raise e.with_source(path) from None
+    d = apply_overrides(read_config_file(path), overrides, path)
     return load_scene_dict(d, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
 
 

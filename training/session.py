@@ -28,7 +28,7 @@ def open_session(config: str, opts: RenderOptions | None = None) -> Session:
     import dataclasses
 
     from nlnrc_style.run_config import RunConfig, is_run_config, parse_run_config
-    from nlnrc_style.scene_loader import read_config_file, set_dotted
+    from nlnrc_style.scene_loader import apply_overrides, read_config_file
     from nlnrc_style.styles.binding import StyleSet
 
     opts = opts or RenderOptions()
@@ -44,9 +44,7 @@ def open_session(config: str, opts: RenderOptions | None = None) -> Session:
         opts = dataclasses.replace(opts, overrides={k: v for k, v in over.items() if k not in run_over})
     path, scene, make, resolved, mode, seed = prepare(config, opts)
     if mode != "exact":
-        raw = {"scene": resolved["scene"]}
-        for k, v in run_over.items():
-            set_dotted(raw, k, v, create=True)
+        raw = apply_overrides({"scene": resolved["scene"]}, run_over, path, create=True)
         make.cfg = parse_run_config(raw, path)
         make.styleset = StyleSet(scene, {}, [], None)
         resolved = {"run": raw, "scene": resolved["scene"]}

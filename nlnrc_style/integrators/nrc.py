@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import rng
+from ..interaction import env_mis_weight
 from ..kernels import path_kernels as K
 from ..styles.base import Theta
 from .path_tree import PathTreeIntegrator
@@ -176,7 +177,7 @@ class NRCSampler(PathTreeIntegrator):
             miss = np.nonzero(mat < 0)[0]
             # Escaped rays: environment light for the previous vertex.
             if sc.env is not None and count_em and len(miss):
-                w = np.where(prev_delta[miss], 1.0, _power(prev_pdf[miss], 0.25 / np.pi / n_em))
+                w = env_mis_weight(prev_pdf[miss], prev_delta[miss], n_em)
                 has_prev = prev_row[miss] >= 0
                 esc_parts.append((prev_row[miss][has_prev], (beta[miss] * sc.env.radiance * w[:, None])[has_prev]))
             if ps.occ is not None:
@@ -295,7 +296,7 @@ class CachedIntegrator(NRCSampler):
         hit = np.nonzero(mat >= 0)[0]
         miss = np.nonzero(mat < 0)[0]
         if sc.env is not None and count_em and len(miss):
-            w = np.where(prev_delta[miss], 1.0, _power(prev_pdf[miss], 0.25 / np.pi / n_em))
+            w = env_mis_weight(prev_pdf[miss], prev_delta[miss], n_em)
             out[miss] = sc.env.radiance * w[:, None]
         if not len(hit):
             return out
@@ -387,7 +388,7 @@ class CachedIntegrator(NRCSampler):
             h = np.nonzero(mat2 >= 0)[0]
             miss = np.nonzero(mat2 < 0)[0]
             if sc.env is not None and len(miss):
-                w = np.where(prev_delta[miss], 1.0, _power(prev_pdf[miss], 0.25 / np.pi / n_em))
+                w = env_mis_weight(prev_pdf[miss], prev_delta[miss], n_em)
                 x[idx[miss]] += beta[miss] * sc.env.radiance * w[:, None]
             if len(h):
                 if psk.occ is not None:
@@ -407,8 +408,3 @@ class CachedIntegrator(NRCSampler):
                 x[idx[h]] += beta[h] * G
         return x.reshape(K_, m, 3).mean(axis=0)
 
-
-def _power(a, b):
-    a2 = a * a
-    s = a2 + b * b
-    return np.where(s > 0.0, a2 / np.where(s > 0.0, s, 1.0), 0.0)

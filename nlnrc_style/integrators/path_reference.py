@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import rng
-from ..interaction import emitter_pdf_area, power_heuristic, sample_lights, surface_interaction
+from ..interaction import emitter_pdf_area, env_mis_weight, power_heuristic, sample_lights, surface_interaction
 from ..tracing import spawn_origin
 
 
@@ -28,7 +28,7 @@ def _radiance(scene, tracer, o, d, tmax, key) -> np.ndarray:
         visible = not (integ.hide_emitters and depth == 0)
         if hits.tri[0] < 0:
             if scene.env is not None and visible:
-                w = 1.0 if prev_delta else power_heuristic(np.array([prev_pdf]), np.array([0.25 / np.pi / n_em]))[0]
+                w = env_mis_weight(np.array([prev_pdf]), np.array([prev_delta]), n_em)[0]
                 L += beta * scene.env.radiance * w
             break
         si = surface_interaction(scene, hits, d)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..interaction import env_mis_weight
 from ..kernels import path_kernels as K
 from ..styles.base import Theta
 from ..styles.estimators import Chebyshev, Direct, PowerSeries, inner_variance
@@ -208,7 +209,7 @@ class PathTreeIntegrator(PathTracer):
                 st.vertices += int(hit.sum())
                 if sc.env is not None and count_em and not np.all(hit):
                     mi = np.nonzero(~hit)[0]
-                    w = np.where(prev_delta[mi], 1.0, _power(prev_pdf[mi], 0.25 / np.pi / n_em))
+                    w = env_mis_weight(prev_pdf[mi], prev_delta[mi], n_em)
                     value[slot[mi]] += beta[mi] * sc.env.radiance * w[:, None]
                 if ps.occ is not None:
                     hi = np.nonzero(hit)[0]
@@ -401,8 +402,3 @@ class PathTreeIntegrator(PathTracer):
             self._extra["inner_variance"][r] = inner_variance(state)
         return Lv
 
-
-def _power(a, b):
-    a2 = a * a
-    s = a2 + b * b
-    return np.where(s > 0.0, a2 / np.where(s > 0.0, s, 1.0), 0.0)
