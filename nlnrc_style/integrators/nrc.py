@@ -332,20 +332,12 @@ class CachedIntegrator(NRCSampler):
 
     def _continue(self, sel, depth, p, ng, frame, wo_l, mat, key, root, ps):
         """Smooth vertex of a chain: light sampling + one BSDF sample, traced on explicitly."""
-        sc = self.scene
-        m = len(sel)
-        x = np.zeros((m, 3))
+        x = np.zeros((len(sel), 3))
         pa, nga, fra, woa, mat_a, _, ka = K.gather_vertices(sel, p, ng, frame, wo_l, mat, np.zeros((len(p), 3)), key)
         ps_a = ps.take(sel)
-        if len(sc.emitters):
-            self._nee(ka, depth, pa, nga, fra, woa, mat_a, np.ones((m, 3)), x, np.arange(m), root[sel], ps_a)
-        o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
-            ka, depth, pa, nga, fra, woa, mat_a, np.ones((m, 3)), np.ones(m), sc.mat_code, sc.mat_prm, False,
-            sc.extent)
-        keep = K.compact_index(alive)
-        if len(keep):
-            o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, kk = K.compact_paths(
-                keep, o, d, beta, eta, prev_pdf, prev_delta, np.arange(m), ka)
+        cont = self._one_bounce(ka, depth, (pa, nga, fra, woa, mat_a), x, root[sel], ps_a, False)
+        if cont is not None:
+            o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep = cont
             x[idx] += beta * self._chain(o, d, o32, d32, None, kk, root[sel][keep], ps_a.take(keep), depth + 1,
                                          prev_pdf, prev_delta)
         return x
@@ -362,18 +354,11 @@ class CachedIntegrator(NRCSampler):
         pa, nga, fra, woa, mat_a, _, ka = K.gather_vertices(sel[rows], p, ng, frame, wo_l, mat,
                                                             np.zeros((len(p), 3)), key)
         kj = K.child_keys(ka, child, 0xCAC4E + depth)
-        mm = len(rows)
-        x = np.zeros((mm, 3))
+        x = np.zeros((len(rows), 3))
         ps_a = ps.take(sel[rows])
-        if len(sc.emitters):
-            self._nee(kj, depth, pa, nga, fra, woa, mat_a, np.ones((mm, 3)), x, np.arange(mm), root[sel][rows], ps_a)
-        o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
-            kj, depth, pa, nga, fra, woa, mat_a, np.ones((mm, 3)), np.ones(mm), sc.mat_code, sc.mat_prm, False,
-            sc.extent)
-        keep = K.compact_index(alive)
-        if len(keep):
-            o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, kk = K.compact_paths(
-                keep, o, d, beta, eta, prev_pdf, prev_delta, np.arange(mm), kj)
+        cont = self._one_bounce(kj, depth, (pa, nga, fra, woa, mat_a), x, root[sel][rows], ps_a, False)
+        if cont is not None:
+            o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep = cont
             with _Timer(st, "intersect"):
                 hits = self.tracer.intersect(o32, d32, None)
                 st.rays["bounce"] += len(keep)

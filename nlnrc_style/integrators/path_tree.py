@@ -352,6 +352,29 @@ class PathTreeIntegrator(PathTracer):
             out[gi] = Lv
         return out
 
+    def _one_bounce(self, keys, depth, verts, x, root, ps, rr_active):
+        """Light sampling into ``x`` and one BSDF sample from gathered vertices (throughput 1).
+
+        verts = (p, ng, frame, wo_local, material) of m vertices ; x : (m, 3) accumulator ;
+        returns the live continuation (o, d, o32, d32, beta, prev_pdf, prev_delta, rows of x, keys,
+        kept indices) or None when every sample died."""
+        sc = self.scene
+        pa, nga, fra, woa, mat_a = verts
+        m = len(pa)
+        ones = np.ones((m, 3))
+        if len(sc.emitters):
+            self._nee(keys, depth, pa, nga, fra, woa, mat_a, ones, x, np.arange(m), root, ps)
+        with _Timer(self.stats, "bsdf_sampling"):
+            o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
+                keys, depth, pa, nga, fra, woa, mat_a, ones, np.ones(m), sc.mat_code, sc.mat_prm, rr_active,
+                sc.extent)
+            keep = K.compact_index(alive)
+        if not len(keep):
+            return None
+        o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, kk = K.compact_paths(
+            keep, o, d, beta, eta, prev_pdf, prev_delta, np.arange(m), keys)
+        return o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep
+
     def _inner(self, k, style, v, th, depth, p, ng, frame, wo_l, mat, le, key, r, ps):
         """Run the estimator of style k at vertices v: N_d children each.
 
@@ -376,20 +399,11 @@ class PathTreeIntegrator(PathTracer):
             with _Timer(st, "tree_gather"):
                 pa, nga, fra, woa, mat_a, x, ka = K.gather_vertices(v[rows], p, ng, frame, wo_l, mat, le, key)
                 kj = K.child_keys(ka, child, SALT_CHILD + depth)
-                m = len(rows)
-                slot = np.arange(m)
-                ones = np.ones((m, 3))
                 ps_a = psv.take(rows)
-            if len(sc.emitters):
-                self._nee(kj, depth, pa, nga, fra, woa, mat_a, ones, x, slot, r[rows], ps_a)
-            with _Timer(st, "bsdf_sampling"):
-                o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
-                    kj, depth, pa, nga, fra, woa, mat_a, ones, np.ones(m),
-                    sc.mat_code, sc.mat_prm, depth + 1 >= integ.rr_depth, sc.extent)
-                keep = K.compact_index(alive)
-            if len(keep):
-                o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, kk = K.compact_paths(
-                    keep, o, d, beta, eta, prev_pdf, prev_delta, slot, kj)
+            cont = self._one_bounce(kj, depth, (pa, nga, fra, woa, mat_a), x, r[rows], ps_a,
+                                    depth + 1 >= integ.rr_depth)
+            if cont is not None:
+                o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep = cont
                 x[idx] += self._subpaths(o, d, o32, d32, None, kk, r[rows][keep], depth + 1, ps_a.take(keep),
                                          beta, prev_pdf, prev_delta)
             start = 0
