@@ -128,19 +128,24 @@ def fresnel_conductor(cos_i, eta, k):
 
 
 @nb.njit(**JIT)
-def square_to_cosine_hemisphere(u1, u2):
+def concentric_disk(u1, u2):
+    """Shirley-Chiu concentric map of [0, 1)^2 to the unit disk: (x, y)."""
     a = 2.0 * u1 - 1.0
     b = 2.0 * u2 - 1.0
     if a == 0.0 and b == 0.0:
-        return 0.0, 0.0, 1.0
+        return 0.0, 0.0
     if abs(a) > abs(b):
         r = a
         phi = (math.pi / 4.0) * (b / a)
     else:
         r = b
         phi = (math.pi / 2.0) - (math.pi / 4.0) * (a / b)
-    x = r * math.cos(phi)
-    y = r * math.sin(phi)
+    return r * math.cos(phi), r * math.sin(phi)
+
+
+@nb.njit(**JIT)
+def square_to_cosine_hemisphere(u1, u2):
+    x, y = concentric_disk(u1, u2)
     return x, y, math.sqrt(max(0.0, 1.0 - x * x - y * y))
 
 

@@ -19,7 +19,7 @@ import numba as nb
 import numpy as np
 
 from . import JIT
-from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample
+from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample, concentric_disk
 from .rng_kernels import GOLDEN, mix64, uniform
 
 EM_AREA, EM_CONSTANT, EM_POINT = 0, 1, 2
@@ -356,17 +356,8 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
         z = 1.0
         ox = oy = 0.0
         if aperture > 0.0:
-            a = 2.0 * uniform(k, 2) - 1.0
-            b = 2.0 * uniform(k, 3) - 1.0
-            if a == 0.0 and b == 0.0:
-                r = phi = 0.0
-            elif abs(a) > abs(b):
-                r = a
-                phi = (math.pi / 4.0) * (b / a)
-            else:
-                r = b
-                phi = (math.pi / 2.0) - (math.pi / 4.0) * (a / b)
-            ox, oy = aperture * r * math.cos(phi), aperture * r * math.sin(phi)
+            dx, dy = concentric_disk(uniform(k, 2), uniform(k, 3))
+            ox, oy = aperture * dx, aperture * dy
             x, y, z = x * focus - ox, y * focus - oy, focus
         ln = math.sqrt(x * x + y * y + z * z)
         x, y, z = x / ln, y / ln, z / ln
