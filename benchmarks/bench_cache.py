@@ -38,14 +38,15 @@ def main(argv=None):
     t = s.side.training
     tp = tr.sampler.training_paths(t.paths_per_iter, t.seed, 10**6)
     x = torch.from_numpy(tr.cache.spec.build(tp.records))
-    y = torch.from_numpy(tr.sampler.targets(tp, tr.cache.predict(x, use_ema=False).numpy().astype(np.float64))
-                         .astype(np.float32))
+    fac = tr.cache.factors(tp.records)
+    pred = tr.cache.predict(x, use_ema=False, factors=fac).numpy().astype(np.float64)
+    y = torch.from_numpy(tr.sampler.targets(tp, pred).astype(np.float32))
     gen = np.random.default_rng(0)
     steps = 40
     t0 = time.perf_counter()
     for _ in range(steps):
         idx = torch.from_numpy(gen.integers(0, len(y), t.batch_size))
-        tr.cache.train_step(x[idx], y[idx])
+        tr.cache.train_step(x[idx], y[idx], None if fac is None else (fac[0][idx], fac[1][idx]))
     t_in = time.perf_counter() - t0
     xb, yb = x[: t.batch_size].clone(), y[: t.batch_size].clone()
     t0 = time.perf_counter()

@@ -2,6 +2,12 @@
 
 ``NeuralRadianceCache.query(records)`` implements the renderer's ``RadianceCache`` protocol:
 it predicts the unstylized inner expectation I(v) (n, 3) with the EMA weights.
+
+With ``factorize`` (the default) the prediction is I = Le + max(albedo, ALBEDO_FLOOR) * net(x):
+the vertex's own emission is known exactly and the albedo factor is taken out of what the network
+learns (the reflectance factorization of Mueller et al. 2021, NRC, section 5), so the network
+fits a function that is smooth across material boundaries. The floor keeps reflection learnable on
+surfaces whose albedo AOV is (near) zero, e.g. the specular lobe of a black plastic.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ DEFAULT_OPTIMIZER = {"otype": "EMA", "decay": 0.95, "nested": {
     "otype": "ExponentialDecay", "decay_start": 0, "decay_interval": 50, "decay_base": 0.995,
     "nested": {"otype": "Adam", "learning_rate": 1e-3, "beta1": 0.9, "beta2": 0.99, "epsilon": 1e-8}}}
 INFER_CHUNK = 1 << 16
+ALBEDO_FLOOR = 0.05
 
 
 class Model(nn.Module):
@@ -51,13 +58,17 @@ class NeuralRadianceCache:
     spec : FeatureSpec
     encoding, network, loss, optimizer : tiny-cuda-nn JSON dicts (None = defaults)
     seed : int, parameter initialisation
+    factorize : predict Le + max(albedo, ALBEDO_FLOOR) * net(x) instead of net(x)
     """
 
     def __init__(self, spec: FeatureSpec, encoding: dict | None = None, network: dict | None = None,
-                 loss: dict | None = None, optimizer: dict | None = None, seed: int = 0, bfloat16: bool = False):
+                 loss: dict | None = None, optimizer: dict | None = None, seed: int = 0, bfloat16: bool = False,
+                 factorize: bool = True):
         self.spec = spec
+        self.factorize = factorize
         self.cfg = {"encoding": encoding or spec.default_encoding(), "network": network or DEFAULT_NETWORK,
-                    "loss": loss or {"otype": "RelativeL2"}, "optimizer": optimizer or DEFAULT_OPTIMIZER}
+                    "loss": loss or {"otype": "RelativeL2"}, "optimizer": optimizer or DEFAULT_OPTIMIZER,
+                    "factorize": factorize}
         torch.manual_seed(seed)
         enc = make_encoding(self.cfg["encoding"], spec.width)
         self.model = Model(enc, make_mlp(self.cfg["network"], enc.n_output_dims))
@@ -84,13 +95,17 @@ class NeuralRadianceCache:
         k = max(0, self.step - o["decay_start"]) // o["decay_interval"]
         return o["lr"] * o["decay_base"] ** k
 
-    def train_step(self, x: torch.Tensor, y: torch.Tensor) -> float:
-        """One Adam step on inputs x (b, F) and targets y (b, 3); returns the loss."""
+    def train_step(self, x: torch.Tensor, y: torch.Tensor, factors=None) -> float:
+        """One Adam step on inputs x (b, F) and targets y (b, 3); ``factors`` = (scale, offset)
+        (b, 3) each from :meth:`factors` (None: no factorization). Returns the loss."""
         for g in self.optimizer.param_groups:
             g["lr"] = self.lr()
         self.model.train()
         self.optimizer.zero_grad(set_to_none=True)
-        loss = self.loss_fn(self.model(x), y)
+        out = self.model(x)
+        if factors is not None:
+            out = factors[1] + factors[0] * out
+        loss = self.loss_fn(out, y)
         loss.backward()
         self.optimizer.step()
         if self.ema is not None:
@@ -103,8 +118,19 @@ class NeuralRadianceCache:
     def features(self, records) -> torch.Tensor:
         return torch.from_numpy(self.spec.build(records))
 
+    def factors(self, records) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """(scale, offset) float32 (n, 3): max(albedo, ALBEDO_FLOOR) and the emission; None when
+        the cache does not factorize."""
+        if not self.factorize:
+            return None
+        scale = np.maximum(records.albedo, ALBEDO_FLOOR).astype(np.float32)
+        le = records.emission
+        offset = np.zeros_like(scale) if le is None else np.asarray(le, np.float32)
+        return torch.from_numpy(scale), torch.from_numpy(offset)
+
     @torch.no_grad()
-    def predict(self, x: torch.Tensor, use_ema: bool = True) -> torch.Tensor:
+    def predict(self, x: torch.Tensor, use_ema: bool = True, factors=None) -> torch.Tensor:
+        """I (n, 3) for inputs x (n, F); ``factors`` as in :meth:`train_step`."""
         model = self.model
         if use_ema and self.ema is not None:
             if self._ema_dirty:
@@ -120,15 +146,19 @@ class NeuralRadianceCache:
                     outs.append(model(xb).float())
             else:
                 outs.append(model(xb))
-        return torch.cat(outs) if outs else torch.zeros((0, 3))
+        out = torch.cat(outs) if outs else torch.zeros((0, 3))
+        if factors is not None:
+            out = factors[1] + factors[0] * out
+        return out
 
     def query(self, records) -> np.ndarray:
         """RadianceCache protocol: predicted I(v) (n, 3) with the EMA weights."""
-        return self.predict(self.features(records)).numpy().astype(np.float64)
+        return self.predict(self.features(records), factors=self.factors(records)).numpy().astype(np.float64)
 
     def query_current(self, records) -> np.ndarray:
         """Prediction of the current (non-EMA) weights, used for bootstrapped targets."""
-        return self.predict(self.features(records), use_ema=False).numpy().astype(np.float64)
+        return self.predict(self.features(records), use_ema=False,
+                            factors=self.factors(records)).numpy().astype(np.float64)
 
     # -- checkpoints ------------------------------------------------------------------------------
     def state(self) -> dict:
@@ -174,6 +204,7 @@ def load_checkpoint(path: str, spec: FeatureSpec | None = None, scene_hash: str 
         raise ConfigError(f"checkpoint's cache inputs {saved.names()} (width {saved.width}) differ from this "
                           f"scene's {spec.names()} (width {spec.width})", source=path)
     c = st["cache_cfg"]
-    cache = NeuralRadianceCache(saved, c["encoding"], c["network"], c["loss"], c["optimizer"], seed, bfloat16)
+    cache = NeuralRadianceCache(saved, c["encoding"], c["network"], c["loss"], c["optimizer"], seed, bfloat16,
+                                c.get("factorize", False))
     cache.load_state(st)
     return cache, st

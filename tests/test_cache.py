@@ -123,6 +123,7 @@ def test_checkpoint_round_trip_and_mismatch(tmp_path):
     x = torch.rand(32, tr.cache.spec.width)
     cache, _ = load_checkpoint(path, tr.cache.spec, s.scene_hash)
     assert torch.equal(cache.predict(x), tr.cache.predict(x)) and cache.step == tr.cache.step
+    assert cache.factorize and tr.cache.factorize
     with pytest.raises(ConfigError, match="trained on another scene or styles"):
         load_checkpoint(path, tr.cache.spec, "0" * 16)
     other = copy.deepcopy(tr.cache.spec)
@@ -132,6 +133,26 @@ def test_checkpoint_round_trip_and_mismatch(tmp_path):
     (tmp_path / "junk.ckpt").write_bytes(b"not a checkpoint")
     with pytest.raises(ConfigError, match="cannot read checkpoint"):
         load_checkpoint(str(tmp_path / "junk.ckpt"))
+
+
+def test_factorized_prediction_is_emission_plus_albedo_times_network(tmp_path):
+    s = session("cel-cornell", **{"training.paths_per_iter": 512})
+    tr = Trainer(s, str(tmp_path))
+    rec = tr.sampler.training_paths(512, 0, 0).records
+    assert rec.emission is not None and np.any(rec.emission.max(axis=1) > 1.0)  # some paths saw the light
+    x = tr.cache.features(rec)
+    net = tr.cache.predict(x).numpy()
+    q = tr.cache.query(rec)
+    expect = rec.emission + np.maximum(rec.albedo, 0.05) * net
+    assert np.allclose(q, expect, rtol=1e-5, atol=1e-6)
+    # A network that outputs 0 predicts exactly the emission: the light's own radiance is not learned.
+    with torch.no_grad():
+        for prm in tr.cache.ema_model.parameters():
+            prm.zero_()
+    tr.cache._ema_dirty = False
+    assert np.array_equal(tr.cache.query(rec), rec.emission.astype(np.float32).astype(np.float64))
+    plain = NeuralRadianceCache(tr.cache.spec, factorize=False)
+    assert np.allclose(plain.query(rec), plain.predict(x).numpy())
 
 
 @pytest.mark.parametrize("name", CONFIGS)

@@ -28,6 +28,8 @@ class CacheConfig(_Model):
     network: dict[str, Any] | None = None
     loss: dict[str, Any] | None = None
     optimizer: dict[str, Any] | None = None
+    #: Predict Le + max(albedo, 0.05) * network (NRC's reflectance factorization) instead of I.
+    factorize: bool = True
     seed: int = 0
 
 

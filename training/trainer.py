@@ -30,7 +30,7 @@ def make_cache(session: Session) -> NeuralRadianceCache:
     spec = FeatureSpec.for_scene(session.scene, session.styleset)
     enc = c.encoding or spec.default_encoding(c.encodings)
     return NeuralRadianceCache(spec, enc, c.network, c.loss, c.optimizer, seed=c.seed,
-                               bfloat16=session.side.cached.bfloat16)
+                               bfloat16=session.side.cached.bfloat16, factorize=c.factorize)
 
 
 class Trainer:
@@ -83,16 +83,20 @@ class Trainer:
         t0 = time.perf_counter()
         tp = self.sampler.training_paths(t.paths_per_iter, t.seed, self.iteration)
         x = torch.from_numpy(self.cache.spec.build(tp.records))
-        pred = self.cache.predict(x, use_ema=False).numpy().astype(np.float64)
+        fac = self.cache.factors(tp.records)
+        pred = self.cache.predict(x, use_ema=False, factors=fac).numpy().astype(np.float64)
         T = self.sampler.targets(tp, pred)
         ok = np.all(np.isfinite(T), axis=1)
-        x, y = x[torch.from_numpy(ok)], torch.from_numpy(T[ok].astype(np.float32))
+        okt = torch.from_numpy(ok)
+        x, y = x[okt], torch.from_numpy(T[ok].astype(np.float32))
+        fac = None if fac is None else (fac[0][okt], fac[1][okt])
         gen = np.random.default_rng([t.seed, self.iteration])
         losses = []
         for _ in range(t.batches_per_iter):
             idx = torch.from_numpy(gen.integers(0, len(y), min(t.batch_size, len(y)) if len(y) else 0))
             if len(idx):
-                losses.append(self.cache.train_step(x[idx], y[idx]))
+                fb = None if fac is None else (fac[0][idx], fac[1][idx])
+                losses.append(self.cache.train_step(x[idx], y[idx], fb))
         dt = time.perf_counter() - t0
         self.train_seconds += dt
         self.iteration += 1

@@ -40,7 +40,8 @@ class VertexRecords:
 
     p, normal, wo : (n, 3) ; roughness : (n,) ; albedo : (n, 3) ; depth : (n,) int ;
     material, shape : (n,) int ; flags : (n,) int or None ; pixel : (n, 2) or None ;
-    occurrence : (n,) int or None ; uv : (n, 2) or None."""
+    occurrence : (n,) int or None ; uv : (n, 2) or None ; emission : (n, 3) radiance the vertex
+    emits towards wo (part of I(v)), or None."""
 
     p: np.ndarray
     normal: np.ndarray
@@ -54,6 +55,7 @@ class VertexRecords:
     pixel: np.ndarray | None = None
     occurrence: np.ndarray | None = None
     uv: np.ndarray | None = None
+    emission: np.ndarray | None = None
 
     def __len__(self):
         return len(self.p)
@@ -63,7 +65,7 @@ class VertexRecords:
 
     def _fields(self):
         return (self.p, self.normal, self.wo, self.roughness, self.albedo, self.depth, self.material, self.shape,
-                self.flags, self.pixel, self.occurrence, self.uv)
+                self.flags, self.pixel, self.occurrence, self.uv, self.emission)
 
     @staticmethod
     def concat(parts: list["VertexRecords"]) -> "VertexRecords":
@@ -105,7 +107,8 @@ class NRCSampler(PathTreeIntegrator):
         super().__init__(*a, **k)
         self._extra = {}
 
-    def records_of(self, p, frame, d, mat, shape, depth, ps, hits, sel) -> VertexRecords:
+    def records_of(self, p, frame, d, mat, shape, depth, ps, hits, sel, le) -> VertexRecords:
+        """Cache records of the rows ``sel`` of a wavefront; ``le`` (n, 3) is the emission seen."""
         sc = self.scene
         need = self.needs
         uv = None
@@ -117,7 +120,7 @@ class NRCSampler(PathTreeIntegrator):
             depth=np.full(len(sel), depth), material=m, shape=shape[sel],
             flags=None if ps.flags is None else ps.flags[sel].copy(),
             pixel=None if ps.pixel is None else ps.pixel[sel],
-            occurrence=None if ps.occ is None else ps.occ[sel, m], uv=uv)
+            occurrence=None if ps.occ is None else ps.occ[sel, m], uv=uv, emission=le[sel])
 
     def styles_at(self, mat, shape, depth, flags) -> np.ndarray:
         ss = self.styleset
@@ -187,7 +190,7 @@ class NRCSampler(PathTreeIntegrator):
             has_prev = prev_row[hit] >= 0
             nxt_parts.append((prev_row[hit][has_prev], rows[has_prev]))
             bnext_parts.append((prev_row[hit][has_prev], beta[hit][has_prev]))
-            rec = self.records_of(p, frame, d, mat, shape, depth, ps, hits, hit)
+            rec = self.records_of(p, frame, d, mat, shape, depth, ps, hits, hit, le)
             parts.append(rec)
             les.append(le[hit])
             wbs.append(w_b[hit])
@@ -302,7 +305,7 @@ class CachedIntegrator(NRCSampler):
             return out
         if ps.occ is not None:
             ps.occ[hit, mat[hit]] += 1
-        rec = self.records_of(p, frame, d, mat, shape, depth, ps, hits, hit)
+        rec = self.records_of(p, frame, d, mat, shape, depth, ps, hits, hit, le)
         style = self.styles_at(mat[hit], shape[hit], depth, rec.flags)
         if ps.flags is not None and self.styleset.any_flags:
             ps.flags[hit] = self.styleset.update_flags(mat[hit], shape[hit], ps.flags[hit])
@@ -378,7 +381,7 @@ class CachedIntegrator(NRCSampler):
             if len(h):
                 if psk.occ is not None:
                     psk.occ[h, mat2[h]] += 1
-                rec = self.records_of(p2, fr2, d, mat2, shape2, nd, psk, hits, h)
+                rec = self.records_of(p2, fr2, d, mat2, shape2, nd, psk, hits, h, le2)
                 with _Timer(st, "cache_query"):
                     pred = np.maximum(np.asarray(self.cache.query(rec), dtype=np.float64), 0.0)
                 self.cache_queries += len(h)
