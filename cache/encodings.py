@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch import nn
 
 from nlnrc_style.errors import ConfigError
+
+from .hash_kernels import hash_backward, hash_forward
 
 
 class Identity(nn.Module):
@@ -80,6 +83,8 @@ class HashGrid(nn.Module):
     the table are indexed densely, finer ones by the spatial hash of the paper."""
 
     PRIMES = (1, 2654435761, 805459861)
+    #: Use the compiled kernels (cache.hash_kernels); False runs the pure-torch reference.
+    compiled = True
 
     def __init__(self, n_dims: int, n_levels: int = 8, n_features_per_level: int = 2, log2_hashmap_size: int = 15,
                  base_resolution: int = 8, per_level_scale: float = 2.0):
@@ -98,8 +103,15 @@ class HashGrid(nn.Module):
         # Coarse levels (a prefix, resolutions increase) fit in the table and are indexed densely.
         self.n_dense = sum(1 for r in self.res if (r + 1) ** 3 <= self.T)
         self.register_buffer("level_offset", torch.arange(n_levels, dtype=torch.int64) * self.T)
+        self.res_np = np.array(self.res, np.int64)
 
     def forward(self, x):
+        """x (n, 3) in [0, 1] -> (n, n_levels * F)."""
+        if self.compiled and x.dtype == torch.float32 and not x.requires_grad:
+            return _HashGridFn.apply(x, self.tables, self.res_np, self.n_dense)
+        return self.forward_torch(x)
+
+    def forward_torch(self, x):
         # All levels at once. Per level and axis only the two lattice coordinates around x are
         # formed; the 8 corner indices and trilinear weights come from broadcasting them.
         pos = x[:, None, :] * self.res_t[None, :, None]  # (n, L, 3)
@@ -124,6 +136,24 @@ class HashGrid(nn.Module):
             len(x), self.n_levels, 8)
         feat = self.tables.view(-1, self.F)[h]  # (n, L, 8, F)
         return (feat * w[..., None]).sum(2).flatten(1)
+
+
+class _HashGridFn(torch.autograd.Function):
+    """Hash encoding through the numba kernels; gradients for the tables only (inputs are data)."""
+
+    @staticmethod
+    def forward(ctx, x, tables, res, n_dense):
+        xn = x.detach().contiguous().numpy()
+        ctx.save_for_backward(x)
+        ctx.res, ctx.n_dense, ctx.T = res, n_dense, tables.shape[1]
+        return torch.from_numpy(hash_forward(xn, tables.detach().contiguous().numpy(), res, n_dense))
+
+    @staticmethod
+    def backward(ctx, grad_out):
+        (x,) = ctx.saved_tensors
+        g = hash_backward(x.contiguous().numpy(), grad_out.contiguous().to(torch.float32).numpy(), ctx.res,
+                          ctx.n_dense, ctx.T)
+        return None, torch.from_numpy(g), None, None
 
 
 class Composite(nn.Module):

@@ -58,6 +58,25 @@ def test_hash_grid_interpolates_and_trains():
         assert torch.allclose(m, 0.5 * (hg.tables[0, 1 + 5 * 17] + hg.tables[0, 2 + 5 * 17]), atol=1e-6)
 
 
+def test_compiled_hash_grid_matches_the_torch_reference():
+    torch.manual_seed(1)
+    # 3 dense levels and 3 hashed ones (per_level_scale 2: 4, 8, 16 dense in 2^12; 32.. hashed).
+    hg = HashGrid(3, n_levels=6, n_features_per_level=2, log2_hashmap_size=12, base_resolution=4)
+    assert 0 < hg.n_dense < hg.n_levels
+    with torch.no_grad():
+        hg.tables.uniform_(-1, 1)
+    x = torch.rand(2000, 3)
+    x[:3] = torch.tensor([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.5, 0.25, 0.999999]])
+    y, ref = hg(x), hg.forward_torch(x)
+    assert torch.allclose(y, ref, atol=1e-6)
+    g = torch.randn_like(y)
+    (y * g).sum().backward()
+    grad = hg.tables.grad.clone()
+    hg.tables.grad = None
+    (ref * g).sum().backward()
+    assert torch.allclose(grad, hg.tables.grad, atol=1e-4) and grad.abs().sum() > 0
+
+
 def test_composite_splits_inputs_and_checks_widths():
     c = make_encoding({"otype": "Composite", "nested": [
         {"otype": "Identity", "n_dims_to_encode": 2}, {"otype": "OneBlob", "n_bins": 4, "n_dims_to_encode": 1}]}, 3)
