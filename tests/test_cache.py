@@ -224,6 +224,37 @@ def test_cache_learns_the_furnace_radiance(tmp_path):
     assert np.mean(np.abs(pred - 0.5)) < 0.01  # 2 % of 0.5
 
 
+def test_td_lambda_targets_sum_along_the_path_and_keep_the_cache_at_styled_vertices(tmp_path):
+    s = session("environment")  # unstyled: with lambda = 1 the targets are plain path sums
+    tr = Trainer(s, str(tmp_path))
+    tp = tr.sampler.training_paths(2048, 0, 0)
+    rng = np.random.default_rng(0)
+    p1, p2 = rng.uniform(0, 2, (2, len(tp.le), 3))
+    t1, t2 = tr.sampler.targets(tp, p1, 1.0), tr.sampler.targets(tp, p2, 1.0)
+    assert np.array_equal(t1, t2)
+    # Lambda = 1 equals the recursion T_i = Le + D + E + beta (T_next - (1 - w) Le_next) done by hand.
+    T = tp.le + tp.direct + tp.escaped
+    for i in np.argsort(-tp.records.depth, kind="stable"):
+        j = tp.nxt[i]
+        if j >= 0:
+            T[i] += tp.beta_next[i] * (T[j] - (1.0 - tp.w_bsdf[j]) * tp.le[j])
+    assert np.allclose(t1, T, rtol=1e-12, atol=1e-12)
+    # lambda blends the one-step bootstrap and the path sum linearly at the last step.
+    half = tr.sampler.targets(tp, p1, 0.5)
+    assert not np.allclose(half, t1) and not np.allclose(half, tr.sampler.targets(tp, p1, 0.0))
+    # A styled next vertex contributes g(cache) whatever lambda is (cel at every depth).
+    c = session("cel-cornell")
+    trc = Trainer(c, str(tmp_path / "c"))
+    tpc = trc.sampler.training_paths(2048, 0, 0)
+    q1, q2 = rng.uniform(0, 2, (2, len(tpc.le), 3))
+    nxt = tpc.nxt
+    styled_next = (nxt >= 0) & (tpc.style[np.maximum(nxt, 0)] >= 0)
+    assert styled_next.sum() > 1000
+    a1, a0 = trc.sampler.targets(tpc, q1, 1.0), trc.sampler.targets(tpc, q1, 0.0)
+    assert np.array_equal(a1[styled_next], a0[styled_next])
+    assert not np.allclose(a1[styled_next], trc.sampler.targets(tpc, q2, 1.0)[styled_next])
+
+
 def test_cached_render_is_deterministic(tmp_path):
     s = session("cel-cornell", **{"training.paths_per_iter": 256, "training.batch_size": 256})
     tr = Trainer(s, str(tmp_path))

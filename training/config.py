@@ -41,6 +41,9 @@ class TrainingConfig(_Model):
     paths_per_iter: int = Field(8192, ge=1)
     batch_size: int = Field(8192, ge=1)
     batches_per_iter: int = Field(4, ge=1)
+    #: Target mixing along the path: 0 = NL-NRC's one-step bootstrap (the cache at the next
+    #: vertex), 1 = NRC's radiance summed along the path up to the next styled vertex.
+    td_lambda: float = Field(0.0, ge=0.0, le=1.0)
     #: Save a checkpoint every K iterations (and at the end).
     checkpoint_every: int = Field(50, ge=1)
     seed: int = 0

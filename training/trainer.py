@@ -85,7 +85,7 @@ class Trainer:
         x = torch.from_numpy(self.cache.spec.build(tp.records))
         fac = self.cache.factors(tp.records)
         pred = self.cache.predict(x, use_ema=False, factors=fac).numpy().astype(np.float64)
-        T = self.sampler.targets(tp, pred)
+        T = self.sampler.targets(tp, pred, t.td_lambda)
         ok = np.all(np.isfinite(T), axis=1)
         okt = torch.from_numpy(ok)
         x, y = x[okt], torch.from_numpy(T[ok].astype(np.float32))

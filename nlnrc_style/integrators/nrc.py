@@ -234,14 +234,33 @@ class NRCSampler(PathTreeIntegrator):
         return TrainingPaths(records, np.concatenate(les), np.concatenate(wbs), np.concatenate(dirs), escaped, nxt,
                              beta_next, np.concatenate(styles), {"rays": dict(st.rays), "vertices": total})
 
-    def targets(self, tp: TrainingPaths, predicted: np.ndarray) -> np.ndarray:
-        """Bootstrapped targets T_i (n, 3) from the cache's predictions at every vertex."""
+    def targets(self, tp: TrainingPaths, predicted: np.ndarray, td_lambda: float = 0.0) -> np.ndarray:
+        """Training targets T_i (n, 3) from the cache's predictions at every vertex.
+
+        ``td_lambda`` = 0 is NL-NRC's bootstrapped one-sample target (the cache at the next
+        vertex). With lambda > 0 an *unstyled* next vertex contributes (1 - lambda) cache(v') +
+        lambda T(v'), accumulated backwards along the path (lambda = 1: NRC's radiance summed along
+        the training suffix, no cache until the next styled vertex). A styled next vertex always
+        contributes g(cache(v')): g of a one-sample estimate would be biased. Every choice has
+        E[T_i] = I(v_i) at the cache's fixed point; larger lambda propagates multi-bounce light
+        without waiting for the cache, at the price of noisier targets."""
         G = self.apply_styles(tp.style, np.maximum(predicted, 0.0), tp.records)
         g_le = self.apply_styles(tp.style, tp.le, tp.records)
-        cont = G - (1.0 - tp.w_bsdf)[:, None] * g_le  # what v contributes to its parent
         T = tp.le + tp.direct + tp.escaped
         has = tp.nxt >= 0
-        T[has] += tp.beta_next[has] * cont[tp.nxt[has]]
+        if td_lambda <= 0.0:
+            cont = G - (1.0 - tp.w_bsdf)[:, None] * g_le  # what v contributes to its parent
+            T[has] += tp.beta_next[has] * cont[tp.nxt[has]]
+            return T
+        # Backwards over depth: the next vertex's target is final before its parent uses it.
+        depth = tp.records.depth
+        unstyled = tp.style < 0
+        for d in range(int(depth.max()) - 1, -1, -1):
+            rows = np.nonzero((depth == d) & has)[0]
+            j = tp.nxt[rows]
+            mixed = (1.0 - td_lambda) * G[j] + td_lambda * T[j]
+            I_next = np.where(unstyled[j][:, None], mixed, G[j])
+            T[rows] += tp.beta_next[rows] * (I_next - (1.0 - tp.w_bsdf[j])[:, None] * g_le[j])
         return T
 
 
