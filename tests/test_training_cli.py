@@ -3,6 +3,9 @@
 import json
 import os
 
+import numpy as np
+import pytest
+
 from training.cli import main
 
 TINY = ["--set", "training.paths_per_iter=256", "--set", "training.batch_size=256", "--set",
@@ -45,13 +48,34 @@ def test_compare_writes_json_and_html(tmp_path):
     assert main(["compare", "configs/cel-compare.yaml", "--out", str(out), "--set", "compare.reference_spp=2",
                  "--set", "compare.reference_inner_samples=[32]", "--set", "compare.exact_spp=[1,2]",
                  "--set", "compare.train_iterations=[1,2]", "--set", "compare.cached_spp=1",
-                 "--set", "exact.inner_samples=[4]"] + TINY) == 0
+                 "--set", "compare.exact_inner_samples=[[4],[1]]"] + TINY) == 0
     rep = json.loads((out / "report.json").read_text())
     modes = [e["mode"] for e in rep["entries"]]
-    assert modes == ["exact", "exact", "cached", "cached"]
+    assert modes == ["exact"] * 4 + ["cached"] * 2
+    assert [e["inner_samples"] for e in rep["entries"][:4]] == [[4], [4], [1], [1]]
+    for e in rep["entries"][4:]:
+        if e["ratio_to_exact"] is not None:
+            assert e["ratio_to_exact"] == pytest.approx(e["rel_mse"] / e["exact_rel_mse_at_equal_time"])
     assert all(e["rel_mse"] >= 0 and e["seconds"] > 0 for e in rep["entries"])
     cached = [e for e in rep["entries"] if e["mode"] == "cached"]
     assert cached[1]["train_seconds"] > cached[0]["train_seconds"]  # training time accumulates
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 6 and "Speed against error" in page
-    assert (out / "reference.png").exists() and (out / "exact-1spp.png").exists()
+    assert (out / "reference.png").exists() and (out / "exact-N4-1spp.png").exists()
+
+
+def test_exact_at_takes_the_best_curve_and_crossover_uses_it():
+    from training.compare import crossover, exact_at
+
+    ex = [{"mode": "exact", "inner_samples": [4], "seconds": t, "rel_mse": m} for t, m in ((1, 0.1), (10, 0.05))]
+    ex += [{"mode": "exact", "inner_samples": [16], "seconds": t, "rel_mse": m} for t, m in ((4, 0.2), (40, 0.01))]
+    assert exact_at(ex, 0.5) is None  # nothing that fast
+    assert exact_at(ex, 1.0) == pytest.approx(0.1)
+    assert exact_at(ex, np.sqrt(10)) == pytest.approx(np.sqrt(0.1 * 0.05))  # log-log midpoint
+    assert exact_at(ex, 40.0) == pytest.approx(0.01)  # the N = 16 curve is better there
+    assert exact_at(ex, 100.0) == pytest.approx(0.01 * 2.5 ** np.log10(0.05))  # N = 16's last slope, extended
+    cached = [{"mode": "cached", "seconds": 5.0, "rel_mse": 0.04},
+              {"mode": "cached", "seconds": 40.0, "rel_mse": 0.002}]
+    assert crossover(ex + cached) == 5.0  # exact at 5 s is about 0.07
+    assert crossover(ex + cached, 0.25) == 40.0  # 0.002 < 0.25 x 0.01
+    assert crossover(ex + cached, 0.1) is None

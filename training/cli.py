@@ -169,8 +169,10 @@ def _compare(args) -> int:
     run_dir = _run_dir(args.config, args.out)
     rep = run_compare(s, run_dir, progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))
     print(f"wrote {os.path.join(run_dir, 'report.json')}, {os.path.join(run_dir, 'report.html')}")
-    cross = rep["crossover_seconds"]
+    cross, quarter = rep["crossover_seconds"], rep["quarter_error_seconds"]
     print(f"cached wins from {cross:.2f} s" if cross is not None else "cached did not win in the measured range")
+    print(f"cached error <= 1/4 of exact's from {quarter:.2f} s" if quarter is not None
+          else "cached error did not reach 1/4 of exact's in the measured range")
     return 0
 
 

@@ -58,15 +58,20 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         ref_info = {"spp": cmp.reference_spp, "inner_samples": ex.inner_samples, "seconds": t}
         write_exr(os.path.join(run_dir, "reference.exr"), imgs)
     write_png(os.path.join(run_dir, "reference.png"), ref)
-    # Exact at several budgets.
-    for spp in cmp.exact_spp:
-        imgs, t, st = _render(PathTreeIntegrator(sc, session.tracer, ss, cfg.exact), spp, session.seed)
-        e = {"mode": "exact", "spp": spp, "seconds": t, "rel_mse": rel_mse(imgs["rgb"], ref),
-             "rays": int(sum(st.rays.values())), "image": f"exact-{spp}spp.png"}
-        write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
-        entries.append(e)
-        log(f"exact {spp:>4} spp: {t:7.2f} s, relMSE {e['rel_mse']:.5f}")
-        e["_img"] = imgs["rgb"]
+    # Exact at several budgets, for each inner-sample setting (one curve each).
+    settings = cmp.exact_inner_samples or [cfg.exact.inner_samples]
+    for ns in settings:
+        ex = cfg.exact.model_copy(update={"inner_samples": ns})
+        tag = "" if len(settings) == 1 else "N" + "-".join(map(str, ns)) + "-"
+        for spp in cmp.exact_spp:
+            imgs, t, st = _render(PathTreeIntegrator(sc, session.tracer, ss, ex), spp, session.seed)
+            e = {"mode": "exact", "spp": spp, "inner_samples": list(ns), "seconds": t,
+                 "rel_mse": rel_mse(imgs["rgb"], ref), "rays": int(sum(st.rays.values())),
+                 "image": f"exact-{tag}{spp}spp.png"}
+            write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
+            entries.append(e)
+            log(f"exact N={ns} {spp:>4} spp: {t:7.2f} s, relMSE {e['rel_mse']:.5f}")
+            e["_img"] = imgs["rgb"]
     # Cached after several training budgets.
     trainer = Trainer(session, run_dir)
     for it in sorted(cmp.train_iterations):
@@ -83,31 +88,50 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         log(f"cached {it:>4} it: {e['seconds']:7.2f} s (training {trainer.train_seconds:.2f} s), relMSE "
             f"{e['rel_mse']:.5f}")
     trainer.save()
+    for e in entries:
+        if e["mode"] == "cached":
+            ex = exact_at(entries, e["seconds"])
+            e["exact_rel_mse_at_equal_time"] = ex
+            e["ratio_to_exact"] = None if ex is None else e["rel_mse"] / ex
+            if ex is not None:
+                log(f"cached {e['iterations']:>4} it at {e['seconds']:.1f} s: "
+                    f"{e['ratio_to_exact']:.3f} x exact's error at equal time")
     report = {"config": session.path, "scene_hash": session.scene_hash, "width": sc.width, "height": sc.height,
               "reference": ref_info, "entries": [{k: v for k, v in e.items() if k != "_img"} for e in entries],
-              "crossover_seconds": crossover(entries)}
+              "crossover_seconds": crossover(entries), "quarter_error_seconds": crossover(entries, 0.25)}
     write_json(os.path.join(run_dir, "report.json"), report)
     write_text(os.path.join(run_dir, "report.html"), html_report(report, entries, ref))
     return report
 
 
-def crossover(entries: list[dict]) -> float | None:
-    """Earliest time from which the best cached error is below the exact error at equal time,
-    interpolating the exact curve log-log (None if cached never wins in the measured range)."""
-    ex = sorted((e["seconds"], e["rel_mse"]) for e in entries if e["mode"] == "exact")
-    ca = sorted((e["seconds"], e["rel_mse"]) for e in entries if e["mode"] == "cached")
-    if len(ex) < 2 or not ca:
-        return None
-    lt, le = np.log([t for t, _ in ex]), np.log([m for _, m in ex])
-    for t, m in ca:
-        if np.log(t) < lt[0]:
-            continue  # no exact render that fast to compare with
-        exact_at_t = np.exp(np.interp(np.log(t), lt, le))
-        if np.log(t) > lt[-1]:  # extrapolate the exact curve's last slope
+def exact_at(entries: list[dict], t: float) -> float | None:
+    """The exact renders' relMSE at wall time t: each inner-sample setting's curve interpolated
+    log-log (past its last point, extended with its last slope), the lowest of them. None when no
+    exact render was that fast."""
+    best = None
+    for ns in {tuple(e.get("inner_samples", ())) for e in entries if e["mode"] == "exact"}:
+        pts = sorted((e["seconds"], e["rel_mse"]) for e in entries
+                     if e["mode"] == "exact" and tuple(e.get("inner_samples", ())) == ns)
+        lt, le = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+        x = np.log(t)
+        if x < lt[0]:
+            continue
+        if x > lt[-1] and len(pts) >= 2:
             slope = (le[-1] - le[-2]) / (lt[-1] - lt[-2])
-            exact_at_t = np.exp(le[-1] + slope * (np.log(t) - lt[-1]))
-        if m < exact_at_t:
-            return float(t)
+            v = float(np.exp(le[-1] + slope * (x - lt[-1])))
+        else:
+            v = float(np.exp(np.interp(x, lt, le)))
+        best = v if best is None else min(best, v)
+    return best
+
+
+def crossover(entries: list[dict], factor: float = 1.0) -> float | None:
+    """The first cached budget (seconds) whose error is below ``factor`` x the exact error at equal
+    time (:func:`exact_at`); None if none is in the measured range."""
+    for e in sorted((e for e in entries if e["mode"] == "cached"), key=lambda e: e["seconds"]):
+        ex = exact_at(entries, e["seconds"])
+        if ex is not None and e["rel_mse"] < factor * ex:
+            return float(e["seconds"])
     return None
 
 
@@ -133,10 +157,12 @@ def _plot(entries) -> str:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=100)
-    for mode, mk in (("exact", "o-"), ("cached", "s-")):
-        pts = sorted((e["seconds"], e["rel_mse"]) for e in entries if e["mode"] == mode)
-        if pts:
-            ax.loglog(*zip(*pts, strict=True), mk, label=mode)
+    curves = {}
+    for e in entries:
+        label = e["mode"] if e["mode"] == "cached" else f"exact, N = {e.get('inner_samples')}"
+        curves.setdefault(label, []).append((e["seconds"], e["rel_mse"]))
+    for label, pts in curves.items():
+        ax.loglog(*zip(*sorted(pts), strict=True), "s-" if label == "cached" else "o-", label=label)
     ax.set_xlabel("wall time (s), training included for cached")
     ax.set_ylabel("relMSE vs reference")
     ax.grid(True, which="both", alpha=0.3)
@@ -166,11 +192,20 @@ def html_report(report: dict, entries: list[dict], ref: np.ndarray) -> str:
                     f"<figcaption>{m} relative squared error (0 to {vmax:.3g})</figcaption></figure>")
     cells.append(f'<figure><img src="data:image/png;base64,{_png_b64(to_srgb8(ref))}">'
                  f"<figcaption>reference</figcaption></figure>")
+    def ratio(e):
+        r = e.get("ratio_to_exact")
+        return "" if r is None else f"{r:.3f}"
+
     rows = "".join(
-        f"<tr><td>{e['mode']}</td><td>{e.get('spp', '')}</td><td>{e.get('iterations', '')}</td>"
-        f"<td>{e['seconds']:.2f}</td><td>{e['rel_mse']:.5f}</td></tr>" for e in entries)
-    cross = report["crossover_seconds"]
-    cross_txt = f"{cross:.2f} s" if cross is not None else "not reached in the measured range"
+        f"<tr><td>{e['mode']}</td><td>{e.get('inner_samples', '')}</td><td>{e.get('spp', '')}</td>"
+        f"<td>{e.get('iterations', '')}</td><td>{e['seconds']:.2f}</td><td>{e['rel_mse']:.5f}</td>"
+        f"<td>{ratio(e)}</td></tr>" for e in entries)
+
+    def when(t):
+        return f"{t:.2f} s" if t is not None else "not reached in the measured range"
+
+    cross_txt = when(report["crossover_seconds"]) + "; its error is a quarter of exact's from " + when(
+        report.get("quarter_error_seconds"))
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>nlnrc-style compare</title>
 <style>body{{font-family:sans-serif;margin:1.5em}} figure{{display:inline-block;margin:0 1em 1em 0}}
 img{{image-rendering:pixelated;width:320px}} td,th{{padding:0 1em;text-align:right}}</style></head><body>
@@ -180,6 +215,7 @@ Cached wins from {cross_txt}.</p>
 <h2>Best of each</h2>{''.join(cells)}
 <h2>Error maps</h2>{''.join(heat)}
 <h2>Speed against error</h2><img style="width:550px" src="data:image/png;base64,{_plot(entries)}">
-<h2>All runs</h2><table><tr><th>mode</th><th>spp</th><th>iterations</th><th>seconds</th><th>relMSE</th></tr>
+<h2>All runs</h2><table><tr><th>mode</th><th>inner samples</th><th>spp</th><th>iterations</th><th>seconds</th>
+<th>relMSE</th><th>cached / exact at equal time</th></tr>
 {rows}</table></body></html>
 """

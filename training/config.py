@@ -70,6 +70,9 @@ class CompareConfig(_Model):
     reference_inner_samples: list[int] | None = None
     #: Exact renders at these spp (with the run config's ``exact`` settings).
     exact_spp: list[int] = Field(default_factory=lambda: [1, 2, 4, 8])
+    #: One exact curve per entry (inner samples per depth, like ``exact.inner_samples``); the
+    #: cached render is compared with the best of them at equal time. Default: ``exact``'s.
+    exact_inner_samples: list[list[int]] | None = None
     #: Cached renders after these training iterations.
     train_iterations: list[int] = Field(default_factory=lambda: [10, 25, 50, 100])
     #: spp of each cached render.
