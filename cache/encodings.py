@@ -177,9 +177,30 @@ class Composite(nn.Module):
         self.splits = [int(m_cfg["n_dims_to_encode"]) for m_cfg in nested]
         self.n_output_dims = sum(m.n_output_dims for m in mods)
 
-    def forward(self, x):
+        # Nested encodings without parameters are fixed functions of the inputs: a trainer can
+        # encode them once per batch of vertices (encode_static) and pass them to forward.
+        self.is_static = [not any(True for _ in m.parameters()) for m in mods]
+
+    @torch.no_grad()
+    def encode_static(self, x) -> torch.Tensor:
+        """Outputs of the parameter-free nested encodings, concatenated in order: (n, W_static)."""
         parts = torch.split(x, self.splits, dim=-1)
-        return torch.cat([m(p) for m, p in zip(self.mods, parts, strict=True)], dim=-1)
+        outs = [m(p) for m, p, st in zip(self.mods, parts, self.is_static, strict=True) if st]
+        return torch.cat(outs, dim=-1) if outs else x[:, :0]
+
+    def forward(self, x, static: torch.Tensor | None = None):
+        """x (n, n_dims) -> (n, n_output_dims); ``static`` = :meth:`encode_static` of the same x."""
+        parts = torch.split(x, self.splits, dim=-1)
+        if static is None:
+            return torch.cat([m(p) for m, p in zip(self.mods, parts, strict=True)], dim=-1)
+        out, c = [], 0
+        for m, p, st in zip(self.mods, parts, self.is_static, strict=True):
+            if st:
+                out.append(static[:, c:c + m.n_output_dims])
+                c += m.n_output_dims
+            else:
+                out.append(m(p))
+        return torch.cat(out, dim=-1)
 
 
 ENCODINGS = {"Identity": Identity, "Frequency": Frequency, "TriangleWave": TriangleWave, "OneBlob": OneBlob,

@@ -39,8 +39,9 @@ class Model(nn.Module):
         super().__init__()
         self.encoding, self.mlp = encoding, mlp
 
-    def forward(self, x):
-        return self.mlp(self.encoding(x))
+    def forward(self, x, static=None):
+        enc = self.encoding(x) if static is None else self.encoding(x, static)
+        return self.mlp(enc)
 
 
 def bf16_supported() -> bool:
@@ -95,14 +96,21 @@ class NeuralRadianceCache:
         k = max(0, self.step - o["decay_start"]) // o["decay_interval"]
         return o["lr"] * o["decay_base"] ** k
 
-    def train_step(self, x: torch.Tensor, y: torch.Tensor, factors=None) -> float:
+    def static_features(self, x: torch.Tensor) -> torch.Tensor | None:
+        """The parameter-free part of the encoding of x (see ``Composite.encode_static``), to be
+        computed once and passed to :meth:`train_step` / :meth:`predict`; None if not composite."""
+        enc = self.model.encoding
+        return enc.encode_static(x) if hasattr(enc, "encode_static") else None
+
+    def train_step(self, x: torch.Tensor, y: torch.Tensor, factors=None, static=None) -> float:
         """One Adam step on inputs x (b, F) and targets y (b, 3); ``factors`` = (scale, offset)
-        (b, 3) each from :meth:`factors` (None: no factorization). Returns the loss."""
+        (b, 3) each from :meth:`factors` (None: no factorization); ``static`` from
+        :meth:`static_features` (None: encode everything here). Returns the loss."""
         for g in self.optimizer.param_groups:
             g["lr"] = self.lr()
         self.model.train()
         self.optimizer.zero_grad(set_to_none=True)
-        out = self.model(x)
+        out = self.model(x, static)
         if factors is not None:
             out = factors[1] + factors[0] * out
         loss = self.loss_fn(out, y)
@@ -129,8 +137,8 @@ class NeuralRadianceCache:
         return torch.from_numpy(scale), torch.from_numpy(offset)
 
     @torch.no_grad()
-    def predict(self, x: torch.Tensor, use_ema: bool = True, factors=None) -> torch.Tensor:
-        """I (n, 3) for inputs x (n, F); ``factors`` as in :meth:`train_step`."""
+    def predict(self, x: torch.Tensor, use_ema: bool = True, factors=None, static=None) -> torch.Tensor:
+        """I (n, 3) for inputs x (n, F); ``factors`` and ``static`` as in :meth:`train_step`."""
         model = self.model
         if use_ema and self.ema is not None:
             if self._ema_dirty:
@@ -141,11 +149,12 @@ class NeuralRadianceCache:
         outs = []
         for a in range(0, len(x), INFER_CHUNK):
             xb = x[a:a + INFER_CHUNK]
+            sb = None if static is None else static[a:a + INFER_CHUNK]
             if self.bfloat16:
                 with torch.autocast("cpu", dtype=torch.bfloat16):
-                    outs.append(model(xb).float())
+                    outs.append(model(xb, sb).float())
             else:
-                outs.append(model(xb))
+                outs.append(model(xb, sb))
         out = torch.cat(outs) if outs else torch.zeros((0, 3))
         if factors is not None:
             out = factors[1] + factors[0] * out

@@ -88,6 +88,28 @@ def test_composite_splits_inputs_and_checks_widths():
         make_encoding({"otype": "Fourier"}, 3)
 
 
+def test_precomputed_static_encodings_give_the_same_outputs_and_gradients():
+    torch.manual_seed(0)
+    c = make_encoding({"otype": "Composite", "nested": [
+        {"otype": "OneBlob", "n_bins": 4, "n_dims_to_encode": 2},
+        {"otype": "HashGrid", "n_levels": 2, "log2_hashmap_size": 8, "base_resolution": 4, "n_dims_to_encode": 3},
+        {"otype": "Identity", "n_dims_to_encode": 1}]}, 6)
+    assert c.is_static == [True, False, True]
+    with torch.no_grad():
+        c.mods[1].tables.uniform_(-1, 1)
+    x = torch.rand(50, 6)
+    st = c.encode_static(x)
+    assert st.shape == (50, 8 + 1)
+    a, b = c(x), c(x, st)
+    assert torch.equal(a, b)
+    a.square().sum().backward()
+    ga = c.mods[1].tables.grad.clone()
+    c.mods[1].tables.grad = None
+    b2 = c(x, st)
+    b2.square().sum().backward()
+    assert torch.equal(ga, c.mods[1].tables.grad)
+
+
 @pytest.mark.parametrize("loss", [relative_l2, relative_l2_luminance])
 def test_relative_loss_treats_the_denominator_as_constant(loss):
     p = torch.tensor([[0.5, 1.0, 2.0]], requires_grad=True)

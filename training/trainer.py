@@ -84,19 +84,21 @@ class Trainer:
         tp = self.sampler.training_paths(t.paths_per_iter, t.seed, self.iteration)
         x = torch.from_numpy(self.cache.spec.build(tp.records))
         fac = self.cache.factors(tp.records)
-        pred = self.cache.predict(x, use_ema=False, factors=fac).numpy().astype(np.float64)
+        static = self.cache.static_features(x)  # fixed encodings, once per iteration
+        pred = self.cache.predict(x, use_ema=False, factors=fac, static=static).numpy().astype(np.float64)
         T = self.sampler.targets(tp, pred, t.td_lambda)
         ok = np.all(np.isfinite(T), axis=1)
         okt = torch.from_numpy(ok)
         x, y = x[okt], torch.from_numpy(T[ok].astype(np.float32))
         fac = None if fac is None else (fac[0][okt], fac[1][okt])
+        static = None if static is None else static[okt]
         gen = np.random.default_rng([t.seed, self.iteration])
         losses = []
         for _ in range(t.batches_per_iter):
             idx = torch.from_numpy(gen.integers(0, len(y), min(t.batch_size, len(y)) if len(y) else 0))
             if len(idx):
                 fb = None if fac is None else (fac[0][idx], fac[1][idx])
-                losses.append(self.cache.train_step(x[idx], y[idx], fb))
+                losses.append(self.cache.train_step(x[idx], y[idx], fb, None if static is None else static[idx]))
         dt = time.perf_counter() - t0
         self.train_seconds += dt
         self.iteration += 1
