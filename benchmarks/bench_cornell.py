@@ -34,18 +34,19 @@ class RecordingTracer:
 
     def __init__(self, inner, stride=4):
         self.inner, self.stride = inner, stride
+        self.threads = getattr(inner, "threads", 1)
         self.closest, self.shadow = [], []
 
-    def intersect(self, o, d, tmax=None):
+    def intersect(self, o, d, tmax=None, serial=False):
         k = self.stride
         t = np.full(len(o), np.inf, np.float32) if tmax is None else tmax
         self.closest.append((o[::k].copy(), d[::k].copy(), np.asarray(t)[::k].copy()))
-        return self.inner.intersect(o, d, tmax)
+        return self.inner.intersect(o, d, tmax, serial=serial)
 
-    def occluded(self, o, d, tmax, scratch_tmax=False):
+    def occluded(self, o, d, tmax, scratch_tmax=False, serial=False):
         k = self.stride
         self.shadow.append((o[::k].copy(), d[::k].copy(), tmax[::k].copy()))
-        return self.inner.occluded(o, d, tmax, scratch_tmax)
+        return self.inner.occluded(o, d, tmax, scratch_tmax, serial=serial)
 
 
 def raw_embree(scene, recorded, total_closest, total_shadow, threads=2, chunk=tracing.CHUNK):

@@ -1,7 +1,8 @@
 """Ray tracing. This is the only module that calls embreex.
 
 :class:`EmbreeTracer` uploads one Embree ``TriangleMesh`` per shape (``geomID`` = shape index) and
-traces float32 rays in 64k chunks over a 2-thread pool (embreex releases the GIL).
+traces float32 rays in 64k chunks over a 2-thread pool (embreex releases the GIL), or, with
+``serial=True``, in the calling thread (for callers that run their own worker threads).
 :class:`NumpyTracer` is a slow, exact pure-numpy intersector (Moeller-Trumbore) for parity
 tests. Both return global triangle indices, barycentrics ``(u, v)`` and parametric ``t``.
 
@@ -11,6 +12,7 @@ Ray offsets are scale-aware (:func:`offset_scale`): no literal epsilons in shadi
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -80,9 +82,12 @@ class EmbreeTracer:
         # Commit the BVH once before sharing the scene between threads.
         self._scene.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
         self.rays_traced = 0
+        self._count_lock = threading.Lock()
 
-    def _map(self, fn, n):
+    def _map(self, fn, n, serial=False):
         # Even chunks, at least one per thread, at most CHUNK rays each.
+        if serial:
+            return [fn(a, min(a + CHUNK, n)) for a in range(0, n, CHUNK)]
         k = max(self.threads, -(-n // CHUNK))
         k = -(-k // self.threads) * self.threads
         step = max(1, -(-n // k))
@@ -91,10 +96,16 @@ class EmbreeTracer:
             return [fn(a, b) for a, b in chunks]
         return list(self._pool.map(lambda ab: fn(*ab), chunks))
 
-    def intersect(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray | None = None) -> HitBatch:
+    def _count(self, n):
+        with self._count_lock:
+            self.rays_traced += n
+
+    def intersect(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray | None = None,
+                  serial: bool = False) -> HitBatch:
         """Closest hit of rays with unit directions; o, d : (n, 3) ; tmax : (n,) or None.
 
-        float32 C-contiguous inputs are used as they are (no copy); ``tmax`` is not modified."""
+        float32 C-contiguous inputs are used as they are (no copy); ``tmax`` is not modified.
+        ``serial`` traces in the calling thread instead of the pool."""
         n = len(o)
         o32 = np.ascontiguousarray(o, dtype=np.float32)
         d32 = np.ascontiguousarray(d, dtype=np.float32)
@@ -109,15 +120,16 @@ class EmbreeTracer:
             _map_hits(r["geomID"], r["primID"], r["u"], r["v"], r["tfar"], self._tri_offset,
                       tri[a:b], u[a:b], v[a:b], t[a:b])
 
-        self._map(run, n)
-        self.rays_traced += n
+        self._map(run, n, serial)
+        self._count(n)
         return HitBatch(tri, u, v, t)
 
-    def occluded(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray, scratch_tmax: bool = False) -> np.ndarray:
+    def occluded(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray, scratch_tmax: bool = False,
+                 serial: bool = False) -> np.ndarray:
         """True where something blocks the segment o + t d, 0 < t < tmax. (n,) bool
 
         Embree overwrites its tmax buffer: ``tmax`` is copied unless ``scratch_tmax`` says the
-        caller does not need it any more (a float32 array it owns)."""
+        caller does not need it any more (a float32 array it owns). ``serial`` as in :meth:`intersect`."""
         n = len(o)
         o32 = np.ascontiguousarray(o, dtype=np.float32)
         d32 = np.ascontiguousarray(d, dtype=np.float32)
@@ -129,8 +141,8 @@ class EmbreeTracer:
             r = self._scene.run(o32[a:b], d32[a:b], dists=far[a:b], query="OCCLUDED")
             out[a:b] = r != -1
 
-        self._map(run, n)
-        self.rays_traced += n
+        self._map(run, n, serial)
+        self._count(n)
         return out
 
 
@@ -159,7 +171,7 @@ class NumpyTracer:
         self.block = block
         self.rays_traced = 0
 
-    def intersect(self, o, d, tmax=None) -> HitBatch:
+    def intersect(self, o, d, tmax=None, serial=False) -> HitBatch:
         n = len(o)
         best_t = np.full(n, np.inf) if tmax is None else np.asarray(tmax, np.float64).copy()
         best = np.full(n, -1, np.int64)
@@ -191,6 +203,6 @@ class NumpyTracer:
         self.rays_traced += n
         return HitBatch(best, bu, bv, best_t)
 
-    def occluded(self, o, d, tmax, scratch_tmax: bool = False):
+    def occluded(self, o, d, tmax, scratch_tmax: bool = False, serial: bool = False):
         h = self.intersect(o, d, tmax)
         return h.tri >= 0

@@ -2,7 +2,8 @@
 
 One iteration of the loop advances every live path by one vertex, in named stages over
 compacted arrays: ``camera`` -> (``intersect`` -> ``shade`` (interaction, emission, light sampling, BSDF sampling
-and Russian roulette, fused in one compiled kernel) -> ``shadow`` -> ``compact``) per depth. ``max_depth`` counts path
+and Russian roulette, fused in one compiled kernel that also compacts the surviving paths) -> ``shadow``) per
+depth. The wavefront is cut into parts that worker threads trace to their end independently. ``max_depth`` counts path
 segments (1 = emitters seen directly); Russian roulette starts when the path has ``rr_depth``
 segments, survival ``min(max(beta) * eta^2, 0.95)``. Random numbers come from
 :mod:`nlnrc_style.rng` keyed by (seed, pixel, sample, dimension).
@@ -10,10 +11,13 @@ segments, survival ``min(max(beta) * eta^2, 0.95)``. Random numbers come from
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import defaultdict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from .. import rng
@@ -21,11 +25,14 @@ from ..film import Film
 from ..kernels import path_kernels as K
 
 DEFAULT_BATCH = 1 << 18
+# Rows of the wavefront that one worker thread traces to the end (small enough to stay in cache).
+PART = 1 << 14
 
 
 @dataclass
 class RenderStats:
-    """Counters and timings of one render (seconds per named stage)."""
+    """Counters and timings of one render (seconds per named stage; stages that run on several
+    worker threads at once count their worker-seconds divided by the number of workers)."""
 
     timings: dict = field(default_factory=lambda: defaultdict(float))
     rays: dict = field(default_factory=lambda: defaultdict(int))
@@ -62,12 +69,17 @@ class PathTracer:
     scene : Scene
     tracer : EmbreeTracer or NumpyTracer
     batch_size : int, samples per wavefront (rounded down to whole film blocks)
+
+    Paths are traced by ``tracer.threads`` worker threads (1 when the tracer has no ``threads``).
     """
 
     def __init__(self, scene, tracer, batch_size: int | None = None):
         self.scene = scene
         self.tracer = tracer
         self.batch_size = batch_size or DEFAULT_BATCH
+        self.workers = getattr(tracer, "threads", 1)
+        self._pool = None
+        self._lock = threading.Lock()
 
     # -- public ---------------------------------------------------------------------------
     def warm_up(self) -> float:
@@ -128,61 +140,97 @@ class PathTracer:
     # -- the loop -------------------------------------------------------------------------
     def _trace(self, o, d, o32, d32, tmax32, key, idx, L, aovs, beta=None, eta=None, prev_pdf=None,
                prev_delta=None, depth=0, nodes=None):
-        """Advance the wavefront one vertex per iteration until every path has ended.
+        """Trace n paths, one vertex per iteration, until every path has ended.
 
-        o, d : (n, 3) float64 rays (o32, d32 their float32 copies for Embree) ; key : (n,) uint64 ;
-        idx : (n,) rows of ``L`` (n_samples, 3) and ``aovs`` the paths write to. Paths start at
-        ``depth`` with throughput ``beta`` (default: camera paths). ``nodes = (counts, root)``
-        counts each path's vertices into ``counts[root]``."""
-        sc = self.scene
-        st = self.stats
-        integ = sc.integrator
-        max_depth = integ.max_depth if integ.max_depth >= 0 else 1 << 30
+        o, d : (n, 3) float64 rays (o32, d32 their float32 copies for Embree; only those and d are
+        read) ; tmax32 : (n,) float32 or None ; key : (n,) uint64 ; idx : (n,) distinct rows of
+        ``L`` (n_samples, 3) and ``aovs`` the paths write to. Paths start at ``depth`` with throughput
+        ``beta`` (default: camera paths). ``nodes = (counts, root)`` counts each path's vertices into
+        ``counts[root]``.
+
+        The paths are cut into parts of at most ``PART`` rows; each part is traced to its end by one
+        of ``workers`` threads (serial kernels, serial tracer calls), so the live state of a part
+        stays in cache and is compacted in place. Paths are independent and write distinct rows,
+        so the result does not depend on the cut or on the number of workers."""
         n = len(o)
         beta = np.ones((n, 3)) if beta is None else beta
         eta = np.ones(n) if eta is None else eta
         prev_pdf = np.ones(n) if prev_pdf is None else prev_pdf
         # Camera rays: emission seen directly has MIS weight 1.
         prev_delta = np.ones(n, bool) if prev_delta is None else prev_delta
+        counts, root = nodes if nodes is not None else (None, None)
+        arrays = (d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta, root, tmax32)
+
+        def part(ab):
+            a, b = ab
+            return self._trace_part(*(None if x is None else x[a:b] for x in arrays), L, aovs, depth, counts)
+
+        parts = [(a, min(a + PART, n)) for a in range(0, n, PART)]
+        workers = min(self.workers, len(parts))
+        if workers > 1:
+            if self._pool is None:
+                # Each worker is one thread of work: its kernels must not start numba threads.
+                self._pool = ThreadPoolExecutor(self.workers, initializer=numba.set_num_threads, initargs=(1,))
+            results = list(self._pool.map(part, parts))
+        else:
+            results = [part(ab) for ab in parts]
+        st = self.stats
+        for timings, rays, vertices in results:
+            for k, v in timings.items():
+                st.timings[k] += v / max(workers, 1)
+            for k, v in rays.items():
+                st.rays[k] += v
+            st.vertices += vertices
+
+    def _trace_part(self, d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta, root, tmax32, L, aovs, depth,
+                    counts):
+        """:meth:`_trace` of one part (rows of views into the caller's arrays, which are not modified).
+
+        Returns (timings (seconds per stage), ray counts, vertices) of the part."""
+        sc = self.scene
+        integ = sc.integrator
+        tracer = self.tracer
+        max_depth = integ.max_depth if integ.max_depth >= 0 else 1 << 30
+        st = RenderStats()
+        m = len(d)
+        # The part's own state, compacted in place by K.shade.
+        d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta = (
+            np.array(x) for x in (d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta))
+        root = np.zeros(m, np.int64) if root is None else np.array(root)
+        so32, sd32 = np.empty((m, 3), np.float32), np.empty((m, 3), np.float32)
+        st32, s_idx, contrib = np.empty(m, np.float32), np.empty(m, np.int64), np.empty((m, 3))
         n_em = len(sc.emitters)
         env = sc.env.radiance if sc.env is not None else np.zeros(3)
         cam = sc.camera
-        counts, root = nodes if nodes is not None else (None, None)
-        while len(idx) and depth < max_depth:
+        while m and depth < max_depth:
             with _Timer(st, "intersect"):
-                hits = self.tracer.intersect(o32, d32, tmax32)
-                st.rays["camera" if depth == 0 else "bounce"] += len(idx)
+                hits = tracer.intersect(o32[:m], d32[:m], tmax32, serial=True)
+                st.rays["camera" if depth == 0 else "bounce"] += m
+            if counts is not None:
+                with self._lock:
+                    K.count_into(counts, root[:m][hits.tri >= 0])
 
             # One fused stage per vertex: interaction, emission (MIS-weighted), light sampling and
             # BSDF sampling with Russian roulette (kernels.path_kernels.shade).
             with _Timer(st, "shade"):
-                (so32, sd32, st32, contrib, valid, o, d, beta, eta, prev_pdf, prev_delta, alive) = K.shade(
-                    hits.tri, hits.u, hits.v, hits.t, d, beta, eta, prev_pdf, prev_delta, key, idx, L, depth,
+                m_next, n_shadow, n_hit = K.shade(
+                    hits.tri, hits.u, hits.v, hits.t, d, beta, eta, prev_pdf, prev_delta, key, idx, root, L, depth,
                     not (integ.hide_emitters and depth == 0), depth + 1 < max_depth, depth + 1 >= integ.rr_depth,
                     sc.geo, sc.lights, sc.mat_code, sc.mat_prm, sc.mat_smooth, env, sc.env is not None, sc.extent,
-                    depth == 0, *aovs, sc.mat_albedo, cam.origin, cam.forward)
-                hit = hits.tri >= 0
-            st.vertices += int(np.count_nonzero(hit))
-            if counts is not None:
-                K.count_into(counts, root[hit])
+                    depth == 0, *aovs, sc.mat_albedo, cam.origin, cam.forward, o32, d32, so32, sd32, st32, s_idx,
+                    contrib)
+            st.vertices += n_hit
             if depth + 1 >= max_depth:
                 break
 
             # Shadow rays of the light samples.
-            if n_em:
+            if n_em and n_shadow:
                 with _Timer(st, "shadow"):
-                    live = K.compact_index(valid)
-                    if len(live):
-                        occ = self.tracer.occluded(*K.gather_rays(live, so32, sd32, st32), scratch_tmax=True)
-                        st.rays["shadow"] += len(live)
-                        K.add_unoccluded(L, idx, live, occ, contrib)
-
-            # Compact the live paths.
-            with _Timer(st, "compact"):
-                keep = K.compact_index(alive)
-                o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, key = K.compact_paths(
-                    keep, o, d, beta, eta, prev_pdf, prev_delta, idx, key)
-                if root is not None:
-                    root = root[keep]
-                tmax32 = None
+                    occ = tracer.occluded(so32[:n_shadow], sd32[:n_shadow], st32[:n_shadow], scratch_tmax=True,
+                                          serial=True)
+                    st.rays["shadow"] += n_shadow
+                    K.add_unoccluded(L, s_idx, occ, contrib)
+            m = m_next
+            tmax32 = None
             depth += 1
+        return st.timings, st.rays, st.vertices

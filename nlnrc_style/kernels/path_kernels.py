@@ -1,9 +1,10 @@
 """Per-vertex stages of the wavefront path tracer, compiled.
 
-Each kernel processes one wavefront (n live paths at the same depth) with ``prange``:
+Each kernel processes one wavefront (n live paths at the same depth), with ``prange`` unless noted:
 
 * :func:`shade` - the base tracer's whole vertex: interaction, MIS-weighted emission, light
-  sampling (the shadow ray and its contribution), BSDF sampling and Russian roulette;
+  sampling (the shadow ray and its contribution), BSDF sampling and Russian roulette; serial, for
+  one part of the wavefront per thread, compacting the surviving paths in place;
 * :func:`interact_terms`, :func:`light_terms`, :func:`scatter` - the same steps apart, for the
   path tree and the cache, which need the emitted radiance and the vertex between them.
 
@@ -290,14 +291,14 @@ def gather_rays(sel, o, d, tmax):
     return o32, d32, t32
 
 
-@nb.njit(parallel=True, **JIT)
-def add_unoccluded(L, idx, sel, occluded, contrib):
-    """L[idx[sel[i]]] += contrib[sel[i]] where the shadow ray i was not blocked."""
-    for i in nb.prange(sel.shape[0]):
+@nb.njit(**JIT)
+def add_unoccluded(L, s_idx, occluded, contrib):
+    """L[s_idx[i]] += contrib[i] where the shadow ray i was not blocked (serial; rows of one part)."""
+    for i in range(occluded.shape[0]):
         if not occluded[i]:
-            j = sel[i]
+            j = s_idx[i]
             for c in range(3):
-                L[idx[j], c] += contrib[j, c]
+                L[j, c] += contrib[i, c]
 
 
 @nb.njit(parallel=True, **JIT)
@@ -520,95 +521,111 @@ def add_unoccluded_product(value, slot, sel, occluded, fw, le):
 
 
 @nb.njit(parallel=True, **JIT)
-def shade(tri, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, L, depth, count_emission, do_continue,
+def shade(tri, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, root, L, depth, count_emission, do_continue,
           rr_active, geo, lights, mat_code, mat_prm, mat_smooth, env_radiance, has_env, extent, write_aov,
-          aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo, cam_origin, cam_forward):
-    """One fused vertex of the plain path tracer: interaction, emission, light sampling and BSDF
-    sampling with Russian roulette, without storing the vertex (same maths as
-:func:`interact_terms`, :func:`light_terms` and :func:`scatter` in sequence).
+          aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo, cam_origin, cam_forward,
+          o32, d32, so32, sd32, st32, s_idx, contrib):
+    """One fused vertex of the plain path tracer for the n = len(tri) paths in rows [0, n) of the
+    state arrays: interaction, emission, light sampling and BSDF sampling with Russian roulette,
+    without storing the vertex (same maths as :func:`interact_terms`, :func:`light_terms` and
+    :func:`scatter` in sequence). Serial: the caller runs one part of the wavefront per thread.
 
-    Adds emission to ``L[idx]``. Returns the shadow rays (float32 origins, directions, tmax), their
-    contributions and ``valid`` flags, and the continuation (o, d float64 and float32, beta, eta,
-    pdf, delta, alive)."""
+    Adds emission to ``L[idx]``. The paths that continue are compacted in place, in order, into rows
+    [0, n_alive) of the state arrays: d (n, 3) float64, beta (n, 3), eta, prev_pdf, prev_delta, key,
+    idx, root (n,) and the float32 rays o32, d32 (n, 3) of the next intersection. The shadow rays are
+    written compacted too: rows [0, n_shadow) of so32, sd32 (n, 3) float32, st32 (n,) float32 (tmax),
+    s_idx (n,) (row of ``L``) and contrib (n, 3) (radiance added when unoccluded).
+
+    Returns (n_alive, n_shadow, n_hit).
+
+    The serial loop sits in a one-iteration ``prange``: numba then compiles it as a separate
+    (gufunc) function, which runs this body ~1.7x faster than a plain loop; the counters are
+    private to it. Call it with one numba thread (``numba.set_num_threads(1)`` in the worker)."""
     n = tri.shape[0]
     tri_ng, mat_twosided = geo[2], geo[9]
     ne = lights[0].shape[0]
     n_em = max(ne, 1)
     em_radiance, em_area = lights[1], lights[3]
-    so = np.empty((n, 3), np.float32)
-    sd = np.empty((n, 3), np.float32)
-    st = np.empty(n, np.float32)
-    contrib = np.empty((n, 3))
-    valid = np.zeros(n, np.bool_)
-    o_new = np.empty((n, 3))
-    d_new = np.empty((n, 3))
-    b_new = np.empty((n, 3))
-    e_new = np.empty(n)
-    pdf_new = np.empty(n)
-    delta_new = np.empty(n, np.bool_)
-    alive = np.zeros(n, np.bool_)
     base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
-    for i in nb.prange(n):
-        f = tri[i]
-        j = idx[i]
-        if f < 0:
-            if has_env and count_emission:
-                w = 1.0 if prev_delta[i] else power_heuristic(prev_pdf[i], INV_FOUR_PI / n_em)
+    out = np.zeros(3, np.int64)
+    for _ in nb.prange(1):  # one iteration: see the docstring
+        n_alive = 0
+        n_shadow = 0
+        n_hit = 0
+        for i in range(n):
+            f = tri[i]
+            j = idx[i]
+            # Row i is read before rows <= i are written (in-place compaction).
+            b0, b1, b2 = beta[i, 0], beta[i, 1], beta[i, 2]
+            if f < 0:
+                if has_env and count_emission:
+                    w = 1.0 if prev_delta[i] else power_heuristic(prev_pdf[i], INV_FOUR_PI / n_em)
+                    L[j, 0] += b0 * env_radiance[0] * w
+                    L[j, 1] += b1 * env_radiance[1] * w
+                    L[j, 2] += b2 * env_radiance[2] * w
+                continue
+            n_hit += 1
+            dix, diy, diz = d[i, 0], d[i, 1], d[i, 2]
+            px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(geo, f, u[i], v[i], dix, diy, diz)
+            if count_emission and e >= 0 and cos_o > 0.0:
+                w = emission_mis(prev_delta[i], prev_pdf[i], t[i], cos_o, em_area[e], n_em)
+                L[j, 0] += b0 * em_radiance[e, 0] * w
+                L[j, 1] += b1 * em_radiance[e, 1] * w
+                L[j, 2] += b2 * em_radiance[e, 2] * w
+            if mat_twosided[m] and cos_o < 0.0:
+                nx, ny, nz = -nx, -ny, -nz
+            if write_aov:
                 for c in range(3):
-                    L[j, c] += beta[i, c] * env_radiance[c] * w
-            continue
-        px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(geo, f, u[i], v[i], d[i, 0], d[i, 1], d[i, 2])
-        if count_emission and e >= 0 and cos_o > 0.0:
-            w = emission_mis(prev_delta[i], prev_pdf[i], t[i], cos_o, em_area[e], n_em)
-            for c in range(3):
-                L[j, c] += beta[i, c] * em_radiance[e, c] * w
-        if mat_twosided[m] and cos_o < 0.0:
-            nx, ny, nz = -nx, -ny, -nz
-        if write_aov:
-            for c in range(3):
-                aov_albedo[j, c] = mat_albedo[m, c]
-            aov_normal[j, 0], aov_normal[j, 1], aov_normal[j, 2] = nx, ny, nz
-            aov_depth[j] = ((px - cam_origin[0]) * cam_forward[0] + (py - cam_origin[1]) * cam_forward[1]
-                            + (pz - cam_origin[2]) * cam_forward[2])
-            aov_shape[j] = sh
-        if not do_continue:
-            continue
-        s, tt = basis(nx, ny, nz)
-        wox, woy, woz = -d[i, 0], -d[i, 1], -d[i, 2]
-        wlx = wox * s[0] + woy * s[1] + woz * s[2]
-        wly = wox * tt[0] + woy * tt[1] + woz * tt[2]
-        wlz = wox * nx + woy * ny + woz * nz
-        ngx, ngy, ngz = tri_ng[f, 0], tri_ng[f, 1], tri_ng[f, 2]
-        k = key[i]
-        # Light sampling (next-event estimation).
-        if ne > 0 and mat_smooth[m]:
-            ok, dx, dy, dz, lr, lg, lb, pdf, dist, delta, ei, fi, qx, qy, qz = sample_emitter(
-                lights, k, base, px, py, pz, geo[0], tri_ng, extent)
+                    aov_albedo[j, c] = mat_albedo[m, c]
+                aov_normal[j, 0], aov_normal[j, 1], aov_normal[j, 2] = nx, ny, nz
+                aov_depth[j] = ((px - cam_origin[0]) * cam_forward[0] + (py - cam_origin[1]) * cam_forward[1]
+                                + (pz - cam_origin[2]) * cam_forward[2])
+                aov_shape[j] = sh
+            if not do_continue:
+                continue
+            s, tt = basis(nx, ny, nz)
+            wox, woy, woz = -dix, -diy, -diz
+            wlx = wox * s[0] + woy * s[1] + woz * s[2]
+            wly = wox * tt[0] + woy * tt[1] + woz * tt[2]
+            wlz = wox * nx + woy * ny + woz * nz
+            ngx, ngy, ngz = tri_ng[f, 0], tri_ng[f, 1], tri_ng[f, 2]
+            k = key[i]
+            # Light sampling (next-event estimation).
+            if ne > 0 and mat_smooth[m]:
+                ok, dx, dy, dz, lr, lg, lb, pdf, dist, delta, ei, fi, qx, qy, qz = sample_emitter(
+                    lights, k, base, px, py, pz, geo[0], tri_ng, extent)
+                if ok:
+                    lix = dx * s[0] + dy * s[1] + dz * s[2]
+                    liy = dx * tt[0] + dy * tt[1] + dz * tt[2]
+                    liz = dx * nx + dy * ny + dz * nz
+                    fr, fg, fb, pb = bsdf_eval_pdf(mat_code[m], mat_prm[m], wlx, wly, wlz, lix, liy, liz)
+                    w = 1.0 if delta else power_heuristic(pdf, pb)
+                    cr, cg, cb = b0 * fr * lr * w, b1 * fg * lg * w, b2 * fb * lb * w
+                    if cr > 0.0 or cg > 0.0 or cb > 0.0:
+                        ox, oy, oz = _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent)
+                        q = n_shadow
+                        contrib[q, 0], contrib[q, 1], contrib[q, 2] = cr, cg, cb
+                        so32[q, 0], so32[q, 1], so32[q, 2] = ox, oy, oz
+                        sd32[q, 0], sd32[q, 1], sd32[q, 2] = dx, dy, dz
+                        st32[q] = dist
+                        s_idx[q] = j
+                        n_shadow += 1
+            # BSDF sampling, then Russian roulette.
+            dx, dy, dz, br, bg, bb, et, pd, dl, ok = continue_path(
+                k, base, mat_code[m], mat_prm[m], wlx, wly, wlz, s, tt, nx, ny, nz, b0, b1, b2, eta[i], rr_active)
             if ok:
-                lix = dx * s[0] + dy * s[1] + dz * s[2]
-                liy = dx * tt[0] + dy * tt[1] + dz * tt[2]
-                liz = dx * nx + dy * ny + dz * nz
-                fr, fg, fb, pb = bsdf_eval_pdf(mat_code[m], mat_prm[m], wlx, wly, wlz, lix, liy, liz)
-                w = 1.0 if delta else power_heuristic(pdf, pb)
-                cr, cg, cb = beta[i, 0] * fr * lr * w, beta[i, 1] * fg * lg * w, beta[i, 2] * fb * lb * w
-                if cr > 0.0 or cg > 0.0 or cb > 0.0:
-                    contrib[i, 0], contrib[i, 1], contrib[i, 2] = cr, cg, cb
-                    ox, oy, oz = _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent)
-                    so[i, 0], so[i, 1], so[i, 2] = ox, oy, oz
-                    sd[i, 0], sd[i, 1], sd[i, 2] = dx, dy, dz
-                    st[i] = dist
-                    valid[i] = True
-        # BSDF sampling, then Russian roulette.
-        dx, dy, dz, br, bg, bb, et, pd, dl, ok = continue_path(
-            k, base, mat_code[m], mat_prm[m], wlx, wly, wlz, s, tt, nx, ny, nz, beta[i, 0], beta[i, 1], beta[i, 2],
-            eta[i], rr_active)
-        if ok:
-            ox, oy, oz = _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent)
-            o_new[i, 0], o_new[i, 1], o_new[i, 2] = ox, oy, oz
-            d_new[i, 0], d_new[i, 1], d_new[i, 2] = dx, dy, dz
-            b_new[i, 0], b_new[i, 1], b_new[i, 2] = br, bg, bb
-            e_new[i] = et
-            pdf_new[i] = pd
-            delta_new[i] = dl
-            alive[i] = True
-    return so, sd, st, contrib, valid, o_new, d_new, b_new, e_new, pdf_new, delta_new, alive
+                ox, oy, oz = _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent)
+                q = n_alive
+                o32[q, 0], o32[q, 1], o32[q, 2] = ox, oy, oz
+                d32[q, 0], d32[q, 1], d32[q, 2] = dx, dy, dz
+                d[q, 0], d[q, 1], d[q, 2] = dx, dy, dz
+                beta[q, 0], beta[q, 1], beta[q, 2] = br, bg, bb
+                eta[q] = et
+                prev_pdf[q] = pd
+                prev_delta[q] = dl
+                key[q] = k
+                idx[q] = j
+                root[q] = root[i]
+                n_alive += 1
+        out[0], out[1], out[2] = n_alive, n_shadow, n_hit
+    return out[0], out[1], out[2]
