@@ -150,7 +150,9 @@ def square_to_cosine_hemisphere(u1, u2):
 
 
 # -- sample -----------------------------------------------------------------------------------
-@nb.njit(**JIT)
+# Inlined into the shading loops: a call passes ``prm`` (an array view), whose reference count
+# the two worker threads would update atomically on every ray.
+@nb.njit(inline="always", **JIT)
 def bsdf_sample(code, prm, wox, woy, woz, u_lobe, u1, u2):
     """Returns (wix, wiy, wiz, wr, wg, wb, pdf, delta, eta); weight 0 marks a failed sample."""
     if code == DIFFUSE:
@@ -237,7 +239,7 @@ def bsdf_sample(code, prm, wox, woy, woz, u_lobe, u1, u2):
 
 
 # -- eval + pdf -------------------------------------------------------------------------------
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def bsdf_eval_pdf(code, prm, wox, woy, woz, wix, wiy, wiz):
     """Non-delta part: returns (fr, fg, fb, pdf) with f including |cos theta_i|."""
     if code == DIFFUSE:
