@@ -75,7 +75,7 @@ def test_interrupt_writes_the_image_so_far(tmp_path, monkeypatch, capsys):
         return orig(self, *a)
 
     monkeypatch.setattr(path_wavefront.PathTracer, "trace_samples", interrupted)
-    monkeypatch.setattr(path_wavefront, "DEFAULT_BATCH", 64)
+    monkeypatch.setattr(path_wavefront, "PLAIN_BATCH", 64)
     out = tmp_path / "i.exr"
     rc = main(["render", "cornell-box", "--spp", "4", "--width", "16", "--height", "16", "--out", str(out),
                "--no-progress"])

@@ -27,6 +27,7 @@ from ..interaction import env_mis_weight
 from ..kernels import path_kernels as K
 from ..styles.base import Theta
 from ..styles.estimators import Chebyshev, Direct, PowerSeries, inner_variance
+from . import path_wavefront
 from .path_wavefront import PathTracer, _Timer
 
 SALT_CHILD = 0x7EE
@@ -73,6 +74,9 @@ class PathTreeIntegrator(PathTracer):
                                   f"{s.label!r} ({s.name}) works with 'direct' only", "exact.estimator")
 
     # -- estimators -------------------------------------------------------------------------
+    def default_batch(self) -> int:
+        return path_wavefront.DEFAULT_BATCH
+
     def estimator(self, k: int, depth: int):
         n = self.exact.n_at(depth)
         key = (k, n)

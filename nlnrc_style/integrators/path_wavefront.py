@@ -24,9 +24,14 @@ from .. import rng
 from ..film import Film
 from ..kernels import path_kernels as K
 
+# Samples per wavefront of the integrators that keep per-vertex state (path tree, cache); the plain
+# tracer uses PLAIN_BATCH (fewer batch ends, where a worker waits for the other's last part).
 DEFAULT_BATCH = 1 << 18
-# Rows of the wavefront that one worker thread traces to the end (small enough to stay in cache).
-PART = 1 << 14
+PLAIN_BATCH = 1 << 20
+# Rows of the wavefront that one worker thread traces to the end. On the benchmark's Cornell box
+# 32k-row parts in 1M-sample batches took 2.32 s against 2.49 s for 16k rows in 256k batches
+# (one sweep of part and batch sizes, best of 3 each).
+PART = 1 << 15
 
 
 @dataclass
@@ -76,10 +81,14 @@ class PathTracer:
     def __init__(self, scene, tracer, batch_size: int | None = None):
         self.scene = scene
         self.tracer = tracer
-        self.batch_size = batch_size or DEFAULT_BATCH
+        self.batch_size = batch_size or self.default_batch()
         self.workers = getattr(tracer, "threads", 1)
         self._pool = None
         self._lock = threading.Lock()
+
+    def default_batch(self) -> int:
+        """Samples per wavefront when none is given (the plain tracer keeps no per-vertex state)."""
+        return PLAIN_BATCH
 
     # -- public ---------------------------------------------------------------------------
     def warm_up(self) -> float:
