@@ -1,9 +1,10 @@
 """Cornell box throughput: nlnrc-style vs raw embreex vs Mitsuba 3 scalar_rgb, in one run.
 
 Renders the built-in Cornell box (256x256, 64 spp, max_depth 8) and prints samples/s and rays/s.
-Then traces the same rays the renderer traced (every 4th ray of every call is recorded and
-replayed 4 times, so the mix of camera, bounce and shadow rays is the render's; 64k chunks on 2
-threads) with embreex alone, and prints the ratio.
+Then traces the same rays the renderer traced with embreex alone (64k chunks on 2 threads) and
+prints the ratio. The rays come from one more, untimed render with the same seed: every 4th ray
+of every call is recorded and replayed 4 times, so the mix of camera, bounce and shadow rays is
+the render's.
 When ``mitsuba`` is installed it renders the same scene dict with ``scalar_rgb`` and prints the
 time ratio and the image difference.
 
@@ -129,20 +130,22 @@ def main(argv=None):
     d["sensor"]["film"]["width"] = d["sensor"]["film"]["height"] = args.size
     d["integrator"]["max_depth"] = 8
     scene = load_scene_dict(d)
-    tracer = RecordingTracer(tracing.EmbreeTracer(scene))
-    pt = PathTracer(scene, tracer)
+    embree = tracing.EmbreeTracer(scene)
+    pt = PathTracer(scene, embree)
     pt.render(1, 1)  # compile kernels / warm caches outside the timing
-    tracer.closest.clear(), tracer.shadow.clear()
     # Best of ``--repeat`` runs for both renderers: the least disturbed by the shared machine.
     wall = None
     for _ in range(args.repeat):
-        tracer.closest.clear(), tracer.shadow.clear()
         stats = RenderStats()
         t0 = time.perf_counter()
         film = pt.render(args.spp, 0, stats=stats)
         t = time.perf_counter() - t0
         wall = t if wall is None else min(wall, t)
     img = film.images()["rgb"]
+    # The same render once more (same seed, so the same rays), untimed, recording rays for the replay.
+    tracer = RecordingTracer(embree)
+    rec_img = PathTracer(scene, tracer).render(args.spp, 0).images()["rgb"]
+    assert np.array_equal(rec_img, img), "the recording render traced other rays"
     n_samples = args.size * args.size * args.spp
     rays = dict(stats.rays)
     n_closest = rays.get("camera", 0) + rays.get("bounce", 0)

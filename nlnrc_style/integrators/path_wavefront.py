@@ -134,16 +134,32 @@ class PathTracer:
     def trace_samples(self, flat: np.ndarray, spp: int, seed: int):
         """Trace camera paths for flat sample indices; returns per-sample
         ``(rgb (n, 3), albedo (n, 3), normal (n, 3), depth (n,), shape_id (n,))``."""
-        st = self.stats
         n = len(flat)
-        o, d, o32, d32, t32, key = self.camera_rays(flat, spp, seed)
-        L = np.zeros((n, 3))
-        aovs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.full(n, -1, dtype=np.int64))
-        self._trace(o, d, o32, d32, t32, key, np.arange(n), L, aovs)
-        bad = ~np.all(np.isfinite(L), axis=1)
-        if np.any(bad):
-            st.nan_caught += int(bad.sum())
-            L[bad] = 0.0
+        # Filled part by part by the workers (zeroed, traced, checked while the rows are in cache).
+        L = np.empty((n, 3))
+        aovs = (np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n, dtype=np.int64))
+        sc, cam = self.scene, self.scene.camera
+        seed_mix = rng.seed_mix(seed)
+        nan = []
+
+        def part(ab):
+            # Camera rays made by the worker that traces them: no full-batch ray arrays.
+            a, b = ab
+            m = b - a
+            L[a:b] = 0.0
+            aovs[0][a:b], aovs[1][a:b], aovs[2][a:b], aovs[3][a:b] = 0.0, 0.0, 0.0, -1
+            pst = RenderStats()
+            with _Timer(pst, "camera"):
+                o, d, o32, d32, t32, key = K.camera_rays(
+                    flat[a:b], spp, seed_mix, sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
+                    cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
+            out = self._trace_part(d, o32, d32, key, np.arange(a, b), np.ones((m, 3)), np.ones(m), np.ones(m),
+                                   np.ones(m, bool), None, t32, L, aovs, 0, None, pst, owned=True)
+            nan.append(K.zero_non_finite(L[a:b]))
+            return out
+
+        self._run_parts(n, part)
+        self.stats.nan_caught += sum(nan)
         return (L, *aovs)
 
     # -- the loop -------------------------------------------------------------------------
@@ -174,6 +190,11 @@ class PathTracer:
             a, b = ab
             return self._trace_part(*(None if x is None else x[a:b] for x in arrays), L, aovs, depth, counts)
 
+        self._run_parts(n, part)
+
+    def _run_parts(self, n, part):
+        """Run ``part((a, b))`` over [0, n) in parts of at most PART rows on the worker threads and
+        add the parts' (timings, rays, vertices) to the render's stats."""
         parts = [(a, min(a + PART, n)) for a in range(0, n, PART)]
         workers = min(self.workers, len(parts))
         if workers > 1:
@@ -192,19 +213,21 @@ class PathTracer:
             st.vertices += vertices
 
     def _trace_part(self, d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta, root, tmax32, L, aovs, depth,
-                    counts):
-        """:meth:`_trace` of one part (rows of views into the caller's arrays, which are not modified).
+                    counts, st=None, owned=False):
+        """:meth:`_trace` of one part (rows of views into the caller's arrays, which are not modified,
+        unless ``owned`` says they belong to this part). ``st`` collects the part's stats.
 
         Returns (timings (seconds per stage), ray counts, vertices) of the part."""
         sc = self.scene
         integ = sc.integrator
         tracer = self.tracer
         max_depth = integ.max_depth if integ.max_depth >= 0 else 1 << 30
-        st = RenderStats()
+        st = RenderStats() if st is None else st
         m = len(d)
         # The part's own state, compacted in place by K.shade.
-        d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta = (
-            np.array(x) for x in (d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta))
+        if not owned:
+            d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta = (
+                np.array(x) for x in (d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta))
         root = np.zeros(m, np.int64) if root is None else np.array(root)
         so32, sd32 = np.empty((m, 3), np.float32), np.empty((m, 3), np.float32)
         st32, s_idx, contrib = np.empty(m, np.float32), np.empty(m, np.int64), np.empty((m, 3))

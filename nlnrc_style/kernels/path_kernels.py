@@ -301,6 +301,17 @@ def add_unoccluded(L, s_idx, occluded, contrib):
                 L[j, c] += contrib[i, c]
 
 
+@nb.njit(**JIT)
+def zero_non_finite(L):
+    """Set rows of L (n, 3) holding a NaN or Inf to 0 (serial); returns how many there were."""
+    bad = 0
+    for i in range(L.shape[0]):
+        if not (np.isfinite(L[i, 0]) and np.isfinite(L[i, 1]) and np.isfinite(L[i, 2])):
+            L[i, 0] = L[i, 1] = L[i, 2] = 0.0
+            bad += 1
+    return bad
+
+
 @nb.njit(parallel=True, **JIT)
 def compact_paths(keep, o, d, beta, eta, pdf, delta, idx, key):
     """Gather the live paths' state; also float32 copies of the rays for Embree."""
