@@ -14,7 +14,7 @@ from torch import nn
 
 from nlnrc_style.errors import ConfigError
 
-from .hash_kernels import hash_backward, hash_forward
+from .hash_kernels import hash_backward, hash_forward, one_blob
 
 
 class Identity(nn.Module):
@@ -71,6 +71,12 @@ class OneBlob(nn.Module):
         return 0.5 + (15.0 / 16.0) * (z - 2.0 * z**3 / 3.0 + z**5 / 5.0)
 
     def forward(self, x):
+        """x (n, d) -> (n, d * n_bins); compiled (cache.hash_kernels.one_blob) for float32 data."""
+        if x.dtype == torch.float32 and not x.requires_grad:
+            return torch.from_numpy(one_blob(x.contiguous().numpy(), self.n_bins))
+        return self.forward_torch(x)
+
+    def forward_torch(self, x):
         s = 1.0 / self.n_bins
         xe = x[..., :, None]
         return (self._cdf((self.hi - xe) / s) - self._cdf((self.lo - xe) / s)).flatten(1)

@@ -1,4 +1,4 @@
-"""Compiled (numba) forward and backward passes of the multiresolution hash encoding.
+"""Compiled (numba) encodings: the multiresolution hash grid (forward and backward) and OneBlob.
 
 Same lattice, hash and trilinear weights as :meth:`cache.encodings.HashGrid.forward_torch`
 (Mueller et al. 2022): level l has resolution res[l]; the first ``n_dense`` levels index the
@@ -83,3 +83,30 @@ def hash_backward(x, grad_out, res, n_dense, T):
                 for f in range(F):
                     grad[lvl, h, f] += w * grad_out[i, lvl * F + f]
     return grad
+
+
+@nb.njit(inline="always", **_JIT)
+def _biweight_cdf(z):
+    one = np.float32(1.0)
+    z = min(max(z, -one), one)
+    z3 = z * z * z
+    return np.float32(0.5) + np.float32(15.0 / 16.0) * (z - np.float32(2.0) * z3 / np.float32(3.0)
+                                                        + z3 * z * z / np.float32(5.0))
+
+
+@nb.njit(parallel=True, **_JIT)
+def one_blob(x, n_bins):
+    """OneBlob of x (n, d) float32: the mass of a biweight kernel of radius 1 / n_bins centred at
+    x in each of n_bins bins of [0, 1], (n, d * n_bins) float32 (same maths as the torch module)."""
+    n, d = x.shape
+    out = np.empty((n, d * n_bins), np.float32)
+    inv_s = np.float32(n_bins)
+    nb_f = np.float32(n_bins)
+    for i in nb.prange(n):
+        for j in range(d):
+            xi = x[i, j]
+            for b in range(n_bins):
+                lo = np.float32(b) / nb_f
+                hi = np.float32(b + 1) / nb_f
+                out[i, j * n_bins + b] = _biweight_cdf((hi - xi) * inv_s) - _biweight_cdf((lo - xi) * inv_s)
+    return out

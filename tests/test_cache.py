@@ -36,6 +36,8 @@ def test_encoding_widths_and_values():
     yo = ob(torch.tensor([[0.5, 0.3, 0.7]]))
     assert yo.shape[1] == 24 and torch.allclose(yo.view(3, 8).sum(1), torch.ones(3), atol=1e-6)
     assert torch.argmax(yo.view(3, 8)[1]) == 2  # 0.3 falls in bin [0.25, 0.375)
+    xs = torch.cat([torch.rand(500, 3), torch.tensor([[0.0, 1.0, 0.5], [1 / 8, 7 / 8, 0.9999]])])
+    assert torch.allclose(ob(xs), ob.forward_torch(xs), atol=1e-6)  # compiled == torch reference
 
 
 def test_hash_grid_interpolates_and_trains():

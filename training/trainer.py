@@ -56,11 +56,13 @@ class Trainer:
     def checkpoint_path(self) -> str:
         return os.path.join(self.run_dir, "checkpoints", f"step-{self.cache.step:09d}.ckpt")
 
-    def save(self) -> str:
+    def save(self, plot: bool = True) -> str:
+        """Checkpoint and loss.csv; loss.png too unless ``plot`` is False (the periodic saves skip
+        the plot, which costs more than the checkpoint)."""
         path = self.checkpoint_path()
         save_checkpoint(path, self.cache, self.s.scene_hash, self.s.resolved,
                         {"iteration": self.iteration, "history": self.history, "train_seconds": self.train_seconds})
-        self.write_curve()
+        self.write_curve(plot)
         return path
 
     def resume(self) -> str | None:
@@ -124,7 +126,7 @@ class Trainer:
                     bar.update(1)
                     bar.set_postfix(loss=f"{row['loss']:.4f}", lr=f"{row['lr']:.1e}")
                 if self.iteration % t.checkpoint_every == 0:
-                    self.save()
+                    self.save(plot=False)
         except KeyboardInterrupt:
             path = self.save()
             log(f"interrupted: saved {path}; continue with --resume")
@@ -134,8 +136,8 @@ class Trainer:
                 bar.close()
         return self.history
 
-    def write_curve(self) -> None:
-        """loss.csv and loss.png in the run directory."""
+    def write_curve(self, plot: bool = True) -> None:
+        """loss.csv and (with ``plot``) loss.png in the run directory."""
         if not self.history:
             return
         os.makedirs(self.run_dir, exist_ok=True)
@@ -145,6 +147,8 @@ class Trainer:
                 w = csv.DictWriter(f, fieldnames=list(self.history[0]))
                 w.writeheader()
                 w.writerows(self.history)
+        if not plot:
+            return
         import matplotlib
 
         matplotlib.use("Agg")
