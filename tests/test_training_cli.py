@@ -56,6 +56,10 @@ def test_compare_writes_json_and_html(tmp_path):
     for e in rep["entries"][4:]:
         if e["ratio_to_exact"] is not None:
             assert e["ratio_to_exact"] == pytest.approx(e["rel_mse"] / e["exact_rel_mse_at_equal_time"])
+            # The best curve gives the largest ratio of the per-setting ones.
+            per = [r for r in e["ratio_by_exact_setting"].values() if r is not None]
+            assert e["ratio_to_exact"] == pytest.approx(max(per))
+    assert set(rep["by_exact_setting"]) == {"[4]", "[1]"}
     assert all(e["rel_mse"] >= 0 and e["seconds"] > 0 for e in rep["entries"])
     cached = [e for e in rep["entries"] if e["mode"] == "cached"]
     assert cached[1]["train_seconds"] > cached[0]["train_seconds"]  # training time accumulates
@@ -79,3 +83,5 @@ def test_exact_at_takes_the_best_curve_and_crossover_uses_it():
     assert crossover(ex + cached) == 5.0  # exact at 5 s is about 0.07
     assert crossover(ex + cached, 0.25) == 40.0  # 0.002 < 0.25 x 0.01
     assert crossover(ex + cached, 0.1) is None
+    assert exact_at(ex, 40.0, (4,)) == pytest.approx(0.05 * 4 ** np.log10(0.5))  # one curve only
+    assert crossover(ex + cached, 0.25, (4,)) == 40.0 and crossover(ex + cached, 1.0, (16,)) == 5.0

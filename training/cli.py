@@ -173,6 +173,11 @@ def _compare(args) -> int:
     print(f"cached wins from {cross:.2f} s" if cross is not None else "cached did not win in the measured range")
     print(f"cached error <= 1/4 of exact's from {quarter:.2f} s" if quarter is not None
           else "cached error did not reach 1/4 of exact's in the measured range")
+    if len(rep["by_exact_setting"]) > 1:
+        for k, v in rep["by_exact_setting"].items():
+            c, q = v["crossover_seconds"], v["quarter_error_seconds"]
+            print(f"  against exact N = {k} alone: wins from {'-' if c is None else f'{c:.2f} s'}, "
+                  f"1/4 from {'-' if q is None else f'{q:.2f} s'}")
     return 0
 
 

@@ -93,23 +93,38 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
             ex = exact_at(entries, e["seconds"])
             e["exact_rel_mse_at_equal_time"] = ex
             e["ratio_to_exact"] = None if ex is None else e["rel_mse"] / ex
+            per = {str(list(ns)): exact_at(entries, e["seconds"], ns) for ns in exact_settings(entries)}
+            e["ratio_by_exact_setting"] = {k: None if v is None else e["rel_mse"] / v for k, v in per.items()}
             if ex is not None:
                 log(f"cached {e['iterations']:>4} it at {e['seconds']:.1f} s: "
                     f"{e['ratio_to_exact']:.3f} x exact's error at equal time")
     report = {"config": session.path, "scene_hash": session.scene_hash, "width": sc.width, "height": sc.height,
               "reference": ref_info, "entries": [{k: v for k, v in e.items() if k != "_img"} for e in entries],
-              "crossover_seconds": crossover(entries), "quarter_error_seconds": crossover(entries, 0.25)}
+              "crossover_seconds": crossover(entries), "quarter_error_seconds": crossover(entries, 0.25),
+              "by_exact_setting": {str(list(ns)): {"crossover_seconds": crossover(entries, 1.0, ns),
+                                                   "quarter_error_seconds": crossover(entries, 0.25, ns)}
+                                   for ns in exact_settings(entries)}}
     write_json(os.path.join(run_dir, "report.json"), report)
     write_text(os.path.join(run_dir, "report.html"), html_report(report, entries, ref))
     return report
 
 
-def exact_at(entries: list[dict], t: float) -> float | None:
+def exact_settings(entries: list[dict]) -> list[tuple]:
+    """The inner-sample settings of the exact curves, in order of appearance."""
+    out = []
+    for e in entries:
+        ns = tuple(e.get("inner_samples", ()))
+        if e["mode"] == "exact" and ns not in out:
+            out.append(ns)
+    return out
+
+
+def exact_at(entries: list[dict], t: float, only: tuple | None = None) -> float | None:
     """The exact renders' relMSE at wall time t: each inner-sample setting's curve interpolated
-    log-log (past its last point, extended with its last slope), the lowest of them. None when no
-    exact render was that fast."""
+    log-log (past its last point, extended with its last slope), the lowest of them (or the curve
+    of setting ``only``). None when no exact render was that fast."""
     best = None
-    for ns in {tuple(e.get("inner_samples", ())) for e in entries if e["mode"] == "exact"}:
+    for ns in exact_settings(entries) if only is None else [tuple(only)]:
         pts = sorted((e["seconds"], e["rel_mse"]) for e in entries
                      if e["mode"] == "exact" and tuple(e.get("inner_samples", ())) == ns)
         lt, le = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
@@ -125,11 +140,11 @@ def exact_at(entries: list[dict], t: float) -> float | None:
     return best
 
 
-def crossover(entries: list[dict], factor: float = 1.0) -> float | None:
+def crossover(entries: list[dict], factor: float = 1.0, only: tuple | None = None) -> float | None:
     """The first cached budget (seconds) whose error is below ``factor`` x the exact error at equal
-    time (:func:`exact_at`); None if none is in the measured range."""
+    time (:func:`exact_at`, best curve or the curve ``only``); None if none is in the measured range."""
     for e in sorted((e for e in entries if e["mode"] == "cached"), key=lambda e: e["seconds"]):
-        ex = exact_at(entries, e["seconds"])
+        ex = exact_at(entries, e["seconds"], only)
         if ex is not None and e["rel_mse"] < factor * ex:
             return float(e["seconds"])
     return None
@@ -206,6 +221,11 @@ def html_report(report: dict, entries: list[dict], ref: np.ndarray) -> str:
 
     cross_txt = when(report["crossover_seconds"]) + "; its error is a quarter of exact's from " + when(
         report.get("quarter_error_seconds"))
+    by = report.get("by_exact_setting", {})
+    if len(by) > 1:
+        cross_txt += " (against the best exact curve at each time). Against one exact setting: " + "; ".join(
+            f"N = {k}: wins from {when(v['crossover_seconds'])}, a quarter from {when(v['quarter_error_seconds'])}"
+            for k, v in by.items())
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>nlnrc-style compare</title>
 <style>body{{font-family:sans-serif;margin:1.5em}} figure{{display:inline-block;margin:0 1em 1em 0}}
 img{{image-rendering:pixelated;width:320px}} td,th{{padding:0 1em;text-align:right}}</style></head><body>
