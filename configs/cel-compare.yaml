@@ -16,7 +16,7 @@ cache:
   encodings:
     position: {otype: HashGrid, n_levels: 8, n_features_per_level: 2, log2_hashmap_size: 14, base_resolution: 4,
                per_level_scale: 1.6}
-  network: {otype: FullyFusedMLP, activation: ReLU, output_activation: None, n_neurons: 64, n_hidden_layers: 4}
+  network: {otype: FullyFusedMLP, activation: ReLU, output_activation: None, n_neurons: 64, n_hidden_layers: 2}
   optimizer:
     otype: EMA
     decay: 0.99
@@ -28,8 +28,12 @@ cache:
 training: {iterations: 800, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}
 compare:
+  # N = 1024: a reference whose own mollification of cel's steps is well below the errors compared
+  # (N = 256 differs from a sharp render by about 0.004 relMSE). Takes about 6 minutes here.
   reference_spp: 32
-  reference_inner_samples: [256]
-  exact_spp: [1, 2, 4, 8, 16, 64, 256]
+  reference_inner_samples: [1024]
+  exact_spp: [1, 4, 16, 64, 256]
+  # Exact curves at N = 16 (the run's setting) and N = 64; cached is judged against the best.
+  exact_inner_samples: [[16], [64]]
   train_iterations: [50, 100, 200, 400]
   cached_spp: 16
