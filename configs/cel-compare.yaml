@@ -1,5 +1,5 @@
 # Exact vs cached on the cel-shaded Cornell box, cel at the first hit (later vertices
-# unstyled), so a near-unbiased exact reference (N = 256, 32 spp) is affordable. With cel at every
+# unstyled), so a near-unbiased exact reference (N = 1024, 32 spp) is affordable. With cel at every
 # depth (configs/cel-cornell.yaml) the exact reference's cost grows exponentially with depth.
 description: Cel-shaded Cornell box for the exact-vs-cached benchmark (128x128).
 scene: cornell-box
@@ -28,8 +28,8 @@ cache:
 training: {iterations: 800, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}
 compare:
-  # N = 1024: a reference whose own mollification of cel's steps is well below the errors compared
-  # (N = 256 differs from a sharp render by about 0.004 relMSE). Takes about 6 minutes here.
+  # N = 1024: the reference's own blur of cel's steps (the noise of its inner estimate) must stay
+  # well below the errors compared; see the README for N = 256 against N = 1024. About 6 minutes.
   reference_spp: 32
   reference_inner_samples: [1024]
   exact_spp: [1, 4, 16, 64, 256]
