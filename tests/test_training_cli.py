@@ -33,6 +33,14 @@ def test_train_then_cached_render(tmp_path, capsys):
     assert json.loads((run / "report.json").read_text())["iterations"] == 4
 
 
+def test_run_directory_that_is_a_file_is_refused(tmp_path, capsys):
+    f = tmp_path / "not-a-dir"
+    f.write_text("keep me")
+    assert main(["train", "configs/cel-cornell.yaml", "--out", str(f)] + TINY) == 2
+    assert "--out: exists and is not a directory" in capsys.readouterr().err
+    assert f.read_text() == "keep me"
+
+
 def test_cached_render_errors(tmp_path, capsys):
     assert main(["render", "configs/cel-cornell.yaml", "--mode", "cached", "--no-progress"]) == 2
     assert "--mode cached needs --checkpoint" in capsys.readouterr().err

@@ -110,6 +110,8 @@ def _run_dir(config: str, out: str | None) -> str:
     import time
 
     if out:
+        if os.path.exists(out) and not os.path.isdir(out):
+            raise ConfigError("exists and is not a directory (the run directory)", "--out", out)
         return out
     stem = os.path.splitext(os.path.basename(config))[0]
     return os.path.join("runs", stem, time.strftime("%Y%m%d-%H%M%S"))
