@@ -36,6 +36,7 @@ class RecordingTracer:
     def __init__(self, inner, stride=4):
         self.inner, self.stride = inner, stride
         self.threads = getattr(inner, "threads", 1)
+        self.tri_offset = inner.tri_offset
         self.closest, self.shadow = [], []
 
     def intersect(self, o, d, tmax=None, serial=False):
@@ -43,6 +44,12 @@ class RecordingTracer:
         t = np.full(len(o), np.inf, np.float32) if tmax is None else tmax
         self.closest.append((o[::k].copy(), d[::k].copy(), np.asarray(t)[::k].copy()))
         return self.inner.intersect(o, d, tmax, serial=serial)
+
+    def intersect_raw(self, o, d, tmax=None):
+        k = self.stride
+        t = np.full(len(o), np.inf, np.float32) if tmax is None else tmax
+        self.closest.append((o[::k].copy(), d[::k].copy(), np.asarray(t)[::k].copy()))
+        return self.inner.intersect_raw(o, d, tmax)
 
     def occluded(self, o, d, tmax, scratch_tmax=False, serial=False):
         k = self.stride

@@ -45,6 +45,21 @@ class HitBatch:
         return len(self.tri)
 
 
+@dataclass(frozen=True)
+class RawHits:
+    """Closest hits of n rays in Embree's own terms (what :func:`_map_hits` turns into a HitBatch).
+
+    geom, prim : (n,) int32 shape index and triangle within it, -1 for a miss ; u, v, t : (n,)
+    float32 barycentrics and distance (t = tmax for a miss). The global triangle is
+    ``tri_offset[geom] + prim`` (``tracer.tri_offset``)."""
+
+    geom: np.ndarray
+    prim: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    t: np.ndarray
+
+
 def offset_scale(p: np.ndarray, extent: float) -> np.ndarray:
     """Scale-aware offset distance for points p (n, 3): OFFSET_REL x (|p|_inf + extent / 64)."""
     return OFFSET_REL * (np.max(np.abs(p), axis=1) + extent / 64.0)
@@ -78,6 +93,7 @@ class EmbreeTracer:
             self._meshes.append(TriangleMesh(self._scene, np.ascontiguousarray(tris)))
             offsets.append(s.tri_start)
         self._tri_offset = np.array(offsets, dtype=np.int64)
+        self.tri_offset = self._tri_offset
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         # Commit the BVH once before sharing the scene between threads.
         self._scene.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
@@ -123,6 +139,19 @@ class EmbreeTracer:
         self._map(run, n, serial)
         self._count(n)
         return HitBatch(tri, u, v, t)
+
+    def intersect_raw(self, o32: np.ndarray, d32: np.ndarray, tmax: np.ndarray | None = None) -> RawHits:
+        """Closest hits as Embree reports them, in the calling thread: float32 C-contiguous o32,
+        d32 (n, 3), tmax (n,) float32 or None (not modified)."""
+        n = len(o32)
+        far = np.full(n, np.inf, np.float32) if tmax is None else np.array(tmax, dtype=np.float32)
+        parts = [self._scene.run(o32[a:a + CHUNK], d32[a:a + CHUNK], dists=far[a:a + CHUNK], output=1)
+                 for a in range(0, n, CHUNK)]
+        self._count(n)
+        if len(parts) == 1:
+            r = parts[0]
+            return RawHits(r["geomID"], r["primID"], r["u"], r["v"], r["tfar"])
+        return RawHits(*(np.concatenate([r[k] for r in parts]) for k in ("geomID", "primID", "u", "v", "tfar")))
 
     def occluded(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray, scratch_tmax: bool = False,
                  serial: bool = False) -> np.ndarray:
@@ -170,6 +199,18 @@ class NumpyTracer:
         self.p = scene.tri_p
         self.block = block
         self.rays_traced = 0
+        self.tri_offset = np.array([s.tri_start for s in scene.shapes], dtype=np.int64)
+        self._tri_shape = np.asarray(scene.tri_shape, dtype=np.int64)
+
+    def intersect_raw(self, o32, d32, tmax=None) -> RawHits:
+        """:meth:`EmbreeTracer.intersect_raw` from the exact intersector (float32 outputs)."""
+        h = self.intersect(np.asarray(o32, np.float64), np.asarray(d32, np.float64), tmax)
+        hit = h.tri >= 0
+        geom = np.where(hit, self._tri_shape[np.maximum(h.tri, 0)], -1).astype(np.int32)
+        prim = np.where(hit, h.tri - self.tri_offset[np.maximum(geom, 0)], -1).astype(np.int32)
+        far = np.full(len(h), np.inf) if tmax is None else np.asarray(tmax, np.float64)
+        return RawHits(geom, prim, h.u.astype(np.float32), h.v.astype(np.float32),
+                       np.where(hit, h.t, far).astype(np.float32))
 
     def intersect(self, o, d, tmax=None, serial=False) -> HitBatch:
         n = len(o)

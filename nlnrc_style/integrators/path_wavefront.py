@@ -236,17 +236,18 @@ class PathTracer:
         cam = sc.camera
         while m and depth < max_depth:
             with _Timer(st, "intersect"):
-                hits = tracer.intersect(o32[:m], d32[:m], tmax32, serial=True)
+                hits = tracer.intersect_raw(o32[:m], d32[:m], tmax32)
                 st.rays["camera" if depth == 0 else "bounce"] += m
             if counts is not None:
                 with self._lock:
-                    K.count_into(counts, root[:m][hits.tri >= 0])
+                    K.count_into(counts, root[:m][hits.geom >= 0])
 
             # One fused stage per vertex: interaction, emission (MIS-weighted), light sampling and
             # BSDF sampling with Russian roulette (kernels.path_kernels.shade).
             with _Timer(st, "shade"):
                 m_next, n_shadow, n_hit = K.shade(
-                    hits.tri, hits.u, hits.v, hits.t, d, beta, eta, prev_pdf, prev_delta, key, idx, root, L, depth,
+                    hits.geom, hits.prim, tracer.tri_offset, hits.u, hits.v, hits.t, d, beta, eta, prev_pdf,
+                    prev_delta, key, idx, root, L, depth,
                     not (integ.hide_emitters and depth == 0), depth + 1 < max_depth, depth + 1 >= integ.rr_depth,
                     sc.geo, sc.lights, sc.mat_code, sc.mat_prm, sc.mat_smooth, env, sc.env is not None, sc.extent,
                     depth == 0, *aovs, sc.mat_albedo, cam.origin, cam.forward, o32, d32, so32, sd32, st32, s_idx,

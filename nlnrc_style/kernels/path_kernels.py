@@ -532,14 +532,16 @@ def add_unoccluded_product(value, slot, sel, occluded, fw, le):
 
 
 @nb.njit(parallel=True, **JIT)
-def shade(tri, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, root, L, depth, count_emission, do_continue,
-          rr_active, geo, lights, mat_code, mat_prm, mat_smooth, env_radiance, has_env, extent, write_aov,
-          aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo, cam_origin, cam_forward,
+def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, root, L, depth,
+          count_emission, do_continue, rr_active, geo, lights, mat_code, mat_prm, mat_smooth, env_radiance, has_env,
+          extent, write_aov, aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo, cam_origin, cam_forward,
           o32, d32, so32, sd32, st32, s_idx, contrib):
-    """One fused vertex of the plain path tracer for the n = len(tri) paths in rows [0, n) of the
-    state arrays: interaction, emission, light sampling and BSDF sampling with Russian roulette,
-    without storing the vertex (same maths as :func:`interact_terms`, :func:`light_terms` and
-    :func:`scatter` in sequence). Serial: the caller runs one part of the wavefront per thread.
+    """One fused vertex of the plain path tracer for the n = len(geom) paths in rows [0, n) of the
+    state arrays, from Embree's raw hits (geom, prim : (n,) int32, -1 for a miss ; u, v, t : (n,)
+    float32 ; global triangle = tri_offset[geom] + prim): interaction, emission, light sampling and
+    BSDF sampling with Russian roulette, without storing the vertex (same maths as
+    :func:`interact_terms`, :func:`light_terms` and :func:`scatter` in sequence). Serial: the
+    caller runs one part of the wavefront per thread.
 
     Adds emission to ``L[idx]``. The paths that continue are compacted in place, in order, into rows
     [0, n_alive) of the state arrays: d (n, 3) float64, beta (n, 3), eta, prev_pdf, prev_delta, key,
@@ -552,7 +554,7 @@ def shade(tri, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, root, L, d
     The serial loop sits in a one-iteration ``prange``: numba then compiles it as a separate
     (gufunc) function, which runs this body ~1.7x faster than a plain loop; the counters are
     private to it. Call it with one numba thread (``numba.set_num_threads(1)`` in the worker)."""
-    n = tri.shape[0]
+    n = geom.shape[0]
     tri_ng, mat_twosided = geo[2], geo[9]
     ne = lights[0].shape[0]
     n_em = max(ne, 1)
@@ -564,7 +566,9 @@ def shade(tri, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, root, L, d
         n_shadow = 0
         n_hit = 0
         for i in range(n):
-            f = tri[i]
+            # Embree's hit as it came (per-shape geometry and primitive, float32 u, v, t).
+            g = geom[i]
+            f = tri_offset[g] + prim[i] if g >= 0 else -1
             j = idx[i]
             # Row i is read before rows <= i are written (in-place compaction).
             b0, b1, b2 = beta[i, 0], beta[i, 1], beta[i, 2]
@@ -577,9 +581,10 @@ def shade(tri, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, root, L, d
                 continue
             n_hit += 1
             dix, diy, diz = d[i, 0], d[i, 1], d[i, 2]
-            px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(geo, f, u[i], v[i], dix, diy, diz)
+            px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(geo, f, np.float64(u[i]), np.float64(v[i]), dix, diy,
+                                                              diz)
             if count_emission and e >= 0 and cos_o > 0.0:
-                w = emission_mis(prev_delta[i], prev_pdf[i], t[i], cos_o, em_area[e], n_em)
+                w = emission_mis(prev_delta[i], prev_pdf[i], np.float64(t[i]), cos_o, em_area[e], n_em)
                 L[j, 0] += b0 * em_radiance[e, 0] * w
                 L[j, 1] += b1 * em_radiance[e, 1] * w
                 L[j, 2] += b2 * em_radiance[e, 2] * w
