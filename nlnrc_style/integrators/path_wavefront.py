@@ -194,11 +194,8 @@ class PathTracer:
 
     def _run_parts(self, n, part):
         """Run ``part((a, b))`` over [0, n) in parts of at most PART rows on the worker threads and
-        add the parts' (timings, rays, vertices) to the render's stats. The last 2 x workers x PART
-        rows go in parts of PART / 8, so no worker waits long for the other's last part."""
-        tail = max(0, n - 2 * self.workers * PART)
-        parts = [(a, min(a + PART, tail)) for a in range(0, tail, PART)]
-        parts += [(a, min(a + PART // 8, n)) for a in range(tail, n, PART // 8)]
+        add the parts' (timings, rays, vertices) to the render's stats."""
+        parts = [(a, min(a + PART, n)) for a in range(0, n, PART)]
         workers = min(self.workers, len(parts))
         if workers > 1:
             if self._pool is None:
