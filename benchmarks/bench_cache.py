@@ -1,7 +1,8 @@
 """Neural cache throughput inside the renderer against the raw MLP on the same batches, in one run.
 
 * inference: queries/s of the cached render's cache stage (vertex records -> features ->
-  EMA network -> radiance) against ``model(x)`` on the same inputs as ready tensors;
+  EMA network -> radiance) against ``model(x)`` on as many inputs as ready tensors (best of 3
+  renders against best of 3 raw calls);
 * training: samples/s of the trainer's steps (batch gather from the vertex buffer + Adam + EMA)
   against ``train_step`` on ready tensors of the same size.
 Targets: >= 70 % of raw for both.
@@ -59,15 +60,21 @@ def main(argv=None):
     # Inference inside the cached render.
     ci = CachedIntegrator(s.scene, s.tracer, s.styleset, s.cfg.exact, tr.cache, s.side.cached.gather)
     ci.warm_up()
-    ci.cache_queries = 0
-    st = RenderStats()
-    ci.render(2, 0, stats=st)
-    q, tq = ci.cache_queries, st.timings["cache_query"]
+    # Best of 3 for both sides: the first full-size call of either pays one-time costs (page
+    # faults of new buffers, allocator growth) that the other would then be spared.
+    tq = t_raw = None
+    for _ in range(3):
+        ci.cache_queries = 0
+        st = RenderStats()
+        ci.render(2, 0, stats=st)
+        q, t = ci.cache_queries, st.timings["cache_query"]
+        tq = t if tq is None else min(tq, t)
     xs = torch.rand(q, tr.cache.spec.width)
-    tr.cache.predict(xs[:1024])
-    t0 = time.perf_counter()
-    tr.cache.predict(xs)
-    t_raw = time.perf_counter() - t0
+    for _ in range(3):
+        t0 = time.perf_counter()
+        tr.cache.predict(xs)
+        t = time.perf_counter() - t0
+        t_raw = t if t_raw is None else min(t_raw, t)
     print(f"inference: cached render {q / tq / 1e6:.3f} M queries/s ({q} queries), raw model "
           f"{q / t_raw / 1e6:.3f} M queries/s, ratio {t_raw / tq:.2f} (target >= 0.70)")
     return 0

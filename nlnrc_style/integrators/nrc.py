@@ -338,8 +338,8 @@ class CachedIntegrator(NRCSampler):
             elif len(gi):
                 # No final gather: the cache's prediction of I at the vertex itself (emission included).
                 with _Timer(st, "cache_query"):
-                    I[rough] = np.maximum(np.asarray(self.cache.query(rec.take(np.nonzero(rough)[0])),
-                                                     dtype=np.float64), 0.0)
+                    sub = rec if len(gi) == len(hit) else rec.take(np.nonzero(rough)[0])
+                    I[rough] = np.maximum(np.asarray(self.cache.query(sub), dtype=np.float64), 0.0)
                 self.cache_queries += len(gi)
             if len(si):
                 I[~rough] += self._continue(si, depth, p, ng, frame, wo_l, mat, key, root, ps)
