@@ -33,6 +33,14 @@ def test_train_then_cached_render(tmp_path, capsys):
     assert json.loads((run / "report.json").read_text())["iterations"] == 4
 
 
+def test_bad_exact_curves_are_refused_in_one_line(capsys):
+    assert main(["compare", "configs/cel-compare.yaml", "--set", "compare.exact_inner_samples=[[16], [0]]"]
+                + TINY) == 2
+    assert "compare.exact_inner_samples: Value error, needs one or more settings" in capsys.readouterr().err
+    assert main(["compare", "configs/cel-compare.yaml", "--set", "compare.reference_inner_samples=[]"] + TINY) == 2
+    assert "compare.reference_inner_samples: Value error, needs one or more counts" in capsys.readouterr().err
+
+
 def test_run_directory_that_is_a_file_is_refused(tmp_path, capsys):
     f = tmp_path / "not-a-dir"
     f.write_text("keep me")

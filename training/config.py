@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from nlnrc_style.run_config import RunConfig
 from nlnrc_style.styles.base import pydantic_error
@@ -73,6 +73,20 @@ class CompareConfig(_Model):
     #: One exact curve per entry (inner samples per depth, like ``exact.inner_samples``); the
     #: cached render is compared with the best of them at equal time. Default: ``exact``'s.
     exact_inner_samples: list[list[int]] | None = None
+
+    @field_validator("reference_inner_samples")
+    @classmethod
+    def _counts(cls, v):
+        if v is not None and (not v or any(n < 1 for n in v)):
+            raise ValueError("needs one or more counts, each >= 1")
+        return v
+
+    @field_validator("exact_inner_samples")
+    @classmethod
+    def _curves(cls, v):
+        if v is not None and (not v or any(not c or any(n < 1 for n in c) for c in v)):
+            raise ValueError("needs one or more settings, each one or more counts >= 1, e.g. [[16], [64]]")
+        return v
     #: Cached renders after these training iterations.
     train_iterations: list[int] = Field(default_factory=lambda: [10, 25, 50, 100])
     #: spp of each cached render.
