@@ -2,7 +2,8 @@
 
 :class:`EmbreeTracer` uploads one Embree ``TriangleMesh`` per shape (``geomID`` = shape index) and
 traces float32 rays in 64k chunks over a 2-thread pool (embreex releases the GIL), or, with
-``serial=True``, in the calling thread (for callers that run their own worker threads).
+``serial=True``, in the calling thread (for callers that run their own worker threads);
+``intersect_raw`` returns Embree's own hit arrays (:class:`RawHits`) from the calling thread.
 :class:`NumpyTracer` is a slow, exact pure-numpy intersector (Moeller-Trumbore) for parity
 tests. Both return global triangle indices, barycentrics ``(u, v)`` and parametric ``t``.
 
