@@ -10,6 +10,23 @@ def random_rays(rng, n, lo=-0.95, hi=0.95):
     return o, d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
+def test_raw_hits_map_to_the_same_triangles_as_intersect(cornell_dict, rng):
+    s = cornell(cornell_dict)
+    o, d = random_rays(rng, 2000)
+    o32, d32 = o.astype(np.float32), d.astype(np.float32)
+    for tr in (EmbreeTracer(s), NumpyTracer(s)):
+        h, r = tr.intersect(o32, d32), tr.intersect_raw(o32, d32)
+        hit = r.geom >= 0
+        assert np.array_equal(hit, h.tri >= 0) and r.geom.dtype == np.int32 and r.u.dtype == np.float32
+        assert np.array_equal(tr.tri_offset[r.geom[hit]] + r.prim[hit], h.tri[hit])
+        assert np.array_equal(s.tri_shape[h.tri[hit]], r.geom[hit])
+        assert np.allclose(r.t[hit], h.t[hit], rtol=1e-6) and np.allclose(r.u[hit], h.u[hit], atol=1e-6)
+        assert np.all(np.isinf(r.t[~hit]))
+        far = np.full(len(o), 0.5, np.float32)
+        short = tr.intersect_raw(o32, d32, far)
+        assert np.all(short.t[short.geom >= 0] <= 0.5) and np.array_equal(far, np.full(len(o), 0.5, np.float32))
+
+
 def test_embree_and_numpy_agree_on_closest_hits(cornell_dict, rng):
     s = cornell(cornell_dict)
     e, n = EmbreeTracer(s), NumpyTracer(s)
