@@ -39,12 +39,6 @@ class RecordingTracer:
         self.tri_offset = inner.tri_offset
         self.closest, self.shadow = [], []
 
-    def intersect(self, o, d, tmax=None, serial=False):
-        k = self.stride
-        t = np.full(len(o), np.inf, np.float32) if tmax is None else tmax
-        self.closest.append((o[::k].copy(), d[::k].copy(), np.asarray(t)[::k].copy()))
-        return self.inner.intersect(o, d, tmax, serial=serial)
-
     def intersect_raw(self, o, d, tmax=None):
         k = self.stride
         t = np.full(len(o), np.inf, np.float32) if tmax is None else tmax

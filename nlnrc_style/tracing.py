@@ -1,9 +1,9 @@
 """Ray tracing. This is the only module that calls embreex.
 
 :class:`EmbreeTracer` uploads one Embree ``TriangleMesh`` per shape (``geomID`` = shape index) and
-traces float32 rays in 64k chunks over a 2-thread pool (embreex releases the GIL), or, with
-``serial=True``, in the calling thread (for callers that run their own worker threads);
-``intersect_raw`` returns Embree's own hit arrays (:class:`RawHits`) from the calling thread.
+traces float32 rays in 64k chunks over a 2-thread pool (embreex releases the GIL);
+``intersect_raw`` (Embree's own hit arrays, :class:`RawHits`) and ``occluded(serial=True)`` trace
+in the calling thread, for callers that run their own worker threads.
 :class:`NumpyTracer` is a slow, exact pure-numpy intersector (Moeller-Trumbore) for parity
 tests. Both return global triangle indices, barycentrics ``(u, v)`` and parametric ``t``.
 
@@ -93,8 +93,7 @@ class EmbreeTracer:
             tris = scene.tri_p[s.tri_start:s.tri_start + s.tri_count].astype(np.float32)
             self._meshes.append(TriangleMesh(self._scene, np.ascontiguousarray(tris)))
             offsets.append(s.tri_start)
-        self._tri_offset = np.array(offsets, dtype=np.int64)
-        self.tri_offset = self._tri_offset
+        self.tri_offset = np.array(offsets, dtype=np.int64)
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         # Commit the BVH once before sharing the scene between threads.
         self._scene.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
@@ -117,12 +116,10 @@ class EmbreeTracer:
         with self._count_lock:
             self.rays_traced += n
 
-    def intersect(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray | None = None,
-                  serial: bool = False) -> HitBatch:
+    def intersect(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray | None = None) -> HitBatch:
         """Closest hit of rays with unit directions; o, d : (n, 3) ; tmax : (n,) or None.
 
-        float32 C-contiguous inputs are used as they are (no copy); ``tmax`` is not modified.
-        ``serial`` traces in the calling thread instead of the pool."""
+        float32 C-contiguous inputs are used as they are (no copy); ``tmax`` is not modified."""
         n = len(o)
         o32 = np.ascontiguousarray(o, dtype=np.float32)
         d32 = np.ascontiguousarray(d, dtype=np.float32)
@@ -134,10 +131,10 @@ class EmbreeTracer:
 
         def run(a, b):
             r = self._scene.run(o32[a:b], d32[a:b], dists=far[a:b], output=1)
-            _map_hits(r["geomID"], r["primID"], r["u"], r["v"], r["tfar"], self._tri_offset,
+            _map_hits(r["geomID"], r["primID"], r["u"], r["v"], r["tfar"], self.tri_offset,
                       tri[a:b], u[a:b], v[a:b], t[a:b])
 
-        self._map(run, n, serial)
+        self._map(run, n)
         self._count(n)
         return HitBatch(tri, u, v, t)
 
@@ -146,8 +143,8 @@ class EmbreeTracer:
         d32 (n, 3), tmax (n,) float32 or None (not modified)."""
         n = len(o32)
         far = np.full(n, np.inf, np.float32) if tmax is None else np.array(tmax, dtype=np.float32)
-        parts = [self._scene.run(o32[a:a + CHUNK], d32[a:a + CHUNK], dists=far[a:a + CHUNK], output=1)
-                 for a in range(0, n, CHUNK)]
+        parts = self._map(lambda a, b: self._scene.run(o32[a:b], d32[a:b], dists=far[a:b], output=1), n,
+                          serial=True)
         self._count(n)
         if len(parts) == 1:
             r = parts[0]
@@ -159,7 +156,8 @@ class EmbreeTracer:
         """True where something blocks the segment o + t d, 0 < t < tmax. (n,) bool
 
         Embree overwrites its tmax buffer: ``tmax`` is copied unless ``scratch_tmax`` says the
-        caller does not need it any more (a float32 array it owns). ``serial`` as in :meth:`intersect`."""
+        caller does not need it any more (a float32 array it owns). ``serial`` traces in the calling
+        thread instead of the pool."""
         n = len(o)
         o32 = np.ascontiguousarray(o, dtype=np.float32)
         d32 = np.ascontiguousarray(d, dtype=np.float32)
@@ -213,7 +211,7 @@ class NumpyTracer:
         return RawHits(geom, prim, h.u.astype(np.float32), h.v.astype(np.float32),
                        np.where(hit, h.t, far).astype(np.float32))
 
-    def intersect(self, o, d, tmax=None, serial=False) -> HitBatch:
+    def intersect(self, o, d, tmax=None) -> HitBatch:
         n = len(o)
         best_t = np.full(n, np.inf) if tmax is None else np.asarray(tmax, np.float64).copy()
         best = np.full(n, -1, np.int64)
