@@ -89,8 +89,6 @@ class HashGrid(nn.Module):
     the table are indexed densely, finer ones by the spatial hash of the paper."""
 
     PRIMES = (1, 2654435761, 805459861)
-    #: Use the compiled kernels (cache.hash_kernels); False runs the pure-torch reference.
-    compiled = True
 
     def __init__(self, n_dims: int, n_levels: int = 8, n_features_per_level: int = 2, log2_hashmap_size: int = 15,
                  base_resolution: int = 8, per_level_scale: float = 2.0):
@@ -112,8 +110,9 @@ class HashGrid(nn.Module):
         self.res_np = np.array(self.res, np.int64)
 
     def forward(self, x):
-        """x (n, 3) in [0, 1] -> (n, n_levels * F)."""
-        if self.compiled and x.dtype == torch.float32 and not x.requires_grad:
+        """x (n, 3) in [0, 1] -> (n, n_levels * F); compiled (cache.hash_kernels) for float32 data,
+        :meth:`forward_torch` (the tested reference) otherwise."""
+        if x.dtype == torch.float32 and not x.requires_grad:
             return _HashGridFn.apply(x, self.tables, self.res_np, self.n_dense)
         return self.forward_torch(x)
 

@@ -38,13 +38,21 @@ def _cell(x, i, res_l):
             np.float32(px - bx), np.float32(py - by), np.float32(pz - bz))
 
 
+@nb.njit(inline="always", **_JIT)
+def _corner_weight(c, bx, by, bz, fx, fy, fz, r1, dense, mask):
+    """Table row and trilinear weight of corner c (bit k = upper neighbour along axis k)."""
+    one = np.float32(1.0)
+    ox, oy, oz = c & 1, (c >> 1) & 1, (c >> 2) & 1
+    w = ((fx if ox else one - fx) * (fy if oy else one - fy)) * (fz if oz else one - fz)
+    return _corner(bx + ox, by + oy, bz + oz, r1, dense, mask), w
+
+
 @nb.njit(parallel=True, **_JIT)
 def hash_forward(x, tables, res, n_dense):
     """x (n, 3) float32 in [0, 1], tables (L, T, F) float32 -> features (n, L * F) float32."""
     n = x.shape[0]
     L, T, F = tables.shape
     out = np.zeros((n, L * F), np.float32)
-    one = np.float32(1.0)
     mask = np.int64(T - 1)
     for i in nb.prange(n):
         for lvl in range(L):
@@ -53,9 +61,7 @@ def hash_forward(x, tables, res, n_dense):
             dense = lvl < n_dense
             bx, by, bz, fx, fy, fz = _cell(x, i, res_l)
             for c in range(8):
-                ox, oy, oz = c & 1, (c >> 1) & 1, (c >> 2) & 1
-                w = ((fx if ox else one - fx) * (fy if oy else one - fy)) * (fz if oz else one - fz)
-                h = _corner(bx + ox, by + oy, bz + oz, r1, dense, mask)
+                h, w = _corner_weight(c, bx, by, bz, fx, fy, fz, r1, dense, mask)
                 for f in range(F):
                     out[i, lvl * F + f] += w * tables[lvl, h, f]
     return out
@@ -68,7 +74,6 @@ def hash_backward(x, grad_out, res, n_dense, T):
     L = res.shape[0]
     F = grad_out.shape[1] // L
     grad = np.zeros((L, T, F), np.float32)
-    one = np.float32(1.0)
     mask = np.int64(T - 1)
     for lvl in nb.prange(L):
         res_l = np.float32(res[lvl])
@@ -77,9 +82,7 @@ def hash_backward(x, grad_out, res, n_dense, T):
         for i in range(n):
             bx, by, bz, fx, fy, fz = _cell(x, i, res_l)
             for c in range(8):
-                ox, oy, oz = c & 1, (c >> 1) & 1, (c >> 2) & 1
-                w = ((fx if ox else one - fx) * (fy if oy else one - fy)) * (fz if oz else one - fz)
-                h = _corner(bx + ox, by + oy, bz + oz, r1, dense, mask)
+                h, w = _corner_weight(c, bx, by, bz, fx, fy, fz, r1, dense, mask)
                 for f in range(F):
                     grad[lvl, h, f] += w * grad_out[i, lvl * F + f]
     return grad

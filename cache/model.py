@@ -44,6 +44,11 @@ class Model(nn.Module):
         return self.mlp(enc)
 
 
+def _factored(net: torch.Tensor, factors) -> torch.Tensor:
+    """I from the network output: offset + scale * net for ``factors`` = (scale, offset), else net."""
+    return net if factors is None else factors[1] + factors[0] * net
+
+
 def bf16_supported() -> bool:
     """True when this CPU runs bfloat16 matmuls natively (AMX / AVX512-BF16)."""
     try:
@@ -110,10 +115,7 @@ class NeuralRadianceCache:
             g["lr"] = self.lr()
         self.model.train()
         self.optimizer.zero_grad(set_to_none=True)
-        out = self.model(x, static)
-        if factors is not None:
-            out = factors[1] + factors[0] * out
-        loss = self.loss_fn(out, y)
+        loss = self.loss_fn(_factored(self.model(x, static), factors), y)
         loss.backward()
         self.optimizer.step()
         if self.ema is not None:
@@ -155,10 +157,7 @@ class NeuralRadianceCache:
                     outs.append(model(xb, sb).float())
             else:
                 outs.append(model(xb, sb))
-        out = torch.cat(outs) if outs else torch.zeros((0, 3))
-        if factors is not None:
-            out = factors[1] + factors[0] * out
-        return out
+        return _factored(torch.cat(outs) if outs else torch.zeros((0, 3)), factors)
 
     def query(self, records) -> np.ndarray:
         """RadianceCache protocol: predicted I(v) (n, 3) with the EMA weights."""

@@ -109,13 +109,16 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
     return report
 
 
+def _setting(e: dict) -> tuple:
+    return tuple(e.get("inner_samples", ()))
+
+
 def exact_settings(entries: list[dict]) -> list[tuple]:
     """The inner-sample settings of the exact curves, in order of appearance."""
     out = []
     for e in entries:
-        ns = tuple(e.get("inner_samples", ()))
-        if e["mode"] == "exact" and ns not in out:
-            out.append(ns)
+        if e["mode"] == "exact" and _setting(e) not in out:
+            out.append(_setting(e))
     return out
 
 
@@ -126,7 +129,7 @@ def exact_at(entries: list[dict], t: float, only: tuple | None = None) -> float 
     best = None
     for ns in exact_settings(entries) if only is None else [tuple(only)]:
         pts = sorted((e["seconds"], e["rel_mse"]) for e in entries
-                     if e["mode"] == "exact" and tuple(e.get("inner_samples", ())) == ns)
+                     if e["mode"] == "exact" and _setting(e) == ns)
         lt, le = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
         x = np.log(t)
         if x < lt[0]:
