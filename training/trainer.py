@@ -33,6 +33,13 @@ def make_cache(session: Session) -> NeuralRadianceCache:
                                bfloat16=session.side.cached.bfloat16, factorize=c.factorize)
 
 
+def _rows(v, i):
+    """Rows i of a tensor, of each tensor of a tuple, or None."""
+    if v is None:
+        return None
+    return tuple(a[i] for a in v) if isinstance(v, tuple) else v[i]
+
+
 class Trainer:
     """Parameters
     ----------
@@ -90,17 +97,14 @@ class Trainer:
         pred = self.cache.predict(x, use_ema=False, factors=fac, static=static).numpy().astype(np.float64)
         T = self.sampler.targets(tp, pred, t.td_lambda)
         ok = np.all(np.isfinite(T), axis=1)
-        okt = torch.from_numpy(ok)
-        x, y = x[okt], torch.from_numpy(T[ok].astype(np.float32))
-        fac = None if fac is None else (fac[0][okt], fac[1][okt])
-        static = None if static is None else static[okt]
+        y = torch.from_numpy(T[ok].astype(np.float32))
+        x, fac, static = (_rows(v, torch.from_numpy(ok)) for v in (x, fac, static))
         gen = np.random.default_rng([t.seed, self.iteration])
         losses = []
         for _ in range(t.batches_per_iter):
             idx = torch.from_numpy(gen.integers(0, len(y), min(t.batch_size, len(y)) if len(y) else 0))
             if len(idx):
-                fb = None if fac is None else (fac[0][idx], fac[1][idx])
-                losses.append(self.cache.train_step(x[idx], y[idx], fb, None if static is None else static[idx]))
+                losses.append(self.cache.train_step(x[idx], y[idx], _rows(fac, idx), _rows(static, idx)))
         dt = time.perf_counter() - t0
         self.train_seconds += dt
         self.iteration += 1
