@@ -139,8 +139,12 @@ class Scene:
         self.em_tris = np.concatenate(tris).astype(np.int64)
         self.em_cdf = np.concatenate(cdfs)
         # Argument bundles of the compiled kernels (see kernels.path_kernels.surface / sample_emitter).
+        # Flat triangles (the same unit normal at the three vertices) skip the interpolation of normals.
+        self.tri_flat = (np.all(self.tri_n == self.tri_n[:, :1], axis=(1, 2))
+                         & (np.abs(np.linalg.norm(self.tri_n[:, 0], axis=1) - 1.0) < 1e-12))
         self.geo = (self.tri_p, self.tri_n, self.tri_ng, self.tri_shape, self.tri_sphere, self.shape_center,
-                    self.shape_radius, self.shape_flip, self.shape_material, mt.twosided, self.tri_emitter)
+                    self.shape_radius, self.shape_flip, self.shape_material, mt.twosided, self.tri_emitter,
+                    self.tri_flat)
         self.lights = (self.em_type, self.emitter_radiance, self.em_pos, self.em_area, self.em_tri_start,
                        self.em_tri_count, self.em_tris, self.em_cdf)
 

@@ -2,7 +2,7 @@
 
 Conventions are those of :mod:`nlnrc_style.bsdfs.base`: ``wo`` toward the viewer, ``wi`` sampled;
 ``eval`` includes |cos theta_i|; delta lobes return pdf 1 and the flag. Each material is a type
-code plus a packed parameter row ``prm`` of ``NPARAM`` floats, laid out per type:
+code plus a packed parameter row of ``NPARAM`` floats (row ``row`` of the table ``prm``), laid out per type:
 
 * DIFFUSE: reflectance[0:3]
 * CONDUCTOR / ROUGHCONDUCTOR: eta[0:3], k[3:6], specular_reflectance[6:9], alpha_u[9], alpha_v[10]
@@ -128,46 +128,67 @@ def fresnel_conductor(cos_i, eta, k):
 
 
 @nb.njit(**JIT)
-def concentric_disk(u1, u2):
-    """Shirley-Chiu concentric map of [0, 1)^2 to the unit disk: (x, y)."""
+def sincos_quarter(x):
+    """(sin x, cos x) for |x| <= pi/4 from their Taylor series (x^15 / x^16 terms; the first term
+    left out is below 5e-17 there), so no libm call and no range reduction."""
+    x2 = x * x
+    s = x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362880.0 + x2 * (
+        -1.0 / 39916800.0 + x2 * (1.0 / 6227020800.0 + x2 * (-1.0 / 1307674368000.0))))))))
+    c = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0 + x2 * (
+        -1.0 / 3628800.0 + x2 * (1.0 / 479001600.0 + x2 * (-1.0 / 87178291200.0 + x2 / 20922789888000.0)))))))
+    return s, c
+
+
+@nb.njit(**JIT)
+def concentric_disk_r(u1, u2):
+    """Shirley-Chiu concentric map of [0, 1)^2 to the unit disk: (x, y, r) with r the signed radius.
+
+    The angle is pi/4 * (b/a) (or pi/2 minus it, i.e. sine and cosine swapped), always within
+    [-pi/4, pi/4], so :func:`sincos_quarter` gives it exactly enough."""
     a = 2.0 * u1 - 1.0
     b = 2.0 * u2 - 1.0
     if a == 0.0 and b == 0.0:
-        return 0.0, 0.0
-    if abs(a) > abs(b):
-        r = a
-        phi = (math.pi / 4.0) * (b / a)
-    else:
-        r = b
-        phi = (math.pi / 2.0) - (math.pi / 4.0) * (a / b)
-    return r * math.cos(phi), r * math.sin(phi)
+        return 0.0, 0.0, 0.0
+    q = abs(a) > abs(b)
+    r = a if q else b
+    s, c = sincos_quarter((math.pi / 4.0) * ((b if q else a) / r))
+    return (r * c, r * s, r) if q else (r * s, r * c, r)
+
+
+@nb.njit(**JIT)
+def concentric_disk(u1, u2):
+    """Shirley-Chiu concentric map of [0, 1)^2 to the unit disk: (x, y)."""
+    x, y, _ = concentric_disk_r(u1, u2)
+    return x, y
 
 
 @nb.njit(**JIT)
 def square_to_cosine_hemisphere(u1, u2):
-    x, y = concentric_disk(u1, u2)
-    return x, y, math.sqrt(max(0.0, 1.0 - x * x - y * y))
+    # z from the radius, not from x and y: it need not wait for the sine and cosine.
+    x, y, r = concentric_disk_r(u1, u2)
+    return x, y, math.sqrt(max(0.0, 1.0 - r * r))
 
 
 # -- sample -----------------------------------------------------------------------------------
-# Inlined into the shading loops: a call passes ``prm`` (an array view), whose reference count
-# the two worker threads would update atomically on every ray.
+# Inlined into the shading loops, and given the whole parameter table ``prm`` (n_materials, NPARAM)
+# with the material's ``row``: a row view would have its reference count updated (atomically, on a
+# cache line both worker threads share) on every ray.
 @nb.njit(inline="always", **JIT)
-def bsdf_sample(code, prm, wox, woy, woz, u_lobe, u1, u2):
+def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
     """Returns (wix, wiy, wiz, wr, wg, wb, pdf, delta, eta); weight 0 marks a failed sample."""
     if code == DIFFUSE:
         x, y, z = square_to_cosine_hemisphere(u1, u2)
         if woz <= 0.0 or z <= 0.0:
             return x, y, z, 0.0, 0.0, 0.0, 0.0, False, 1.0
-        return x, y, z, prm[0], prm[1], prm[2], z * INV_PI, False, 1.0
+        return x, y, z, prm[row, 0], prm[row, 1], prm[row, 2], z * INV_PI, False, 1.0
     if code == CONDUCTOR:
         if woz <= 0.0:
             return -wox, -woy, woz, 0.0, 0.0, 0.0, 1.0, True, 1.0
-        return (-wox, -woy, woz, fresnel_conductor(woz, prm[0], prm[3]) * prm[6],
-                fresnel_conductor(woz, prm[1], prm[4]) * prm[7], fresnel_conductor(woz, prm[2], prm[5]) * prm[8],
-                1.0, True, 1.0)
+        return (-wox, -woy, woz, fresnel_conductor(woz, prm[row, 0], prm[row, 3]) * prm[row, 6],
+                fresnel_conductor(woz, prm[row, 1], prm[row, 4]) * prm[row, 7],
+                fresnel_conductor(woz, prm[row, 2], prm[row, 5]) * prm[row, 8], 1.0, True, 1.0)
     if code == ROUGHCONDUCTOR:
-        au, av = prm[9], prm[10]
+        au, av = prm[row, 9], prm[row, 10]
         if woz <= 0.0:
             return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
         mx, my, mz = sample_visible(wox, woy, woz, au, av, u1, u2)
@@ -177,20 +198,21 @@ def bsdf_sample(code, prm, wox, woy, woz, u_lobe, u1, u2):
         if wiz <= 0.0 or woh <= 0.0 or pdf <= 0.0:
             return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, 1.0
         g = smith_g1(wix, wiy, wiz, mx, my, mz, au, av)
-        return (wix, wiy, wiz, fresnel_conductor(woh, prm[0], prm[3]) * prm[6] * g,
-                fresnel_conductor(woh, prm[1], prm[4]) * prm[7] * g,
-                fresnel_conductor(woh, prm[2], prm[5]) * prm[8] * g, pdf, False, 1.0)
+        return (wix, wiy, wiz, fresnel_conductor(woh, prm[row, 0], prm[row, 3]) * prm[row, 6] * g,
+                fresnel_conductor(woh, prm[row, 1], prm[row, 4]) * prm[row, 7] * g,
+                fresnel_conductor(woh, prm[row, 2], prm[row, 5]) * prm[row, 8] * g, pdf, False, 1.0)
     if code == DIELECTRIC:
-        eta = prm[0]
+        eta = prm[row, 0]
         f, cos_t, eta_it, eta_ti = fresnel_dielectric(woz, eta)
         if woz == 0.0:
             return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, True, 1.0
         if u_lobe <= f:
-            return -wox, -woy, woz, prm[1], prm[2], prm[3], 1.0, True, 1.0
+            return -wox, -woy, woz, prm[row, 1], prm[row, 2], prm[row, 3], 1.0, True, 1.0
         s = eta_ti * eta_ti
-        return (-eta_ti * wox, -eta_ti * woy, cos_t, prm[4] * s, prm[5] * s, prm[6] * s, 1.0, True, eta_it)
+        return (-eta_ti * wox, -eta_ti * woy, cos_t, prm[row, 4] * s, prm[row, 5] * s, prm[row, 6] * s, 1.0, True,
+                eta_it)
     if code == ROUGHDIELECTRIC:
-        eta, au, av = prm[0], prm[7], prm[8]
+        eta, au, av = prm[row, 0], prm[row, 7], prm[row, 8]
         if woz == 0.0:
             return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
         sg = 1.0 if woz >= 0.0 else -1.0
@@ -203,7 +225,7 @@ def bsdf_sample(code, prm, wox, woy, woz, u_lobe, u1, u2):
             wih = wix * mx + wiy * my + wiz * mz
             ok = wiz * woz > 0.0 and wih != 0.0
             pdf = abs(p_h * f / (4.0 * wih)) if ok else 0.0
-            r, g_, b, e = prm[1], prm[2], prm[3], 1.0
+            r, g_, b, e = prm[row, 1], prm[row, 2], prm[row, 3], 1.0
         else:
             c = woh * eta_ti + cos_t
             wix, wiy, wiz = c * mx - eta_ti * wox, c * my - eta_ti * woy, c * mz - eta_ti * woz
@@ -212,47 +234,47 @@ def bsdf_sample(code, prm, wox, woy, woz, u_lobe, u1, u2):
             ok = wiz * woz < 0.0 and wih != 0.0 and den != 0.0
             pdf = abs(p_h * (1.0 - f) * eta_it * eta_it * wih / (den * den)) if ok else 0.0
             s = eta_ti * eta_ti
-            r, g_, b, e = prm[4] * s, prm[5] * s, prm[6] * s, eta_it
+            r, g_, b, e = prm[row, 4] * s, prm[row, 5] * s, prm[row, 6] * s, eta_it
         g1 = smith_g1(wix, wiy, wiz, mx, my, mz, au, av)
         if not ok or not pdf > 0.0 or not math.isfinite(pdf):
             return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, e
         return wix, wiy, wiz, r * g1, g_ * g1, b * g1, pdf, False, e
     # PLASTIC
-    eta = prm[0]
+    eta = prm[row, 0]
     if woz <= 0.0:
         return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
     f_o = fresnel_dielectric(min(woz, 1.0), eta)[0]
-    sw = prm[7]
+    sw = prm[row, 7]
     ps = f_o * sw
     pd = (1.0 - f_o) * (1.0 - sw)
     ps = ps / (ps + pd) if ps + pd > 0.0 else 0.0
     pd = 1.0 - ps
     if u_lobe < ps:
         s = f_o / ps
-        return -wox, -woy, woz, prm[4] * s, prm[5] * s, prm[6] * s, 1.0, True, 1.0
+        return -wox, -woy, woz, prm[row, 4] * s, prm[row, 5] * s, prm[row, 6] * s, 1.0, True, 1.0
     x, y, z = square_to_cosine_hemisphere(u1, u2)
     if z <= 0.0 or pd <= 0.0:
         return x, y, z, 0.0, 0.0, 0.0, 0.0, False, 1.0
     f_i = fresnel_dielectric(min(z, 1.0), eta)[0]
     s = (1.0 - f_o) * (1.0 - f_i) / (eta * eta * pd)
-    return x, y, z, prm[1] * s, prm[2] * s, prm[3] * s, pd * z * INV_PI, False, 1.0
+    return x, y, z, prm[row, 1] * s, prm[row, 2] * s, prm[row, 3] * s, pd * z * INV_PI, False, 1.0
 
 
 # -- eval + pdf -------------------------------------------------------------------------------
 @nb.njit(inline="always", **JIT)
-def bsdf_eval_pdf(code, prm, wox, woy, woz, wix, wiy, wiz):
+def bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
     """Non-delta part: returns (fr, fg, fb, pdf) with f including |cos theta_i|."""
     if code == DIFFUSE:
         if woz <= 0.0 or wiz <= 0.0:
             return 0.0, 0.0, 0.0, 0.0
         c = wiz * INV_PI
-        return prm[0] * c, prm[1] * c, prm[2] * c, c
+        return prm[row, 0] * c, prm[row, 1] * c, prm[row, 2] * c, c
     if code == CONDUCTOR or code == DIELECTRIC:
         return 0.0, 0.0, 0.0, 0.0
     if code == ROUGHCONDUCTOR:
         if woz <= 0.0 or wiz <= 0.0:
             return 0.0, 0.0, 0.0, 0.0
-        au, av = prm[9], prm[10]
+        au, av = prm[row, 9], prm[row, 10]
         hx, hy, hz = wox + wix, woy + wiy, woz + wiz
         ln = math.sqrt(hx * hx + hy * hy + hz * hz)
         if ln <= 0.0:
@@ -265,11 +287,11 @@ def bsdf_eval_pdf(code, prm, wox, woy, woz, wix, wiy, wiz):
         g = smith_g1(wox, woy, woz, hx, hy, hz, au, av) * smith_g1(wix, wiy, wiz, hx, hy, hz, au, av)
         c = d * g / (4.0 * woz)
         pdf = pdf_visible(wox, woy, woz, hx, hy, hz, au, av) / (4.0 * woh)
-        return (fresnel_conductor(woh, prm[0], prm[3]) * prm[6] * c,
-                fresnel_conductor(woh, prm[1], prm[4]) * prm[7] * c,
-                fresnel_conductor(woh, prm[2], prm[5]) * prm[8] * c, pdf)
+        return (fresnel_conductor(woh, prm[row, 0], prm[row, 3]) * prm[row, 6] * c,
+                fresnel_conductor(woh, prm[row, 1], prm[row, 4]) * prm[row, 7] * c,
+                fresnel_conductor(woh, prm[row, 2], prm[row, 5]) * prm[row, 8] * c, pdf)
     if code == ROUGHDIELECTRIC:
-        eta, au, av = prm[0], prm[7], prm[8]
+        eta, au, av = prm[row, 0], prm[row, 7], prm[row, 8]
         if woz == 0.0 or wiz == 0.0:
             return 0.0, 0.0, 0.0, 0.0
         is_r = woz * wiz > 0.0
@@ -294,25 +316,25 @@ def bsdf_eval_pdf(code, prm, wox, woy, woz, wix, wiy, wiz):
         if is_r:
             c = f * d * g / (4.0 * abs(woz))
             pdf = abs(p_h * f / (4.0 * wih))
-            return prm[1] * c, prm[2] * c, prm[3] * c, pdf
+            return prm[row, 1] * c, prm[row, 2] * c, prm[row, 3] * c, pdf
         den = woh + eta_ * wih
         if den == 0.0:
             return 0.0, 0.0, 0.0, 0.0
         c = abs((1.0 - f) * d * g * woh * wih / (abs(woz) * den * den))
         pdf = abs(p_h * (1.0 - f) * eta_ * eta_ * wih / (den * den))
-        return prm[4] * c, prm[5] * c, prm[6] * c, pdf
+        return prm[row, 4] * c, prm[row, 5] * c, prm[row, 6] * c, pdf
     # PLASTIC: the diffuse lobe only
     if woz <= 0.0 or wiz <= 0.0:
         return 0.0, 0.0, 0.0, 0.0
-    eta = prm[0]
+    eta = prm[row, 0]
     f_o = fresnel_dielectric(min(woz, 1.0), eta)[0]
     f_i = fresnel_dielectric(min(wiz, 1.0), eta)[0]
-    sw = prm[7]
+    sw = prm[row, 7]
     ps = f_o * sw
     pd = (1.0 - f_o) * (1.0 - sw)
     pd = pd / (ps + pd) if ps + pd > 0.0 else 0.0
     c = (1.0 - f_o) * (1.0 - f_i) * INV_PI * wiz / (eta * eta)
-    return prm[1] * c, prm[2] * c, prm[3] * c, pd * wiz * INV_PI
+    return prm[row, 1] * c, prm[row, 2] * c, prm[row, 3] * c, pd * wiz * INV_PI
 
 
 # -- batch kernels (numpy-facing) ---------------------------------------------------------------
@@ -325,7 +347,7 @@ def sample_batch(codes, prms, wo, u_lobe, u2):
     delta = np.empty(n, np.bool_)
     eta = np.empty(n)
     for i in nb.prange(n):
-        r = bsdf_sample(codes[i], prms[i], wo[i, 0], wo[i, 1], wo[i, 2], u_lobe[i], u2[i, 0], u2[i, 1])
+        r = bsdf_sample(codes[i], prms, i, wo[i, 0], wo[i, 1], wo[i, 2], u_lobe[i], u2[i, 0], u2[i, 1])
         wi[i, 0], wi[i, 1], wi[i, 2] = r[0], r[1], r[2]
         weight[i, 0], weight[i, 1], weight[i, 2] = r[3], r[4], r[5]
         pdf[i], delta[i], eta[i] = r[6], r[7], r[8]
@@ -338,6 +360,6 @@ def eval_pdf_batch(codes, prms, wo, wi):
     f = np.empty((n, 3))
     pdf = np.empty(n)
     for i in nb.prange(n):
-        r = bsdf_eval_pdf(codes[i], prms[i], wo[i, 0], wo[i, 1], wo[i, 2], wi[i, 0], wi[i, 1], wi[i, 2])
+        r = bsdf_eval_pdf(codes[i], prms, i, wo[i, 0], wo[i, 1], wo[i, 2], wi[i, 0], wi[i, 1], wi[i, 2])
         f[i, 0], f[i, 1], f[i, 2], pdf[i] = r[0], r[1], r[2], r[3]
     return f, pdf

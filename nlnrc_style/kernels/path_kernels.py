@@ -60,7 +60,7 @@ def surface(geo, f, b1, b2, dx, dy, dz):
     ray, and the atomic reference counts make the two threads fight over cache lines.
 
     ``geo`` = (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip,
-    shape_material, mat_twosided, tri_emitter). Returns (px, py, pz, nx, ny, nz, cos_o, shape,
+    shape_material, mat_twosided, tri_emitter, tri_flat). Returns (px, py, pz, nx, ny, nz, cos_o, shape,
     material, emitter); n is the mesh-oriented shading normal, cos_o = n . (-d)."""
     tri_p, tri_n, tri_shape, tri_sphere = geo[0], geo[1], geo[3], geo[4]
     shape_center, shape_radius, shape_flip, shape_material, tri_emitter = geo[5], geo[6], geo[7], geo[8], geo[10]
@@ -78,6 +78,9 @@ def surface(geo, f, b1, b2, dx, dy, dz):
         px, py, pz = shape_center[sh, 0] + r * cx, shape_center[sh, 1] + r * cy, shape_center[sh, 2] + r * cz
         fl = shape_flip[sh]
         nx, ny, nz = cx * fl, cy * fl, cz * fl
+    elif geo[11][f]:
+        # Flat triangle: its (unit) vertex normal, no interpolation.
+        nx, ny, nz = tri_n[f, 0, 0], tri_n[f, 0, 1], tri_n[f, 0, 2]
     else:
         nx = b0 * tri_n[f, 0, 0] + b1 * tri_n[f, 1, 0] + b2 * tri_n[f, 2, 0]
         ny = b0 * tri_n[f, 0, 1] + b1 * tri_n[f, 1, 1] + b2 * tri_n[f, 2, 1]
@@ -186,27 +189,27 @@ def sample_emitter(lights, k, base, px, py, pz, tri_p, tri_ng, extent):
 
 
 @nb.njit(inline="always", **JIT)
-def nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, code, prm):
+def nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, code, prm, row):
     """BSDF value times the MIS weight for light direction d at vertex i: (fr, fg, fb)."""
     if not ok:
         return 0.0, 0.0, 0.0
     wix = dx * frame[i, 0, 0] + dy * frame[i, 0, 1] + dz * frame[i, 0, 2]
     wiy = dx * frame[i, 1, 0] + dy * frame[i, 1, 1] + dz * frame[i, 1, 2]
     wiz = dx * frame[i, 2, 0] + dy * frame[i, 2, 1] + dz * frame[i, 2, 2]
-    fr, fg, fb, pb = bsdf_eval_pdf(code, prm, wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], wix, wiy, wiz)
+    fr, fg, fb, pb = bsdf_eval_pdf(code, prm, row, wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], wix, wiy, wiz)
     w = 1.0 if delta else power_heuristic(pdf, pb)
     return fr * w, fg * w, fb * w
 
 
 @nb.njit(inline="always", **JIT)
-def continue_path(k, base, code, prm, wlx, wly, wlz, s, tt, nx, ny, nz, br, bg, bb, eta, rr_active):
+def continue_path(k, base, code, prm, row, wlx, wly, wlz, s, tt, nx, ny, nz, br, bg, bb, eta, rr_active):
     """Sample the BSDF in the frame (s, t, n), update throughput and eta, play Russian roulette.
 
     Returns (dx, dy, dz, br, bg, bb, eta, pdf, delta, alive) with d the world direction."""
     ul = uniform(k, base + OFF_BSDF_LOBE)
     u1 = uniform(k, base + OFF_BSDF_U)
     u2 = uniform(k, base + OFF_BSDF_U + 1)
-    r = bsdf_sample(code, prm, wlx, wly, wlz, ul, u1, u2)
+    r = bsdf_sample(code, prm, row, wlx, wly, wlz, ul, u1, u2)
     wx, wy, wz = r[0], r[1], r[2]
     dx = wx * s[0] + wy * tt[0] + wz * nx
     dy = wx * s[1] + wy * tt[1] + wz * ny
@@ -249,7 +252,7 @@ def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mat_code, mat_prm, r
         s = (frame[i, 0, 0], frame[i, 0, 1], frame[i, 0, 2])
         tt = (frame[i, 1, 0], frame[i, 1, 1], frame[i, 1, 2])
         dx, dy, dz, br, bg, bb, et, pd, dl, ok = continue_path(
-            k, base, mat_code[m], mat_prm[m], wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], s, tt, frame[i, 2, 0],
+            k, base, mat_code[m], mat_prm, m, wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], s, tt, frame[i, 2, 0],
             frame[i, 2, 1], frame[i, 2, 2], beta[i, 0], beta[i, 1], beta[i, 2], eta[i], rr_active)
         ox, oy, oz = _spawn(p[i, 0], p[i, 1], p[i, 2], ng[i, 0], ng[i, 1], ng[i, 2], dx, dy, dz, extent)
         o_new[i, 0], o_new[i, 1], o_new[i, 2] = ox, oy, oz
@@ -461,7 +464,7 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, ma
         px, py, pz = p[i, 0], p[i, 1], p[i, 2]
         ok, dx, dy, dz, lr, lg, lb, pdf, dist, delta, e, f, qx, qy, qz = sample_emitter(
             lights, key[i], base, px, py, pz, tri_p, tri_ng, extent)
-        fr, fg, fb = nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, mat_code[m], mat_prm[m])
+        fr, fg, fb = nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, mat_code[m], mat_prm, m)
         if not (fr > 0.0 or fg > 0.0 or fb > 0.0):
             continue
         ratio = ne / (dist * dist) if delta else 1.0 / pdf
@@ -614,7 +617,7 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
                     lix = dx * s[0] + dy * s[1] + dz * s[2]
                     liy = dx * tt[0] + dy * tt[1] + dz * tt[2]
                     liz = dx * nx + dy * ny + dz * nz
-                    fr, fg, fb, pb = bsdf_eval_pdf(mat_code[m], mat_prm[m], wlx, wly, wlz, lix, liy, liz)
+                    fr, fg, fb, pb = bsdf_eval_pdf(mat_code[m], mat_prm, m, wlx, wly, wlz, lix, liy, liz)
                     w = 1.0 if delta else power_heuristic(pdf, pb)
                     cr, cg, cb = b0 * fr * lr * w, b1 * fg * lg * w, b2 * fb * lb * w
                     if cr > 0.0 or cg > 0.0 or cb > 0.0:
@@ -628,7 +631,7 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
                         n_shadow += 1
             # BSDF sampling, then Russian roulette.
             dx, dy, dz, br, bg, bb, et, pd, dl, ok = continue_path(
-                k, base, mat_code[m], mat_prm[m], wlx, wly, wlz, s, tt, nx, ny, nz, b0, b1, b2, eta[i], rr_active)
+                k, base, mat_code[m], mat_prm, m, wlx, wly, wlz, s, tt, nx, ny, nz, b0, b1, b2, eta[i], rr_active)
             if ok:
                 ox, oy, oz = _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent)
                 q = n_alive
