@@ -10,7 +10,8 @@ time ratio and the image difference.
 
     python benchmarks/bench_cornell.py [--spp 64] [--size 256] [--repeat 3] [--no-mitsuba]
 
-Each renderer's time is the best of ``--repeat`` runs.
+Each renderer's time is the best of ``--repeat`` runs; the path tracer's and raw embreex's runs
+alternate.
 """
 
 from __future__ import annotations
@@ -134,23 +135,28 @@ def main(argv=None):
     embree = tracing.EmbreeTracer(scene)
     pt = PathTracer(scene, embree)
     pt.render(1, 1)  # compile kernels / warm caches outside the timing
-    # Best of ``--repeat`` runs for both renderers: the least disturbed by the shared machine.
-    wall = None
+    # One render (same seed, so the same rays), untimed, recording rays for the raw replay.
+    tracer = RecordingTracer(embree)
+    rec_img = PathTracer(scene, tracer).render(args.spp, 0).images()["rgb"]
+    n_samples = args.size * args.size * args.spp
+    # Best of ``--repeat`` runs for both, the renderer and raw embreex alternating, so a slow
+    # spell of the shared machine slows both alike; the least disturbed run of each counts.
+    wall, raw, walls = None, [], []
     for _ in range(args.repeat):
         stats = RenderStats()
         t0 = time.perf_counter()
         film = pt.render(args.spp, 0, stats=stats)
         t = time.perf_counter() - t0
-        wall = t if wall is None else min(wall, t)
+        walls.append(t)
+        if wall is None or t < wall:
+            wall, best_stats = t, stats
+        rays = dict(stats.rays)
+        n_closest = rays.get("camera", 0) + rays.get("bounce", 0)
+        n_shadow = rays.get("shadow", 0)
+        raw.append(raw_embree(scene, tracer, n_closest, n_shadow))
+    stats = best_stats
     img = film.images()["rgb"]
-    # The same render once more (same seed, so the same rays), untimed, recording rays for the replay.
-    tracer = RecordingTracer(embree)
-    rec_img = PathTracer(scene, tracer).render(args.spp, 0).images()["rgb"]
     assert np.array_equal(rec_img, img), "the recording render traced other rays"
-    n_samples = args.size * args.size * args.spp
-    rays = dict(stats.rays)
-    n_closest = rays.get("camera", 0) + rays.get("bounce", 0)
-    n_shadow = rays.get("shadow", 0)
     n_rays = n_closest + n_shadow
     print(f"nlnrc-style: {args.size}x{args.size}, {args.spp} spp, max_depth 8: {wall:.2f} s, "
           f"{n_samples / wall / 1e6:.3f} M samples/s, {n_rays / wall / 1e6:.2f} M rays/s "
@@ -159,13 +165,14 @@ def main(argv=None):
     mean = img.reshape(-1, 3).mean(axis=0)
     print(f"  image mean RGB: {mean[0]:.5f} {mean[1]:.5f} {mean[2]:.5f}")
 
-    raw = [raw_embree(scene, tracer, n_closest, n_shadow) for _ in range(args.repeat)]
     tc, ts = min(raw, key=sum)
     raw_rate = n_rays / (tc + ts)
     print(f"raw embreex on the same {n_rays / 1e6:.2f} M rays ({tc:.2f} s closest, {ts:.2f} s occluded): "
           f"{raw_rate / 1e6:.2f} M rays/s")
     ratio = (n_rays / wall) / raw_rate
     print(f"path tracer rays/s / raw embreex rays/s = {ratio:.2f} (target >= 0.60)")
+    print("  each run, path tracer s / raw embreex s: "
+          + ", ".join(f"{w:.2f}/{sum(r):.2f} = {sum(r) / w:.2f}" for w, r in zip(walls, raw, strict=True)))
 
     if not args.no_mitsuba:
         res = mitsuba_render(d, args.spp, args.repeat)
