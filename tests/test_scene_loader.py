@@ -137,3 +137,14 @@ def test_sensor_errors():
     del d4["sensor"]
     with pytest.raises(ConfigError, match="no sensor"):
         load_scene_dict(d4)
+
+
+def test_flat_triangles_are_marked_for_the_kernels():
+    """Triangles with one unit normal at all three vertices skip normal interpolation; a smooth
+    mesh (the torus' vertex normals) and the sphere keep it."""
+    s = load_scene_file("configs/glossy.yaml")
+    per_shape = {sh.name: s.tri_flat[sh.tri_start:sh.tri_start + sh.tri_count] for sh in s.shapes}
+    assert per_shape["light"].all() and per_shape["room"].all() and per_shape["panel"].all()
+    assert not per_shape["torus"].any() and not per_shape["ball"].any()
+    n0 = s.tri_n[s.tri_flat, 0]
+    assert np.allclose(np.linalg.norm(n0, axis=1), 1.0, atol=1e-12)

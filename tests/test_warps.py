@@ -174,3 +174,20 @@ def test_warps_finite_on_degenerate_uniforms(warp):
     assert np.all(np.isfinite(out))
     if out.shape[1] == 3:
         np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, atol=1e-12)
+
+
+def test_compiled_concentric_map_and_its_polynomial_sincos_match_numpy():
+    """The kernels' concentric map (sine and cosine from a polynomial on [-pi/4, pi/4]) and the
+    cosine hemisphere built on it agree with numpy's libm version to rounding."""
+    from nlnrc_style.kernels import bsdf_kernels as bk
+
+    x = np.linspace(-np.pi / 4, np.pi / 4, 20001)
+    sc = np.array([bk.sincos_quarter(v) for v in x])
+    assert np.max(np.abs(sc[:, 0] - np.sin(x))) < 4e-16
+    assert np.max(np.abs(sc[:, 1] - np.cos(x))) < 4e-16
+    u = np.concatenate([uniforms(20000, 7), [[0.5, 0.5], [0.0, 0.0], [0.5, 0.9], [0.1, 0.5], [0.25, 0.75]]])
+    disk = np.array([bk.concentric_disk(a, b) for a, b in u])
+    assert np.allclose(disk, warps.square_to_uniform_disk_concentric(u), rtol=0, atol=1e-15)
+    hemi = np.array([bk.square_to_cosine_hemisphere(a, b) for a, b in u])
+    assert np.allclose(hemi, warps.square_to_cosine_hemisphere(u), rtol=0, atol=1e-7)
+    assert np.allclose(np.linalg.norm(hemi, axis=1), 1.0, atol=1e-15)
