@@ -65,17 +65,15 @@ def test_no_traceback_unless_debug():
 def test_interrupt_writes_the_image_so_far(tmp_path, monkeypatch, capsys):
     from nlnrc_style.integrators import path_wavefront
 
-    orig = path_wavefront.PathTracer.trace_samples
-    calls = {"n": 0}
+    orig = path_wavefront.PathTracer._camera_part
 
-    def interrupted(self, *a):
-        calls["n"] += 1
-        if calls["n"] == 3:  # call 1 is the kernel warm-up, call 2 the first batch
+    def interrupted(self, flat, *a):
+        if len(flat) == 64 and flat[0] == 64:  # the render's second part of 64 samples
             raise KeyboardInterrupt
-        return orig(self, *a)
+        return orig(self, flat, *a)
 
-    monkeypatch.setattr(path_wavefront.PathTracer, "trace_samples", interrupted)
-    monkeypatch.setattr(path_wavefront, "PLAIN_BATCH", 64)
+    monkeypatch.setattr(path_wavefront.PathTracer, "_camera_part", interrupted)
+    monkeypatch.setattr(path_wavefront, "PART", 64)
     out = tmp_path / "i.exr"
     rc = main(["render", "cornell-box", "--spp", "4", "--width", "16", "--height", "16", "--out", str(out),
                "--no-progress"])

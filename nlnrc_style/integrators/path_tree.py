@@ -58,6 +58,7 @@ class PathTreeIntegrator(PathTracer):
     """
 
     film_extras = ("tree_nodes", "style_evals", "inner_variance")
+    streams_parts = False
 
     def __init__(self, scene, tracer, styles, exact, batch_size: int | None = None):
         super().__init__(scene, tracer, batch_size)

@@ -3,7 +3,8 @@
 One iteration of the loop advances every live path by one vertex, in named stages over
 compacted arrays: ``camera`` -> (``intersect`` -> ``shade`` (interaction, emission, light sampling, BSDF sampling
 and Russian roulette, fused in one compiled kernel that also compacts the surviving paths) -> ``shadow``) per
-depth. The wavefront is cut into parts that worker threads trace to their end independently. ``max_depth`` counts path
+depth. The wavefront is cut into parts that worker threads trace to their end independently; a
+render streams parts to the workers and adds them to the ``film`` in sample order. ``max_depth`` counts path
 segments (1 = emitters seen directly); Russian roulette starts when the path has ``rr_depth``
 segments, survival ``min(max(beta) * eta^2, 0.95)``. Random numbers come from
 :mod:`nlnrc_style.rng` keyed by (seed, pixel, sample, dimension).
@@ -25,9 +26,8 @@ from ..film import Film
 from ..kernels import path_kernels as K
 
 # Samples per wavefront of the integrators that keep per-vertex state (path tree, cache); the plain
-# tracer uses PLAIN_BATCH (fewer batch ends, where a worker waits for the other's last part).
+# tracer streams parts instead (see PathTracer._render_parts).
 DEFAULT_BATCH = 1 << 18
-PLAIN_BATCH = 1 << 20
 # Rows of the wavefront that one worker thread traces to the end. On the benchmark's Cornell box
 # 32k-row parts in 1M-sample batches took 2.32 s against 2.49 s for 16k rows in 256k batches
 # (one sweep of part and batch sizes, best of 3 each).
@@ -64,19 +64,23 @@ class _Timer:
 
 
 class PathTracer:
-    #: Extra per-sample AOVs that :meth:`trace_samples` returns (a dict) after the standard five.
-    film_extras: tuple[str, ...] = ()
-
     """Render a scene with the wavefront path tracer.
 
     Parameters
     ----------
     scene : Scene
     tracer : EmbreeTracer or NumpyTracer
-    batch_size : int, samples per wavefront (rounded down to whole film blocks)
+    batch_size : int, samples per wavefront (rounded down to whole film blocks); the plain tracer
+        streams parts of at most ``min(PART, batch_size)`` samples
 
     Paths are traced by ``tracer.threads`` worker threads (1 when the tracer has no ``threads``).
     """
+
+    #: Extra per-sample AOVs that :meth:`trace_samples` returns (a dict) after the standard five.
+    film_extras: tuple[str, ...] = ()
+    #: The render streams parts of camera paths to the workers (:meth:`_render_parts`); integrators
+    #: that keep per-vertex state of a whole wavefront render batch by batch through ``trace_samples``.
+    streams_parts: bool = True
 
     def __init__(self, scene, tracer, batch_size: int | None = None):
         self.scene = scene
@@ -87,8 +91,8 @@ class PathTracer:
         self._lock = threading.Lock()
 
     def default_batch(self) -> int:
-        """Samples per wavefront when none is given (the plain tracer keeps no per-vertex state)."""
-        return PLAIN_BATCH
+        """Samples per wavefront when none is given (the plain tracer: per part)."""
+        return PART
 
     # -- public ---------------------------------------------------------------------------
     def warm_up(self) -> float:
@@ -101,27 +105,99 @@ class PathTracer:
         return time.perf_counter() - t0
 
     def render(self, spp: int, seed: int = 0, progress=None, stats: RenderStats | None = None) -> Film:
-        """Render ``spp`` samples per pixel. ``progress(n)`` is called after each batch with the
-        number of samples done. Ctrl-C stops after the current stage and keeps the film so far
-        (``stats.interrupted``)."""
+        """Render ``spp`` samples per pixel. ``progress(n)`` is called with the number of samples
+        done as they are. Ctrl-C stops after the current stage (or part) and keeps the film so
+        far (``stats.interrupted``)."""
         sc = self.scene
         film = Film(sc.width, sc.height, spp, self.film_extras)
         stats = stats if stats is not None else RenderStats()
         self.stats = stats
         total = sc.width * sc.height * spp
-        step = max(film.block, (self.batch_size // film.block) * film.block)
         try:
-            for a in range(0, total, step):
-                b = min(total, a + step)
-                out = self.trace_samples(np.arange(a, b), spp, seed)
+            if self.streams_parts:
+                self._render_parts(film, total, spp, seed, progress)
+            else:
+                step = max(film.block, (self.batch_size // film.block) * film.block)
+                for a in range(0, total, step):
+                    b = min(total, a + step)
+                    out = self.trace_samples(np.arange(a, b), spp, seed)
+                    with _Timer(stats, "film"):
+                        film.add(a, *out)
+                    stats.samples += b - a
+                    if progress is not None:
+                        progress(b - a)
+        except KeyboardInterrupt:
+            stats.interrupted = True
+        return film
+
+    def _render_parts(self, film, total, spp, seed, progress):
+        """The plain tracer's render: parts of whole film blocks (at most PART and ``batch_size``
+        samples) go to the workers as a stream, with no batch ends where one worker waits for the
+        other; the main thread adds finished parts to the film in sample order (so the sums do
+        not depend on which part finished first) while the workers trace the next ones."""
+        step = max(film.block, (min(PART, self.batch_size) // film.block) * film.block)
+        parts = [(a, min(total, a + step)) for a in range(0, total, step)]
+        seed_mix = rng.seed_mix(seed)
+        stats = self.stats
+        if self.workers <= 1:
+            results = (self._camera_part(np.arange(a, b), spp, seed_mix) for a, b in parts)
+            pending = []
+        else:
+            pool = self._worker_pool()
+            # A bounded window of parts in flight: memory stays at a few parts per worker.
+            window = 4 * self.workers
+            pending = [pool.submit(self._camera_part, np.arange(a, b), spp, seed_mix) for a, b in parts[:window]]
+            results = self._in_order(pool, pending, parts[window:], spp, seed_mix)
+        try:
+            for (a, b), (out, nan, part_stats) in zip(parts, results, strict=False):
+                self._merge_stats([part_stats], max(self.workers, 1))
+                stats.nan_caught += nan
                 with _Timer(stats, "film"):
                     film.add(a, *out)
                 stats.samples += b - a
                 if progress is not None:
                     progress(b - a)
-        except KeyboardInterrupt:
-            stats.interrupted = True
-        return film
+        finally:
+            # Interrupted: drop the parts not started, let the running ones end.
+            for f in pending:
+                f.cancel()
+            for f in pending:
+                if not f.cancelled():
+                    f.exception()
+
+    def _in_order(self, pool, pending, rest, spp, seed_mix):
+        """Results of the submitted parts in order, topping the window up from ``rest``."""
+        rest = iter(rest)
+        while pending:
+            out = pending[0].result()
+            pending.pop(0)
+            nxt = next(rest, None)
+            if nxt is not None:
+                pending.append(pool.submit(self._camera_part, np.arange(*nxt), spp, seed_mix))
+            yield out
+
+    def _camera_part(self, flat, spp, seed_mix):
+        """Camera paths of the flat sample indices ``flat`` (m,), in the calling thread, into arrays of their own.
+
+        Returns ((rgb, albedo, normal, depth, shape_id), NaN/Inf rows caught, (timings, rays, vertices))."""
+        m = len(flat)
+        L = np.zeros((m, 3))
+        aovs = (np.zeros((m, 3)), np.zeros((m, 3)), np.zeros(m), np.full(m, -1, np.int64))
+        sc, cam = self.scene, self.scene.camera
+        pst = RenderStats()
+        with _Timer(pst, "camera"):
+            o, d, o32, d32, t32, key = K.camera_rays(
+                flat, spp, seed_mix, sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
+                cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
+        st = self._trace_part(d, o32, d32, key, np.arange(m), np.ones((m, 3)), np.ones(m), np.ones(m),
+                              np.ones(m, bool), None, t32, L, aovs, 0, None, pst, owned=True)
+        return (L, *aovs), K.zero_non_finite(L), st
+
+    def _worker_pool(self):
+        if self._pool is None:
+            # Each worker is one thread of work: its kernels must not start numba threads.
+            self._pool = ThreadPoolExecutor(self.workers, initializer=numba.set_num_threads, initargs=(1,))
+        return self._pool
 
     def camera_rays(self, flat: np.ndarray, spp: int, seed: int):
         """Camera rays and path keys of flat sample indices: (o, d, o32, d32, tmax32, key)."""
@@ -135,32 +211,19 @@ class PathTracer:
         """Trace camera paths for flat sample indices; returns per-sample
         ``(rgb (n, 3), albedo (n, 3), normal (n, 3), depth (n,), shape_id (n,))``."""
         n = len(flat)
-        # Filled part by part by the workers (zeroed, traced, checked while the rows are in cache).
-        L = np.empty((n, 3))
-        aovs = (np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n, dtype=np.int64))
-        sc, cam = self.scene, self.scene.camera
         seed_mix = rng.seed_mix(seed)
-        nan = []
+        outs = []
 
         def part(ab):
             # Camera rays made by the worker that traces them: no full-batch ray arrays.
-            a, b = ab
-            m = b - a
-            L[a:b] = 0.0
-            aovs[0][a:b], aovs[1][a:b], aovs[2][a:b], aovs[3][a:b] = 0.0, 0.0, 0.0, -1
-            pst = RenderStats()
-            with _Timer(pst, "camera"):
-                o, d, o32, d32, t32, key = K.camera_rays(
-                    flat[a:b], spp, seed_mix, sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
-                    cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
-            out = self._trace_part(d, o32, d32, key, np.arange(a, b), np.ones((m, 3)), np.ones(m), np.ones(m),
-                                   np.ones(m, bool), None, t32, L, aovs, 0, None, pst, owned=True)
-            nan.append(K.zero_non_finite(L[a:b]))
-            return out
+            out, nan, st = self._camera_part(flat[ab[0]:ab[1]], spp, seed_mix)
+            outs.append((ab[0], out, nan))
+            return st
 
         self._run_parts(n, part)
-        self.stats.nan_caught += sum(nan)
-        return (L, *aovs)
+        outs.sort(key=lambda x: x[0])
+        self.stats.nan_caught += sum(x[2] for x in outs)
+        return tuple(np.concatenate([x[1][k] for x in outs]) for k in range(5))
 
     # -- the loop -------------------------------------------------------------------------
     def _trace(self, o, d, o32, d32, tmax32, key, idx, L, aovs, beta=None, eta=None, prev_pdf=None,
@@ -198,12 +261,14 @@ class PathTracer:
         parts = [(a, min(a + PART, n)) for a in range(0, n, PART)]
         workers = min(self.workers, len(parts))
         if workers > 1:
-            if self._pool is None:
-                # Each worker is one thread of work: its kernels must not start numba threads.
-                self._pool = ThreadPoolExecutor(self.workers, initializer=numba.set_num_threads, initargs=(1,))
-            results = list(self._pool.map(part, parts))
+            results = list(self._worker_pool().map(part, parts))
         else:
             results = [part(ab) for ab in parts]
+        self._merge_stats(results, workers)
+
+    def _merge_stats(self, results, workers):
+        """Add parts' (timings, rays, vertices) to the render's stats; stage seconds are divided by
+        the number of workers that ran them at once."""
         st = self.stats
         for timings, rays, vertices in results:
             for k, v in timings.items():
