@@ -52,18 +52,22 @@ def basis(nx, ny, nz):
     return (1.0 + sign * nx * nx * a, sign * b, -sign * nx), (b, sign + ny * ny * a, -ny)
 
 
+# Scene arrays reach the kernels in two bundles (tuples), unpacked once per kernel call:
+#   geo = (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip,
+#          shape_material, mat_twosided, tri_emitter, tri_flat)
+#   lights = (em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf)
+# The per-ray device functions take the arrays themselves and are inlined: taking an array out of
+# a tuple inside the loop, or passing arrays to a call, updates their reference counts on every
+# ray (atomic operations on cache lines that both worker threads share); on the benchmark's
+# Cornell box that was a fifth of the shading time.
 @nb.njit(inline="always", **JIT)
-def surface(geo, f, b1, b2, dx, dy, dz):
-    """Hit point and oriented shading normal on triangle ``f`` at barycentrics (b1, b2).
+def surface(tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
+            tri_emitter, f, b1, b2, dx, dy, dz):
+    """Hit point and oriented shading normal on triangle ``f`` at barycentrics (b1, b2) (arrays of
+    the ``geo`` bundle).
 
-    Functions taking array bundles are inlined: a call would incref / decref every array per
-    ray, and the atomic reference counts make the two threads fight over cache lines.
-
-    ``geo`` = (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip,
-    shape_material, mat_twosided, tri_emitter, tri_flat). Returns (px, py, pz, nx, ny, nz, cos_o, shape,
-    material, emitter); n is the mesh-oriented shading normal, cos_o = n . (-d)."""
-    tri_p, tri_n, tri_shape, tri_sphere = geo[0], geo[1], geo[3], geo[4]
-    shape_center, shape_radius, shape_flip, shape_material, tri_emitter = geo[5], geo[6], geo[7], geo[8], geo[10]
+    Returns (px, py, pz, nx, ny, nz, cos_o, shape, material, emitter); n is the mesh-oriented
+    shading normal, cos_o = n . (-d)."""
     b0 = 1.0 - b1 - b2
     px = b0 * tri_p[f, 0, 0] + b1 * tri_p[f, 1, 0] + b2 * tri_p[f, 2, 0]
     py = b0 * tri_p[f, 0, 1] + b1 * tri_p[f, 1, 1] + b2 * tri_p[f, 2, 1]
@@ -78,7 +82,7 @@ def surface(geo, f, b1, b2, dx, dy, dz):
         px, py, pz = shape_center[sh, 0] + r * cx, shape_center[sh, 1] + r * cy, shape_center[sh, 2] + r * cz
         fl = shape_flip[sh]
         nx, ny, nz = cx * fl, cy * fl, cz * fl
-    elif geo[11][f]:
+    elif tri_flat[f]:
         # Flat triangle: its (unit) vertex normal, no interpolation.
         nx, ny, nz = tri_n[f, 0, 0], tri_n[f, 0, 1], tri_n[f, 0, 2]
     else:
@@ -92,10 +96,9 @@ def surface(geo, f, b1, b2, dx, dy, dz):
 
 
 @nb.njit(inline="always", **JIT)
-def store_vertex(i, geo, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l):
+def store_vertex(i, tri_ng, mat_twosided, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l):
     """Write vertex i: position, geometric normal, shading frame (normal flipped to the viewer
     for two-sided materials) and the local direction to the viewer. Returns the final normal."""
-    tri_ng, mat_twosided = geo[2], geo[9]
     if mat_twosided[m] and cos_o < 0.0:
         nx, ny, nz = -nx, -ny, -nz
     s, tt = basis(nx, ny, nz)
@@ -127,13 +130,12 @@ def _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent):
 
 
 @nb.njit(inline="always", **JIT)
-def sample_emitter(lights, k, base, px, py, pz, tri_p, tri_ng, extent):
-    """Pick an emitter uniformly and sample it from point p.
+def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, k, base,
+                   px, py, pz, tri_p, tri_ng, extent):
+    """Pick an emitter uniformly and sample it from point p (arrays of the ``lights`` bundle).
 
-    ``lights`` = (em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf).
     Returns (ok, dx, dy, dz, Le/pdf (3), pdf, dist, delta, emitter, triangle, qx, qy, qz): direction to
     the light, shadow-ray length, solid-angle pdf (0 for delta lights) and the sampled point."""
-    em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf = lights
     ne = em_type.shape[0]
     us = uniform(k, base + OFF_LIGHT_SELECT)
     u1 = uniform(k, base + OFF_LIGHT_U)
@@ -413,17 +415,21 @@ def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, e
     emit = np.full(n, -1, np.int64)
     le = np.zeros((n, 3))
     w_b = np.ones(n)
+    (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip, shape_material, mat_twosided,
+     tri_emitter, tri_flat) = geo
     for i in nb.prange(n):
         f = tri[i]
         if f < 0:
             continue
-        px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(geo, f, u[i], v[i], d[i, 0], d[i, 1], d[i, 2])
+        px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(
+            tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
+            tri_emitter, f, u[i], v[i], d[i, 0], d[i, 1], d[i, 2])
         if count_emission and e >= 0 and cos_o > 0.0:
             w_b[i] = emission_mis(prev_delta[i], prev_pdf[i], t[i], cos_o, em_area[e], n_emitters)
             for c in range(3):
                 le[i, c] = em_radiance[e, c]
             emit[i] = e
-        nx, ny, nz = store_vertex(i, geo, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l)
+        nx, ny, nz = store_vertex(i, tri_ng, mat_twosided, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l)
         mat[i] = m
         shape[i] = sh
         if write_aov:
@@ -446,8 +452,8 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, ma
     the sampled emitter triangle (n,) (-1 unless an area light), the sampled point (n, 3), shadow
     origins, directions, tmax and ``valid``."""
     n = p.shape[0]
-    ne = lights[0].shape[0]
-    em_radiance = lights[1]
+    em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf = lights
+    ne = em_type.shape[0]
     fw = np.zeros((n, 3))
     le = np.zeros((n, 3))
     ytri = np.full(n, -1, np.int64)
@@ -463,7 +469,8 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, ma
             continue
         px, py, pz = p[i, 0], p[i, 1], p[i, 2]
         ok, dx, dy, dz, lr, lg, lb, pdf, dist, delta, e, f, qx, qy, qz = sample_emitter(
-            lights, key[i], base, px, py, pz, tri_p, tri_ng, extent)
+            em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, key[i], base, px, py,
+            pz, tri_p, tri_ng, extent)
         fr, fg, fb = nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, mat_code[m], mat_prm, m)
         if not (fr > 0.0 or fg > 0.0 or fb > 0.0):
             continue
@@ -558,10 +565,11 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
     (gufunc) function, which runs this body ~1.7x faster than a plain loop; the counters are
     private to it. Call it with one numba thread (``numba.set_num_threads(1)`` in the worker)."""
     n = geom.shape[0]
-    tri_ng, mat_twosided = geo[2], geo[9]
-    ne = lights[0].shape[0]
+    (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip, shape_material, mat_twosided,
+     tri_emitter, tri_flat) = geo
+    em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf = lights
+    ne = em_type.shape[0]
     n_em = max(ne, 1)
-    em_radiance, em_area = lights[1], lights[3]
     base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
     out = np.zeros(3, np.int64)
     for _ in nb.prange(1):  # one iteration: see the docstring
@@ -584,8 +592,9 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
                 continue
             n_hit += 1
             dix, diy, diz = d[i, 0], d[i, 1], d[i, 2]
-            px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(geo, f, np.float64(u[i]), np.float64(v[i]), dix, diy,
-                                                              diz)
+            px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(
+                tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
+                tri_emitter, f, np.float64(u[i]), np.float64(v[i]), dix, diy, diz)
             if count_emission and e >= 0 and cos_o > 0.0:
                 w = emission_mis(prev_delta[i], prev_pdf[i], np.float64(t[i]), cos_o, em_area[e], n_em)
                 L[j, 0] += b0 * em_radiance[e, 0] * w
@@ -612,7 +621,8 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
             # Light sampling (next-event estimation).
             if ne > 0 and mat_smooth[m]:
                 ok, dx, dy, dz, lr, lg, lb, pdf, dist, delta, ei, fi, qx, qy, qz = sample_emitter(
-                    lights, k, base, px, py, pz, geo[0], tri_ng, extent)
+                    em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, k, base, px, py,
+                    pz, tri_p, tri_ng, extent)
                 if ok:
                     lix = dx * s[0] + dy * s[1] + dz * s[2]
                     liy = dx * tt[0] + dy * tt[1] + dz * tt[2]
