@@ -134,8 +134,10 @@ def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_c
                    px, py, pz, tri_p, tri_ng, extent):
     """Pick an emitter uniformly and sample it from point p (arrays of the ``lights`` bundle).
 
-    Returns (ok, dx, dy, dz, Le/pdf (3), pdf, dist, delta, emitter, triangle, qx, qy, qz): direction to
-    the light, shadow-ray length, solid-angle pdf (0 for delta lights) and the sampled point."""
+    Returns (ok, dx, dy, dz, Le/pdf (3), 1/pdf, dist, delta, emitter, triangle, qx, qy, qz): direction
+    to the light, shadow-ray length, inverse solid-angle pdf (0 for delta lights) and the sampled
+    point. The inverse pdf needs no division (cos_l A n_emitters / d^2 with 1/d^2 from 1/d), which
+    shortens the chain of dependent divisions every light sample waits on."""
     ne = em_type.shape[0]
     us = uniform(k, base + OFF_LIGHT_SELECT)
     u1 = uniform(k, base + OFF_LIGHT_U)
@@ -166,20 +168,21 @@ def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_c
         dd = math.sqrt(d2)
         if dd <= 0.0:
             return False, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, False, e, f, qx, qy, qz
-        dx, dy, dz = dx / dd, dy / dd, dz / dd
+        inv_dd = 1.0 / dd
+        dx, dy, dz = dx * inv_dd, dy * inv_dd, dz * inv_dd
         cos_l = -(dx * tri_ng[f, 0] + dy * tri_ng[f, 1] + dz * tri_ng[f, 2])
         if cos_l <= 0.0:
             return False, dx, dy, dz, 0.0, 0.0, 0.0, 0.0, 0.0, False, e, f, qx, qy, qz
-        pdf = d2 / (cos_l * em_area[e] * ne)
-        return (True, dx, dy, dz, em_radiance[e, 0] / pdf, em_radiance[e, 1] / pdf, em_radiance[e, 2] / pdf,
-                pdf, dd - 4.0 * offset_scale(qx, qy, qz, extent), False, e, f, qx, qy, qz)
+        g = cos_l * (em_area[e] * ne) * (inv_dd * inv_dd)
+        return (True, dx, dy, dz, em_radiance[e, 0] * g, em_radiance[e, 1] * g, em_radiance[e, 2] * g,
+                g, dd - 4.0 * offset_scale(qx, qy, qz, extent), False, e, f, qx, qy, qz)
     if et == EM_CONSTANT:
         z = 1.0 - 2.0 * u2
         r = math.sqrt(max(0.0, 1.0 - z * z))
         phi = 2.0 * math.pi * u1
-        pdf = INV_FOUR_PI / ne
-        return (True, r * math.cos(phi), r * math.sin(phi), z, em_radiance[e, 0] / pdf,
-                em_radiance[e, 1] / pdf, em_radiance[e, 2] / pdf, pdf, np.inf, False, e, -1, 0.0, 0.0, 0.0)
+        g = ne / INV_FOUR_PI
+        return (True, r * math.cos(phi), r * math.sin(phi), z, em_radiance[e, 0] * g,
+                em_radiance[e, 1] * g, em_radiance[e, 2] * g, g, np.inf, False, e, -1, 0.0, 0.0, 0.0)
     dx, dy, dz = em_pos[e, 0] - px, em_pos[e, 1] - py, em_pos[e, 2] - pz
     d2 = dx * dx + dy * dy + dz * dz
     dd = math.sqrt(d2)
@@ -190,8 +193,15 @@ def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_c
             0.0, dd, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2])
 
 
+@nb.njit(**JIT)
+def light_mis(inv_pdf, pdf_bsdf):
+    """Power-heuristic weight of a light sample, pdf^2 / (pdf^2 + pdf_bsdf^2), from 1/pdf."""
+    x = pdf_bsdf * inv_pdf
+    return 1.0 / (1.0 + x * x)
+
+
 @nb.njit(inline="always", **JIT)
-def nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, code, prm, row):
+def nee_factor(i, ok, dx, dy, dz, inv_pdf, delta, frame, wo_l, code, prm, row):
     """BSDF value times the MIS weight for light direction d at vertex i: (fr, fg, fb)."""
     if not ok:
         return 0.0, 0.0, 0.0
@@ -199,7 +209,7 @@ def nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, code, prm, row):
     wiy = dx * frame[i, 1, 0] + dy * frame[i, 1, 1] + dz * frame[i, 1, 2]
     wiz = dx * frame[i, 2, 0] + dy * frame[i, 2, 1] + dz * frame[i, 2, 2]
     fr, fg, fb, pb = bsdf_eval_pdf(code, prm, row, wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], wix, wiy, wiz)
-    w = 1.0 if delta else power_heuristic(pdf, pb)
+    w = 1.0 if delta else light_mis(inv_pdf, pb)
     return fr * w, fg * w, fb * w
 
 
@@ -468,13 +478,13 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, ma
         if ne == 0 or m < 0 or not mat_smooth[m]:
             continue
         px, py, pz = p[i, 0], p[i, 1], p[i, 2]
-        ok, dx, dy, dz, lr, lg, lb, pdf, dist, delta, e, f, qx, qy, qz = sample_emitter(
+        ok, dx, dy, dz, lr, lg, lb, inv_pdf, dist, delta, e, f, qx, qy, qz = sample_emitter(
             em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, key[i], base, px, py,
             pz, tri_p, tri_ng, extent)
-        fr, fg, fb = nee_factor(i, ok, dx, dy, dz, pdf, delta, frame, wo_l, mat_code[m], mat_prm, m)
+        fr, fg, fb = nee_factor(i, ok, dx, dy, dz, inv_pdf, delta, frame, wo_l, mat_code[m], mat_prm, m)
         if not (fr > 0.0 or fg > 0.0 or fb > 0.0):
             continue
-        ratio = ne / (dist * dist) if delta else 1.0 / pdf
+        ratio = ne / (dist * dist) if delta else inv_pdf
         fw[i, 0], fw[i, 1], fw[i, 2] = beta[i, 0] * fr * ratio, beta[i, 1] * fg * ratio, beta[i, 2] * fb * ratio
         for c in range(3):
             le[i, c] = em_radiance[e, c]
@@ -620,7 +630,7 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
             k = key[i]
             # Light sampling (next-event estimation).
             if ne > 0 and mat_smooth[m]:
-                ok, dx, dy, dz, lr, lg, lb, pdf, dist, delta, ei, fi, qx, qy, qz = sample_emitter(
+                ok, dx, dy, dz, lr, lg, lb, inv_pdf, dist, delta, ei, fi, qx, qy, qz = sample_emitter(
                     em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, k, base, px, py,
                     pz, tri_p, tri_ng, extent)
                 if ok:
@@ -628,7 +638,7 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
                     liy = dx * tt[0] + dy * tt[1] + dz * tt[2]
                     liz = dx * nx + dy * ny + dz * nz
                     fr, fg, fb, pb = bsdf_eval_pdf(mat_code[m], mat_prm, m, wlx, wly, wlz, lix, liy, liz)
-                    w = 1.0 if delta else power_heuristic(pdf, pb)
+                    w = 1.0 if delta else light_mis(inv_pdf, pb)
                     cr, cg, cb = b0 * fr * lr * w, b1 * fg * lg * w, b2 * fb * lb * w
                     if cr > 0.0 or cg > 0.0 or cb > 0.0:
                         ox, oy, oz = _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent)
