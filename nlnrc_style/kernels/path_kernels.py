@@ -551,6 +551,73 @@ def add_unoccluded_product(value, slot, sel, occluded, fw, le):
                 value[slot[j], c] += fw[j, c] * le[j, c]
 
 
+# A vertex as the two steps below read it: a tuple of floats (free to index), because a call with
+# more than 30 arguments is compiled as f(*args), which numba cannot inline.
+#   vtx = (px, py, pz, nx, ny, nz, sx, sy, sz, tx, ty, tz, wlx, wly, wlz, ngx, ngy, ngz, b0, b1, b2, eta)
+# with (s, t, n) the shading frame, wl the local direction to the viewer, ng the geometric normal
+# and b the path throughput.
+@nb.njit(inline="always", **JIT)
+def light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count,
+                      em_tris, em_cdf, tri_p, tri_ng, mat_code, mat_prm, mat_smooth, extent, n_shadow, so32, sd32,
+                      st32, s_idx, contrib):
+    """Light sampling at vertex ``vtx`` (material m) of the path with key k that adds to row j.
+
+    A sample that can contribute is appended as shadow ray ``n_shadow`` (so32, sd32, st32 float32,
+    s_idx = j, contrib = radiance added when unoccluded). Returns the new n_shadow."""
+    if em_type.shape[0] == 0 or not mat_smooth[m]:
+        return n_shadow
+    px, py, pz = vtx[0], vtx[1], vtx[2]
+    ok, dx, dy, dz, lr, lg, lb, inv_pdf, dist, delta, ei, fi, qx, qy, qz = sample_emitter(
+        em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, k, base, px, py, pz,
+        tri_p, tri_ng, extent)
+    if not ok:
+        return n_shadow
+    lix = dx * vtx[6] + dy * vtx[7] + dz * vtx[8]
+    liy = dx * vtx[9] + dy * vtx[10] + dz * vtx[11]
+    liz = dx * vtx[3] + dy * vtx[4] + dz * vtx[5]
+    fr, fg, fb, pb = bsdf_eval_pdf(mat_code[m], mat_prm, m, vtx[12], vtx[13], vtx[14], lix, liy, liz)
+    w = 1.0 if delta else light_mis(inv_pdf, pb)
+    cr, cg, cb = vtx[18] * fr * lr * w, vtx[19] * fg * lg * w, vtx[20] * fb * lb * w
+    if not (cr > 0.0 or cg > 0.0 or cb > 0.0):
+        return n_shadow
+    ox, oy, oz = _spawn(px, py, pz, vtx[15], vtx[16], vtx[17], dx, dy, dz, extent)
+    q = n_shadow
+    contrib[q, 0], contrib[q, 1], contrib[q, 2] = cr, cg, cb
+    so32[q, 0], so32[q, 1], so32[q, 2] = ox, oy, oz
+    sd32[q, 0], sd32[q, 1], sd32[q, 2] = dx, dy, dz
+    st32[q] = dist
+    s_idx[q] = j
+    return n_shadow + 1
+
+
+@nb.njit(inline="always", **JIT)
+def continue_into(k, base, m, vtx, j, r, rr_active, mat_code, mat_prm, extent, n_alive, o32, d32, d, beta, eta,
+                  prev_pdf, prev_delta, key, idx, root):
+    """BSDF sampling and Russian roulette at vertex ``vtx`` (material m) of the path with key k,
+    row j, tree root r. A path that goes on is written as row ``n_alive`` of the compacted state
+    (o32, d32 float32 rays; d, beta, eta, prev_pdf, prev_delta, key, idx, root). Returns the new
+    n_alive."""
+    s, tt = (vtx[6], vtx[7], vtx[8]), (vtx[9], vtx[10], vtx[11])
+    dx, dy, dz, br, bg, bb, et, pd, dl, ok = continue_path(
+        k, base, mat_code[m], mat_prm, m, vtx[12], vtx[13], vtx[14], s, tt, vtx[3], vtx[4], vtx[5], vtx[18],
+        vtx[19], vtx[20], vtx[21], rr_active)
+    if not ok:
+        return n_alive
+    ox, oy, oz = _spawn(vtx[0], vtx[1], vtx[2], vtx[15], vtx[16], vtx[17], dx, dy, dz, extent)
+    q = n_alive
+    o32[q, 0], o32[q, 1], o32[q, 2] = ox, oy, oz
+    d32[q, 0], d32[q, 1], d32[q, 2] = dx, dy, dz
+    d[q, 0], d[q, 1], d[q, 2] = dx, dy, dz
+    beta[q, 0], beta[q, 1], beta[q, 2] = br, bg, bb
+    eta[q] = et
+    prev_pdf[q] = pd
+    prev_delta[q] = dl
+    key[q] = k
+    idx[q] = j
+    root[q] = r
+    return n_alive + 1
+
+
 @nb.njit(parallel=True, **JIT)
 def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, root, L, depth,
           count_emission, do_continue, rr_active, geo, lights, mat_code, mat_prm, mat_smooth, env_radiance, has_env,
@@ -626,45 +693,13 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
             wlx = wox * s[0] + woy * s[1] + woz * s[2]
             wly = wox * tt[0] + woy * tt[1] + woz * tt[2]
             wlz = wox * nx + woy * ny + woz * nz
-            ngx, ngy, ngz = tri_ng[f, 0], tri_ng[f, 1], tri_ng[f, 2]
             k = key[i]
-            # Light sampling (next-event estimation).
-            if ne > 0 and mat_smooth[m]:
-                ok, dx, dy, dz, lr, lg, lb, inv_pdf, dist, delta, ei, fi, qx, qy, qz = sample_emitter(
-                    em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, k, base, px, py,
-                    pz, tri_p, tri_ng, extent)
-                if ok:
-                    lix = dx * s[0] + dy * s[1] + dz * s[2]
-                    liy = dx * tt[0] + dy * tt[1] + dz * tt[2]
-                    liz = dx * nx + dy * ny + dz * nz
-                    fr, fg, fb, pb = bsdf_eval_pdf(mat_code[m], mat_prm, m, wlx, wly, wlz, lix, liy, liz)
-                    w = 1.0 if delta else light_mis(inv_pdf, pb)
-                    cr, cg, cb = b0 * fr * lr * w, b1 * fg * lg * w, b2 * fb * lb * w
-                    if cr > 0.0 or cg > 0.0 or cb > 0.0:
-                        ox, oy, oz = _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent)
-                        q = n_shadow
-                        contrib[q, 0], contrib[q, 1], contrib[q, 2] = cr, cg, cb
-                        so32[q, 0], so32[q, 1], so32[q, 2] = ox, oy, oz
-                        sd32[q, 0], sd32[q, 1], sd32[q, 2] = dx, dy, dz
-                        st32[q] = dist
-                        s_idx[q] = j
-                        n_shadow += 1
-            # BSDF sampling, then Russian roulette.
-            dx, dy, dz, br, bg, bb, et, pd, dl, ok = continue_path(
-                k, base, mat_code[m], mat_prm, m, wlx, wly, wlz, s, tt, nx, ny, nz, b0, b1, b2, eta[i], rr_active)
-            if ok:
-                ox, oy, oz = _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent)
-                q = n_alive
-                o32[q, 0], o32[q, 1], o32[q, 2] = ox, oy, oz
-                d32[q, 0], d32[q, 1], d32[q, 2] = dx, dy, dz
-                d[q, 0], d[q, 1], d[q, 2] = dx, dy, dz
-                beta[q, 0], beta[q, 1], beta[q, 2] = br, bg, bb
-                eta[q] = et
-                prev_pdf[q] = pd
-                prev_delta[q] = dl
-                key[q] = k
-                idx[q] = j
-                root[q] = root[i]
-                n_alive += 1
+            vtx = (px, py, pz, nx, ny, nz, s[0], s[1], s[2], tt[0], tt[1], tt[2], wlx, wly, wlz, tri_ng[f, 0],
+                   tri_ng[f, 1], tri_ng[f, 2], b0, b1, b2, eta[i])
+            n_shadow = light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area, em_tri_start,
+                                         em_tri_count, em_tris, em_cdf, tri_p, tri_ng, mat_code, mat_prm, mat_smooth,
+                                         extent, n_shadow, so32, sd32, st32, s_idx, contrib)
+            n_alive = continue_into(k, base, m, vtx, j, root[i], rr_active, mat_code, mat_prm, extent, n_alive, o32,
+                                    d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root)
         out[0], out[1], out[2] = n_alive, n_shadow, n_hit
     return out[0], out[1], out[2]
