@@ -251,3 +251,32 @@ def test_path_tree_output_does_not_depend_on_batch_size(cornell_dict):
     b = it.render(2, 3).images()
     for k in ("rgb", "tree_nodes", "style_evals", "inner_variance"):
         assert np.array_equal(a[k], b[k]), k
+
+
+def test_plain_children_in_worker_parts_match_the_general_route(cornell_dict):
+    """Children that cannot be styled any more (cel at the first vertex only) are traced in
+    worker parts; they must give what the general route (gather, one bounce, sub-paths) gives,
+    for any thread count and part size."""
+    from nlnrc_style.integrators import path_wavefront
+
+    s = cornell(cornell_dict, width=6, height=5, spp=2, max_depth=5, rr_depth=2)
+    styles = {"c": {"type": "cel"}}
+    binds = [{"bsdf": b, "style": "c", "then": "disable"} for b in ("white", "red", "green")]
+    fused = tree(s, styles, binds, inner=(8,)).render(2, 7).images()
+    general = tree(s, styles, binds, inner=(8,))
+    general.fuse_plain_children = False
+    ref = general.render(2, 7).images()
+    assert np.count_nonzero(ref["rgb"]) > 0.5 * ref["rgb"].size
+    assert np.allclose(fused["rgb"], ref["rgb"], rtol=1e-9, atol=1e-12)
+    for k in ("tree_nodes", "style_evals"):
+        assert np.array_equal(fused[k], ref[k]), k
+    one = tree(s, styles, binds, inner=(8,))
+    one.tracer, one.workers = EmbreeTracer(s, threads=1), 1
+    old_part = path_wavefront.PART
+    path_wavefront.PART = 37
+    try:
+        small = one.render(2, 7).images()
+    finally:
+        path_wavefront.PART = old_part
+    for k in ("rgb", "tree_nodes", "style_evals"):
+        assert np.array_equal(fused[k], small[k]), k

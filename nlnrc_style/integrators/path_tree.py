@@ -28,7 +28,7 @@ from ..kernels import path_kernels as K
 from ..styles.base import Theta
 from ..styles.estimators import Chebyshev, Direct, PowerSeries, inner_variance
 from . import path_wavefront
-from .path_wavefront import PathTracer, _Timer
+from .path_wavefront import PathTracer, RenderStats, _Timer
 
 SALT_CHILD = 0x7EE
 
@@ -59,6 +59,10 @@ class PathTreeIntegrator(PathTracer):
 
     film_extras = ("tree_nodes", "style_evals", "inner_variance")
     streams_parts = False
+    #: Children whose sub-paths cannot be styled are traced like the base tracer's paths, in
+    #: parts on the workers (:meth:`_plain_children`); False sends them the general way (tests
+    #: compare the two).
+    fuse_plain_children: bool = True
 
     def __init__(self, scene, tracer, styles, exact, batch_size: int | None = None):
         super().__init__(scene, tracer, batch_size)
@@ -380,6 +384,53 @@ class PathTreeIntegrator(PathTracer):
             keep, o, d, beta, eta, prev_pdf, prev_delta, np.arange(m), keys)
         return o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep
 
+    def _plain_children(self, vrows, child, salt, depth, p, ng, frame, wo_l, mat, le, key, roots):
+        """Estimates X (n, 3) of n children that are plain paths: child i starts at vertex
+        ``vrows[i]`` of the wavefront (child index ``child[i]``, tree root ``roots[i]``).
+
+        Like the base tracer, the children are cut into parts that the worker threads trace to
+        their end: first step (:func:`~nlnrc_style.kernels.path_kernels.child_bounce`), shadow rays,
+        then :meth:`_trace_part`. Same result as gathering the vertices, :meth:`_one_bounce` and
+        :meth:`_subpaths`, which the children of styled sub-paths still take."""
+        sc = self.scene
+        rr_active = depth + 1 >= sc.integrator.rr_depth
+        counts = self._extra["tree_nodes"]
+        n = len(vrows)
+        x = np.empty((n, 3))
+        # AOV sinks: paths below the camera vertex never write them.
+        sinks = self._no_aovs(1)
+
+        def part(ab):
+            a, b = ab
+            m = b - a
+            st = RenderStats()
+            # The part's path state (filled and compacted by child_bounce) and its shadow rays.
+            d, beta, contrib = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
+            o32, d32, so32, sd32 = (np.empty((m, 3), np.float32) for _ in range(4))
+            eta, prev_pdf, prev_delta, st32 = np.empty(m), np.empty(m), np.empty(m, bool), np.empty(m, np.float32)
+            kk = np.empty(m, np.uint64)
+            idx, root, s_idx = (np.empty(m, np.int64) for _ in range(3))
+            xp = x[a:b]
+            with _Timer(st, "tree_bounce"):
+                n_alive, n_shadow = K.child_bounce(
+                    vrows[a:b], child[a:b], salt, depth, rr_active, p, ng, frame, wo_l, mat, le, key, roots[a:b],
+                    sc.lights, sc.tri_p, sc.tri_ng, sc.mat_code, sc.mat_prm, sc.mat_smooth, sc.extent, xp, d, o32,
+                    d32, beta, eta, prev_pdf, prev_delta, kk, idx, root, so32, sd32, st32, s_idx, contrib)
+            if n_shadow:
+                with _Timer(st, "shadow"):
+                    occ = self.tracer.occluded(so32[:n_shadow], sd32[:n_shadow], st32[:n_shadow], scratch_tmax=True,
+                                               serial=True)
+                    st.rays["shadow"] += n_shadow
+                    K.add_unoccluded(xp, s_idx, occ, contrib)
+            if n_alive:
+                q = slice(0, n_alive)
+                self._trace_part(d[q], o32[q], d32[q], kk[q], idx[q], beta[q], eta[q], prev_pdf[q], prev_delta[q],
+                                 root[q], None, xp, sinks, depth + 1, counts, st, owned=True)
+            return st.timings, st.rays, st.vertices
+
+        self._run_parts(n, part)
+        return x
+
     def _inner(self, k, style, v, th, depth, p, ng, frame, wo_l, mat, le, key, r, ps):
         """Run the estimator of style k at vertices v: N_d children each.
 
@@ -396,11 +447,21 @@ class PathTreeIntegrator(PathTracer):
         jmax = int(counts.max())
         group = max(1, self.batch_size // max(len(v), 1))
         psv = ps.take(v)
+        # Children whose sub-paths can have no styled vertex are plain paths from their first step.
+        plain = self.fuse_plain_children and not self._may_style(psv)
         for j0 in range(0, jmax, group):
             js = range(j0, min(j0 + group, jmax))
             acts = [np.nonzero(counts > j)[0] for j in js]
             rows = np.concatenate(acts)
             child = np.concatenate([np.full(len(a), j, np.int64) for a, j in zip(acts, js, strict=True)])
+            if plain:
+                x = self._plain_children(v[rows], child, SALT_CHILD + depth, depth, p, ng, frame, wo_l, mat, le,
+                                         key, r[rows])
+                start = 0
+                for a, j in zip(acts, js, strict=True):
+                    est.push(state, j, x[start:start + len(a)], a)
+                    start += len(a)
+                continue
             with _Timer(st, "tree_gather"):
                 pa, nga, fra, woa, mat_a, x, ka = K.gather_vertices(v[rows], p, ng, frame, wo_l, mat, le, key)
                 kj = K.child_keys(ka, child, SALT_CHILD + depth)

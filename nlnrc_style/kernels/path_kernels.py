@@ -498,14 +498,20 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, ma
     return fw, le, ytri, y, so, sd, tmax, valid
 
 
+@nb.njit(**JIT)
+def child_key(k, child, salt):
+    """Key of child stream ``child`` of key k (same hash as :func:`nlnrc_style.rng.child_key`)."""
+    c = mix64(np.uint64(child) + np.uint64(salt) * np.uint64(0x100000001B3) + GOLDEN + np.uint64(1))
+    return mix64(k ^ c)
+
+
 @nb.njit(parallel=True, **JIT)
 def child_keys(keys, child, salt):
-    """Keys of child streams ``child`` (n,) (same hash as :func:`nlnrc_style.rng.child_key`)."""
+    """Keys of child streams ``child`` (n,) of ``keys`` (n,)."""
     n = keys.shape[0]
     out = np.empty(n, np.uint64)
     for i in nb.prange(n):
-        c = mix64(np.uint64(child[i]) + np.uint64(salt) * np.uint64(0x100000001B3) + GOLDEN + np.uint64(1))
-        out[i] = mix64(keys[i] ^ c)
+        out[i] = child_key(keys[i], child[i], salt)
     return out
 
 
@@ -703,3 +709,40 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
                                     d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root)
         out[0], out[1], out[2] = n_alive, n_shadow, n_hit
     return out[0], out[1], out[2]
+
+
+@nb.njit(parallel=True, **JIT)
+def child_bounce(rows, child, salt, depth, rr_active, p, ng, frame, wo_l, mat, le, pkey, root_in, lights, tri_p,
+                 tri_ng, mat_code, mat_prm, mat_smooth, extent, x, d, o32, d32, beta, eta, prev_pdf, prev_delta, key,
+                 idx, root, so32, sd32, st32, s_idx, contrib):
+    """The first step of n = len(rows) children of styled vertices, for one part (serial, like
+    :func:`shade`): child i starts at vertex ``rows[i]`` of the wavefront's vertex records (p, ng,
+    frame, wo_l, mat, le, pkey) with throughput 1 and key ``child_key(pkey[row], child[i], salt)``.
+
+    Sets x[i] = Le of its vertex, samples a light (shadow rays compacted into so32, sd32, st32,
+    s_idx = i, contrib, as in :func:`shade`) and the BSDF; the children that go on are compacted
+    into rows [0, n_alive) of d, o32, d32, beta, eta, prev_pdf, prev_delta, key, idx (= i) and root
+    (= root_in[i]). Same maths as :func:`gather_vertices`, :func:`child_keys`, :func:`light_terms`
+    and :func:`scatter` in sequence. Returns (n_alive, n_shadow)."""
+    n = rows.shape[0]
+    em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf = lights
+    base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
+    out = np.zeros(2, np.int64)
+    for _ in nb.prange(1):  # one iteration: see shade
+        n_alive = 0
+        n_shadow = 0
+        for i in range(n):
+            v = rows[i]
+            x[i, 0], x[i, 1], x[i, 2] = le[v, 0], le[v, 1], le[v, 2]
+            m = mat[v]
+            k = child_key(pkey[v], child[i], salt)
+            vtx = (p[v, 0], p[v, 1], p[v, 2], frame[v, 2, 0], frame[v, 2, 1], frame[v, 2, 2], frame[v, 0, 0],
+                   frame[v, 0, 1], frame[v, 0, 2], frame[v, 1, 0], frame[v, 1, 1], frame[v, 1, 2], wo_l[v, 0],
+                   wo_l[v, 1], wo_l[v, 2], ng[v, 0], ng[v, 1], ng[v, 2], 1.0, 1.0, 1.0, 1.0)
+            n_shadow = light_sample_into(k, base, m, vtx, i, em_type, em_radiance, em_pos, em_area, em_tri_start,
+                                         em_tri_count, em_tris, em_cdf, tri_p, tri_ng, mat_code, mat_prm, mat_smooth,
+                                         extent, n_shadow, so32, sd32, st32, s_idx, contrib)
+            n_alive = continue_into(k, base, m, vtx, i, root_in[i], rr_active, mat_code, mat_prm, extent, n_alive,
+                                    o32, d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root)
+        out[0], out[1] = n_alive, n_shadow
+    return out[0], out[1]
