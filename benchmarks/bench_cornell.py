@@ -8,7 +8,7 @@ the render's.
 When ``mitsuba`` is installed it renders the same scene dict with ``scalar_rgb`` and prints the
 time ratio and the image difference.
 
-    python benchmarks/bench_cornell.py [--spp 64] [--size 256] [--repeat 3] [--no-mitsuba]
+    python benchmarks/bench_cornell.py [--spp 64] [--size 256] [--repeat 5] [--no-mitsuba]
 
 Each renderer's time is the best of ``--repeat`` runs; the path tracer's and raw embreex's runs
 alternate.
@@ -125,7 +125,7 @@ def main(argv=None):
     ap.add_argument("--spp", type=int, default=64)
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--no-mitsuba", action="store_true")
-    ap.add_argument("--repeat", type=int, default=3, help="runs per renderer; the best time counts")
+    ap.add_argument("--repeat", type=int, default=5, help="runs per renderer; the best time counts")
     args = ap.parse_args(argv)
 
     d = read_config_file(os.path.join(BUILTIN_DIR, "cornell-box.yaml"))
