@@ -29,6 +29,12 @@ import numpy as np
 MISS_ID = 0xFFFFFFFF
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextmanager
 def atomic_path(path: str):
     """Yield a temporary path next to ``path``; rename it over ``path`` only on success."""
@@ -38,6 +44,8 @@ def atomic_path(path: str):
     os.close(fd)
     try:
         yield tmp
+        # mkstemp makes the file private (0600); the result gets the permissions of a normal file.
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -54,3 +54,15 @@ def test_png_preview_is_srgb(tmp_path):
     write_png(str(tmp_path / "p.png"), rgb)
     px = np.array(Image.open(tmp_path / "p.png"))
     assert px.shape == (2, 3, 3) and px[0, 0, 0] == 255 and px[0, 1, 0] == 188 and px[1, 2, 0] == 0
+
+
+def test_written_files_get_the_permissions_of_normal_files(tmp_path):
+    """Atomic writes go through a private temporary file; the result follows the umask."""
+    old = os.umask(0o022)
+    try:
+        write_json(str(tmp_path / "a.json"), {"x": 1})
+        write_png(str(tmp_path / "a.png"), np.zeros((2, 2, 3), np.float32))
+    finally:
+        os.umask(old)
+    for f in ("a.json", "a.png"):
+        assert (os.stat(tmp_path / f).st_mode & 0o777) == 0o644, f
