@@ -28,9 +28,10 @@ from ..kernels import path_kernels as K
 # Samples per wavefront of the integrators that keep per-vertex state (path tree, cache); the plain
 # tracer streams parts instead (see PathTracer._render_parts).
 DEFAULT_BATCH = 1 << 18
-# Rows of the wavefront that one worker thread traces to the end. On the benchmark's Cornell box
-# 32k-row parts in 1M-sample batches took 2.32 s against 2.49 s for 16k rows in 256k batches
-# (one sweep of part and batch sizes, best of 3 each).
+# Rows of the wavefront that one worker thread traces to the end. On the benchmark's Cornell box,
+# with parts streamed to the workers, 8k / 16k / 32k / 64k-row parts took 2.24 / 2.14 / 2.10 /
+# 2.14 s (alternating, best of 4 each): smaller parts pay more per-call overhead, larger ones
+# leave the cache.
 PART = 1 << 15
 
 
