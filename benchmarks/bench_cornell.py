@@ -52,47 +52,51 @@ class RecordingTracer:
         return self.inner.occluded(o, d, tmax, scratch_tmax, serial=serial)
 
 
-def raw_embree(scene, recorded, total_closest, total_shadow, threads=2, chunk=tracing.CHUNK):
-    """Time embreex alone on the recorded rays, replayed up to the given totals."""
-    from embreex import rtcore_scene as rtcs
-    from embreex.mesh_construction import TriangleMesh
+class RawEmbree:
+    """embreex alone (one TriangleMesh per shape, as the tracer has them) on the recorded rays,
+    ``chunk``-ray calls on ``threads`` threads; the scene and the pool are made once."""
 
-    es = rtcs.EmbreeScene()
-    for s in scene.shapes:
-        TriangleMesh(es, np.ascontiguousarray(scene.tri_p[s.tri_start:s.tri_start + s.tri_count], np.float32))
-    es.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
+    def __init__(self, scene, recorded, threads=2, chunk=tracing.CHUNK):
+        from embreex import rtcore_scene as rtcs
+        from embreex.mesh_construction import TriangleMesh
 
-    def prep(lst):
-        o = np.concatenate([x[0] for x in lst]).astype(np.float32)
-        d = np.concatenate([x[1] for x in lst]).astype(np.float32)
-        t = np.concatenate([x[2] for x in lst]).astype(np.float32)
-        return o, d, t
+        self.es = rtcs.EmbreeScene()
+        for s in scene.shapes:
+            TriangleMesh(self.es, np.ascontiguousarray(scene.tri_p[s.tri_start:s.tri_start + s.tri_count], np.float32))
+        self.es.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
+        self.closest = self._prep(recorded.closest)
+        self.shadow = self._prep(recorded.shadow)
+        self.pool = ThreadPoolExecutor(threads)
+        self.chunk = chunk
 
-    co, cd, ct = prep(recorded.closest)
-    so, sd, st = prep(recorded.shadow)
-    pool = ThreadPoolExecutor(threads)
+    @staticmethod
+    def _prep(lst):
+        return tuple(np.concatenate([x[k] for x in lst]).astype(np.float32) for k in range(3))
 
-    def run_all(o, d, t, total, occluded):
+    def _run_all(self, rays, total, occluded):
+        o, d, t = rays
         done = 0
         while done < total:
             n = min(len(o), total - done)
             jobs = []
-            for a in range(0, n, chunk):
-                b = min(n, a + chunk)
+            for a in range(0, n, self.chunk):
+                b = min(n, a + self.chunk)
                 if occluded:
-                    jobs.append(pool.submit(es.run, o[a:b], d[a:b], dists=t[a:b].copy(), query="OCCLUDED"))
+                    jobs.append(self.pool.submit(self.es.run, o[a:b], d[a:b], dists=t[a:b].copy(), query="OCCLUDED"))
                 else:
-                    jobs.append(pool.submit(es.run, o[a:b], d[a:b], dists=t[a:b].copy(), output=1))
+                    jobs.append(self.pool.submit(self.es.run, o[a:b], d[a:b], dists=t[a:b].copy(), output=1))
             for j in jobs:
                 j.result()
             done += n
 
-    t0 = time.perf_counter()
-    run_all(co, cd, ct, total_closest, False)
-    t1 = time.perf_counter()
-    run_all(so, sd, st, total_shadow, True)
-    t2 = time.perf_counter()
-    return t1 - t0, t2 - t1
+    def time(self, total_closest, total_shadow):
+        """Seconds for (closest-hit, occluded) queries, the recorded rays replayed up to the totals."""
+        t0 = time.perf_counter()
+        self._run_all(self.closest, total_closest, False)
+        t1 = time.perf_counter()
+        self._run_all(self.shadow, total_shadow, True)
+        t2 = time.perf_counter()
+        return t1 - t0, t2 - t1
 
 
 def mitsuba_render(scene_dict, spp, repeat=1):
@@ -141,6 +145,7 @@ def main(argv=None):
     n_samples = args.size * args.size * args.spp
     # Best of ``--repeat`` runs for both, the renderer and raw embreex alternating, so a slow
     # spell of the shared machine slows both alike; the least disturbed run of each counts.
+    raw_embree = RawEmbree(scene, tracer)
     wall, raw, walls = None, [], []
     for _ in range(args.repeat):
         stats = RenderStats()
@@ -153,7 +158,7 @@ def main(argv=None):
         rays = dict(stats.rays)
         n_closest = rays.get("camera", 0) + rays.get("bounce", 0)
         n_shadow = rays.get("shadow", 0)
-        raw.append(raw_embree(scene, tracer, n_closest, n_shadow))
+        raw.append(raw_embree.time(n_closest, n_shadow))
     stats = best_stats
     img = film.images()["rgb"]
     assert np.array_equal(rec_img, img), "the recording render traced other rays"
