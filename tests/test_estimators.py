@@ -88,3 +88,28 @@ def test_estimator_state_does_not_grow_with_samples():
         st = est.begin(10, R.path_keys(0, np.arange(10), np.zeros(10, dtype=np.int64)))
         sizes = sum(v.nbytes for v in st.values() if isinstance(v, np.ndarray))
         assert sizes == 10 * (7 * 3 + 1 + 3 + 3) * 8
+
+
+def test_running_mean_and_inner_variance_match_the_samples():
+    """Mean's state after samples pushed to varying subsets of nodes equals numpy's mean and
+    unbiased variance (averaged over channels) of each node's own samples."""
+    from nlnrc_style.styles.estimators import inner_variance
+
+    g = np.random.default_rng(3)
+    n, n_samples = 50, 9
+    est = Mean(n_samples)
+    st = est.begin(n, np.arange(n, dtype=np.uint64))
+    seen = [[] for _ in range(n)]
+    for j in range(n_samples):
+        sel = np.sort(g.choice(n, size=g.integers(1, n + 1), replace=False))
+        x = g.normal(2.0, 3.0, size=(len(sel), 3))
+        est.push(st, j, x, sel)
+        for i, row in zip(sel, x, strict=True):
+            seen[i].append(row)
+    mean = est.finish(st)
+    var = inner_variance(st)
+    for i in range(n):
+        s = np.array(seen[i])
+        assert np.allclose(mean[i], s.mean(axis=0), rtol=1e-12, atol=1e-12)
+        expect = s.var(axis=0, ddof=1).mean() if len(s) > 1 else 0.0
+        assert np.isclose(var[i], expect, rtol=1e-10, atol=1e-12)

@@ -21,9 +21,11 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 from .. import rng
+from ..kernels import JIT
 
 
 class Estimator:
@@ -46,6 +48,20 @@ class Estimator:
         raise NotImplementedError
 
 
+@nb.njit(**JIT)
+def _welford_push(count, mean, m2, x, sel):
+    """Add sample x[i] (m, 3) to the running count, mean and M2 of node sel[i] (serial)."""
+    for i in range(sel.shape[0]):
+        j = sel[i]
+        k = count[j] + 1.0
+        count[j] = k
+        for c in range(3):
+            dlt = x[i, c] - mean[j, c]
+            mu = mean[j, c] + dlt / k
+            mean[j, c] = mu
+            m2[j, c] += dlt * (x[i, c] - mu)
+
+
 class _Moments:
     """Running mean and variance (Welford) of the samples, for the inner-variance AOV."""
 
@@ -57,19 +73,8 @@ class _Moments:
 
     @staticmethod
     def push(state, x, sel):
-        if len(sel) == len(state["m_n"]):  # every node (sel is sorted, so it is all of them): in place
-            state["m_n"] += 1.0
-            dlt = x - state["m_mean"]
-            state["m_mean"] += dlt / state["m_n"][:, None]
-            state["m_m2"] += dlt * (x - state["m_mean"])
-            return
-        k = state["m_n"][sel] + 1.0
-        mean = state["m_mean"][sel]
-        dlt = x - mean
-        mean = mean + dlt / k[:, None]
-        state["m_m2"][sel] += dlt * (x - mean)
-        state["m_mean"][sel] = mean
-        state["m_n"][sel] = k
+        _welford_push(state["m_n"], state["m_mean"], state["m_m2"], np.ascontiguousarray(x, np.float64),
+                      np.ascontiguousarray(sel, np.int64))
 
     @staticmethod
     def variance(state) -> np.ndarray:
