@@ -384,9 +384,10 @@ class PathTreeIntegrator(PathTracer):
             keep, o, d, beta, eta, prev_pdf, prev_delta, np.arange(m), keys)
         return o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep
 
-    def _plain_children(self, vrows, child, salt, depth, p, ng, frame, wo_l, mat, le, key, roots):
+    def _plain_children(self, vrows, child, salt, depth, p, ng, frame, wo_l, mat, le, key, roots, ps_a=None):
         """Estimates X (n, 3) of n children that are plain paths: child i starts at vertex
-        ``vrows[i]`` of the wavefront (child index ``child[i]``, tree root ``roots[i]``).
+        ``vrows[i]`` of the wavefront (child index ``child[i]``, key salt ``salt``, tree root
+        ``roots[i]``); plain paths need no path state (``ps_a`` is not read).
 
         Like the base tracer, the children are cut into parts that the worker threads trace to
         their end: first step (:func:`~nlnrc_style.kernels.path_kernels.child_bounce`), shadow rays,
@@ -431,6 +432,21 @@ class PathTreeIntegrator(PathTracer):
         self._run_parts(n, part)
         return x
 
+    def _styled_children(self, vrows, child, salt, depth, p, ng, frame, wo_l, mat, le, key, roots, ps_a):
+        """:meth:`_plain_children` for children whose sub-paths may be styled (the general route):
+        gather their vertices, :meth:`_one_bounce`, then :meth:`_subpaths`; ``ps_a`` is their path
+        state."""
+        with _Timer(self.stats, "tree_gather"):
+            pa, nga, fra, woa, mat_a, x, ka = K.gather_vertices(vrows, p, ng, frame, wo_l, mat, le, key)
+            kj = K.child_keys(ka, child, salt)
+        cont = self._one_bounce(kj, depth, (pa, nga, fra, woa, mat_a), x, roots, ps_a,
+                                depth + 1 >= self.scene.integrator.rr_depth)
+        if cont is not None:
+            o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep = cont
+            x[idx] += self._subpaths(o, d, o32, d32, None, kk, roots[keep], depth + 1, ps_a.take(keep), beta,
+                                     prev_pdf, prev_delta)
+        return x
+
     def _inner(self, k, style, v, th, depth, p, ng, frame, wo_l, mat, le, key, r, ps):
         """Run the estimator of style k at vertices v: N_d children each.
 
@@ -438,9 +454,6 @@ class PathTreeIntegrator(PathTracer):
         child wavefront has about ``batch_size`` rays; within a group the children are
         concatenated, and their samples are pushed to the online estimator in child order.
         Memory is bounded by the batch size whatever N_d is."""
-        sc = self.scene
-        st = self.stats
-        integ = sc.integrator
         est = self.estimator(k, depth)
         state = est.begin(len(v), key[v])
         counts = est.counts(state)
@@ -454,24 +467,9 @@ class PathTreeIntegrator(PathTracer):
             acts = [np.nonzero(counts > j)[0] for j in js]
             rows = np.concatenate(acts)
             child = np.concatenate([np.full(len(a), j, np.int64) for a, j in zip(acts, js, strict=True)])
-            if plain:
-                x = self._plain_children(v[rows], child, SALT_CHILD + depth, depth, p, ng, frame, wo_l, mat, le,
-                                         key, r[rows])
-                start = 0
-                for a, j in zip(acts, js, strict=True):
-                    est.push(state, j, x[start:start + len(a)], a)
-                    start += len(a)
-                continue
-            with _Timer(st, "tree_gather"):
-                pa, nga, fra, woa, mat_a, x, ka = K.gather_vertices(v[rows], p, ng, frame, wo_l, mat, le, key)
-                kj = K.child_keys(ka, child, SALT_CHILD + depth)
-                ps_a = psv.take(rows)
-            cont = self._one_bounce(kj, depth, (pa, nga, fra, woa, mat_a), x, r[rows], ps_a,
-                                    depth + 1 >= integ.rr_depth)
-            if cont is not None:
-                o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep = cont
-                x[idx] += self._subpaths(o, d, o32, d32, None, kk, r[rows][keep], depth + 1, ps_a.take(keep),
-                                         beta, prev_pdf, prev_delta)
+            children = self._plain_children if plain else self._styled_children
+            x = children(v[rows], child, SALT_CHILD + depth, depth, p, ng, frame, wo_l, mat, le, key, r[rows],
+                         None if plain else psv.take(rows))
             start = 0
             for a, j in zip(acts, js, strict=True):
                 est.push(state, j, x[start:start + len(a)], a)
