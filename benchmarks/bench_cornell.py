@@ -176,8 +176,10 @@ def main(argv=None):
           f"{raw_rate / 1e6:.2f} M rays/s")
     ratio = (n_rays / wall) / raw_rate
     print(f"path tracer rays/s / raw embreex rays/s = {ratio:.2f} (target >= 0.60)")
+    pairs = [sum(r) / w for w, r in zip(walls, raw, strict=True)]
     print("  each run, path tracer s / raw embreex s: "
-          + ", ".join(f"{w:.2f}/{sum(r):.2f} = {sum(r) / w:.2f}" for w, r in zip(walls, raw, strict=True)))
+          + ", ".join(f"{w:.2f}/{sum(r):.2f} = {q:.2f}" for w, r, q in zip(walls, raw, pairs, strict=True))
+          + f" (median {np.median(pairs):.2f})")
 
     if not args.no_mitsuba:
         res = mitsuba_render(d, args.spp, args.repeat)
