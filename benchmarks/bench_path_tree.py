@@ -4,8 +4,9 @@ path tracer's, in one run.
 Cel shading (SRE S5.2) on the Cornell box, styled at the first vertex only (``then: disable``,
 so children are ordinary paths): for N = 1, 4, 16, 64 it prints rays traced, seconds, rays/s
 and the mean absolute error against an N = 256 reference with the same camera samples. The
-base path tracer renders the same scene with enough samples for a comparable ray count. Each
-time is the best of 3 runs.
+base path tracer renders the same scene with enough samples for a comparable ray count, between
+the path tree's runs (its time is the best of those 8 runs). Each path-tree time is the best of
+3 runs.
 Target: path-tree rays/s >= 80 % of the base tracer's.
 
     python benchmarks/bench_path_tree.py [--size 128] [--spp 4]
@@ -65,13 +66,16 @@ def main(argv=None):
     print(f"reference: N = 256, {args.spp} spp, {args.size}x{args.size}: {t_ref:.1f} s")
     print(f"{'N':>4} {'rays':>11} {'seconds':>8} {'Mrays/s':>8} {'nodes/spl':>9} {'MAE vs ref':>11}")
     rates = {}
+    # Each N's best of 3 runs, with the base tracer (on about the ray count of N = 16) run
+    # between them: its best comes from the same stretch of time as the path tree's.
+    t_b, rays_b = None, 0
     for n in (1, 4, 16, 64):
         img, t, rays = run(tree(n), args.spp, repeat=3)
         rates[n] = rays / t
         mae = np.abs(img["rgb"] - ref["rgb"]).mean()
         print(f"{n:>4} {rays:>11,} {t:>8.2f} {rays / t / 1e6:>8.2f} {img['tree_nodes'].mean():>9.1f} {mae:>11.5f}")
-    # The base tracer on about the ray count of N = 16.
-    _, t_b, rays_b = run(base, args.spp * 16, repeat=3)
+        _, tb, rays_b = run(base, args.spp * 16, repeat=2)
+        t_b = tb if t_b is None else min(t_b, tb)
     rate_b = rays_b / t_b
     print(f"base path tracer: {rays_b:,} rays in {t_b:.2f} s = {rate_b / 1e6:.2f} Mrays/s")
     for n in (4, 16, 64):
