@@ -280,3 +280,20 @@ def test_plain_children_in_worker_parts_match_the_general_route(cornell_dict):
         path_wavefront.PART = old_part
     for k in ("rgb", "tree_nodes", "style_evals"):
         assert np.array_equal(fused[k], small[k]), k
+
+
+def test_children_carry_eta_into_russian_roulette_on_both_routes():
+    """Refracted children keep their relative IOR product for Russian roulette (survival uses
+    max(beta) eta^2), on the worker-part route and on the general one alike."""
+    from nlnrc_style.scene_loader import load_scene_file
+
+    s = load_scene_file("configs/glass.yaml", {"sensor.film.width": 16, "sensor.film.height": 12,
+                                               "integrator.rr_depth": 2})
+    names = [m for m in s.materials.names if not m.startswith("_")]
+    binds = [{"bsdf": b, "style": "c", "then": "disable"} for b in names]
+    fused = tree(s, {"c": {"type": "cel"}}, binds, inner=(4,)).render(2, 3).images()
+    general = tree(s, {"c": {"type": "cel"}}, binds, inner=(4,))
+    general.fuse_plain_children = False
+    ref = general.render(2, 3).images()
+    assert np.allclose(fused["rgb"], ref["rgb"], rtol=1e-6, atol=1e-7)
+    assert np.array_equal(fused["tree_nodes"], ref["tree_nodes"])

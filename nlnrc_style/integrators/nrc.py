@@ -359,7 +359,7 @@ class CachedIntegrator(NRCSampler):
         ps_a = ps.take(sel)
         cont = self._one_bounce(ka, depth, (pa, nga, fra, woa, mat_a), x, root[sel], ps_a, False)
         if cont is not None:
-            o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep = cont
+            o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep, _ = cont
             x[idx] += beta * self._chain(o, d, o32, d32, None, kk, root[sel][keep], ps_a.take(keep), depth + 1,
                                          prev_pdf, prev_delta)
         return x
@@ -380,7 +380,7 @@ class CachedIntegrator(NRCSampler):
         ps_a = ps.take(sel[rows])
         cont = self._one_bounce(kj, depth, (pa, nga, fra, woa, mat_a), x, root[sel][rows], ps_a, False)
         if cont is not None:
-            o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep = cont
+            o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep, _ = cont
             with _Timer(st, "intersect"):
                 hits = self.tracer.intersect(o32, d32, None)
                 st.rays["bounce"] += len(keep)

@@ -184,7 +184,8 @@ class PathTreeIntegrator(PathTracer):
             L[bad] = 0.0
         return (L, *self._aovs, self._extra)
 
-    def _subpaths(self, o, d, o32, d32, tmax32, key, root, depth, ps, beta, prev_pdf, prev_delta, top=False):
+    def _subpaths(self, o, d, o32, d32, tmax32, key, root, depth, ps, beta, prev_pdf, prev_delta, eta=None,
+                  top=False):
         """Radiance (n, 3) carried back to the start of n sub-paths that begin at ``depth``,
         ``beta`` included. Styled vertices branch (:meth:`_styled`); the rest continue here."""
         sc = self.scene
@@ -195,7 +196,8 @@ class PathTreeIntegrator(PathTracer):
         n = len(o)
         value = np.zeros((n, 3))
         slot = np.arange(n)
-        eta = np.ones(n)
+        # eta (n,): the relative IOR product so far (Russian roulette uses it), 1 for camera paths.
+        eta = np.ones(n) if eta is None else eta
         n_em = len(sc.emitters)
         cam = sc.camera
         while len(slot) and depth < max_depth:
@@ -366,7 +368,7 @@ class PathTreeIntegrator(PathTracer):
 
         verts = (p, ng, frame, wo_local, material) of m vertices ; x : (m, 3) accumulator ;
         returns the live continuation (o, d, o32, d32, beta, prev_pdf, prev_delta, rows of x, keys,
-        kept indices) or None when every sample died."""
+        kept indices, eta) or None when every sample died."""
         sc = self.scene
         pa, nga, fra, woa, mat_a = verts
         m = len(pa)
@@ -382,7 +384,7 @@ class PathTreeIntegrator(PathTracer):
             return None
         o, d, o32, d32, beta, eta, prev_pdf, prev_delta, idx, kk = K.compact_paths(
             keep, o, d, beta, eta, prev_pdf, prev_delta, np.arange(m), keys)
-        return o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep
+        return o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep, eta
 
     def _plain_children(self, vrows, child, salt, depth, p, ng, frame, wo_l, mat, le, key, roots, ps_a=None):
         """Estimates X (n, 3) of n children that are plain paths: child i starts at vertex
@@ -442,9 +444,9 @@ class PathTreeIntegrator(PathTracer):
         cont = self._one_bounce(kj, depth, (pa, nga, fra, woa, mat_a), x, roots, ps_a,
                                 depth + 1 >= self.scene.integrator.rr_depth)
         if cont is not None:
-            o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep = cont
+            o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep, eta = cont
             x[idx] += self._subpaths(o, d, o32, d32, None, kk, roots[keep], depth + 1, ps_a.take(keep), beta,
-                                     prev_pdf, prev_delta)
+                                     prev_pdf, prev_delta, eta)
         return x
 
     def _inner(self, k, style, v, th, depth, p, ng, frame, wo_l, mat, le, key, r, ps):
