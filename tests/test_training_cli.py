@@ -101,3 +101,22 @@ def test_exact_at_takes_the_best_curve_and_crossover_uses_it():
     assert crossover(ex + cached, 0.1) is None
     assert exact_at(ex, 40.0, (4,)) == pytest.approx(0.05 * 4 ** np.log10(0.5))  # one curve only
     assert crossover(ex + cached, 0.25, (4,)) == 40.0 and crossover(ex + cached, 1.0, (16,)) == 5.0
+
+
+def test_exact_curves_extend_robustly_past_their_last_point():
+    """Extrapolation takes its slope from points at least 2x apart in time and never rises:
+    two exact renders that took almost the same time (timing noise) cannot send the extended
+    curve to 0 or infinity."""
+    from training.compare import exact_at
+
+    def curve(pts):
+        return [{"mode": "exact", "inner_samples": [1], "seconds": t, "rel_mse": m} for t, m in pts]
+
+    close = curve([(1.0, 0.1), (1.0001, 0.05)])
+    assert exact_at(close, 10.0) == pytest.approx(0.05)  # no trend to extend: flat
+    inverted = curve([(1.0, 0.1), (1.0001, 0.2)])  # the 2-spp render happened to be faster
+    assert exact_at(inverted, 50.0) == pytest.approx(0.2)  # never upward
+    three = curve([(1.0, 0.1), (1.5, 0.09), (4.0, 0.05)])
+    slope = np.log(0.05 / 0.09) / np.log(4.0 / 1.5)  # from the latest point at most half as long
+    assert exact_at(three, 8.0) == pytest.approx(0.05 * 2.0 ** slope)
+    assert 0.0 < exact_at(curve([(0.010, 0.3), (0.0100001, 1e-9)]), 1e3) < np.inf

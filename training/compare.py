@@ -124,8 +124,13 @@ def exact_settings(entries: list[dict]) -> list[tuple]:
 
 def exact_at(entries: list[dict], t: float, only: tuple | None = None) -> float | None:
     """The exact renders' relMSE at wall time t: each inner-sample setting's curve interpolated
-    log-log (past its last point, extended with its last slope), the lowest of them (or the curve
-    of setting ``only``). None when no exact render was that fast."""
+    log-log, the lowest of them (or the curve of setting ``only``). None when no exact render was
+    that fast.
+
+    Past its last point a curve is extended with the log-log slope from the last point back to
+    the latest one that took at most half as long, and never upward. Two renders with almost the
+    same time give a slope that is all timing noise. Without such a point the curve is extended
+    flat."""
     best = None
     for ns in exact_settings(entries) if only is None else [tuple(only)]:
         pts = sorted((e["seconds"], e["rel_mse"]) for e in entries
@@ -135,7 +140,11 @@ def exact_at(entries: list[dict], t: float, only: tuple | None = None) -> float 
         if x < lt[0]:
             continue
         if x > lt[-1] and len(pts) >= 2:
-            slope = (le[-1] - le[-2]) / (lt[-1] - lt[-2])
+            far = np.nonzero(lt[:-1] <= lt[-1] - np.log(2.0))[0]
+            slope = 0.0
+            if len(far):
+                k = far[-1]
+                slope = min(0.0, float((le[-1] - le[k]) / (lt[-1] - lt[k])))
             v = float(np.exp(le[-1] + slope * (x - lt[-1])))
         else:
             v = float(np.exp(np.interp(x, lt, le)))
