@@ -201,16 +201,26 @@ def light_mis(inv_pdf, pdf_bsdf):
 
 
 @nb.njit(inline="always", **JIT)
-def nee_factor(i, ok, dx, dy, dz, inv_pdf, delta, frame, wo_l, code, prm, row):
-    """BSDF value times the MIS weight for light direction d at vertex i: (fr, fg, fb)."""
-    if not ok:
-        return 0.0, 0.0, 0.0
-    wix = dx * frame[i, 0, 0] + dy * frame[i, 0, 1] + dz * frame[i, 0, 2]
-    wiy = dx * frame[i, 1, 0] + dy * frame[i, 1, 1] + dz * frame[i, 1, 2]
-    wiz = dx * frame[i, 2, 0] + dy * frame[i, 2, 1] + dz * frame[i, 2, 2]
-    fr, fg, fb, pb = bsdf_eval_pdf(code, prm, row, wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], wix, wiy, wiz)
+def nee_weight(dx, dy, dz, s, tt, n, wl, inv_pdf, delta, code, prm, row):
+    """BSDF value times the MIS weight of a light sample in world direction d at a vertex with
+    shading frame (s, tt, n) and local direction to the viewer wl (3-tuples): (fr, fg, fb)."""
+    wix = dx * s[0] + dy * s[1] + dz * s[2]
+    wiy = dx * tt[0] + dy * tt[1] + dz * tt[2]
+    wiz = dx * n[0] + dy * n[1] + dz * n[2]
+    fr, fg, fb, pb = bsdf_eval_pdf(code, prm, row, wl[0], wl[1], wl[2], wix, wiy, wiz)
     w = 1.0 if delta else light_mis(inv_pdf, pb)
     return fr * w, fg * w, fb * w
+
+
+@nb.njit(inline="always", **JIT)
+def nee_factor(i, ok, dx, dy, dz, inv_pdf, delta, frame, wo_l, code, prm, row):
+    """:func:`nee_weight` at vertex i of stored frames and directions; 0 when not ``ok``."""
+    if not ok:
+        return 0.0, 0.0, 0.0
+    s = (frame[i, 0, 0], frame[i, 0, 1], frame[i, 0, 2])
+    tt = (frame[i, 1, 0], frame[i, 1, 1], frame[i, 1, 2])
+    n = (frame[i, 2, 0], frame[i, 2, 1], frame[i, 2, 2])
+    return nee_weight(dx, dy, dz, s, tt, n, (wo_l[i, 0], wo_l[i, 1], wo_l[i, 2]), inv_pdf, delta, code, prm, row)
 
 
 @nb.njit(inline="always", **JIT)
@@ -578,12 +588,9 @@ def light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area,
         tri_p, tri_ng, extent)
     if not ok:
         return n_shadow
-    lix = dx * vtx[6] + dy * vtx[7] + dz * vtx[8]
-    liy = dx * vtx[9] + dy * vtx[10] + dz * vtx[11]
-    liz = dx * vtx[3] + dy * vtx[4] + dz * vtx[5]
-    fr, fg, fb, pb = bsdf_eval_pdf(mat_code[m], mat_prm, m, vtx[12], vtx[13], vtx[14], lix, liy, liz)
-    w = 1.0 if delta else light_mis(inv_pdf, pb)
-    cr, cg, cb = vtx[18] * fr * lr * w, vtx[19] * fg * lg * w, vtx[20] * fb * lb * w
+    fr, fg, fb = nee_weight(dx, dy, dz, (vtx[6], vtx[7], vtx[8]), (vtx[9], vtx[10], vtx[11]), (vtx[3], vtx[4], vtx[5]),
+                            (vtx[12], vtx[13], vtx[14]), inv_pdf, delta, mat_code[m], mat_prm, m)
+    cr, cg, cb = vtx[18] * fr * lr, vtx[19] * fg * lg, vtx[20] * fb * lb
     if not (cr > 0.0 or cg > 0.0 or cb > 0.0):
         return n_shadow
     ox, oy, oz = _spawn(px, py, pz, vtx[15], vtx[16], vtx[17], dx, dy, dz, extent)
