@@ -138,17 +138,16 @@ class PathTracer:
         not depend on which part finished first) while the workers trace the next ones."""
         step = max(film.block, (min(PART, self.batch_size) // film.block) * film.block)
         parts = [(a, min(total, a + step)) for a in range(0, total, step)]
-        seed_mix = rng.seed_mix(seed)
         stats = self.stats
         if self.workers <= 1:
-            results = (self._camera_part(np.arange(a, b), spp, seed_mix) for a, b in parts)
+            results = (self._camera_part(np.arange(a, b), spp, seed) for a, b in parts)
             pending = []
         else:
             pool = self._worker_pool()
             # A bounded window of parts in flight: memory stays at a few parts per worker.
             window = 4 * self.workers
-            pending = [pool.submit(self._camera_part, np.arange(a, b), spp, seed_mix) for a, b in parts[:window]]
-            results = self._in_order(pool, pending, parts[window:], spp, seed_mix)
+            pending = [pool.submit(self._camera_part, np.arange(a, b), spp, seed) for a, b in parts[:window]]
+            results = self._in_order(pool, pending, parts[window:], spp, seed)
         try:
             for (a, b), (out, nan, part_stats) in zip(parts, results, strict=False):
                 self._merge_stats([part_stats], max(self.workers, 1))
@@ -166,7 +165,7 @@ class PathTracer:
                 if not f.cancelled():
                     f.exception()
 
-    def _in_order(self, pool, pending, rest, spp, seed_mix):
+    def _in_order(self, pool, pending, rest, spp, seed):
         """Results of the submitted parts in order, topping the window up from ``rest``."""
         rest = iter(rest)
         while pending:
@@ -174,22 +173,18 @@ class PathTracer:
             pending.pop(0)
             nxt = next(rest, None)
             if nxt is not None:
-                pending.append(pool.submit(self._camera_part, np.arange(*nxt), spp, seed_mix))
+                pending.append(pool.submit(self._camera_part, np.arange(*nxt), spp, seed))
             yield out
 
-    def _camera_part(self, flat, spp, seed_mix):
+    def _camera_part(self, flat, spp, seed):
         """Camera paths of the flat sample indices ``flat`` (m,), in the calling thread, into arrays of their own.
 
         Returns ((rgb, albedo, normal, depth, shape_id), NaN/Inf rows caught, (timings, rays, vertices))."""
         m = len(flat)
         L = np.zeros((m, 3))
         aovs = (np.zeros((m, 3)), np.zeros((m, 3)), np.zeros(m), np.full(m, -1, np.int64))
-        sc, cam = self.scene, self.scene.camera
         pst = RenderStats()
-        with _Timer(pst, "camera"):
-            o, d, o32, d32, t32, key = K.camera_rays(
-                flat, spp, seed_mix, sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R, cam.origin,
-                cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
+        o, d, o32, d32, t32, key = self.camera_rays(flat, spp, seed, pst)
         st = self._trace_part(d, o32, d32, key, np.arange(m), np.ones((m, 3)), np.ones(m), np.ones(m),
                               np.ones(m, bool), None, t32, L, aovs, 0, None, pst, owned=True)
         return (L, *aovs), K.zero_non_finite(L), st
@@ -200,11 +195,12 @@ class PathTracer:
             self._pool = ThreadPoolExecutor(self.workers, initializer=numba.set_num_threads, initargs=(1,))
         return self._pool
 
-    def camera_rays(self, flat: np.ndarray, spp: int, seed: int):
-        """Camera rays and path keys of flat sample indices: (o, d, o32, d32, tmax32, key)."""
+    def camera_rays(self, flat: np.ndarray, spp: int, seed: int, stats: RenderStats | None = None):
+        """Camera rays and path keys of flat sample indices: (o, d, o32, d32, tmax32, key); timed
+        into ``stats`` (default: the render's)."""
         sc = self.scene
         cam = sc.camera
-        with _Timer(self.stats, "camera"):
+        with _Timer(self.stats if stats is None else stats, "camera"):
             return K.camera_rays(flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R,
                                  cam.origin, cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
 
@@ -212,12 +208,11 @@ class PathTracer:
         """Trace camera paths for flat sample indices; returns per-sample
         ``(rgb (n, 3), albedo (n, 3), normal (n, 3), depth (n,), shape_id (n,))``."""
         n = len(flat)
-        seed_mix = rng.seed_mix(seed)
         outs = []
 
         def part(ab):
             # Camera rays made by the worker that traces them: no full-batch ray arrays.
-            out, nan, st = self._camera_part(flat[ab[0]:ab[1]], spp, seed_mix)
+            out, nan, st = self._camera_part(flat[ab[0]:ab[1]], spp, seed)
             outs.append((ab[0], out, nan))
             return st
 
@@ -294,7 +289,7 @@ class PathTracer:
         if not owned:
             d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta = (
                 np.array(x) for x in (d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta))
-        root = np.zeros(m, np.int64) if root is None else np.array(root)
+        root = np.zeros(m, np.int64) if root is None else (root if owned else np.array(root))
         so32, sd32 = np.empty((m, 3), np.float32), np.empty((m, 3), np.float32)
         st32, s_idx, contrib = np.empty(m, np.float32), np.empty(m, np.int64), np.empty((m, 3))
         n_em = len(sc.emitters)
