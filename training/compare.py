@@ -90,10 +90,11 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
     trainer.save()
     for e in entries:
         if e["mode"] == "cached":
-            ex = exact_at(entries, e["seconds"])
+            per = {str(list(ns)): exact_at(entries, e["seconds"], ns) for ns in exact_settings(entries)}
+            # The best curve at that time (what exact_at without ``only`` gives).
+            ex = min((v for v in per.values() if v is not None), default=None)
             e["exact_rel_mse_at_equal_time"] = ex
             e["ratio_to_exact"] = None if ex is None else e["rel_mse"] / ex
-            per = {str(list(ns)): exact_at(entries, e["seconds"], ns) for ns in exact_settings(entries)}
             e["ratio_by_exact_setting"] = {k: None if v is None else e["rel_mse"] / v for k, v in per.items()}
             if ex is not None:
                 log(f"cached {e['iterations']:>4} it at {e['seconds']:.1f} s: "
