@@ -54,12 +54,11 @@ def surface_interaction(scene, hits: HitBatch, d: np.ndarray) -> Interaction:
     shape = scene.tri_shape[tri]
     sph = scene.tri_sphere[tri]
     if np.any(sph):
-        # Analytic spheres: project onto the true surface and use the exact normal.
+        # Analytic spheres: the exact normal; the point stays on the traced triangle (see
+        # kernels.path_kernels.surface: a projected point self-intersects when leaving inwards).
         c = scene.shape_center[shape[sph]]
-        r = scene.shape_radius[shape[sph]]
         dirs = p[sph] - c
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-        p[sph] = c + r[:, None] * dirs
         ns[sph] = dirs * scene.shape_flip[shape[sph]][:, None]
     ns /= np.linalg.norm(ns, axis=1, keepdims=True)
     wo = -d

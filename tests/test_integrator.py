@@ -121,3 +121,31 @@ def test_hide_emitters_and_max_depth_semantics(cornell_dict):
     assert "shadow" not in st.rays and "bounce" not in st.rays
     s2 = cornell(cornell_dict, width=16, height=16, spp=8, max_depth=1, hide_emitters=True)
     assert np.all(render(s2)[0]["rgb"] == 0)
+
+
+@pytest.mark.parametrize("shape", ["sphere", "mesh"])
+def test_glass_ball_in_white_furnace_is_invisible(shape, tmp_path):
+    """A smooth dielectric neither absorbs nor emits: under a constant sky of radiance 1 every
+    path that leaves the ball sees 1, so the image is 1 everywhere (analytic sphere and mesh,
+    wavefront and one-path reference). Rays that left the analytic sphere inwards used to hit it
+    again at the spawn point, which rendered the ball dark."""
+    import trimesh
+
+    ball = {"type": "sphere", "radius": 1.0}
+    if shape == "mesh":
+        path = tmp_path / "ball.ply"
+        trimesh.creation.icosphere(subdivisions=4).export(path)
+        ball = {"type": "ply", "filename": str(path)}
+    ball["bsdf"] = {"type": "dielectric", "int_ior": 1.5}
+    d = {"type": "scene", "sensor": camera([0, 0, 3], [0, 0, 0], fov=25, w=8, h=8, spp=16),
+         "sky": {"type": "constant", "radiance": 1.0}, "ball": ball,
+         "integrator": {"type": "path", "max_depth": 64, "rr_depth": 64}}
+    s = load_scene_dict(d)
+    img, st = render(s)
+    assert np.all(img["shape_id"] == 0)
+    # Paths trapped longer than 64 segments by total internal reflection are the only loss.
+    assert abs(img["rgb"].mean() - 1.0) < 0.01 and np.all(img["rgb"] > 0.9), img["rgb"].mean()
+    tr = EmbreeTracer(s)
+    flat = np.arange(0, 8 * 8 * 16, 37)
+    ref = render_reference_paths(s, tr, flat, 16, 0)
+    assert abs(ref.mean() - 1.0) < 0.02 and ref.min() > 0.5

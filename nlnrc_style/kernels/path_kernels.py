@@ -74,12 +74,12 @@ def surface(tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_r
     pz = b0 * tri_p[f, 0, 2] + b1 * tri_p[f, 1, 2] + b2 * tri_p[f, 2, 2]
     sh = tri_shape[f]
     if tri_sphere[f]:
-        # Analytic sphere: project onto the true surface, exact normal.
+        # Analytic sphere: the exact normal at the hit. The point stays on the traced triangle: the
+        # true surface lies up to the tessellation's sagitta (~5e-5 r) outside it, more than the
+        # spawn offset, so a ray leaving a projected point inwards hit the same triangle again.
         cx, cy, cz = px - shape_center[sh, 0], py - shape_center[sh, 1], pz - shape_center[sh, 2]
         ln = math.sqrt(cx * cx + cy * cy + cz * cz)
         cx, cy, cz = cx / ln, cy / ln, cz / ln
-        r = shape_radius[sh]
-        px, py, pz = shape_center[sh, 0] + r * cx, shape_center[sh, 1] + r * cy, shape_center[sh, 2] + r * cz
         fl = shape_flip[sh]
         nx, ny, nz = cx * fl, cy * fl, cz * fl
     elif tri_flat[f]:
