@@ -13,3 +13,46 @@ import os as _os
 _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 __version__ = "0.1.0"
+
+
+def _kernel_cache_dir() -> str:
+    """The numba cache folder for the current kernel sources.
+
+    numba's ``cache=True`` checks only the timestamp of the file a function is defined in, but the
+    kernels inline device functions from other files, so an edit there left a warm cache running
+    the old code. The folder is keyed on a hash of every source file of the three packages that
+    uses numba; it lies under ``$NUMBA_CACHE_DIR`` if set, else the user cache directory. The
+    eight most recent folders are kept."""
+    import hashlib
+    import shutil
+
+    root = _os.path.dirname(_os.path.dirname(_os.path.abspath(__file__)))
+    h = hashlib.sha256()
+    for pkg in ("nlnrc_style", "cache", "training"):
+        for dirpath, dirnames, files in sorted(_os.walk(_os.path.join(root, pkg))):
+            dirnames.sort()
+            for f in sorted(files):
+                if f.endswith(".py"):
+                    with open(_os.path.join(dirpath, f), "rb") as fh:
+                        src = fh.read()
+                    if b"numba" in src:
+                        h.update(_os.path.relpath(_os.path.join(dirpath, f), root).encode() + b"\0" + src)
+    base = _os.environ.get("NLNRC_KERNEL_CACHE_BASE") or _os.environ.get("NUMBA_CACHE_DIR") or _os.path.join(
+        _os.environ.get("XDG_CACHE_HOME") or _os.path.join(_os.path.expanduser("~"), ".cache"), "nlnrc-style", "numba")
+    path = _os.path.join(base, h.hexdigest()[:16])
+    if not _os.path.isdir(path):
+        try:
+            _os.makedirs(path, exist_ok=True)
+            old = sorted((e for e in _os.scandir(base) if e.is_dir() and e.path != path),
+                         key=lambda e: e.stat().st_mtime)
+            for e in old[:-7]:
+                shutil.rmtree(e.path, ignore_errors=True)
+        except OSError:
+            pass
+    return path
+
+
+# Must be set before numba is imported (it reads the variable once); the base is remembered so
+# that subprocesses started with this environment key their cache on their own sources.
+_os.environ.setdefault("NLNRC_KERNEL_CACHE_BASE", _os.environ.get("NUMBA_CACHE_DIR", ""))
+_os.environ["NUMBA_CACHE_DIR"] = _kernel_cache_dir()

@@ -1,0 +1,39 @@
+"""The numba cache is keyed on the kernel sources (a warm cache must never run old code)."""
+
+import os
+import shutil
+import subprocess
+import sys
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PROBE = ("import nlnrc_style, numba, os; from numba.core import config; "
+         "print(os.environ['NUMBA_CACHE_DIR'] + '|' + config.CACHE_DIR)")
+
+
+def _cache_dir(root, base):
+    env = dict(os.environ, PYTHONPATH=str(root), NUMBA_CACHE_DIR=str(base))
+    env.pop("NLNRC_KERNEL_CACHE_BASE", None)
+    out = subprocess.run([sys.executable, "-c", PROBE], cwd=root, env=env, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    ours, numbas = out.split("|")
+    assert ours == numbas  # numba itself uses the folder
+    assert os.path.dirname(ours) == str(base)
+    return ours
+
+
+def test_cache_folder_follows_every_kernel_source(tmp_path):
+    root = tmp_path / "src"
+    for pkg in ("nlnrc_style", "cache", "training"):
+        shutil.copytree(os.path.join(REPO, pkg), root / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    base = tmp_path / "numba"
+    a = _cache_dir(root, base)
+    assert _cache_dir(root, base) == a
+    # An edit in a file whose functions are inlined elsewhere changes the folder ...
+    bk = root / "nlnrc_style" / "kernels" / "bsdf_kernels.py"
+    bk.write_text(bk.read_text() + "\n# edited\n")
+    b = _cache_dir(root, base)
+    assert b != a
+    # ... an edit in a file without compiled code does not.
+    out = root / "nlnrc_style" / "outputs.py"
+    out.write_text(out.read_text() + "\n# edited\n")
+    assert _cache_dir(root, base) == b
