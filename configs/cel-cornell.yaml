@@ -3,6 +3,8 @@ description: Cornell box with SRE cel shading on every wall, direct application 
 scene: cornell-box
 styles:
   cel: {type: cel, thresholds: [0.15, 0.5], levels: [0.05, 0.3, 0.8]}
+# The light shares BSDF `white` with the walls; a BSDF binding does not style an emissive shape
+# (cel would cut its radiance from ~13 to 0.8 and leave every wall on the lowest level).
 bindings:
   - {bsdf: white, style: cel}
   - {bsdf: red, style: cel}

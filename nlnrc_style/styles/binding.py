@@ -91,6 +91,13 @@ class StyleSet:
                 self.shape_style[s], self.shape_skip[s], self.shape_act[s] = sidx, b.skip_first_hit, act
                 self.shape_switch[s] = sw
         self.global_style = style_index(global_style, "global_style") if global_style else UNSTYLED
+        # A BSDF binding does not reach an emissive shape: a light often shares a wall's BSDF
+        # (mitsuba.cornell_box() gives its light `white`), and a style with absolute levels (cel,
+        # ramp, toon) applied to the light's own vertex collapses the radiance of the scene's only
+        # source. Such a shape gets the global style; a `shape:` binding styles it explicitly.
+        for s_i, sh in enumerate(scene.shapes):
+            if sh.emitter >= 0 and self.shape_style[s_i] == NO_OVERRIDE and self.mat_style[sh.material] >= 0:
+                self.shape_style[s_i] = self.global_style
         self.stylize_emitters = stylize_emitters
         self.any_flags = bool(np.any(self.mat_act) or np.any(self.shape_act))
 
