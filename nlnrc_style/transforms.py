@@ -2,8 +2,14 @@
 
 Accepted forms: a 4x4 (or flat 16) row-major matrix; ``{matrix: ...}``; a single step
 ``{translate: [x, y, z]}``, ``{scale: s | [sx, sy, sz]}``, ``{rotate: {axis, angle}}`` (degrees,
-right-handed), ``{lookat: {origin, target, up}}``; or a list of steps. Steps compose left to
-right, so the last step is applied to points first (``[translate, rotate, scale]`` = T R S).
+right-handed), ``{lookat: {origin, target, up}}``; or a list of steps (or several steps in one mapping).
+
+Steps compose like Mitsuba's Python chain ``T().translate(t).rotate(a, d).scale(s)``: left to
+right by matrix product, so the last step is applied to points first (``[translate, rotate,
+scale]`` = T R S: scale, then rotate, then translate). That is the *reverse* of the element
+order of Mitsuba's XML ``<transform>``, where each element acts after the ones above it: the
+XML ``<scale/> <rotate/> <translate/>`` is the list ``[translate, rotate, scale]``. Tested
+against Mitsuba's chain and XML loader in ``tests/test_transforms_mitsuba.py``.
 """
 
 from __future__ import annotations
@@ -27,9 +33,12 @@ def scale(s) -> np.ndarray:
 
 
 def rotate(axis, angle_deg: float) -> np.ndarray:
-    """Right-handed rotation by ``angle_deg`` about ``axis`` (Rodrigues)."""
+    """Right-handed rotation by ``angle_deg`` about ``axis`` (Rodrigues).
+
+    The axis is used as given, as Mitsuba 3 does (``Transform4f.rotate`` and the XML
+    ``<rotate>`` do not normalise it): a unit axis gives a rotation, any other axis a matrix
+    that also scales and shears, exactly Mitsuba's."""
     a = np.asarray(axis, dtype=np.float64)
-    a = a / np.linalg.norm(a)
     th = np.radians(angle_deg)
     c, s = np.cos(th), np.sin(th)
     x, y, z = a
