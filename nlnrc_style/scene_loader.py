@@ -55,17 +55,53 @@ _INTEGRATOR_SPECS = {
 }
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """YAML's safe loader, refusing a key given twice in one mapping (PyYAML keeps the last)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict[Any, int] = {}
+        for k, _ in node.value:
+            key = self.construct_object(k, deep=True)
+            line = k.start_mark.line + 1
+            try:
+                first = seen.get(key)
+                seen[key] = line
+            except TypeError:  # an unhashable key: the base loader reports it
+                continue
+            if first is not None:
+                where = f"lines {first} and {line}" if first != line else f"line {line} (twice)"
+                raise ConfigError(f"duplicate key {key!r} on {where}")
+        return super().construct_mapping(node, deep)
+
+
+def _unique_json_object(pairs):
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise ConfigError(f"duplicate key {k!r}")
+        out[k] = v
+    return out
+
+
 def read_config_file(path: str) -> dict:
-    """Read a YAML or JSON file into a dict; errors name the file."""
+    """Read a YAML or JSON file into a dict; errors name the file. A key given twice in one
+    mapping is an error (with its line numbers), not silently the last one."""
     if not os.path.isfile(path):
         raise ConfigError("file not found", source=path)
     try:
-        with open(path) as f:
+        with open(path, encoding="utf-8") as f:
             text = f.read()
-        data = json.loads(text) if path.endswith(".json") else yaml.safe_load(text)
+        if path.endswith(".json"):
+            data = json.loads(text, object_pairs_hook=_unique_json_object)
+        else:
+            data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader subclass)
     except (yaml.YAMLError, json.JSONDecodeError) as e:
         msg = str(e).replace("\n", " ")
         raise ConfigError(f"cannot parse: {msg}", source=path) from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"cannot parse: not UTF-8 text (byte {e.start})", source=path) from None
+    except ConfigError as e:
+        raise e.with_source(path) from None
     if not isinstance(data, dict):
         raise ConfigError("top level must be a mapping", source=path)
     return data

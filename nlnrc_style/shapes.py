@@ -16,6 +16,7 @@ from .errors import ConfigError
 from .transforms import transform_normals, transform_points
 
 MESH_FILE_TYPES = ("obj", "ply", "stl", "gltf", "glb", "off")
+TEXT_MESH_TYPES = ("obj", "off")
 SPHERE_SUBDIVISIONS = 5  # icosphere level: 20480 triangles, max normal deviation ~0.6 degrees
 
 
@@ -98,10 +99,22 @@ def load_mesh_file(path: str, key: str) -> TriMesh:
 
     if not os.path.isfile(path):
         raise ConfigError(f"mesh file not found: {path}", key)
+    ext = os.path.splitext(path)[1].lower().lstrip(".")
+    if ext in TEXT_MESH_TYPES:
+        # trimesh guesses the encoding of non-UTF-8 text with an optional module and fails with
+        # "No module named 'charset_normalizer'": say what is wrong with the file instead.
+        with open(path, "rb") as f:
+            raw = f.read()
+        try:
+            raw.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"cannot read mesh file {path}: not a text {ext.upper()} file (byte {e.start} is not "
+                              "UTF-8)", key) from None
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as e:  # trimesh raises many types on malformed files
-        raise ConfigError(f"cannot read mesh file {path}: {e}", key) from None
+        raise ConfigError(f"cannot read mesh file {path}: malformed {ext.upper()} ({type(e).__name__}: {e})",
+                          key) from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ConfigError(f"mesh file {path} has no triangles", key)
     V = np.asarray(mesh.vertices, dtype=np.float64)

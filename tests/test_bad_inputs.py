@@ -1,0 +1,113 @@
+"""Bad input, table-driven: every case exits with its status and one line naming the problem,
+changes no file that existed before and leaves no file behind (temporary or not).
+
+Each case is (id, argv, expected exit status, message fragment, extra files). Paths in argv are
+relative to a scratch folder that holds ``scene.yaml`` (a small valid scene), ``run.yaml`` (a
+run config on it) and the extra files; the command runs with that folder as its working
+directory."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+
+import pytest
+
+from training.cli import main
+
+SCENE = """\
+type: scene
+integrator: {type: path, max_depth: 4}
+sensor:
+  type: perspective
+  fov: 40
+  to_world: {lookat: {origin: [0, 0, 4], target: [0, 0, 0], up: [0, 1, 0]}}
+  sampler: {type: independent, sample_count: 1}
+  film: {type: hdrfilm, width: 8, height: 6}
+sky: {type: constant, radiance: 1.0}
+ball: {type: sphere, radius: 1.0, bsdf: {type: diffuse, reflectance: 0.5}}
+"""
+RUN = """\
+scene: scene.yaml
+styles:
+  cel: {type: cel, thresholds: [0.5], levels: [0.1, 0.8]}
+bindings:
+  - {shape: ball, style: cel}
+render: {spp: 1, width: 8, height: 6}
+"""
+RANDOM_BYTES = bytes((i * 7919 + 13) % 256 for i in range(2048))
+
+R = ["render", "scene.yaml"]
+T = ["train", "run.yaml", "--out", "trainrun"]
+CASES = [
+    # files and parsing
+    ("missing-config", ["render", "nope.yaml"], 2, "nope.yaml: config not found", {}),
+    ("yaml-syntax", ["render", "bad.yaml"], 2, "bad.yaml: cannot parse", {"bad.yaml": "a: [1, 2\n"}),
+    ("yaml-not-mapping", ["render", "list.yaml"], 2, "list.yaml: top level must be a mapping", {"list.yaml": "- 1\n"}),
+    ("yaml-duplicate-key", ["render", "dup.yaml"], 2, "dup.yaml: duplicate key 'ball' on lines 10 and 11",
+     {"dup.yaml": SCENE + "ball: {type: cube}\n"}),
+    ("yaml-duplicate-flow-key", ["render", "dup2.yaml"], 2, "duplicate key 'radius' on line 10 (twice)",
+     {"dup2.yaml": SCENE.replace("radius: 1.0", "radius: 1.0, radius: 2.0")}),
+    ("json-duplicate-key", ["render", "dup.json"], 2, "dup.json: duplicate key 'a'",
+     {"dup.json": '{"type": "scene", "a": {"type": "sphere"}, "a": {"type": "cube"}}'}),
+    ("config-not-utf8", ["render", "bin.yaml"], 2, "bin.yaml: cannot parse", {"bin.yaml": RANDOM_BYTES}),
+    # plugins and parameters
+    ("unknown-shape-plugin", R + ["--set", "ball.type=blob"], 2, "ball.type: unknown plugin 'blob'", {}),
+    ("unknown-bsdf-plugin", R + ["--set", "ball.bsdf.type=velvet"], 2, "unknown BSDF plugin 'velvet'", {}),
+    ("negative-radius", R + ["--set", "ball.radius=-1"], 2, "ball.radius: must be > 0, got -1", {}),
+    ("reflectance-wrong-length", R + ["--set", "ball.bsdf.reflectance=[1,2]"], 2,
+     "ball.bsdf.reflectance: expected a float or a list of 3 floats", {}),
+    ("reflectance-above-1", R + ["--set", "ball.bsdf.reflectance=1.5"], 2, "ball.bsdf.reflectance: must be >= 0.0 and <= 1.0", {}),
+    ("fov-zero", R + ["--set", "sensor.fov=0"], 2, "sensor.fov: must be > 0.0", {}),
+    ("max-depth-below-minus-one", R + ["--set", "integrator.max_depth=-5"], 2, "must be >= -1, got -5", {}),
+    ("rr-depth-zero", R + ["--set", "integrator.rr_depth=0"], 2, "integrator.rr_depth: must be >= 1, got 0", {}),
+    ("set-without-equals", R + ["--set", "sensor.fov"], 2, "--set: expected key=value", {}),
+    ("set-unknown-key", R + ["--set", "sensor.nope.x=1"], 2, "no such key 'sensor.nope'", {}),
+    ("set-wrong-type", R + ["--set", "ball.bsdf.reflectance=oops"], 2, "expected a float", {}),
+    # meshes
+    ("mesh-missing", R + ["--set", "ball.type=obj", "--set", "ball.filename=nothere.obj"], 2,
+     "ball.filename: mesh file not found", {}),
+    ("mesh-random-bytes-obj", R + ["--set", "ball.type=obj", "--set", "ball.filename=rand.obj"], 2,
+     "rand.obj: not a text OBJ file (byte", {"rand.obj": RANDOM_BYTES}),
+    ("mesh-face-out-of-range", R + ["--set", "ball.type=obj", "--set", "ball.filename=bad.obj"], 2,
+     "ball.filename: cannot read mesh file", {"bad.obj": "v 0 0 0\nv 1 0 0\nf 1 2 3\n"}),
+    ("mesh-empty-ply", R + ["--set", "ball.type=ply", "--set", "ball.filename=e.ply"], 2,
+     "ball.filename: cannot read mesh file", {"e.ply": "\n"}),
+    # command-line values
+    ("spp-zero", R + ["--spp", "0"], 2, "--spp: must be >= 1, got 0", {}),
+    ("width-zero", R + ["--width", "0"], 2, "--width: must be >= 1, got 0", {}),
+    ("checkpoint-without-cached", R + ["--checkpoint", "x.ckpt"], 2, "--checkpoint goes with --mode cached", {}),
+    ("cached-without-checkpoint", ["render", "run.yaml", "--mode", "cached"], 2, "needs --checkpoint", {}),
+    # run configs
+    ("unknown-style", ["render", "run.yaml", "--set", "bindings[0].style=nope"], 2,
+     "bindings[0].style: unknown style 'nope'", {}),
+    ("unknown-binding-shape", ["render", "run.yaml", "--set", "bindings[0].shape=nope"], 2,
+     "unknown shape id 'nope'", {}),
+]
+
+
+def _snapshot(root):
+    out = {}
+    for dp, dn, fs in os.walk(root):
+        dn[:] = [d for d in dn if d != "__pycache__"]
+        for f in fs:
+            p = os.path.join(dp, f)
+            with open(p, "rb") as fh:
+                out[os.path.relpath(p, root)] = hashlib.sha256(fh.read()).hexdigest()
+    return out
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_bad_input(case, tmp_path, monkeypatch, capsys):
+    _, argv, status, fragment, files = case
+    (tmp_path / "scene.yaml").write_text(SCENE)
+    (tmp_path / "run.yaml").write_text(RUN)
+    for name, content in files.items():
+        (tmp_path / name).write_bytes(content if isinstance(content, bytes) else content.encode())
+    before = _snapshot(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    assert main(argv + ["--no-progress"]) == status
+    err = capsys.readouterr().err.strip()
+    assert fragment in err, err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert _snapshot(tmp_path) == before  # nothing changed, nothing left behind
