@@ -14,7 +14,7 @@ from . import __version__
 from .errors import ConfigError
 from .integrators import PathTracer, RenderStats
 from .outputs import write_exr, write_json, write_png, write_text
-from .scene_loader import apply_overrides, load_scene_dict, read_config_file
+from .scene_loader import apply_overrides, load_scene_dict, read_config_file, sensor_child
 from .tracing import EmbreeTracer
 
 BUILTIN_DIR = os.path.join(os.path.dirname(__file__), "builtin_configs")
@@ -57,13 +57,13 @@ def apply_cli_overrides(d: dict, opts: RenderOptions, source: str) -> dict:
     apply_overrides(d, opts.overrides, source)
     sensor = next((v for v in d.values() if isinstance(v, dict) and v.get("type") in ("perspective", "thinlens")),
                   None)
-    if sensor is not None:
+    if sensor is not None:  # film and sampler under whatever key they have (Mitsuba takes any)
         if opts.spp is not None:
-            sensor.setdefault("sampler", {"type": "independent"})["sample_count"] = opts.spp
+            sensor_child(sensor, "sampler")["sample_count"] = opts.spp
         for k in ("width", "height"):
             val = getattr(opts, k)
             if val is not None:
-                sensor.setdefault("film", {"type": "hdrfilm"})[k] = val
+                sensor_child(sensor, "film")[k] = val
     return d
 
 

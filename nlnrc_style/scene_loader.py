@@ -29,10 +29,13 @@ EMITTER_PLUGINS = ("area", "constant", "point")
 SENSOR_PLUGINS = ("perspective", "thinlens")
 INTEGRATOR_PLUGINS = ("path",)
 SAMPLER_PLUGINS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
+FILM_PLUGINS = ("hdrfilm",)
+RFILTER_PLUGINS = ("box", "gaussian", "tent", "mitchell", "catmullrom", "lanczos")
+SHAPE_EMITTER_PLUGINS = ("area",)
 BSDF_META = ("twosided", "ref")
 
-_SHAPE_KEYS = {"to_world", "flip_normals", "bsdf", "emitter", "filename", "face_normals", "center",
-               "radius", "flip_tex_coords"}
+# Shape properties; nested objects (a BSDF, an area emitter) may sit under any key.
+_SHAPE_KEYS = {"to_world", "flip_normals", "filename", "face_normals", "center", "radius", "flip_tex_coords"}
 _SENSOR_SPECS = {
     "fov": ParamSpec("float", None, lo=0.0, hi=180.0, lo_open=True),
     "fov_axis": ParamSpec("str", "x", choices=("x", "y", "smaller", "larger", "diagonal")),
@@ -160,6 +163,59 @@ def _type_of(d: Any, key: str, allowed: tuple[str, ...], what: str) -> str:
     return t
 
 
+def _nested_objects(d: dict, key: str, plugin: str, kinds: dict[str, tuple[str, ...]], properties=(),
+                    usual: dict[str, str] | None = None) -> tuple[dict[str, list[tuple[str, dict]]], dict]:
+    """Split a plugin dict into its nested plugin objects and its properties, as Mitsuba does.
+
+    A nested object may sit under any key: its ``type`` says what it is (``myfilm: {type:
+    hdrfilm}`` is a sensor's film, ``mybsdf: {type: diffuse}`` a shape's BSDF). ``kinds`` maps
+    each kind of nested object to its plugin types; ``properties`` are the parameter names whose
+    values may be typed mappings themselves (spectra, transforms) and are left to the caller;
+    ``usual`` maps the usual keys (``film``, ``bsdf``, ...) to their kind, so a value there that is
+    not an object fails as one. Returns ``({kind: [(key, object), ...]}, properties)``."""
+    objs: dict[str, list[tuple[str, dict]]] = {c: [] for c in kinds}
+    props = {}
+    for k, v in d.items():
+        if k in ("type", "id") or k in properties:
+            props[k] = v
+            continue
+        if not (isinstance(v, dict) and "type" in v):
+            if usual and k in usual:
+                _type_of(v, f"{key}.{k}", kinds[usual[k]], usual[k])  # raises: not an object
+            props[k] = v
+            continue
+        c = next((c for c, types in kinds.items() if v["type"] in types), None)
+        if c is None and usual and k in usual:
+            _type_of(v, f"{key}.{k}", kinds[usual[k]], usual[k])  # raises: unknown plugin of that kind
+        if c is None:
+            allowed = "; ".join(f"{c} {', '.join(types)}" for c, types in kinds.items())
+            raise ConfigError(f"unknown plugin {v['type']!r} nested in {plugin!r} (allowed here: {allowed})",
+                              f"{key}.{k}")
+        objs[c].append((k, v))
+    return objs, props
+
+
+def _one(objs: dict, kind: str, key: str, plugin: str):
+    """The only nested object of ``kind`` as ``(key, object)``, None if there is none."""
+    found = objs[kind]
+    if len(found) > 1:
+        raise ConfigError(f"more than one {kind} in {plugin!r} ({found[0][0]!r} and {found[1][0]!r})",
+                          f"{key}.{found[1][0]}")
+    return found[0] if found else None
+
+
+def sensor_child(sensor: dict, kind: str) -> dict:
+    """A sensor dict's nested ``film`` or ``sampler``, under whatever key it has (Mitsuba takes
+    any); added under ``film`` / ``sampler`` with Mitsuba's default plugin if there is none."""
+    types, default = {"film": (FILM_PLUGINS, "hdrfilm"), "sampler": (SAMPLER_PLUGINS, "independent")}[kind]
+    for v in sensor.values():
+        if isinstance(v, dict) and v.get("type") in types:
+            return v
+    if kind in sensor:
+        return {}  # not an object: the loader reports it
+    return sensor.setdefault(kind, {"type": default})
+
+
 class _Builder:
     def __init__(self, d: dict, base_dir: str):
         self.d = d
@@ -191,12 +247,19 @@ class _Builder:
         twosided = False
         inner, inner_key = d, key
         if t == "twosided":
-            extra = set(d) - {"type", "id", "bsdf"}
+            objs, props = _nested_objects(d, key, "twosided", {"BSDF": tuple(BSDF_PLUGINS) + ("ref",)},
+                                          usual={"bsdf": "BSDF"})
+            extra = set(props) - {"type", "id"}
             if extra:
-                raise ConfigError(f"unknown parameter {sorted(extra)[0]!r} of 'twosided' (allowed: bsdf)", key)
-            if "bsdf" not in d:
-                raise ConfigError("twosided needs a nested 'bsdf'", key)
-            inner, inner_key = d["bsdf"], key + ".bsdf"
+                raise ConfigError(f"unknown parameter {sorted(extra)[0]!r} of 'twosided' (allowed: a nested BSDF)",
+                                  key)
+            if not objs["BSDF"]:
+                raise ConfigError("twosided needs a nested BSDF", key)
+            if len(objs["BSDF"]) > 1:
+                raise ConfigError("twosided with a second (back-side) BSDF is not supported: give one nested BSDF",
+                                  f"{key}.{objs['BSDF'][1][0]}")
+            ik, inner = objs["BSDF"][0]
+            inner_key = f"{key}.{ik}"
             it = _type_of(inner, inner_key, tuple(BSDF_PLUGINS) + ("ref",), "BSDF")
             if it == "ref":
                 idx = self.bsdf(inner, inner_key)
@@ -324,12 +387,15 @@ class _Builder:
         dropped = 0
         n_tri = 0
         for si, k in enumerate(shapes_in):
-            v = d[k]
-            t = v["type"]
+            t = d[k]["type"]
+            objs, v = _nested_objects(d[k], k, t, {"BSDF": tuple(BSDF_PLUGINS) + BSDF_META,
+                                                   "emitter": SHAPE_EMITTER_PLUGINS}, _SHAPE_KEYS,
+                                      {"bsdf": "BSDF", "emitter": "emitter"})
+            bsdf, emitter = _one(objs, "BSDF", k, t), _one(objs, "emitter", k, t)
             mesh, flip = self.shape_mesh(v, k, t)
             mesh, nd = shp.clean(mesh, k)
             dropped += nd
-            mat = self.bsdf(v["bsdf"], k + ".bsdf") if "bsdf" in v else self.default_material()
+            mat = self.bsdf(bsdf[1], f"{k}.{bsdf[0]}") if bsdf else self.default_material()
             p = mesh.V[mesh.F]
             ng = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
             area = 0.5 * np.linalg.norm(ng, axis=1)
@@ -341,10 +407,10 @@ class _Builder:
             else:
                 nv = np.repeat(ng[:, None, :], 3, axis=1)
             em_idx = -1
-            if "emitter" in v:
-                e = v["emitter"]
-                et = _type_of(e, k + ".emitter", ("area",), "shape emitter")
-                vals = parse_params({"radiance": ParamSpec("rgb", REQUIRED, lo=0.0)}, e, k + ".emitter", et)
+            if emitter:
+                ek, e = f"{k}.{emitter[0]}", emitter[1]
+                et = e["type"]
+                vals = parse_params({"radiance": ParamSpec("rgb", REQUIRED, lo=0.0)}, e, ek, et)
                 cdf = np.cumsum(area)
                 em_idx = len(emitter_objs)
                 emitter_objs.append(AreaEmitter(si, vals["radiance"], np.arange(n_tri, n_tri + len(area)),
@@ -394,24 +460,26 @@ class _Builder:
 
     def sensor(self, v: dict, key: str) -> tuple[Camera, int]:
         t = v["type"]
-        body = {x: y for x, y in v.items() if x not in ("to_world", "film", "sampler")}
+        # Film and sampler are found by their type, under any key (Mitsuba's dicts name them freely).
+        objs, props = _nested_objects(v, key, t, {"film": FILM_PLUGINS, "sampler": SAMPLER_PLUGINS},
+                                      set(_SENSOR_SPECS) | {"to_world"}, {"film": "film", "sampler": "sampler"})
+        body = {x: y for x, y in props.items() if x != "to_world"}
         vals = parse_params(_SENSOR_SPECS, body, key, t)
         if "focal_length" in vals:
             raise ConfigError("focal_length is not supported; give 'fov' in degrees", key + ".focal_length")
         to_world = parse_transform(v.get("to_world"), key + ".to_world")
-        film = v.get("film", {"type": "hdrfilm"})
-        _type_of(film, key + ".film", ("hdrfilm",), "film")
-        fbody = {x: y for x, y in film.items() if x != "rfilter"}
-        fvals = parse_params(_FILM_SPECS, fbody, key + ".film", "hdrfilm")
-        rf = film.get("rfilter", {"type": "box"})
-        rt = _type_of(rf, key + ".film.rfilter", ("box", "gaussian", "tent", "mitchell", "catmullrom",
-                                                  "lanczos"), "reconstruction filter")
+        fk, film = _one(objs, "film", key, t) or ("film", {"type": "hdrfilm"})
+        fkey = f"{key}.{fk}"
+        fobjs, fbody = _nested_objects(film, fkey, film["type"], {"reconstruction filter": RFILTER_PLUGINS},
+                                       set(_FILM_SPECS), {"rfilter": "reconstruction filter"})
+        fvals = parse_params(_FILM_SPECS, fbody, fkey, film["type"])
+        rk, rf = _one(fobjs, "reconstruction filter", fkey, film["type"]) or ("rfilter", {"type": "box"})
+        rt = rf["type"]
         if rt != "box":
-            self.warnings.append(f"{key}.film.rfilter: {rt!r} is rendered with a box filter")
-        sampler = v.get("sampler", {"type": "independent"})
-        _type_of(sampler, key + ".sampler", SAMPLER_PLUGINS, "sampler")
+            self.warnings.append(f"{fkey}.{rk}: {rt!r} is rendered with a box filter")
+        sk, sampler = _one(objs, "sampler", key, t) or ("sampler", {"type": "independent"})
         svals = parse_params({"sample_count": ParamSpec("int", 4, lo=1), "seed": ParamSpec("int", None)},
-                             sampler, key + ".sampler", sampler["type"])
+                             sampler, f"{key}.{sk}", sampler["type"])
         w, h = fvals["width"], fvals["height"]
         fov = vals.get("fov")
         if fov is None:  # Mitsuba's default: 50 mm lens on 36 x 24 mm film, measured on the diagonal
@@ -444,9 +512,25 @@ def _finish(scene: Scene) -> Scene:
     return scene
 
 
+def _plain(x):
+    """A deep copy of a scene dict in which Mitsuba transform objects (``mi.ScalarTransform4f``,
+    as Mitsuba's own Python dicts hold them) have become 4x4 lists: such a dict loads unchanged."""
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_plain(v) for v in x]
+    if isinstance(x, (str, bytes, int, float, bool, type(None), np.ndarray, tuple)):
+        return copy.deepcopy(x)
+    m = getattr(x, "matrix", None)
+    if m is not None:
+        return np.array(m, dtype=np.float64).tolist()
+    return copy.deepcopy(x)
+
+
 def load_scene_dict(d: dict, source: str = "<dict>", base_dir: str = ".") -> Scene:
-    """Build a :class:`Scene` from a Mitsuba-style scene dict (not modified)."""
-    d = copy.deepcopy(d)
+    """Build a :class:`Scene` from a Mitsuba-style scene dict (not modified). Nested objects
+    (film, sampler, rfilter, a shape's BSDF and emitter, twosided's BSDF) may have any key."""
+    d = _plain(d)
     try:
         scene = _Builder(d, base_dir).build(source)
     except ConfigError as e:
@@ -460,4 +544,4 @@ def load_scene_file(path: str, overrides: dict[str, Any] | None = None) -> Scene
     return load_scene_dict(d, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
 
 
-__all__ = ["load_scene_dict", "load_scene_file", "read_config_file", "set_dotted", "parse_rgb"]
+__all__ = ["load_scene_dict", "load_scene_file", "read_config_file", "set_dotted", "parse_rgb", "sensor_child"]
