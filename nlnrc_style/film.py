@@ -94,14 +94,23 @@ class Film:
             _accumulate_scalar(flat_start, b, self.spp, np.ascontiguousarray(extra[k], np.float64), self.extra[k])
 
     def images(self) -> dict[str, np.ndarray]:
-        """Averages as (H, W, c) float32 arrays: rgb, albedo, normal, depth, shape_id (int32)."""
+        """Averages as (H, W, c) float32 arrays: rgb, albedo, normal, depth, shape_id (int32).
+
+        A pixel whose radiance is not finite in float32 (a NaN, or a sum beyond 3.4e38) is set to 0
+        and counted in ``nonfinite_pixels``."""
         c = np.maximum(self.count, 1)[:, None]
         H, W = self.height, self.width
+        rgb = self.rgb / c
+        with np.errstate(over="ignore", invalid="ignore"):
+            bad = ~np.all(np.isfinite(rgb.astype(np.float32)), axis=1)
+        self.nonfinite_pixels = int(np.count_nonzero(bad))
+        if self.nonfinite_pixels:
+            rgb[bad] = 0.0
         nrm = self.normal / c
         ln = np.linalg.norm(nrm, axis=1, keepdims=True)
         nrm = np.where(ln > 0, nrm / np.where(ln > 0, ln, 1.0), 0.0)
         return {
-            "rgb": (self.rgb / c).reshape(H, W, 3).astype(np.float32),
+            "rgb": rgb.reshape(H, W, 3).astype(np.float32),
             "albedo": (self.albedo / c).reshape(H, W, 3).astype(np.float32),
             "normal": nrm.reshape(H, W, 3).astype(np.float32),
             "depth": (self.depth / c[:, 0]).reshape(H, W).astype(np.float32),

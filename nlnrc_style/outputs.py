@@ -106,10 +106,25 @@ def write_png(path: str, rgb: np.ndarray) -> None:
         Image.fromarray(to_srgb8(rgb)).save(tmp, format="PNG")
 
 
+def json_safe(o):
+    """``o`` with numpy values made plain and non-finite floats made None (JSON has no NaN or
+    Infinity: Python's ``json`` writes them as bare words that other readers reject)."""
+    if isinstance(o, dict):
+        return {k: json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [json_safe(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return json_safe(o.tolist())
+    if isinstance(o, (float, np.floating)):
+        return float(o) if np.isfinite(o) else None
+    return o
+
+
 def write_json(path: str, data: dict) -> None:
+    """Write ``data`` as strict JSON (non-finite numbers become null), atomically."""
     with atomic_path(path) as tmp:
         with open(tmp, "w") as f:
-            json.dump(data, f, indent=2, default=_json_default)
+            json.dump(json_safe(data), f, indent=2, default=_json_default, allow_nan=False)
             f.write("\n")
 
 

@@ -33,6 +33,9 @@ FILM_PLUGINS = ("hdrfilm",)
 RFILTER_PLUGINS = ("box", "gaussian", "tent", "mitchell", "catmullrom", "lanczos")
 SHAPE_EMITTER_PLUGINS = ("area",)
 BSDF_META = ("twosided", "ref")
+# Largest emitted radiance / intensity accepted: path throughputs and 1/pdf factors multiply it,
+# and the film is float32 (max 3.4e38), so larger values end as Inf pixels.
+MAX_RADIANCE = 1e30
 
 # Shape properties; nested objects (a BSDF, an area emitter) may sit under any key.
 _SHAPE_KEYS = {"to_world", "flip_normals", "filename", "face_normals", "center", "radius", "flip_tex_coords"}
@@ -410,7 +413,7 @@ class _Builder:
             if emitter:
                 ek, e = f"{k}.{emitter[0]}", emitter[1]
                 et = e["type"]
-                vals = parse_params({"radiance": ParamSpec("rgb", REQUIRED, lo=0.0)}, e, ek, et)
+                vals = parse_params({"radiance": ParamSpec("rgb", REQUIRED, lo=0.0, hi=MAX_RADIANCE)}, e, ek, et)
                 cdf = np.cumsum(area)
                 em_idx = len(emitter_objs)
                 emitter_objs.append(AreaEmitter(si, vals["radiance"], np.arange(n_tri, n_tri + len(area)),
@@ -427,13 +430,13 @@ class _Builder:
             v = d[k]
             t = v["type"]
             if t == "constant":
-                vals = parse_params({"radiance": ParamSpec("rgb", np.ones(3), lo=0.0)}, v, k, t)
+                vals = parse_params({"radiance": ParamSpec("rgb", np.ones(3), lo=0.0, hi=MAX_RADIANCE)}, v, k, t)
                 if env is not None:
                     raise ConfigError("only one constant environment emitter is supported", k)
                 env = ConstantEmitter(vals["radiance"])
                 emitter_objs.append(env)
             else:
-                vals = parse_params({"intensity": ParamSpec("rgb", np.ones(3), lo=0.0),
+                vals = parse_params({"intensity": ParamSpec("rgb", np.ones(3), lo=0.0, hi=MAX_RADIANCE),
                                      "position": ParamSpec("vec3", None)}, {x: y for x, y in v.items()
                                                                             if x != "to_world"}, k, t)
                 if "position" in vals and "to_world" in v:

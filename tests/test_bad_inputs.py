@@ -58,6 +58,7 @@ CASES = [
     ("reflectance-wrong-length", R + ["--set", "ball.bsdf.reflectance=[1,2]"], 2,
      "ball.bsdf.reflectance: expected a float or a list of 3 floats", {}),
     ("reflectance-above-1", R + ["--set", "ball.bsdf.reflectance=1.5"], 2, "ball.bsdf.reflectance: must be >= 0.0 and <= 1.0", {}),
+    ("radiance-overflows", R + ["--set", "sky.radiance=1e300"], 2, "sky.radiance: must be >= 0.0 and <= 1e+30", {}),
     ("fov-zero", R + ["--set", "sensor.fov=0"], 2, "sensor.fov: must be > 0.0", {}),
     ("max-depth-below-minus-one", R + ["--set", "integrator.max_depth=-5"], 2, "must be >= -1, got -5", {}),
     ("rr-depth-zero", R + ["--set", "integrator.rr_depth=0"], 2, "integrator.rr_depth: must be >= 1, got 0", {}),
