@@ -1,4 +1,5 @@
-"""``conductor`` (smooth) and ``roughconductor`` (GGX, Walter et al. 2007) with exact Fresnel.
+"""``conductor`` (smooth) and ``roughconductor`` (Beckmann or GGX microfacets, Walter et al. 2007)
+with exact Fresnel.
 
 Named metals carry RGB ``eta`` / ``k`` read off Mitsuba 3.9 ``scalar_rgb`` (its spectral data
 reduced to RGB); ``none`` is the ideal mirror (eta 0, k 1), Mitsuba's default.
@@ -72,12 +73,11 @@ class RoughConductor(BSDFKind):
     name = "roughconductor"
     code = K.ROUGHCONDUCTOR
     params = dict(_COMMON) | {
-        "alpha": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True, doc="isotropic GGX roughness"),
+        "alpha": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True, doc="isotropic roughness"),
         "alpha_u": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
         "alpha_v": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
-        "distribution": ParamSpec("str", "ggx", choices=("ggx",),
-                                  doc="only GGX (Mitsuba's default is beckmann: set ggx explicitly)"),
-        "sample_visible": ParamSpec("bool", True),
+        "distribution": ParamSpec("str", "beckmann", choices=("beckmann", "ggx"), doc="as Mitsuba"),
+        "sample_visible": ParamSpec("bool", True, doc="accepted; visible normals are always sampled"),
     }
 
     @classmethod
@@ -91,11 +91,12 @@ class RoughConductor(BSDFKind):
         au = values.get("alpha_u", values.get("alpha", 0.1))
         av = values.get("alpha_v", values.get("alpha", 0.1))
         return {"eta": eta, "k": k, "spec": spec, "au": np.float64(au), "av": np.float64(av),
+                "ggx": np.float64(values["distribution"] == "ggx"),
                 "albedo_aov": _normal_reflectance(eta, k, spec)}
 
     @classmethod
     def pack(cls, row):
-        return _row(row["eta"], row["k"], row["spec"], row["au"], row["av"])
+        return _row(row["eta"], row["k"], row["spec"], row["au"], row["av"], row["ggx"])
 
     @classmethod
     def roughness_of(cls, row):

@@ -1,4 +1,5 @@
-"""``dielectric`` (smooth) and ``roughdielectric`` (GGX, Walter et al. 2007), Mitsuba's models.
+"""``dielectric`` (smooth) and ``roughdielectric`` (Beckmann or GGX, Walter et al. 2007), Mitsuba's
+models.
 
 The relative index is ``eta = int_ior / ext_ior``; the interior is on the side opposite the
 shading normal. Radiance crossing the interface is scaled by ``1 / eta_it**2``.
@@ -56,8 +57,8 @@ class RoughDielectric(BSDFKind):
         "alpha": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
         "alpha_u": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
         "alpha_v": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
-        "distribution": ParamSpec("str", "ggx", choices=("ggx",)),
-        "sample_visible": ParamSpec("bool", True),
+        "distribution": ParamSpec("str", "beckmann", choices=("beckmann", "ggx"), doc="as Mitsuba"),
+        "sample_visible": ParamSpec("bool", True, doc="accepted; visible normals are always sampled"),
     }
 
     @classmethod
@@ -69,11 +70,12 @@ class RoughDielectric(BSDFKind):
         return {"eta": _eta(values, key), "refl": np.asarray(values["specular_reflectance"]),
                 "trans": np.asarray(values["specular_transmittance"]),
                 "au": np.float64(au), "av": np.float64(av),
+                "ggx": np.float64(values["distribution"] == "ggx"),
                 "albedo_aov": np.asarray(values["specular_transmittance"])}
 
     @classmethod
     def pack(cls, row):
-        return _row(row["eta"], row["refl"], row["trans"], row["au"], row["av"])
+        return _row(row["eta"], row["refl"], row["trans"], row["au"], row["av"], row["ggx"])
 
     @classmethod
     def roughness_of(cls, row):

@@ -5,9 +5,14 @@ Conventions are those of :mod:`nlnrc_style.bsdfs.base`: ``wo`` toward the viewer
 code plus a packed parameter row of ``NPARAM`` floats (row ``row`` of the table ``prm``), laid out per type:
 
 * DIFFUSE: reflectance[0:3]
-* CONDUCTOR / ROUGHCONDUCTOR: eta[0:3], k[3:6], specular_reflectance[6:9], alpha_u[9], alpha_v[10]
-* DIELECTRIC / ROUGHDIELECTRIC: eta[0], reflectance[1:4], transmittance[4:7], alpha_u[7], alpha_v[8]
+* CONDUCTOR / ROUGHCONDUCTOR: eta[0:3], k[3:6], specular_reflectance[6:9], alpha_u[9], alpha_v[10],
+  GGX flag[11] (0: Beckmann, 1: GGX)
+* DIELECTRIC / ROUGHDIELECTRIC: eta[0], reflectance[1:4], transmittance[4:7], alpha_u[7], alpha_v[8],
+  GGX flag[9]
 * PLASTIC: eta[0], diffuse/(1 - internal reflection)[1:4], specular[4:7], specular sampling weight[7]
+* ROUGHPLASTIC: eta[0], diffuse/(1 - internal reflection)[1:4], specular[4:7], specular sampling
+  weight[7], alpha[8], GGX flag[9], the coating's transmittance at cos theta = i / 63 for
+  i = 0..63 [16:80] (linearly interpolated, as Mitsuba's table)
 """
 
 from __future__ import annotations
@@ -19,9 +24,14 @@ import numpy as np
 
 from . import JIT
 
-NPARAM = 12
-DIFFUSE, CONDUCTOR, ROUGHCONDUCTOR, DIELECTRIC, ROUGHDIELECTRIC, PLASTIC = range(6)
+NPARAM = 80
+DIFFUSE, CONDUCTOR, ROUGHCONDUCTOR, DIELECTRIC, ROUGHDIELECTRIC, PLASTIC, ROUGHPLASTIC = range(7)
+BECKMANN, GGX = 0, 1
+#: Rough plastic: entries of the coating transmittance table and their offset in the row.
+TABLE_RES = 64
+TABLE_OFF = 16
 INV_PI = 1.0 / math.pi
+INV_SQRT_PI = 1.0 / math.sqrt(math.pi)
 TINY = 1e-300
 
 
@@ -85,6 +95,161 @@ def pdf_visible(wx, wy, wz, mx, my, mz, au, av):
         return 0.0
     wm = abs(wx * mx + wy * my + wz * mz)
     return ggx_D(mx, my, mz, au, av) * smith_g1(wx, wy, wz, mx, my, mz, au, av) * wm / abs(wz)
+
+
+# -- Beckmann ---------------------------------------------------------------------------------
+@nb.njit(**JIT)
+def beckmann_D(mx, my, mz, au, av):
+    """Anisotropic Beckmann distribution exp(-tan^2 theta_m (cos^2 phi / au^2 + sin^2 phi / av^2))
+    / (pi au av cos^4 theta_m); 0 where it is below 1e-20 / cos theta_m (as Mitsuba)."""
+    if mz <= 0.0:
+        return 0.0
+    z2 = mz * mz
+    x = mx / au
+    y = my / av
+    e = (x * x + y * y) / z2
+    if e > 700.0:
+        return 0.0
+    d = math.exp(-e) / (math.pi * au * av * z2 * z2)
+    return d if d * mz > 1e-20 else 0.0
+
+
+@nb.njit(**JIT)
+def beckmann_g1(vx, vy, vz, mx, my, mz, au, av):
+    """Smith G1 of Beckmann with the rational approximation of 2 / (1 + erf(a) + exp(-a^2) / (a sqrt pi))
+    (a = 1 / (alpha tan theta), 1 from a = 1.6; Mitsuba 3 uses the same, error < 0.35 %)."""
+    if (vx * mx + vy * my + vz * mz) * vz <= 0.0:
+        return 0.0
+    xy = (au * vx) ** 2 + (av * vy) ** 2
+    if xy == 0.0:
+        return 1.0
+    z2 = vz * vz
+    if z2 == 0.0:
+        return 0.0
+    a = math.sqrt(z2 / xy)
+    if a >= 1.6:
+        return 1.0
+    a2 = a * a
+    return (3.535 * a + 2.181 * a2) / (1.0 + 2.276 * a + 2.577 * a2)
+
+
+@nb.njit(**JIT)
+def erfinv(z):
+    """Inverse error function on (-1, 1) (|z| clamped to 1 - 1e-15): Giles' single-precision
+    polynomial, then two Halley steps on erf (double precision)."""
+    z = min(max(z, -1.0 + 1e-15), 1.0 - 1e-15)
+    w = -math.log((1.0 - z) * (1.0 + z))
+    if w < 5.0:
+        w = w - 2.5
+        p = 2.81022636e-08
+        p = 3.43273939e-07 + p * w
+        p = -3.5233877e-06 + p * w
+        p = -4.39150654e-06 + p * w
+        p = 0.00021858087 + p * w
+        p = -0.00125372503 + p * w
+        p = -0.00417768164 + p * w
+        p = 0.246640727 + p * w
+        p = 1.50140941 + p * w
+    else:
+        w = math.sqrt(w) - 3.0
+        p = -0.000200214257
+        p = 0.000100950558 + p * w
+        p = 0.00134934322 + p * w
+        p = -0.00367342844 + p * w
+        p = 0.00573950773 + p * w
+        p = -0.0076224613 + p * w
+        p = 0.00943887047 + p * w
+        p = 1.00167406 + p * w
+        p = 2.83297682 + p * w
+    y = p * z
+    for _ in range(2):
+        e = math.erf(y) - z
+        y -= e / (2.0 * INV_SQRT_PI * math.exp(-y * y) + y * e)
+    return y
+
+
+@nb.njit(**JIT)
+def beckmann_slope_x(t, u):
+    """Slope x of the visible Beckmann normals (alpha 1) seen from tan theta = t >= 0 along +x:
+    the root of C(x) = u C(cot theta), C(x) = erfc(-x) + t exp(-x^2) / sqrt(pi) (the unnormalised
+    CDF of (1 - t x) exp(-x^2) on x < cot theta), by Newton's method kept inside a bracket."""
+    u = min(max(u, 1e-12), 1.0 - 1e-12)
+    c = t * INV_SQRT_PI
+    cot = 1.0 / t if t > 0.0 else 1e300
+    norm = math.erfc(-cot) + (c * math.exp(-cot * cot) if cot < 30.0 else 0.0)
+    target = u * norm
+    lo, hi = -6.0, min(cot, 6.0)
+    # first guess: the exact root for t -> inf, as in Mitsuba (in the erf domain)
+    mx = math.erf(min(cot, 6.0))
+    x = erfinv(mx - (mx + 1.0) * math.erf(math.sqrt(-math.log(u))))
+    if not lo < x < hi:
+        x = 0.5 * (lo + hi)
+    for _ in range(40):
+        ex = math.exp(-x * x)
+        g = math.erfc(-x) + c * ex - target
+        if g > 0.0:
+            hi = x
+        else:
+            lo = x
+        d = 2.0 * INV_SQRT_PI * ex * (1.0 - t * x)
+        xn = x - g / d if d > 0.0 else 0.5 * (lo + hi)
+        if not lo < xn < hi:
+            xn = 0.5 * (lo + hi)
+        if abs(xn - x) <= 1e-13 * (1.0 + abs(x)):
+            return xn
+        x = xn
+    return x
+
+
+@nb.njit(**JIT)
+def beckmann_sample_visible(wx, wy, wz, au, av, u1, u2):
+    """Visible Beckmann normals seen from w (w.z > 0): stretch w, sample the alpha = 1 slopes
+    (x by inverting its CDF, y Gaussian), rotate, unstretch. Returns m."""
+    sx, sy, sz = au * wx, av * wy, wz
+    ln = math.sqrt(sx * sx + sy * sy + sz * sz)
+    sx, sy, sz = sx / ln, sy / ln, sz / ln
+    st = math.sqrt(sx * sx + sy * sy)
+    if st > 0.0:
+        cp, sp = sx / st, sy / st
+    else:
+        cp, sp = 1.0, 0.0
+    tx = beckmann_slope_x(st / max(sz, 1e-300), u1)
+    ty = erfinv(2.0 * u2 - 1.0)
+    px = (cp * tx - sp * ty) * au
+    py = (sp * tx + cp * ty) * av
+    ln = math.sqrt(px * px + py * py + 1.0)
+    return -px / ln, -py / ln, 1.0 / ln
+
+
+# -- distribution dispatch (ggx: bool) ---------------------------------------------------------
+@nb.njit(**JIT)
+def mf_D(ggx, mx, my, mz, au, av):
+    if ggx:
+        return ggx_D(mx, my, mz, au, av)
+    return beckmann_D(mx, my, mz, au, av)
+
+
+@nb.njit(**JIT)
+def mf_g1(ggx, vx, vy, vz, mx, my, mz, au, av):
+    if ggx:
+        return smith_g1(vx, vy, vz, mx, my, mz, au, av)
+    return beckmann_g1(vx, vy, vz, mx, my, mz, au, av)
+
+
+@nb.njit(**JIT)
+def mf_sample(ggx, wx, wy, wz, au, av, u1, u2):
+    if ggx:
+        return sample_visible(wx, wy, wz, au, av, u1, u2)
+    return beckmann_sample_visible(wx, wy, wz, au, av, u1, u2)
+
+
+@nb.njit(**JIT)
+def mf_pdf_visible(ggx, wx, wy, wz, mx, my, mz, au, av):
+    """Density of visible normals D(m) G1(w, m) |w.m| / w.z."""
+    if wz == 0.0:
+        return 0.0
+    wm = abs(wx * mx + wy * my + wz * mz)
+    return mf_D(ggx, mx, my, mz, au, av) * mf_g1(ggx, wx, wy, wz, mx, my, mz, au, av) * wm / abs(wz)
 
 
 @nb.njit(**JIT)
@@ -169,6 +334,140 @@ def square_to_cosine_hemisphere(u1, u2):
     return x, y, math.sqrt(max(0.0, 1.0 - r * r))
 
 
+# -- rough plastic ----------------------------------------------------------------------------
+@nb.njit(**JIT)
+def coating_transmittance(prm, row, c):
+    """The rough coating's tabulated transmittance at cos theta = c in (0, 1], linearly interpolated."""
+    x = min(c, 1.0) * (TABLE_RES - 1)
+    i = min(int(x), TABLE_RES - 2)
+    f = x - i
+    return (1.0 - f) * prm[row, TABLE_OFF + i] + f * prm[row, TABLE_OFF + i + 1]
+
+
+@nb.njit(**JIT)
+def roughplastic_specular_prob(prm, row, t_o):
+    """Probability of sampling the specular lobe: (1 - T(wo)) w_s against T(wo) (1 - w_s)."""
+    sw = prm[row, 7]
+    ps = (1.0 - t_o) * sw
+    pd = t_o * (1.0 - sw)
+    return ps / (ps + pd) if ps + pd > 0.0 else 0.0
+
+
+@nb.njit(**JIT)
+def roughplastic_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
+    """Both lobes: rough dielectric reflection F D G / (4 cos_o) plus the diffuse base
+    diff' T(wo) T(wi) cos_i / (pi eta^2); pdf = mixture of visible normals and cosine."""
+    if woz <= 0.0 or wiz <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    eta, alpha, ggx = prm[row, 0], prm[row, 8], prm[row, 9] != 0.0
+    hx, hy, hz = wox + wix, woy + wiy, woz + wiz
+    ln = math.sqrt(hx * hx + hy * hy + hz * hz)
+    hx, hy, hz = hx / ln, hy / ln, hz / ln
+    woh = wox * hx + woy * hy + woz * hz
+    d = mf_D(ggx, hx, hy, hz, alpha, alpha)
+    g1o = mf_g1(ggx, wox, woy, woz, hx, hy, hz, alpha, alpha)
+    g = g1o * mf_g1(ggx, wix, wiy, wiz, hx, hy, hz, alpha, alpha)
+    f = fresnel_dielectric(woh, eta)[0]
+    cs = f * d * g / (4.0 * woz)
+    t_o = coating_transmittance(prm, row, woz)
+    t_i = coating_transmittance(prm, row, wiz)
+    cd = INV_PI * wiz * t_o * t_i / (eta * eta)
+    ps = roughplastic_specular_prob(prm, row, t_o)
+    pdf = ps * d * g1o / (4.0 * woz) + (1.0 - ps) * wiz * INV_PI
+    return (prm[row, 4] * cs + prm[row, 1] * cd, prm[row, 5] * cs + prm[row, 2] * cd,
+            prm[row, 6] * cs + prm[row, 3] * cd, pdf)
+
+
+@nb.njit(**JIT)
+def roughplastic_sample(prm, row, wox, woy, woz, u_lobe, u1, u2):
+    """Specular lobe (visible normals, reflected) or the cosine lobe; weight = eval / pdf of the
+    whole mixture, as Mitsuba."""
+    if woz <= 0.0:
+        return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
+    ps = roughplastic_specular_prob(prm, row, coating_transmittance(prm, row, woz))
+    if u_lobe < ps:
+        alpha, ggx = prm[row, 8], prm[row, 9] != 0.0
+        mx, my, mz = mf_sample(ggx, wox, woy, woz, alpha, alpha, u1, u2)
+        woh = wox * mx + woy * my + woz * mz
+        wix, wiy, wiz = 2.0 * woh * mx - wox, 2.0 * woh * my - woy, 2.0 * woh * mz - woz
+    else:
+        wix, wiy, wiz = square_to_cosine_hemisphere(u1, u2)
+    r, g, b, pdf = roughplastic_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
+    if not pdf > 0.0 or not math.isfinite(pdf):
+        return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, 1.0
+    return wix, wiy, wiz, r / pdf, g / pdf, b / pdf, pdf, False, 1.0
+
+
+@nb.njit(**JIT)
+def ggx_sample_visible_slopes(wx, wy, wz, au, av, u1, u2):
+    """Visible GGX normals by Heitz and d'Eon's 2014 slope construction (a disk sample warped toward
+    the visible half, projected, turned into a slope): the same distribution as
+    :func:`sample_visible` with Mitsuba's map of the unit square, so quadratures over the square
+    (the rough plastic tables) follow Mitsuba's nodes. w.z > 0."""
+    sx, sy, sz = au * wx, av * wy, wz
+    ln = math.sqrt(sx * sx + sy * sy + sz * sz)
+    sx, sy, sz = sx / ln, sy / ln, sz / ln
+    st = math.sqrt(sx * sx + sy * sy)
+    if st > 0.0:
+        cp, sp = sx / st, sy / st
+    else:
+        cp, sp = 1.0, 0.0
+    px, py = concentric_disk(u1, u2)
+    s = 0.5 * (1.0 + sz)
+    py = (1.0 - s) * math.sqrt(max(0.0, 1.0 - px * px)) + s * py
+    pz = math.sqrt(max(0.0, 1.0 - px * px - py * py))
+    norm = 1.0 / (st * py + sz * pz)
+    tx, ty = (sz * py - st * pz) * norm, px * norm
+    qx = (cp * tx - sp * ty) * au
+    qy = (sp * tx + cp * ty) * av
+    ln = math.sqrt(qx * qx + qy * qy + 1.0)
+    return -qx / ln, -qy / ln, 1.0 / ln
+
+
+@nb.njit(**JIT)
+def coating_sample(ggx, wx, wy, wz, au, av, u1, u2):
+    if ggx:
+        return ggx_sample_visible_slopes(wx, wy, wz, au, av, u1, u2)
+    return beckmann_sample_visible(wx, wy, wz, au, av, u1, u2)
+
+
+@nb.njit(**JIT)
+def rough_coating_tables(ggx, alpha, eta, nodes_t, weights_t, nodes_r, weights_r):
+    """Mitsuba's rough-plastic tables, by the same quadrature (Gauss-Legendre over the unit square
+    of the visible-normal sampler): transmittance T(mu) = E[(1 - F(wo.m)) G1(wt, m)] at
+    mu = max(1e-6, i / 63) (wt the refracted direction), and the internal diffuse reflectance
+    2 mean_i(mu_i R(mu_i)) with R(mu) = E[F G1(wr, m)] of the interface seen from inside (1 / eta)."""
+    trans = np.zeros(TABLE_RES)
+    rsum = 0.0
+    for i in range(TABLE_RES):
+        mu = max(1e-6, i / (TABLE_RES - 1))
+        wx, wz = math.sqrt(1.0 - mu * mu), mu
+        t = 0.0
+        for a in range(nodes_t.size):
+            for b in range(nodes_t.size):
+                mx, my, mz = coating_sample(ggx, wx, 0.0, wz, alpha, alpha, 0.5 * nodes_t[a] + 0.5, 0.5 * nodes_t[b] + 0.5)
+                wm = wx * mx + wz * mz
+                f, cos_t, eta_it, eta_ti = fresnel_dielectric(wm, eta)
+                c = wm * eta_ti + cos_t
+                tx, ty, tz = c * mx - eta_ti * wx, c * my, c * mz - eta_ti * wz
+                if tz * wz >= 0.0:
+                    continue
+                t += (1.0 - f) * mf_g1(ggx, tx, ty, tz, mx, my, mz, alpha, alpha) * weights_t[a] * weights_t[b] * 0.25
+        trans[i] = t
+        r = 0.0
+        for a in range(nodes_r.size):
+            for b in range(nodes_r.size):
+                mx, my, mz = coating_sample(ggx, wx, 0.0, wz, alpha, alpha, 0.5 * nodes_r[a] + 0.5, 0.5 * nodes_r[b] + 0.5)
+                wm = wx * mx + wz * mz
+                f = fresnel_dielectric(wm, 1.0 / eta)[0]
+                rx, ry, rz = 2.0 * wm * mx - wx, 2.0 * wm * my, 2.0 * wm * mz - wz
+                if rz <= 0.0:
+                    continue
+                r += f * mf_g1(ggx, rx, ry, rz, mx, my, mz, alpha, alpha) * weights_r[a] * weights_r[b] * 0.25
+        rsum += r * wz
+    return trans, 2.0 * rsum / TABLE_RES
+
+
 # -- sample -----------------------------------------------------------------------------------
 # Inlined into the shading loops, and given the whole parameter table ``prm`` (n_materials, NPARAM)
 # with the material's ``row``: a row view would have its reference count updated (atomically, on a
@@ -188,16 +487,16 @@ def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
                 fresnel_conductor(woz, prm[row, 1], prm[row, 4]) * prm[row, 7],
                 fresnel_conductor(woz, prm[row, 2], prm[row, 5]) * prm[row, 8], 1.0, True, 1.0)
     if code == ROUGHCONDUCTOR:
-        au, av = prm[row, 9], prm[row, 10]
+        au, av, ggx = prm[row, 9], prm[row, 10], prm[row, 11] != 0.0
         if woz <= 0.0:
             return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
-        mx, my, mz = sample_visible(wox, woy, woz, au, av, u1, u2)
+        mx, my, mz = mf_sample(ggx, wox, woy, woz, au, av, u1, u2)
         woh = wox * mx + woy * my + woz * mz
         wix, wiy, wiz = 2.0 * woh * mx - wox, 2.0 * woh * my - woy, 2.0 * woh * mz - woz
-        pdf = pdf_visible(wox, woy, woz, mx, my, mz, au, av) / (4.0 * woh) if woh > 0.0 else 0.0
+        pdf = mf_pdf_visible(ggx, wox, woy, woz, mx, my, mz, au, av) / (4.0 * woh) if woh > 0.0 else 0.0
         if wiz <= 0.0 or woh <= 0.0 or pdf <= 0.0:
             return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, 1.0
-        g = smith_g1(wix, wiy, wiz, mx, my, mz, au, av)
+        g = mf_g1(ggx, wix, wiy, wiz, mx, my, mz, au, av)
         return (wix, wiy, wiz, fresnel_conductor(woh, prm[row, 0], prm[row, 3]) * prm[row, 6] * g,
                 fresnel_conductor(woh, prm[row, 1], prm[row, 4]) * prm[row, 7] * g,
                 fresnel_conductor(woh, prm[row, 2], prm[row, 5]) * prm[row, 8] * g, pdf, False, 1.0)
@@ -212,12 +511,12 @@ def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
         return (-eta_ti * wox, -eta_ti * woy, cos_t, prm[row, 4] * s, prm[row, 5] * s, prm[row, 6] * s, 1.0, True,
                 eta_it)
     if code == ROUGHDIELECTRIC:
-        eta, au, av = prm[row, 0], prm[row, 7], prm[row, 8]
+        eta, au, av, ggx = prm[row, 0], prm[row, 7], prm[row, 8], prm[row, 9] != 0.0
         if woz == 0.0:
             return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
         sg = 1.0 if woz >= 0.0 else -1.0
-        mx, my, mz = sample_visible(sg * wox, sg * woy, max(sg * woz, 1e-12), au, av, u1, u2)
-        p_h = pdf_visible(sg * wox, sg * woy, sg * woz, mx, my, mz, au, av)
+        mx, my, mz = mf_sample(ggx, sg * wox, sg * woy, max(sg * woz, 1e-12), au, av, u1, u2)
+        p_h = mf_pdf_visible(ggx, sg * wox, sg * woy, sg * woz, mx, my, mz, au, av)
         woh = wox * mx + woy * my + woz * mz
         f, cos_t, eta_it, eta_ti = fresnel_dielectric(woh, eta)
         if u_lobe <= f:
@@ -235,29 +534,31 @@ def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
             pdf = abs(p_h * (1.0 - f) * eta_it * eta_it * wih / (den * den)) if ok else 0.0
             s = eta_ti * eta_ti
             r, g_, b, e = prm[row, 4] * s, prm[row, 5] * s, prm[row, 6] * s, eta_it
-        g1 = smith_g1(wix, wiy, wiz, mx, my, mz, au, av)
+        g1 = mf_g1(ggx, wix, wiy, wiz, mx, my, mz, au, av)
         if not ok or not pdf > 0.0 or not math.isfinite(pdf):
             return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, e
         return wix, wiy, wiz, r * g1, g_ * g1, b * g1, pdf, False, e
-    # PLASTIC
-    eta = prm[row, 0]
-    if woz <= 0.0:
-        return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
-    f_o = fresnel_dielectric(min(woz, 1.0), eta)[0]
-    sw = prm[row, 7]
-    ps = f_o * sw
-    pd = (1.0 - f_o) * (1.0 - sw)
-    ps = ps / (ps + pd) if ps + pd > 0.0 else 0.0
-    pd = 1.0 - ps
-    if u_lobe < ps:
-        s = f_o / ps
-        return -wox, -woy, woz, prm[row, 4] * s, prm[row, 5] * s, prm[row, 6] * s, 1.0, True, 1.0
-    x, y, z = square_to_cosine_hemisphere(u1, u2)
-    if z <= 0.0 or pd <= 0.0:
-        return x, y, z, 0.0, 0.0, 0.0, 0.0, False, 1.0
-    f_i = fresnel_dielectric(min(z, 1.0), eta)[0]
-    s = (1.0 - f_o) * (1.0 - f_i) / (eta * eta * pd)
-    return x, y, z, prm[row, 1] * s, prm[row, 2] * s, prm[row, 3] * s, pd * z * INV_PI, False, 1.0
+    if code == PLASTIC:
+        eta = prm[row, 0]
+        if woz <= 0.0:
+            return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
+        f_o = fresnel_dielectric(min(woz, 1.0), eta)[0]
+        sw = prm[row, 7]
+        ps = f_o * sw
+        pd = (1.0 - f_o) * (1.0 - sw)
+        ps = ps / (ps + pd) if ps + pd > 0.0 else 0.0
+        pd = 1.0 - ps
+        if u_lobe < ps:
+            s = f_o / ps
+            return -wox, -woy, woz, prm[row, 4] * s, prm[row, 5] * s, prm[row, 6] * s, 1.0, True, 1.0
+        x, y, z = square_to_cosine_hemisphere(u1, u2)
+        if z <= 0.0 or pd <= 0.0:
+            return x, y, z, 0.0, 0.0, 0.0, 0.0, False, 1.0
+        f_i = fresnel_dielectric(min(z, 1.0), eta)[0]
+        s = (1.0 - f_o) * (1.0 - f_i) / (eta * eta * pd)
+        return x, y, z, prm[row, 1] * s, prm[row, 2] * s, prm[row, 3] * s, pd * z * INV_PI, False, 1.0
+    # ROUGHPLASTIC
+    return roughplastic_sample(prm, row, wox, woy, woz, u_lobe, u1, u2)
 
 
 # -- eval + pdf -------------------------------------------------------------------------------
@@ -274,7 +575,7 @@ def bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
     if code == ROUGHCONDUCTOR:
         if woz <= 0.0 or wiz <= 0.0:
             return 0.0, 0.0, 0.0, 0.0
-        au, av = prm[row, 9], prm[row, 10]
+        au, av, ggx = prm[row, 9], prm[row, 10], prm[row, 11] != 0.0
         hx, hy, hz = wox + wix, woy + wiy, woz + wiz
         ln = math.sqrt(hx * hx + hy * hy + hz * hz)
         if ln <= 0.0:
@@ -283,15 +584,15 @@ def bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
         woh = wox * hx + woy * hy + woz * hz
         if woh <= 0.0:
             return 0.0, 0.0, 0.0, 0.0
-        d = ggx_D(hx, hy, hz, au, av)
-        g = smith_g1(wox, woy, woz, hx, hy, hz, au, av) * smith_g1(wix, wiy, wiz, hx, hy, hz, au, av)
+        d = mf_D(ggx, hx, hy, hz, au, av)
+        g = mf_g1(ggx, wox, woy, woz, hx, hy, hz, au, av) * mf_g1(ggx, wix, wiy, wiz, hx, hy, hz, au, av)
         c = d * g / (4.0 * woz)
-        pdf = pdf_visible(wox, woy, woz, hx, hy, hz, au, av) / (4.0 * woh)
+        pdf = mf_pdf_visible(ggx, wox, woy, woz, hx, hy, hz, au, av) / (4.0 * woh)
         return (fresnel_conductor(woh, prm[row, 0], prm[row, 3]) * prm[row, 6] * c,
                 fresnel_conductor(woh, prm[row, 1], prm[row, 4]) * prm[row, 7] * c,
                 fresnel_conductor(woh, prm[row, 2], prm[row, 5]) * prm[row, 8] * c, pdf)
     if code == ROUGHDIELECTRIC:
-        eta, au, av = prm[row, 0], prm[row, 7], prm[row, 8]
+        eta, au, av, ggx = prm[row, 0], prm[row, 7], prm[row, 8], prm[row, 9] != 0.0
         if woz == 0.0 or wiz == 0.0:
             return 0.0, 0.0, 0.0, 0.0
         is_r = woz * wiz > 0.0
@@ -309,10 +610,10 @@ def bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
         if woh * woz <= 0.0 or wih * wiz <= 0.0:
             return 0.0, 0.0, 0.0, 0.0
         f = fresnel_dielectric(woh, eta)[0]
-        d = ggx_D(hx, hy, hz, au, av)
-        g = smith_g1(wox, woy, woz, hx, hy, hz, au, av) * smith_g1(wix, wiy, wiz, hx, hy, hz, au, av)
+        d = mf_D(ggx, hx, hy, hz, au, av)
+        g = mf_g1(ggx, wox, woy, woz, hx, hy, hz, au, av) * mf_g1(ggx, wix, wiy, wiz, hx, hy, hz, au, av)
         sg = 1.0 if woz >= 0.0 else -1.0
-        p_h = pdf_visible(sg * wox, sg * woy, sg * woz, hx, hy, hz, au, av)
+        p_h = mf_pdf_visible(ggx, sg * wox, sg * woy, sg * woz, hx, hy, hz, au, av)
         if is_r:
             c = f * d * g / (4.0 * abs(woz))
             pdf = abs(p_h * f / (4.0 * wih))
@@ -323,18 +624,20 @@ def bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
         c = abs((1.0 - f) * d * g * woh * wih / (abs(woz) * den * den))
         pdf = abs(p_h * (1.0 - f) * eta_ * eta_ * wih / (den * den))
         return prm[row, 4] * c, prm[row, 5] * c, prm[row, 6] * c, pdf
-    # PLASTIC: the diffuse lobe only
-    if woz <= 0.0 or wiz <= 0.0:
-        return 0.0, 0.0, 0.0, 0.0
-    eta = prm[row, 0]
-    f_o = fresnel_dielectric(min(woz, 1.0), eta)[0]
-    f_i = fresnel_dielectric(min(wiz, 1.0), eta)[0]
-    sw = prm[row, 7]
-    ps = f_o * sw
-    pd = (1.0 - f_o) * (1.0 - sw)
-    pd = pd / (ps + pd) if ps + pd > 0.0 else 0.0
-    c = (1.0 - f_o) * (1.0 - f_i) * INV_PI * wiz / (eta * eta)
-    return prm[row, 1] * c, prm[row, 2] * c, prm[row, 3] * c, pd * wiz * INV_PI
+    if code == PLASTIC:  # the diffuse lobe only
+        if woz <= 0.0 or wiz <= 0.0:
+            return 0.0, 0.0, 0.0, 0.0
+        eta = prm[row, 0]
+        f_o = fresnel_dielectric(min(woz, 1.0), eta)[0]
+        f_i = fresnel_dielectric(min(wiz, 1.0), eta)[0]
+        sw = prm[row, 7]
+        ps = f_o * sw
+        pd = (1.0 - f_o) * (1.0 - sw)
+        pd = pd / (ps + pd) if ps + pd > 0.0 else 0.0
+        c = (1.0 - f_o) * (1.0 - f_i) * INV_PI * wiz / (eta * eta)
+        return prm[row, 1] * c, prm[row, 2] * c, prm[row, 3] * c, pd * wiz * INV_PI
+    # ROUGHPLASTIC
+    return roughplastic_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
 
 
 # -- batch kernels (numpy-facing) ---------------------------------------------------------------
