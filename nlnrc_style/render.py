@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import time
 from dataclasses import dataclass
 
@@ -52,18 +53,77 @@ class RenderOptions:
     progress: bool = True
 
 
-def apply_cli_overrides(d: dict, opts: RenderOptions, source: str) -> dict:
-    """Apply ``--set`` pairs, then ``--spp/--width/--height`` to a scene dict (in place)."""
+# (option, nested object of the sensor, its field): what --spp / --width / --height set.
+_SIZE_FIELDS = (("spp", "sampler", "sample_count"), ("width", "film", "width"), ("height", "film", "height"))
+
+
+def _sensor_of(d: dict):
+    return next((v for v in d.values() if isinstance(v, dict) and v.get("type") in ("perspective", "thinlens")),
+                None)
+
+
+def _set_targets(d: dict, keys, sensor) -> dict[str, tuple[str, object]]:
+    """Which ``--set`` keys (already applied to the scene dict ``d``) gave the film's width /
+    height or the sampler's sample_count: ``{option: (dotted key of the field, value)}``. A key
+    may name the field itself or the film / sampler object that holds it."""
+    from .scene_loader import FILM_PLUGINS, SAMPLER_PLUGINS
+
+    types = {"film": FILM_PLUGINS, "sampler": SAMPLER_PLUGINS}
+    children = {kind: next((v for v in sensor.values() if isinstance(v, dict) and v.get("type") in t), None)
+                for kind, t in types.items()}
+    found = {}
+    for key in keys:
+        parts = [p for p in re.split(r"\.|\[(\d+)\]", key) if p]
+        chain = [d]
+        try:
+            for p in parts:
+                chain.append(chain[-1][int(p)] if isinstance(chain[-1], list) else chain[-1][p])
+        except (KeyError, IndexError, TypeError, ValueError):
+            continue
+        for opt, kind, field in _SIZE_FIELDS:
+            child = children[kind]
+            if child is None:
+                continue
+            if len(chain) >= 2 and chain[-2] is child and parts[-1] == field:
+                found[opt] = (key, chain[-1])
+            elif chain[-1] is child and field in child:
+                found[opt] = (f"{key}.{field}", child[field])
+    return found
+
+
+def apply_cli_overrides(d: dict, opts: RenderOptions, source: str, config: dict | None = None,
+                        applied=(), prefix: str = "", warnings: list | None = None) -> dict:
+    """Apply ``--set`` pairs, then the image size and samples, to a scene dict (in place).
+
+    Precedence, highest first: ``--spp`` / ``--width`` / ``--height``; ``--set`` on the scene;
+    ``config`` (a run config's ``render.spp/width/height``: ``{option: (value, from_set)}``,
+    ``from_set`` when a ``--set render.*`` gave it); the scene's own values. ``applied`` are
+    ``--set`` keys already applied to ``d`` (an inline scene's); ``prefix`` is how the user wrote
+    them (``scene.``). Each ``--set`` that loses adds a line to ``warnings``."""
     apply_overrides(d, opts.overrides, source)
-    sensor = next((v for v in d.values() if isinstance(v, dict) and v.get("type") in ("perspective", "thinlens")),
-                  None)
-    if sensor is not None:  # film and sampler under whatever key they have (Mitsuba takes any)
-        if opts.spp is not None:
-            sensor_child(sensor, "sampler")["sample_count"] = opts.spp
-        for k in ("width", "height"):
-            val = getattr(opts, k)
-            if val is not None:
-                sensor_child(sensor, "film")[k] = val
+    sensor = _sensor_of(d)
+    if sensor is None:
+        return d
+    targets = _set_targets(d, [*(opts.overrides or {}), *applied], sensor)
+    for opt, kind, field in _SIZE_FIELDS:
+        flag = getattr(opts, opt)
+        cfg_val, cfg_from_set = (config or {}).get(opt, (None, False))
+        lost = []  # (the --set that loses, to what)
+        if flag is not None:
+            value, winner = flag, f"--{opt} {flag}"
+            if opt in targets:
+                lost.append(f"{prefix}{targets[opt][0]}={targets[opt][1]}")
+        elif opt in targets:
+            value, winner = None, f"--set {prefix}{targets[opt][0]}={targets[opt][1]}"
+        else:
+            value, winner = cfg_val, None
+        if cfg_from_set and cfg_val is not None and winner is not None:
+            lost.append(f"render.{opt}={cfg_val}")
+        for what in lost:
+            if warnings is not None:
+                warnings.append(f"--set {what} is overridden by {winner}")
+        if value is not None:
+            sensor_child(sensor, kind)[field] = value
     return d
 
 
@@ -86,9 +146,11 @@ def prepare(config: str, opts: RenderOptions):
 
     path = resolve_config_path(config)
     raw = read_config_file(path)
+    warnings: list[str] = []  # --set values that lose to a higher precedence (see apply_cli_overrides)
     if not is_run_config(raw):
-        d = apply_cli_overrides(raw, opts, path)
+        d = apply_cli_overrides(raw, opts, path, warnings=warnings)
         scene = load_scene_dict(d, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
+        scene.warnings[:0] = warnings
         return path, scene, (lambda sc, tr: PathTracer(sc, tr)), {"scene": d}, "plain", opts.seed or 0
     run_over, scene_over = {}, {}
     for k, v in (opts.overrides or {}).items():
@@ -97,10 +159,18 @@ def prepare(config: str, opts: RenderOptions):
     cfg = parse_run_config(raw, path)
     sd, scene_src, base_dir = resolve_scene_ref(cfg, path)
     r = cfg.render
-    sopts = RenderOptions(spp=opts.spp or r.spp, width=opts.width or r.width, height=opts.height or r.height,
+    # render.spp/width/height are config values: --set on the scene beats them, flags beat both.
+    sopts = RenderOptions(spp=opts.spp, width=opts.width, height=opts.height,
                           overrides={k[len("scene."):]: v for k, v in scene_over.items()})
-    sd = apply_cli_overrides(sd, sopts, scene_src)
+    inline = [k[len("scene."):] for k in run_over if k.startswith("scene.")]
+    sd = apply_cli_overrides(sd, sopts, scene_src, applied=inline, prefix="scene.", warnings=warnings,
+                             config={o: (getattr(r, o), f"render.{o}" in run_over) for o in ("spp", "width", "height")})
     scene = load_scene_dict(sd, source=scene_src, base_dir=base_dir)
+    scene.warnings[:0] = warnings
+    if isinstance(raw.get("render"), dict):  # the resolved config renders as this run did
+        for o in ("spp", "width", "height"):
+            if raw["render"].get(o) is not None:
+                raw["render"][o] = getattr(scene, o)
     try:
         styles = {name: make_style(sdict, f"styles.{name}", name) for name, sdict in cfg.styles.items()}
         styleset = StyleSet(scene, styles, [BindingSpec(**b.model_dump()) for b in cfg.bindings],
