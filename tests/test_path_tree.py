@@ -107,7 +107,7 @@ def test_occurrence_counts_the_material_on_the_branch():
                  "emitter": {"type": "area", "radiance": 0.5}},
          "integrator": {"type": "path", "max_depth": 4, "rr_depth": 100}}
     s = load_scene_dict(d)
-    it = tree(s, {"p": {"type": "probe_all"}}, [{"bsdf": "boxmat", "style": "p"}])
+    it = tree(s, {"p": {"type": "probe_all"}}, [{"shape": "box", "style": "p"}])
     it.render(2, 0)
     r = collected("p")
     # Every vertex (and every light-sampled emitter point) is the box's material.
@@ -133,6 +133,28 @@ def test_path_state_flags_reach_later_vertices(then, expect_p, expect_q):
         # Every later vertex (the wall, and the mirror when seen again) uses q; none at depth 0.
         assert np.all(q["depth"] >= 1) and np.all(q["flags"] == 2)  # switched to style index 1
         assert np.any((q["material_id"] == 1) & (q["depth"] == 1))
+
+
+@pytest.mark.parametrize("then", ["enable", "switch"])
+def test_a_later_binding_reenables_paths_that_an_earlier_one_disabled(then):
+    """Camera -> mirror (styled, then: disable) -> wall (then: enable / switch) -> mirror again:
+    the second mirror vertex is styled again. Every child of the first mirror vertex is disabled,
+    which must not send them to the plain tracer (the cached side re-enables them too)."""
+    s = mirror_scene()
+    wall = {"bsdf": "wall_mat", "style": "identity", "then": then}
+    if then == "switch":
+        wall["switch"] = "q"
+    it = tree(s, {"p": {"type": "probe_all"}, "q": {"type": "probe_all"}},
+              [{"bsdf": "mirror_mat", "style": "p", "then": "disable"}, wall], inner=(16, 1))
+    it.render(1, 0)
+    p, q = collected("p"), collected("q")
+    later = q if then == "switch" else p
+    deep = later["depth"] >= 2 if later else np.zeros(0, bool)
+    assert deep.sum() > 0, "no styled vertex after the re-enabling binding"
+    assert np.all(later["material_id"][deep] == 0)
+    assert np.all(later["flags"][deep] == (2 if then == "switch" else 0))
+    # Between the disabling and the re-enabling vertex nothing is styled.
+    assert not np.any(p["depth"] == 1)
 
 
 def test_shape_binding_overrides_the_bsdf_binding():

@@ -21,9 +21,11 @@ Conventions (ARCHITECTURE decision 4, THEORY.md 8.10):
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 from ..interaction import env_mis_weight
+from ..kernels import JIT
 from ..kernels import path_kernels as K
 from ..styles.base import Theta
 from ..styles.estimators import Chebyshev, Direct, PowerSeries, inner_variance
@@ -31,6 +33,80 @@ from . import path_wavefront
 from .path_wavefront import PathTracer, RenderStats, _Timer
 
 SALT_CHILD = 0x7EE
+#: ``max_depth: -1`` (unbounded) as a number of segments, for every integrator of the package.
+UNBOUNDED_DEPTH = 1 << 30
+
+
+def depth_bound(integrator) -> int:
+    """The segment bound of ``integrator.max_depth`` (-1 = unbounded): the one place where every
+    integrator (path tree, training paths, cached render) resolves it."""
+    return integrator.max_depth if integrator.max_depth >= 0 else UNBOUNDED_DEPTH
+
+
+@nb.njit(**JIT)
+def _shading_normals(tri, b1, b2, d, geo):
+    """Shading normals (n, 3) at barycentrics (b1, b2) of triangles ``tri`` seen along ``d``: the
+    kernels' own ``surface`` and the two-sided flip of ``store_vertex``, so a light-sampled emitter
+    point gets the normal a BSDF hit at the same point would."""
+    (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip, shape_material, mat_twosided,
+     tri_emitter, tri_flat) = geo
+    n = tri.shape[0]
+    out = np.empty((n, 3))
+    for i in range(n):
+        px, py, pz, nx, ny, nz, cos_o, sh, m, e = K.surface(
+            tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
+            tri_emitter, tri[i], b1[i], b2[i], d[i, 0], d[i, 1], d[i, 2])
+        if mat_twosided[m] and cos_o < 0.0:
+            nx, ny, nz = -nx, -ny, -nz
+        out[i, 0], out[i, 1], out[i, 2] = nx, ny, nz
+    return out
+
+
+def barycentrics(tri_p: np.ndarray, tri: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(b1, b2) of points y (n, 3) on triangles ``tri`` (n,) (least squares in the plane)."""
+    a = tri_p[tri, 0]
+    e1, e2, r = tri_p[tri, 1] - a, tri_p[tri, 2] - a, y - a
+    d11, d12, d22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    r1, r2 = (r * e1).sum(1), (r * e2).sum(1)
+    det = d11 * d22 - d12 * d12
+    det = np.where(det != 0.0, det, 1.0)
+    return (d22 * r1 - d12 * r2) / det, (d11 * r2 - d12 * r1) / det
+
+
+def theta_field(f, sc, sel, depth, p, normal, wo, tri, b1, b2, mat, shape, flags, occ, pixel):
+    """One theta field at the rows ``sel`` of a set of vertices: the single definition used at
+    BSDF hits, light-sampled emitter points and cache records.
+
+    p, normal, wo : (n, 3) position, shading normal (facing the viewer for two-sided materials),
+    unit direction to the previous vertex ; tri, b1, b2 : (n,) triangle and barycentrics (uv is
+    interpolated there) ; mat, shape : (n,) ; flags : (n,) path state written by *earlier*
+    vertices (before this vertex's own ``then:``) or None ; occ : (n,) times the vertex's material
+    occurs on the branch, this vertex included, or None ; pixel : (n, 2) or None."""
+    if f == "position":
+        return p[sel]
+    if f == "normal":
+        return normal[sel]
+    if f == "wo":
+        return wo[sel]
+    if f == "uv":
+        uv = sc.tri_uv[tri[sel]]
+        c1, c2 = b1[sel, None], b2[sel, None]
+        return (1 - c1 - c2) * uv[:, 0] + c1 * uv[:, 1] + c2 * uv[:, 2]
+    if f == "shape_id":
+        return shape[sel]
+    if f == "material_id":
+        return mat[sel]
+    if f == "depth":
+        return np.full(len(sel), depth)
+    if f == "first_hit":
+        return np.full(len(sel), depth == 0)
+    if f == "occurrence":
+        return occ[sel]
+    if f == "flags":
+        return flags[sel]
+    if f == "pixel":
+        return pixel[sel]
+    return None  # aux_frame, lifted_s: slots for feature lines and tone
 
 
 class PathState:
@@ -109,10 +185,12 @@ class PathTreeIntegrator(PathTracer):
         return (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.zeros(n, np.int64))
 
     def _may_style(self, ps) -> bool:
-        """False when no vertex of these paths can be styled (no styles, or all disabled)."""
-        if not self.styleset.active:
+        """False when no vertex of these paths can be styled: no styles, or every path disabled
+        and no binding that could enable it again (``then: enable`` / ``then: switch``)."""
+        ss = self.styleset
+        if not ss.active:
             return False
-        return ps.flags is None or bool(np.any(ps.flags != -1))
+        return ps.flags is None or ss.can_reenable or bool(np.any(ps.flags != -1))
 
     # -- theta --------------------------------------------------------------------------------
     def theta(self, needs, n, get) -> Theta:
@@ -123,34 +201,17 @@ class PathTreeIntegrator(PathTracer):
             self.theta_computed[f] = self.theta_computed.get(f, 0) + 1
         return Theta(n, fields)
 
-    def _vertex_field(self, f, sel, depth, p, frame, d, tri, u, v, mat, shape, ps):
-        sc = self.scene
-        if f == "position":
-            return p[sel]
-        if f == "normal":
-            return frame[sel, 2]
-        if f == "wo":
-            return -d[sel]
-        if f == "uv":
-            t = tri[sel]
-            uv = sc.tri_uv[t]
-            b1, b2 = u[sel, None], v[sel, None]
-            return (1 - b1 - b2) * uv[:, 0] + b1 * uv[:, 1] + b2 * uv[:, 2]
-        if f == "shape_id":
-            return shape[sel]
-        if f == "material_id":
-            return mat[sel]
-        if f == "depth":
-            return np.full(len(sel), depth)
-        if f == "first_hit":
-            return np.full(len(sel), depth == 0)
+    def _vertex_field(self, f, sel, depth, p, frame, d, tri, u, v, mat, shape, ps, flags_in=None):
+        """Theta field ``f`` at rows ``sel`` of a wavefront's BSDF hits (:func:`theta_field`);
+        ``flags_in`` : the path state before these vertices' own update (default ``ps.flags``)."""
+        flags = ps.flags if flags_in is None else flags_in
+        occ = None
         if f == "occurrence":
-            return ps.occ[sel, mat[sel]]
-        if f == "flags":
-            return ps.flags[sel]
-        if f == "pixel":
-            return ps.pixel[sel]
-        return None  # aux_frame, lifted_s: slots for feature lines and tone
+            occ = np.zeros(len(mat), np.int64)
+            occ[sel] = ps.occ[sel, mat[sel]]
+        wo = -d if f == "wo" else None
+        return theta_field(f, self.scene, sel, depth, p, frame[:, 2] if f == "normal" else None, wo, tri, u, v, mat,
+                           shape, flags, occ, ps.pixel)
 
     # -- samples --------------------------------------------------------------------------------
     def path_state(self, pixel: np.ndarray, key: np.ndarray) -> PathState:
@@ -192,7 +253,7 @@ class PathTreeIntegrator(PathTracer):
         st = self.stats
         ss = self.styleset
         integ = sc.integrator
-        max_depth = integ.max_depth if integ.max_depth >= 0 else 1 << 30
+        max_depth = depth_bound(integ)
         n = len(o)
         value = np.zeros((n, 3))
         slot = np.arange(n)
@@ -236,13 +297,16 @@ class PathTreeIntegrator(PathTracer):
                 plain_em = np.nonzero((emit >= 0) & (sid < 0))[0]
                 value[slot[plain_em]] += beta[plain_em] * (w_b[plain_em, None] * le[plain_em])
 
-            # Path state written here holds for the later vertices (children included).
+            # Path state written here holds for the later vertices (children included); theta sees
+            # the state before it (what earlier vertices wrote), as at emitter points and in records.
+            flags_in = None
             if ps.flags is not None and ss.any_flags:
+                flags_in = ps.flags.copy() if len(styled) else None
                 ps.flags[hit] = ss.update_flags(mat[hit], shape[hit], ps.flags[hit])
 
             if len(styled):
                 Ls = self._styled(styled, sid[styled], depth, p, ng, frame, wo_l, mat, shape, emit, le, w_b,
-                                  d, hits, key, root, ps)
+                                  d, hits, key, root, ps, flags_in)
                 value[slot[styled]] += beta[styled] * Ls
             if depth + 1 >= max_depth:
                 break
@@ -303,29 +367,17 @@ class PathTreeIntegrator(PathTracer):
             style = ss.styles[k]
 
             def get(f, g=g, i=i):
-                if f == "position":
-                    return y[i]
-                if f == "normal":
-                    return sc.tri_ng[t[g]]
-                if f == "wo":
-                    return -sd[i]
-                if f == "uv":
-                    return sc.tri_uv[t[g]].mean(axis=1)
-                if f == "shape_id":
-                    return shape[g]
-                if f == "material_id":
-                    return mat[g]
-                if f == "depth":
-                    return np.full(len(g), depth)
-                if f == "first_hit":
-                    return np.zeros(len(g), bool)
-                if f == "occurrence":
-                    return ps.occ[i, mat[g]] + 1
-                if f == "flags":
-                    return ps.flags[i]
-                if f == "pixel":
-                    return ps.pixel[i]
-                return None
+                # The emitter point as a vertex of its own (theta_field), reached along sd.
+                if f in ("normal", "uv"):
+                    b1, b2 = barycentrics(sc.tri_p, t[g], y[i])
+                    if f == "uv":
+                        return theta_field(f, sc, np.arange(len(g)), depth, None, None, None, t[g], b1, b2, None, None,
+                                           None, None, None)
+                    return _shading_normals(t[g], b1, b2, np.ascontiguousarray(sd[i]), sc.geo)
+                occ = ps.occ[i, mat[g]] + 1 if f == "occurrence" else None
+                return theta_field(f, sc, np.arange(len(g)), depth, y[i], None, -sd[i], t[g], None, None, mat[g], shape[g],
+                                   None if ps.flags is None else ps.flags[i], occ,
+                                   None if ps.pixel is None else ps.pixel[i])
 
             th = self.theta(style.required_fields(), len(g), get)
             le[i] = style(le[i], th)
@@ -333,11 +385,12 @@ class PathTreeIntegrator(PathTracer):
                 K.count_into(self._extra["style_evals"], root[i])
         return le
 
-    def _styled(self, sel, sid, depth, p, ng, frame, wo_l, mat, shape, emit, le, w_b, d, hits, key, root, ps):
+    def _styled(self, sel, sid, depth, p, ng, frame, wo_l, mat, shape, emit, le, w_b, d, hits, key, root, ps,
+                flags_in=None):
         """L(v) - w_light g(Le) at styled vertices ``sel`` of the current wavefront, (m, 3)."""
         sc = self.scene
         integ = sc.integrator
-        max_depth = integ.max_depth if integ.max_depth >= 0 else 1 << 30
+        max_depth = depth_bound(integ)
         out = np.zeros((len(sel), 3))
         for k in np.unique(sid):
             gi = np.nonzero(sid == k)[0]
@@ -345,7 +398,7 @@ class PathTreeIntegrator(PathTracer):
             style = self.styleset.styles[k]
             th = self.theta(style.required_fields(), len(v),
                             lambda f, v=v: self._vertex_field(f, v, depth, p, frame, d, hits.tri, hits.u, hits.v,
-                                                              mat, shape, ps))
+                                                              mat, shape, ps, flags_in))
             r = root[v]
             if depth + 1 >= max_depth:
                 # No further bounce: I = Le exactly, one evaluation.

@@ -100,12 +100,17 @@ class StyleSet:
                 self.shape_style[s_i] = self.global_style
         self.stylize_emitters = stylize_emitters
         self.any_flags = bool(np.any(self.mat_act) or np.any(self.shape_act))
+        # A later vertex can end ``then: disable`` (``then: enable`` / ``then: switch``): a disabled
+        # path may be styled again further down.
+        self.can_reenable = bool(np.any(np.isin(self.mat_act, (ACT_ENABLE, ACT_SWITCH)))
+                                 or np.any(np.isin(self.shape_act, (ACT_ENABLE, ACT_SWITCH))))
 
     @property
     def active(self) -> bool:
         """True if any vertex can be styled."""
         return bool(np.any(self.mat_style >= 0) or np.any(self.shape_style >= 0) or self.global_style >= 0
-                    or np.any(self.mat_switch[self.mat_act == ACT_SWITCH] >= 0))
+                    or np.any(self.mat_switch[self.mat_act == ACT_SWITCH] >= 0)
+                    or np.any(self.shape_switch[self.shape_act == ACT_SWITCH] >= 0))
 
     def needs(self) -> frozenset[str]:
         out: set[str] = set()
