@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -133,11 +135,49 @@ def default_out(config_path: str) -> str:
     return os.path.join("runs", stem, stamp, "render.exr")
 
 
+class _PlainScene:
+    """The integrator factory of a bare scene (the plain path tracer). A bare scene is also a
+    run config without styles, which is what ``train`` and ``render --mode cached`` take: ``cfg``
+    and ``styleset`` give it, with the run-config sections (``training.*``, ``cached.*``, ...)
+    that ``--set`` gave (``run_overrides``)."""
+
+    def __init__(self, scene, scene_dict: dict, run_overrides: dict, path: str):
+        self.scene, self.scene_dict, self.run_overrides, self.path = scene, scene_dict, run_overrides, path
+
+    def __call__(self, sc, tr):
+        return PathTracer(sc, tr)
+
+    @functools.cached_property
+    def run_dict(self) -> dict:
+        return apply_overrides({"scene": self.scene_dict}, self.run_overrides, self.path, create=True)
+
+    @functools.cached_property
+    def cfg(self):
+        from .run_config import parse_run_config
+
+        return parse_run_config(self.run_dict, self.path)
+
+    @functools.cached_property
+    def styleset(self):
+        from .styles.binding import StyleSet
+
+        return StyleSet(self.scene, {}, [], None)
+
+
+def run_sections() -> set[str]:
+    """Top-level keys of a run config other than ``scene``: on a bare scene, ``--set`` keys that
+    start with one of these address its run config (as ``train`` reads them), not the scene."""
+    from .run_config import RunConfig
+
+    return set(RunConfig.model_fields) - {"scene"}
+
+
 def prepare(config: str, opts: RenderOptions):
     """Resolve a config into (path, scene, integrator factory, resolved dicts, mode, seed).
 
     A run config (top-level ``scene``) renders with the SRE path tree; a bare scene with the
-    plain path tracer. ``--set`` keys address the run config; ``scene.*`` keys reach into a
+    plain path tracer (its factory also gives the scene as a run config without styles, see
+    :class:`_PlainScene`). ``--set`` keys address the run config; ``scene.*`` keys reach into a
     scene referenced by path."""
     from .integrators import PathTreeIntegrator
     from .run_config import is_run_config, parse_run_config, resolve_scene_ref
@@ -148,10 +188,16 @@ def prepare(config: str, opts: RenderOptions):
     raw = read_config_file(path)
     warnings: list[str] = []  # --set values that lose to a higher precedence (see apply_cli_overrides)
     if not is_run_config(raw):
-        d = apply_cli_overrides(raw, opts, path, warnings=warnings)
+        sections = run_sections()
+        over = opts.overrides or {}
+        run_over = {k: v for k, v in over.items() if re.split(r"[.\[]", k)[0] in sections}
+        sopts = dataclasses.replace(opts, overrides={k: v for k, v in over.items() if k not in run_over})
+        d = apply_cli_overrides(raw, sopts, path, warnings=warnings)
         scene = load_scene_dict(d, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
         scene.warnings[:0] = warnings
-        return path, scene, (lambda sc, tr: PathTracer(sc, tr)), {"scene": d}, "plain", opts.seed or 0
+        make = _PlainScene(scene, d, run_over, path)
+        resolved = {"run": make.run_dict, "scene": d} if run_over else {"scene": d}
+        return path, scene, make, resolved, "plain", opts.seed or 0
     run_over, scene_over = {}, {}
     for k, v in (opts.overrides or {}).items():
         (scene_over if k.startswith("scene.") and not isinstance(raw.get("scene"), dict) else run_over)[k] = v
@@ -204,6 +250,10 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
         raise ConfigError(f"output must end in .exr, got {opts.out!r}", "--out")
     t_load = time.perf_counter()
     path, scene, make_integrator, resolved, mode, seed = prepare(config, opts)
+    if integrator_hook is None and getattr(make_integrator, "run_overrides", None):
+        k = next(iter(make_integrator.run_overrides))
+        raise ConfigError("a run-config setting: a plain render of a scene does not read it (it goes with train "
+                          "and --mode cached, or in a run config)", k, "--set")
     out = opts.out or default_out(path)
     tracer = EmbreeTracer(scene, threads=opts.threads)
     t_load = time.perf_counter() - t_load

@@ -120,3 +120,22 @@ def test_exact_curves_extend_robustly_past_their_last_point():
     slope = np.log(0.05 / 0.09) / np.log(4.0 / 1.5)  # from the latest point at most half as long
     assert exact_at(three, 8.0) == pytest.approx(0.05 * 2.0 ** slope)
     assert 0.0 < exact_at(curve([(0.010, 0.3), (0.0100001, 1e-9)]), 1e3) < np.inf
+
+
+def test_cached_render_of_a_bare_builtin_scene(tmp_path, capsys):
+    """`train` takes a bare scene (a run config without styles); so does `render --mode cached`,
+    with the run-config sections (here cached.gather) given by --set."""
+    run = tmp_path / "cb"
+    assert main(["train", "cornell-box", "--set", "training.iterations=2", "--out", str(run)] + TINY) == 0
+    ck = str(run / "checkpoints" / "step-000000002.ckpt")
+    out = tmp_path / "c.exr"
+    assert main(["render", "cornell-box", "--mode", "cached", "--checkpoint", ck, "--set", "cached.gather=0",
+                 "--spp", "1", "--width", "8", "--height", "8", "--out", str(out), "--no-progress"]) == 0
+    r = json.loads((tmp_path / "c.report.json").read_text())
+    assert r["mode"] == "cached" and r["cached"]["step"] == 2 and r["cached"]["gather"] == 0
+    assert r["counters"]["nan_caught"] == 0 and max(r["image_mean_rgb"]) > 0
+    # A plain render has no run-config sections: refused in one line, not ignored.
+    capsys.readouterr()
+    assert main(["render", "cornell-box", "--set", "cached.gather=0", "--spp", "1", "--width", "4", "--height",
+                 "4", "--out", str(tmp_path / "p.exr"), "--no-progress"]) == 2
+    assert "cached.gather: a run-config setting" in capsys.readouterr().err
