@@ -183,13 +183,25 @@ class NeuralRadianceCache:
         self._ema_dirty = True
 
 
+def _plain(o):
+    """``o`` with numpy scalars and arrays made Python values, so that the checkpoint holds only
+    what ``torch.load(weights_only=True)`` accepts (tensors, numbers, strings, containers)."""
+    if isinstance(o, dict):
+        return {k: _plain(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return type(o)(_plain(v) for v in o)
+    if isinstance(o, (np.ndarray, np.generic)):
+        return o.tolist()
+    return o
+
+
 def save_checkpoint(path: str, cache: NeuralRadianceCache, scene_hash: str, config: dict, extra: dict | None = None):
     """Write a checkpoint atomically: network, optimiser, EMA, feature spec, scene hash, config."""
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
     tmp = path + ".tmp"
-    torch.save({**cache.state(), "scene_hash": scene_hash, "config": config, "extra": extra or {},
-                "format": "nlnrc-style-cache-1"}, tmp)
+    torch.save(_plain({**cache.state(), "scene_hash": scene_hash, "config": config, "extra": extra or {},
+                       "format": "nlnrc-style-cache-1"}), tmp)
     os.replace(tmp, path)
 
 
@@ -199,7 +211,7 @@ def load_checkpoint(path: str, spec: FeatureSpec | None = None, scene_hash: str 
     if not os.path.isfile(path):
         raise ConfigError("checkpoint not found", source=path)
     try:
-        st = torch.load(path, map_location="cpu", weights_only=False)
+        st = torch.load(path, map_location="cpu", weights_only=True)  # plain types and tensors only: loading runs no code
     except Exception as e:  # corrupt or foreign file
         raise ConfigError(f"cannot read checkpoint: {e}", source=path) from None
     if not isinstance(st, dict) or st.get("format") != "nlnrc-style-cache-1":
