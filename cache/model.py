@@ -196,13 +196,15 @@ def _plain(o):
 
 
 def save_checkpoint(path: str, cache: NeuralRadianceCache, scene_hash: str, config: dict, extra: dict | None = None):
-    """Write a checkpoint atomically: network, optimiser, EMA, feature spec, scene hash, config."""
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    tmp = path + ".tmp"
-    torch.save(_plain({**cache.state(), "scene_hash": scene_hash, "config": config, "extra": extra or {},
-                       "format": "nlnrc-style-cache-1"}), tmp)
-    os.replace(tmp, path)
+    """Write a checkpoint atomically: network, optimiser, EMA, feature spec, scene hash, config.
+
+    Through :func:`~nlnrc_style.outputs.atomic_path`: a write that fails half-way leaves the
+    previous file as it was and no temporary file (``path + ".tmp"`` was left behind)."""
+    from nlnrc_style.outputs import atomic_path
+
+    with atomic_path(path) as tmp:
+        torch.save(_plain({**cache.state(), "scene_hash": scene_hash, "config": config, "extra": extra or {},
+                           "format": "nlnrc-style-cache-1"}), tmp)
 
 
 def load_checkpoint(path: str, spec: FeatureSpec | None = None, scene_hash: str | None = None,
