@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import tempfile
+import time
 from contextlib import contextmanager
 
 import numpy as np
@@ -132,6 +134,73 @@ def write_text(path: str, text: str) -> None:
     with atomic_path(path) as tmp:
         with open(tmp, "w") as f:
             f.write(text)
+
+
+def progress_bar(total: int, desc: str, unit: str = "it", initial: int = 0, unit_scale: bool = False,
+                 stream=None, lines: int = 10):
+    """The progress display of every command, on ``stream`` (default: standard error).
+
+    On a terminal, a tqdm bar redrawn in place. On anything else (CI, a log file, a pipe), where
+    a redrawn bar is thousands of carriage-return updates, a :class:`PlainProgress`: about
+    ``lines`` plain lines in all. Both have tqdm's ``update``, ``set_postfix`` and ``close``."""
+    stream = sys.stderr if stream is None else stream
+    isatty = getattr(stream, "isatty", None)
+    try:
+        tty = bool(isatty()) if isatty is not None else False
+    except (ValueError, OSError):  # a closed stream
+        tty = False
+    if tty:
+        from tqdm import tqdm
+
+        return tqdm(total=total, initial=initial, desc=desc, unit=unit, unit_scale=unit_scale, file=stream,
+                    dynamic_ncols=True, leave=False)
+    return PlainProgress(total, desc, unit, initial, unit_scale, stream, lines)
+
+
+class PlainProgress:
+    """Progress as plain lines (no carriage returns): one each time another ``1/lines`` of the
+    total is done, and one on ``close`` (``100%``, or where it stopped), e.g.
+    ``render x.yaml: 40% (26.2k/65.5k spl, 1.3 s, 20.1k spl/s)``."""
+
+    def __init__(self, total, desc, unit="it", initial=0, unit_scale=False, stream=None, lines=10):
+        self.total, self.desc, self.unit, self.unit_scale = total, desc, unit, unit_scale
+        self.n = self.initial = initial
+        self.stream = sys.stderr if stream is None else stream
+        self.step = max(total, 1) / max(lines, 1)
+        self.next = (int(initial / self.step) + 1) * self.step
+        self.postfix = ""
+        self.closed = False
+        self.t0 = time.perf_counter()
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        if self.n >= self.next and self.n < self.total:
+            self._line()
+            self.next = (int(self.n / self.step) + 1) * self.step
+
+    def set_postfix(self, **kw) -> None:
+        self.postfix = ", ".join(f"{k}={v}" for k, v in kw.items())
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self._line(" (stopped)" if self.n < self.total else "")
+
+    def _fmt(self, x: float) -> str:
+        if not self.unit_scale:
+            return f"{x:.0f}" if float(x).is_integer() else f"{x:.3g}"
+        from tqdm import tqdm
+
+        return tqdm.format_sizeof(x)
+
+    def _line(self, note: str = "") -> None:
+        dt = time.perf_counter() - self.t0
+        rate = (self.n - self.initial) / dt if dt > 0 else 0.0
+        pct = 100.0 * self.n / self.total if self.total else 100.0
+        extra = f", {self.postfix}" if self.postfix else ""
+        self.stream.write(f"{self.desc}: {pct:.0f}% ({self._fmt(self.n)}/{self._fmt(self.total)} {self.unit}, "
+                          f"{dt:.1f} s, {self._fmt(rate)} {self.unit}/s{extra}){note}\n")
+        self.stream.flush()
 
 
 def _json_default(o):

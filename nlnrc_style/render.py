@@ -16,7 +16,7 @@ import yaml
 from . import __version__
 from .errors import ConfigError
 from .integrators import PathTracer, RenderStats
-from .outputs import write_exr, write_json, write_png, write_text
+from .outputs import progress_bar, write_exr, write_json, write_png, write_text
 from .scene_loader import apply_overrides, load_scene_dict, read_config_file, sensor_child
 from .tracing import EmbreeTracer
 
@@ -264,11 +264,8 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
         log(f"warning: {w}")
     stats = RenderStats()
     bar = None
-    if opts.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=total, unit="spl", unit_scale=True, desc=f"render {os.path.basename(path)}",
-                   dynamic_ncols=True, leave=False)
+    if opts.progress:  # a bar on a terminal, a few plain lines in a log
+        bar = progress_bar(total=total, desc=f"render {os.path.basename(path)}", unit="spl", unit_scale=True)
     extra_report = {}
     if integrator_hook is not None:
         pt, mode, extra_report = integrator_hook(scene, tracer, make_integrator, mode)

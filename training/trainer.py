@@ -20,7 +20,7 @@ import torch
 from cache.features import FeatureSpec
 from cache.model import NeuralRadianceCache, load_checkpoint, save_checkpoint
 from nlnrc_style.integrators import NRCSampler
-from nlnrc_style.outputs import atomic_path
+from nlnrc_style.outputs import atomic_path, progress_bar
 
 from .session import Session
 
@@ -119,10 +119,8 @@ class Trainer:
         t = self.s.side.training
         target = iterations if iterations is not None else t.iterations
         bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=target, initial=self.iteration, desc="train", unit="it", dynamic_ncols=True, leave=False)
+        if progress:  # a bar on a terminal, a few plain lines in a log
+            bar = progress_bar(total=target, desc="train", unit="it", initial=self.iteration)
         try:
             while self.iteration < target:
                 row = self.iterate()
