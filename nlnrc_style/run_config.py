@@ -54,6 +54,9 @@ class PowerSeriesConfig(_Model):
     oversample: int = Field(2, ge=1)
     pilot: int = Field(2, ge=1)
     floor: float = Field(1e-3, gt=0)
+    #: Guard: a node whose series samples' mean m has |m - b| >= radius * b (at or past the
+    #: series' radius of convergence about the pilot b) falls back to direct application.
+    radius: float = Field(0.9, gt=0, le=1)
 
 
 class ExactConfig(_Model):

@@ -9,13 +9,17 @@ are applied to the prediction, L(v) = g(I(v); theta_v).
 
 * :meth:`NRCSampler.training_paths` traces full paths (no Russian roulette) from random pixels
   and returns, per vertex, the cache inputs and the ingredients of the bootstrapped target
-  T_i = Le_i + D_i + E_i + beta_{i+1} (G_{i+1} - (1 - w_{i+1}) g_{i+1}(Le_{i+1})), with D the
-  light-sampling estimate (the emitter's style applied to its radiance), E escaped environment
+  T_i = Le_i + D_i + E_i + beta_{i+1} (G_{i+1} - (1 - w_{i+1}) c_{i+1}(Le_{i+1})), with D the
+  light-sampling estimate (c(Le): the emitter's style applied to its radiance, or Le without
+  ``stylize_emitters``), E escaped environment
   light, G = g(cache(v_{i+1})) and w the MIS weight of BSDF sampling for v_{i+1}'s emission
   (the control-variate convention of the path tree).
 * :class:`CachedIntegrator` traces delta-specular chains explicitly, gathers K one-bounce
   samples at the first rough vertex (roughness > 0.05) with the cache at the next vertex, applies
-  the style there and propagates back up the chain.
+  the style there and propagates back up the chain. A *styled* smooth vertex of a chain (glass,
+  mirror) runs the exact side's estimator over its N_d continuations (``exact.inner_samples``),
+  as the path tree does, instead of applying g to one sample: both sides then estimate the same
+  g(I) there (with ``direct`` both converge to it as N_d grows).
 """
 
 from __future__ import annotations
@@ -28,10 +32,11 @@ from .. import rng
 from ..interaction import env_mis_weight
 from ..kernels import path_kernels as K
 from ..styles.base import Theta
-from .path_tree import PathTreeIntegrator
+from .path_tree import UNBOUNDED_DEPTH, PathTreeIntegrator, depth_bound
 from .path_wavefront import _Timer
 
 ROUGH = 0.05
+SALT_SMOOTH = 0x5400
 
 
 @dataclass
@@ -138,6 +143,11 @@ class NRCSampler(PathTreeIntegrator):
             out[g] = s(I[g], Theta(len(g), {f: sub.theta_get(f) for f in s.required_fields()}))
         return out
 
+    def cv_emission(self, style: np.ndarray, le: np.ndarray, rec: VertexRecords) -> np.ndarray:
+        """c(Le) of the control-variate term: what light sampling returns for this emission, g(Le)
+        with ``stylize_emitters`` (NL-NRC) and Le without (the path tree's rule)."""
+        return self.apply_styles(style, le, rec) if self.styleset.stylize_emitters else le
+
     # -- training paths -----------------------------------------------------------------------
     def training_paths(self, n_paths: int, seed: int, iteration: int) -> TrainingPaths:
         """Trace ``n_paths`` full paths from uniformly random pixels (no Russian roulette)."""
@@ -147,7 +157,11 @@ class NRCSampler(PathTreeIntegrator):
         st = self.stats = RenderStats()
         cam = sc.camera
         integ = sc.integrator
-        max_depth = integ.max_depth if integ.max_depth >= 0 else 16
+        max_depth = depth_bound(integ)
+        # Unbounded paths end by Russian roulette from rr_depth, as in the path tree (a target of a
+        # path that roulette ended is Le + D, and survivors' beta is divided by the survival
+        # probability: still unbiased). Bounded paths run to the bound without it.
+        rr = max_depth == UNBOUNDED_DEPTH
         n_pix = sc.width * sc.height
         # Random pixels: a counter-based stream of the iteration.
         ikey = rng.path_keys(seed ^ 0x5EED, np.arange(n_paths), np.full(n_paths, iteration))
@@ -204,7 +218,7 @@ class NRCSampler(PathTreeIntegrator):
                               np.arange(len(slot)), np.arange(len(slot)), ps)
                 o, d, bnew, eta, prev_pdf, prev_delta, alive = K.scatter(
                     key, depth, p, ng, frame, wo_l, mat, np.ones((len(slot), 3)), eta, sc.mat_code, sc.mat_prm,
-                    False, sc.extent)
+                    rr and depth + 1 >= integ.rr_depth, sc.extent)
             else:
                 alive = np.zeros(len(slot), bool)
                 bnew = np.zeros((len(slot), 3))
@@ -245,7 +259,7 @@ class NRCSampler(PathTreeIntegrator):
         E[T_i] = I(v_i) at the cache's fixed point; larger lambda propagates multi-bounce light
         without waiting for the cache, at the price of noisier targets."""
         G = self.apply_styles(tp.style, np.maximum(predicted, 0.0), tp.records)
-        g_le = self.apply_styles(tp.style, tp.le, tp.records)
+        g_le = self.cv_emission(tp.style, tp.le, tp.records)
         T = tp.le + tp.direct + tp.escaped
         has = tp.nxt >= 0
         if td_lambda <= 0.0:
@@ -301,7 +315,7 @@ class CachedIntegrator(NRCSampler):
         n = len(o)
         prev_pdf = np.ones(n) if prev_pdf is None else prev_pdf
         prev_delta = np.ones(n, bool) if prev_delta is None else prev_delta
-        max_depth = integ.max_depth if integ.max_depth >= 0 else 16
+        max_depth = depth_bound(integ)
         n_em = len(sc.emitters)
         cam = sc.camera
         out = np.zeros((n, 3))
@@ -332,7 +346,6 @@ class CachedIntegrator(NRCSampler):
         if depth + 1 < max_depth:
             rough = sc.mat_roughness[mat[hit]] > ROUGH
             gi = hit[rough]
-            si = hit[~rough]
             if len(gi) and self.gather > 0:
                 I[rough] += self._gather(gi, depth, p, ng, frame, wo_l, mat, key, root, ps)
             elif len(gi):
@@ -341,23 +354,58 @@ class CachedIntegrator(NRCSampler):
                     sub = rec if len(gi) == len(hit) else rec.take(np.nonzero(rough)[0])
                     I[rough] = np.maximum(np.asarray(self.cache.query(sub), dtype=np.float64), 0.0)
                 self.cache_queries += len(gi)
-            if len(si):
-                I[~rough] += self._continue(si, depth, p, ng, frame, wo_l, mat, key, root, ps)
+            smooth = np.nonzero(~rough)[0]
+            plain = smooth[style[smooth] < 0]
+            if len(plain):
+                I[plain] += self._continue(hit[plain], depth, p, ng, frame, wo_l, mat, key, root, ps)
+        else:
+            smooth = plain = np.zeros(0, np.int64)
         L_hit = self.apply_styles(style, I, rec)
-        # Light sampling at the parent already covered w_light g(Le) (control variate).
+        # Styled smooth vertices (glass, mirrors): the exact side's estimator over its N_d samples
+        # (each Le + one continuation traced on), not g of one sample.
+        for k in np.unique(style[smooth][style[smooth] >= 0]):
+            rows = smooth[style[smooth] == k]
+            L_hit[rows] = self._smooth_styled(k, rows, hit, depth, p, ng, frame, wo_l, mat, le, key, root, ps, rec)
+        # Light sampling at the parent already covered w_light c(Le) (control variate).
         em = emit[hit] >= 0
         if np.any(em):
-            g_le = self.apply_styles(style, le[hit], rec)
+            g_le = self.cv_emission(style, le[hit], rec)
             L_hit[em] -= (1.0 - w_b[hit][em])[:, None] * g_le[em]
         out[hit] = L_hit
         return out
 
-    def _continue(self, sel, depth, p, ng, frame, wo_l, mat, key, root, ps):
-        """Smooth vertex of a chain: light sampling + one BSDF sample, traced on explicitly."""
+    def _smooth_styled(self, k, rows, hit, depth, p, ng, frame, wo_l, mat, le, key, root, ps, rec):
+        """L = estimate of g_k(I) at the styled smooth vertices ``hit[rows]`` with the exact side's
+        estimator (:meth:`~.path_tree.PathTreeIntegrator.estimator`, N_d samples at this depth),
+        each sample X_j = Le + light sampling + one BSDF continuation traced on (:meth:`_chain`)."""
+        est = self.estimator(k, depth)
+        v = hit[rows]
+        state = est.begin(len(v), key[v])
+        counts = est.counts(state)
+        jmax = int(counts.max())
+        acts = [np.nonzero(counts > j)[0] for j in range(jmax)]
+        a = np.concatenate(acts)
+        child = np.concatenate([np.full(len(x), j, np.int64) for j, x in enumerate(acts)])
+        x = self._continue(v[a], depth, p, ng, frame, wo_l, mat, key, root, ps, child=child)
+        x += le[v[a]]
+        start = 0
+        for j, aj in enumerate(acts):
+            est.push(state, j, x[start:start + len(aj)], aj)
+            start += len(aj)
+        style = self.styleset.styles[k]
+        sub = rec.take(rows)
+        return est.finish(state, Theta(len(v), {f: sub.theta_get(f) for f in style.required_fields()}))
+
+    def _continue(self, sel, depth, p, ng, frame, wo_l, mat, key, root, ps, child=None):
+        """Smooth vertex of a chain: light sampling + one BSDF sample, traced on explicitly.
+        ``child`` (len(sel),): sample indices of repeated vertices (their own random streams)."""
         x = np.zeros((len(sel), 3))
         pa, nga, fra, woa, mat_a, _, ka = K.gather_vertices(sel, p, ng, frame, wo_l, mat, np.zeros((len(p), 3)), key)
+        if child is not None:
+            ka = K.child_keys(ka, child, SALT_SMOOTH + depth)
         ps_a = ps.take(sel)
-        cont = self._one_bounce(ka, depth, (pa, nga, fra, woa, mat_a), x, root[sel], ps_a, False)
+        rr = depth_bound(self.scene.integrator) == UNBOUNDED_DEPTH and depth + 1 >= self.scene.integrator.rr_depth
+        cont = self._one_bounce(ka, depth, (pa, nga, fra, woa, mat_a), x, root[sel], ps_a, rr)
         if cont is not None:
             o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep, _ = cont
             x[idx] += beta * self._chain(o, d, o32, d32, None, kk, root[sel][keep], ps_a.take(keep), depth + 1,
@@ -404,13 +452,13 @@ class CachedIntegrator(NRCSampler):
                 with _Timer(st, "cache_query"):
                     pred = np.maximum(np.asarray(self.cache.query(rec), dtype=np.float64), 0.0)
                 self.cache_queries += len(h)
-                if nd + 1 >= (integ.max_depth if integ.max_depth >= 0 else 16):
+                if nd + 1 >= depth_bound(integ):
                     pred = le2[h]  # the last vertex has only its emission
                 style = self.styles_at(mat2[h], shape2[h], nd, rec.flags)
                 G = self.apply_styles(style, pred, rec)
                 em = emit2[h] >= 0
                 if np.any(em):
-                    g_le = self.apply_styles(style, le2[h], rec)
+                    g_le = self.cv_emission(style, le2[h], rec)
                     G[em] -= (1.0 - w_b2[h][em])[:, None] * g_le[em]
                 x[idx[h]] += beta[h] * G
         return x.reshape(K_, m, 3).mean(axis=0)

@@ -10,13 +10,13 @@ path tracer's vertices.
 Conventions (ARCHITECTURE decision 4, THEORY.md 8.10):
 
 * emission is inside g; hide_emitters removes it at the camera vertex;
-* light sampling reaches an emitter point y and returns g_y(Le(y)) (NL-NRC's rule), y's style
-  applied with y's theta;
-* MIS: a vertex v reached by BSDF sampling adds beta (L(v) - w_light(v) g_v(Le(v))), where
+* light sampling reaches an emitter point y and returns c_y(Le(y)) with c = g_y (NL-NRC's rule,
+  y's style applied with y's theta) or, with ``exact.stylize_emitters: false``, c = identity;
+* MIS: a vertex v reached by BSDF sampling adds beta (L(v) - w_light(v) c_v(Le(v))), where
   w_light = 1 - w_bsdf is the light-sampling MIS weight of v's emission. Light sampling adds
-  w_light g_y(Le(y)), so the sum is an unbiased estimate of the BSDF-sampling one (light
-  sampling acts as a control variate), and for the identity style it is exactly the base
-  tracer's MIS.
+  w_light c_y(Le(y)), so the sum is an unbiased estimate of the BSDF-sampling one (light
+  sampling acts as a control variate) whichever c is chosen: stylize_emitters changes the
+  variance, not the image; for the identity style it is exactly the base tracer's MIS.
 """
 
 from __future__ import annotations
@@ -160,15 +160,16 @@ class PathTreeIntegrator(PathTracer):
 
     def estimator(self, k: int, depth: int):
         n = self.exact.n_at(depth)
-        key = (k, n)
+        style = self.styleset.styles[k]
+        # The fitted map depends on the depth through indirect_scale (Style.scalar_at).
+        key = (k, n, style.depth_scale(depth))
         if key not in self._estimators:
-            style = self.styleset.styles[k]
             e = self.exact
             if e.estimator == "direct":
                 est = Direct(n, style)
             elif e.estimator == "chebyshev":
                 c = e.chebyshev
-                est = Chebyshev(style.scalar, c.degree, c.lo, c.hi, max(n, c.degree))
+                est = Chebyshev(style.scalar_at(depth), c.degree, c.lo, c.hi, max(n, c.degree))
             else:
                 if not hasattr(style, "taylor"):
                     from ..errors import ConfigError
@@ -176,7 +177,8 @@ class PathTreeIntegrator(PathTracer):
                     raise ConfigError(f"power_series needs a style with Taylor coefficients (gamma); got "
                                       f"{style.name!r}", "exact.estimator")
                 c = e.power_series
-                est = PowerSeries(style.taylor, c.q, c.oversample, c.pilot, c.floor)
+                est = PowerSeries(style.taylor_at(depth), c.q, c.oversample, c.pilot, c.floor, radius=c.radius,
+                                  fallback=style.scalar_at(depth))
             self._estimators[key] = est
         return self._estimators[key]
 
@@ -406,12 +408,16 @@ class PathTreeIntegrator(PathTracer):
                 K.count_into(self._extra["style_evals"], r)
             else:
                 Lv = self._inner(k, style, v, th, depth, p, ng, frame, wo_l, mat, le, key, r, ps)
-            # Light sampling already covers w_light g(Le) of emitters (control variate).
+            # Light sampling already covers w_light c(Le) of emitters (control variate, c = g with
+            # stylize_emitters, else the identity: the same c as light sampling's).
             em = emit[v] >= 0
             if np.any(em):
                 ei = np.nonzero(em)[0]
-                g_le = style(le[v[ei]], th.subset(ei))
-                K.count_into(self._extra["style_evals"], r[ei])
+                if self.styleset.stylize_emitters:
+                    g_le = style(le[v[ei]], th.subset(ei))
+                    K.count_into(self._extra["style_evals"], r[ei])
+                else:
+                    g_le = le[v[ei]]
                 Lv[ei] -= (1.0 - w_b[v[ei]])[:, None] * g_le
             out[gi] = Lv
         return out

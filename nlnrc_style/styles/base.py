@@ -116,6 +116,26 @@ class Style:
         scale = np.broadcast_to(scale, (len(I),))[:, None]
         return self.apply(I / scale, theta) * scale
 
+    def depth_scale(self, depth: int) -> float:
+        """The indirect normalisation s at ``depth`` (1 at the camera vertex)."""
+        return self.p.indirect_scale if depth > 0 else 1.0
+
+    def scalar_at(self, depth: int):
+        """The per-channel map this style applies at ``depth``: x -> s h(x / s) with
+        s = :meth:`depth_scale` (what :meth:`__call__` does), for estimators that fit h."""
+        s = self.depth_scale(depth)
+        if s == 1.0:
+            return self.scalar
+        return lambda x: s * self.scalar(np.asarray(x) / s)
+
+    def taylor_at(self, depth: int):
+        """Taylor coefficients of :meth:`scalar_at` (styles with ``taylor`` only): with
+        f(x) = s h(x / s), the k-th coefficient about b is s^(1-k) a_k(b / s)."""
+        s = self.depth_scale(depth)
+        if s == 1.0:
+            return self.taylor
+        return lambda b, kmax: self.taylor(np.asarray(b) / s, kmax) * (s ** (1.0 - np.arange(kmax + 1)))
+
     def apply(self, I: np.ndarray, theta: Theta) -> np.ndarray:  # pragma: no cover - interface
         raise NotImplementedError
 

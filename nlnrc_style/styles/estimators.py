@@ -177,15 +177,27 @@ class PowerSeries(Estimator):
     ``taylor(b, K)`` gives the coefficients a_0..a_K of h about b, per channel. The prefix
     length K has P(K >= k) = q^k; the series uses n = oversample * max(K, 1) samples after
     ``pilot`` pilot samples, whose mean (floored at ``floor``) is b:
-    Y = sum_{k <= K} a_k(b) e_k(X - b) / C(n, k) / q^k. Unbiased given b when the series converges."""
+    Y = sum_{k <= K} a_k(b) e_k(X - b) / C(n, k) / q^k. Unbiased given b when the series converges.
+
+    The series of x^(1/gamma) about b converges only for |mu - b| < b, and an unlucky pilot
+    (e.g. two samples that missed the light) puts b far below mu: the terms then grow like
+    ((mu - b) / b)^k / q^k and one node can return 1e30. With ``fallback`` (the scalar map h) a
+    node whose series samples have a mean m with |m - b| >= radius * b (any channel) returns
+    h(mean of all its samples) instead, direct application: finite and consistent, biased like
+    :class:`Direct` with that many samples, and taken only where the series is at or past its
+    radius of convergence (``last_fallbacks`` counts them)."""
 
     SALT = 0x5E51E5
 
     def __init__(self, taylor, q: float = 0.6, oversample: int = 2, pilot: int = 2, floor: float = 1e-3,
-                 kmax: int = 64):
+                 kmax: int = 64, radius: float = 0.9, fallback=None):
         if not 0.0 < q < 1.0:
             raise ValueError("q must be in (0, 1)")
+        if not 0.0 < radius <= 1.0:
+            raise ValueError("radius must be in (0, 1]")
         self.taylor, self.q, self.over, self.pilot, self.floor, self.kmax = taylor, q, oversample, pilot, floor, kmax
+        self.radius, self.fallback = radius, fallback
+        self.last_fallbacks = 0
 
     def begin(self, n, keys):
         u = rng.uniform(rng.child_key(keys, 0, salt=self.SALT), 0)
@@ -221,6 +233,15 @@ class PowerSeries(Estimator):
             c = np.array([1.0 / math.comb(int(m), k) if m >= k else 0.0 for m in ns])
             term = a[:, :, k] * e[:, k] * (c / self.q**k)[:, None]
             out += np.where(use[:, None], term, 0.0)
+        self.last_fallbacks = 0
+        if self.fallback is not None:
+            # Mean of the series samples (all samples minus the pilot ones).
+            tot = state["m_mean"] * state["m_n"][:, None]
+            m = (tot - state["pilot_sum"]) / np.maximum(ns, 1)[:, None]
+            bad = np.any(np.abs(m - b) >= self.radius * b, axis=1)
+            if np.any(bad):
+                out[bad] = self.fallback(state["m_mean"][bad])
+                self.last_fallbacks = int(bad.sum())
         return out
 
 
