@@ -113,3 +113,53 @@ def test_running_mean_and_inner_variance_match_the_samples():
         assert np.allclose(mean[i], s.mean(axis=0), rtol=1e-12, atol=1e-12)
         expect = s.var(axis=0, ddof=1).mean() if len(s) > 1 else 0.0
         assert np.isclose(var[i], expect, rtol=1e-10, atol=1e-12)
+
+
+def test_chebyshev_is_unbiased_far_from_the_centre_of_its_interval():
+    """Samples near the top of [lo, hi] (mean 3.4 on [-1, 4]): the powers of the normalised mean
+    are still estimated without bias (a shift or scale slip in t shows up here, not at the centre)."""
+    est = Chebyshev(np.sin, 8, -1.0, 4.0, 8)
+    y = run(est, uniform(3.0, 3.8), n=50000)
+    assert_unbiased(y, est.approx(np.array(3.4)))
+    assert abs(est.approx(np.array(3.4)) - np.sin(3.4)) < 1e-3
+    low = run(est, uniform(-0.9, -0.5), n=50000, seed=1)  # and near the bottom
+    assert_unbiased(low, est.approx(np.array(-0.7)))
+
+
+def _zero_or_two(gen, m):
+    """0 with probability 0.6, else 2 (plus jitter): two pilot samples are both 0 one time in
+    three, so the pilot b sits far below the mean 0.85 and |mu - b| > b."""
+    return np.where(gen.uniform(size=(m, 1)) < 0.4, 2.0, 0.0) + gen.uniform(0.0, 0.1, (m, 3))
+
+
+def test_power_series_is_guarded_where_the_pilot_is_below_the_radius_of_convergence():
+    g = make_style({"type": "gamma", "gamma": 2.2}, "s")
+    truth = 0.85 ** (1 / 2.2)
+    est = PowerSeries(g.taylor, q=0.6, oversample=2, pilot=2, floor=0.05, fallback=g.scalar)
+    y = run(est, _zero_or_two, n=50000)
+    assert np.all(np.isfinite(y)) and np.abs(y).max() < 10.0  # unguarded: |y| up to 1e20
+    assert est.last_fallbacks > 0.2 * len(y)
+    # The fallback is direct application on few samples of a bimodal variable: biased low, bounded.
+    assert np.all(np.abs(y.mean(axis=0) - truth) < 0.1)
+    # Inside the radius the guard stays out of the way: still unbiased.
+    ok = PowerSeries(g.taylor, q=0.6, oversample=2, pilot=2, floor=0.05, fallback=g.scalar)
+    assert_unbiased(run(ok, uniform(0.3, 0.7)), 0.5 ** (1 / 2.2))
+    assert ok.last_fallbacks < 0.01 * N_NODES
+
+
+def test_path_tree_power_series_uses_the_guard():
+    from nlnrc_style.integrators import PathTreeIntegrator
+    from nlnrc_style.run_config import ExactConfig
+    from nlnrc_style.scene_loader import load_scene_dict
+    from nlnrc_style.styles.binding import BindingSpec, StyleSet
+    from nlnrc_style.tracing import EmbreeTracer
+
+    from conftest import camera
+
+    s = load_scene_dict({"type": "scene", "sensor": camera([0, 0, 0], [0, 0, -1], w=2, h=2), "box": {"type": "cube"}})
+    ss = StyleSet(s, {"g": make_style({"type": "gamma", "indirect_scale": 2.0}, "g", "g")},
+                  [BindingSpec("g", shape="box")], None)
+    it = PathTreeIntegrator(s, EmbreeTracer(s), ss, ExactConfig(estimator="power_series"))
+    est = it.estimator(0, 1)
+    assert est.fallback is not None and est.radius == 0.9
+    assert np.isclose(est.fallback(np.array(3.0)), 2.0 * 1.5 ** (1 / 2.2))  # the depth-scaled map

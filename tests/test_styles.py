@@ -119,3 +119,41 @@ def test_theta_refuses_undeclared_fields():
 def test_style_config_errors(d, match):
     with pytest.raises(ConfigError, match=match):
         make_style(d, "styles.x")
+
+
+def test_ramp_smoothstep_at_known_points():
+    s = make_style({"type": "ramp", "smooth": True, "stops": [[0, [0, 0, 0]], [0.5, [1, 0, 0]], [1, [1, 1, 1]]]}, "s")
+    # Grey inputs: luminance = the value. Segment parameter t -> 3t^2 - 2t^3.
+    out = s(np.array([[0.125] * 3, [0.25] * 3, [0.375] * 3, [0.5] * 3, [0.875] * 3]), th(5))
+    assert np.allclose(out[:, 0], [0.15625, 0.5, 0.84375, 1.0, 1.0])
+    assert np.allclose(out[:, 1], [0.0, 0.0, 0.0, 0.0, 0.84375]) and np.allclose(out[:, 1], out[:, 2])
+    lin = make_style({"type": "ramp", "stops": [[0, [0, 0, 0]], [1, [1, 1, 1]]]}, "s")
+    assert np.allclose(lin(np.array([[0.25] * 3]), th(1)), 0.25)  # without smooth: linear
+
+
+def test_hatching_strokes_grow_with_darkness_at_known_phases():
+    s = make_style({"type": "hatching", "grow": True, "ink": [0, 0, 0], "paper": [1, 1, 1],
+                    "layers": [{"direction": [1, 0, 0], "period": 1.0, "phase": 0.5, "threshold": 0.5,
+                                "width": 0.4}]}, "s")
+    # Darkness 1 - lum; stroke width 0.4 * (dark - 0.5) / 0.5: lum 0 -> 0.4, lum 0.25 -> 0.2, lum 0.4 -> 0.08.
+    # Phase frac(x + 0.5): x = 0.6 -> 0.1, x = 0.8 -> 0.3, x = 2.55 -> 0.05, x = -0.35 -> 0.15.
+    x = np.array([0.6, 0.8, 0.6, 0.8, 2.55, -0.35, -0.35])
+    lum = np.array([0.0, 0.0, 0.25, 0.25, 0.4, 0.4, 0.0])
+    out = s(np.repeat(lum[:, None], 3, 1), th(7, position=np.stack([x, 0 * x, 0 * x], 1)))
+    assert np.array_equal(out[:, 0], [0, 0, 0, 1, 0, 1, 0])
+    fixed = make_style({"type": "hatching", "grow": False, "ink": [0, 0, 0], "paper": [1, 1, 1],
+                        "layers": [{"direction": [1, 0, 0], "period": 1.0, "phase": 0.5, "threshold": 0.5,
+                                    "width": 0.4}]}, "s")
+    assert fixed(np.array([[0.4] * 3]), th(1, position=np.array([[-0.35, 0, 0]])))[0, 0] == 0  # full width
+
+
+def test_depth_scaled_scalar_and_taylor_match_the_style():
+    g = make_style({"type": "gamma", "gamma": 2.2, "indirect_scale": 4.0}, "s")
+    x = np.array([0.5, 2.0, 7.0])
+    for depth in (0, 2):
+        direct = g(np.repeat(x[:, None], 3, 1), th(3, depth=np.full(3, depth)))[:, 0]
+        assert np.allclose(g.scalar_at(depth)(x), direct)
+    # Taylor coefficients of s h(x / s) about b: the series reproduces it near b.
+    b, dx = 2.0, 0.3
+    a = g.taylor_at(1)(np.array(b), 12)
+    assert np.isclose(sum(a[k] * dx**k for k in range(13)), g.scalar_at(1)(b + dx), rtol=1e-9)
