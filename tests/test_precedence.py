@@ -89,5 +89,6 @@ def test_flags_without_set_do_not_warn(flag):
 
 
 def test_resolved_run_config_records_the_size_rendered():
-    _, s, _, resolved, _, _ = prepare("configs/hatching.yaml", RenderOptions(overrides={"scene.sensor.film.width": 256}))
+    opts = RenderOptions(overrides={"scene.sensor.film.width": 256})
+    _, s, _, resolved, _, _ = prepare("configs/hatching.yaml", opts)
     assert resolved["run"]["render"]["width"] == 256 and resolved["scene"]["sensor"]["film"]["width"] == 256
