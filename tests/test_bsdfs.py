@@ -14,6 +14,8 @@ from chi2 import P_MIN, sphere_chi2, sphere_integrate
 
 from nlnrc_style.bsdfs import BSDF_PLUGINS
 from nlnrc_style.bsdfs.conductor import METALS
+from nlnrc_style.bsdfs.plastic import coating_tables
+from nlnrc_style.kernels import bsdf_kernels as K
 from nlnrc_style.params import parse_params
 
 N_CHI2 = 1_000_000
@@ -83,6 +85,7 @@ def valid_mask(bs) -> np.ndarray:
 
 # -- chi-square of the samplers ----------------------------------------------------------------
 GGX = {"distribution": "ggx"}
+BECK = {"distribution": "beckmann"}
 DIEL = {"int_ior": 1.5, "ext_ior": 1.0}
 CHI2_CASES = [
     ("diffuse", {"reflectance": [0.2, 0.5, 0.8]}, 0.5, 0.3),
@@ -95,13 +98,22 @@ CHI2_CASES = [
     *[("roughdielectric", {"alpha": 0.3, **DIEL, **GGX}, th, 0.3) for th in (0.4, 1.2, np.pi - 0.3, np.pi - 1.0)],
     ("plastic", {"diffuse_reflectance": [0.3, 0.6, 0.9], "int_ior": 1.5}, 0.3, 0.3),
     ("plastic", {"diffuse_reflectance": 0.5, "int_ior": 1.5}, 1.2, 1.0),
+    # Beckmann (9 more tests: 30 in all with test_warps.py, chi2.N_CHI2_TESTS)
+    *[("roughconductor", {"material": "Au", "alpha": a, **BECK}, th, 0.3)
+      for a, th in ((0.2, 0.0), (0.5, 0.8), (0.2, 1.35))],
+    ("roughconductor", {"material": "Cu", "alpha_u": 0.1, "alpha_v": 0.4, **BECK}, 0.9, 0.7),
+    ("roughdielectric", {"alpha": 0.3, **DIEL, **BECK}, 0.4, 0.3),
+    ("roughdielectric", {"alpha_u": 0.1, "alpha_v": 0.3, **DIEL, **BECK}, np.pi - 1.0, 0.3),
+    ("roughplastic", {"diffuse_reflectance": [0.3, 0.6, 0.9], "alpha": 0.2, **DIEL}, 0.3, 0.3),
+    ("roughplastic", {"diffuse_reflectance": 0.5, "alpha": 0.05, **DIEL}, 1.2, 1.0),
+    ("roughplastic", {"diffuse_reflectance": 0.2, "alpha": 0.3, "int_ior": 1.7, **GGX}, 0.8, 2.0),
 ]
 
 
 def _case_id(c):
     name, p, th, _ = c
     keys = "-".join(f"{k}={v}" for k, v in p.items() if k in ("alpha", "alpha_u", "alpha_v"))
-    return f"{name}-{keys}-theta={th:.2f}"
+    return f"{name}-{p.get('distribution', '')}-{keys}-theta={th:.2f}"
 
 
 @pytest.mark.slow
@@ -140,6 +152,12 @@ CONSISTENCY_CASES = [
                          "specular_transmittance": [0.9, 0.8, 0.7], **GGX}, "both"),
     ("plastic", {"diffuse_reflectance": [0.3, 0.6, 0.9], "int_ior": 1.5}, "upper"),
     ("plastic", {"diffuse_reflectance": 0.8, "int_ior": 1.9, "nonlinear": True}, "upper"),
+    ("roughconductor", {"material": "Au", "alpha": 0.2, **BECK}, "upper"),
+    ("roughconductor", {"material": "Cu", "alpha_u": 0.1, "alpha_v": 0.4, **BECK}, "upper"),
+    ("roughdielectric", {"alpha_u": 0.05, "alpha_v": 0.3, "int_ior": 1.33, "ext_ior": 1.0,
+                         "specular_transmittance": [0.9, 0.8, 0.7], **BECK}, "both"),
+    ("roughplastic", {"diffuse_reflectance": [0.3, 0.6, 0.9], "alpha": 0.2, **DIEL}, "upper"),
+    ("roughplastic", {"diffuse_reflectance": 0.8, "alpha": 0.4, "int_ior": 1.9, "nonlinear": True, **GGX}, "upper"),
 ]
 
 
@@ -181,6 +199,10 @@ RECIPROCITY_CASES = [
     # reflection lobe of the rough dielectric, on both sides of the interface
     ("roughdielectric", {"alpha": 0.3, **DIEL, **GGX}, "upper"),
     ("roughdielectric", {"alpha": 0.3, **DIEL, **GGX}, "lower"),
+    ("roughconductor", {"material": "Cr", "alpha_u": 0.1, "alpha_v": 0.4, **BECK}, "upper"),
+    ("roughdielectric", {"alpha": 0.3, **DIEL, **BECK}, "lower"),
+    ("roughplastic", {"diffuse_reflectance": [0.3, 0.6, 0.9], "alpha": 0.2, **DIEL}, "upper"),
+    ("roughplastic", {"diffuse_reflectance": 0.7, "alpha": 0.3, "nonlinear": True, **GGX}, "upper"),
 ]
 
 
@@ -267,33 +289,39 @@ def test_smooth_dielectric_energy_and_fresnel(theta):
         assert np.all(np.sign(wi[:, 2]) == -np.sign(wo[2]))
 
 
-def test_rough_conductor_furnace():
-    """GGX with perfect mirror Fresnel: single-scattering albedo <= 1, close to 1 when smooth, and
+@pytest.mark.parametrize("dist", ["ggx", "beckmann"])
+def test_rough_conductor_furnace(dist):
+    """Perfect mirror Fresnel: single-scattering albedo <= 1, close to 1 when smooth, and
     decreasing with roughness."""
-    n = 400_000
+    n = 400_000 if dist == "ggx" else 200_000
     wo = direction(0.1)
     means = []
     for i, alpha in enumerate((0.05, 0.1, 0.3, 0.6, 1.0)):
-        kind = make("roughconductor", material="none", alpha=alpha, **GGX)
+        kind = make("roughconductor", material="none", alpha=alpha, distribution=dist)
         _, bs = sample_fixed(kind, wo, n, 30 + i)
         w = bs.weight[:, 0]
         np.testing.assert_array_equal(bs.weight[:, 1], w)
         mean, se = w.mean(), w.std() / np.sqrt(n)
         assert mean <= 1.0 + 3 * se, f"alpha={alpha}: albedo {mean} > 1"
-        assert np.all(w <= 1.0 + 1e-12), "a single sample weight F*G1 exceeds 1"
+        # Beckmann: F G1(wi) G1(wo) / G1_exact(wo), the approximate G1 exceeds the exact by < 0.35 %
+        assert np.all(w <= (1.0 + 1e-12 if dist == "ggx" else 1.0035)), "a single sample weight F*G1 exceeds 1"
         means.append((mean, se))
     assert means[1][0] > 0.9, f"alpha=0.1 albedo {means[1][0]} too low"
     for (m0, s0), (m1, s1) in zip(means[:-1], means[1:], strict=True):
+        if s0 == 0.0 and s1 == 0.0:  # Beckmann's short tail: no masking at all yet (G1 = 1 from a = 1.6)
+            assert dist == "beckmann" and m0 == m1 == 1.0, means
+            continue
         assert m1 < m0 - 3 * np.hypot(s0, s1), f"albedo not decreasing with alpha: {means}"
 
 
-@pytest.mark.parametrize("theta", [0.1, 0.8, np.pi - 0.1, np.pi - 0.8])
-def test_rough_dielectric_furnace(theta):
+@pytest.mark.parametrize("dist,theta", [("ggx", 0.1), ("ggx", 0.8), ("ggx", np.pi - 0.1), ("ggx", np.pi - 0.8),
+                                        ("beckmann", 0.8), ("beckmann", np.pi - 0.8)])
+def test_rough_dielectric_furnace(dist, theta):
     """Energy conservation of the rough dielectric (radiance-scaled weights times eta^2)."""
-    n = 400_000
+    n = 400_000 if dist == "ggx" else 200_000
     wo = direction(theta)
     for i, alpha in enumerate((0.1, 0.3, 0.6)):
-        kind = make("roughdielectric", alpha=alpha, **DIEL, **GGX)
+        kind = make("roughdielectric", alpha=alpha, **DIEL, distribution=dist)
         _, bs = sample_fixed(kind, wo, n, 40 + i)
         x = bs.weight[:, 0] * bs.eta**2
         mean, se = x.mean(), x.std() / np.sqrt(n)
@@ -327,6 +355,214 @@ def test_plastic_white_furnace():
         assert 0.995 < albedo <= 1.0 + 1e-6, f"theta={theta}: deterministic albedo {albedo}"
 
 
+# -- Beckmann and roughplastic: defaults, limits, energy ----------------------------------------
+def _eval_fixed(kind, wo):
+    def ev(v):
+        m = v.shape[0]
+        return kind.eval(rows(m), np.ascontiguousarray(np.broadcast_to(wo, (m, 3))), v)[:, 0]
+    return ev
+
+
+def test_distribution_defaults_to_beckmann():
+    """Mitsuba's default microfacet distribution is beckmann for all three rough plugins."""
+    rng = np.random.default_rng(70)
+    n = 2000
+    wo, wi = random_dirs(n, rng, "upper"), random_dirs(n, rng, "upper")
+    for name, extra in (("roughconductor", {"material": "Au"}), ("roughdielectric", DIEL), ("roughplastic", {})):
+        assert BSDF_PLUGINS[name].params["distribution"].default == "beckmann"
+        a = make(name, alpha=0.3, **extra).eval(rows(n), wo, wi)
+        b = make(name, alpha=0.3, **extra, **BECK).eval(rows(n), wo, wi)
+        c = make(name, alpha=0.3, **extra, **GGX).eval(rows(n), wo, wi)
+        np.testing.assert_array_equal(a, b)
+        assert np.max(np.abs(a - c)) > 1e-2, name
+
+
+def test_beckmann_g1_forms():
+    """Smith G1 of Beckmann: the exact form 2 / (1 + erf(a) + exp(-a^2) / (a sqrt(pi))) (used by the
+    sampling density), and Mitsuba's rational approximation (used by eval) within 0.35 % of it."""
+    from scipy.special import erf
+
+    m = (0.0, 0.0, 1.0)
+    for alpha in (0.05, 0.3, 1.0, 2.5):
+        for theta in np.linspace(0.0, np.pi / 2 - 1e-4, 200):
+            v = direction(theta, 0.4)
+            exact = K.beckmann_g1_exact(*v, *m, alpha, alpha)
+            approx = K.beckmann_g1(*v, *m, alpha, alpha)
+            if theta == 0.0:
+                assert exact == approx == 1.0
+                continue
+            a = 1.0 / (alpha * np.tan(theta))
+            ref = 2.0 / (1.0 + erf(a) + np.exp(-a * a) / (a * np.sqrt(np.pi)))
+            assert abs(exact - ref) <= 1e-12 * ref
+            assert abs(approx - exact) <= 0.0035 * exact, (alpha, theta, approx, exact)
+    # anisotropic: the projected roughness sqrt(au^2 cos^2 phi + av^2 sin^2 phi) enters
+    v = direction(1.2, 0.9)
+    a_proj = np.hypot(0.1 * np.cos(0.9), 0.5 * np.sin(0.9))
+    np.testing.assert_allclose(K.beckmann_g1_exact(*v, *m, 0.1, 0.5), K.beckmann_g1_exact(*v, *m, a_proj, a_proj),
+                               rtol=1e-12)
+    # back-facing microfacets are masked
+    assert K.beckmann_g1(*v, -v[0], -v[1], -v[2], 0.3, 0.3) == 0.0
+
+
+def test_roughplastic_black_base_is_the_rough_dielectric_reflection():
+    """With a black base only the coating's reflection is left: roughplastic's eval equals the
+    rough dielectric's reflection (same eta, alpha, distribution), and every sample is specular."""
+    rng = np.random.default_rng(71)
+    n = 20_000
+    wo, wi = random_dirs(n, rng, "upper"), random_dirs(n, rng, "upper")
+    for dist in ("beckmann", "ggx"):
+        a = make("roughplastic", diffuse_reflectance=0.0, alpha=0.25, distribution=dist, **DIEL)
+        b = make("roughdielectric", alpha=0.25, distribution=dist, **DIEL)
+        np.testing.assert_allclose(a.eval(rows(n), wo, wi), b.eval(rows(n), wo, wi), rtol=1e-12, atol=1e-300)
+        _, bs = sample_fixed(a, direction(0.7), 20_000, 72)
+        ok = valid_mask(bs)
+        np.testing.assert_allclose(bs.pdf[ok], b.pdf(rows(ok.sum()), np.tile(direction(0.7), (ok.sum(), 1)),
+                                                       bs.wi[ok]) / _dielectric_fresnel_at(b, direction(0.7), bs.wi[ok]),
+                                   rtol=1e-9)
+
+
+def _dielectric_fresnel_at(kind, wo, wi):
+    """F(wo . h) of the rough dielectric's reflection lobe (its pdf carries F as the lobe choice)."""
+    h = wi + wo
+    h /= np.linalg.norm(h, axis=1, keepdims=True)
+    return np.array([fresnel_dielectric_ref(c, 1.5) for c in h @ wo])
+
+
+@pytest.mark.parametrize("nonlinear", [False, True])
+def test_roughplastic_smooth_limit_is_plastic(nonlinear):
+    """As alpha -> 0 the coating transmittance tends to 1 - F(cos) and the internal reflectance to
+    Mitsuba's 2 mean(mu R(mu)) over the table's 64 cosines (a coarse sum, ~1e-2 below the smooth
+    plastic's fdr_int at eta 1.6), so roughplastic's diffuse part is plastic's times
+    (1 - fdr_int) / (1 - r_int), or (1 - d fdr_int) / (1 - d r_int) with ``nonlinear``."""
+    from nlnrc_style.microfacet import fresnel_diffuse_reflectance
+
+    rng = np.random.default_rng(73)
+    n = 20_000
+    wo, wi = random_dirs(n, rng, "upper"), random_dirs(n, rng, "upper")
+    keep = (wo[:, 2] > 0.2) & (wi[:, 2] > 0.2)
+    d = np.array([0.2, 0.5, 0.9])
+    p = {"diffuse_reflectance": d.tolist(), "specular_reflectance": 0.0, "int_ior": 1.6, "ext_ior": 1.0,
+         "nonlinear": nonlinear}
+    rough = make("roughplastic", alpha=0.002, **p)
+    smooth = make("plastic", **p)
+    trans, r_int = coating_tables(False, 0.002, 1.6)
+    mu = np.maximum(1e-6, np.arange(K.TABLE_RES) / (K.TABLE_RES - 1))
+    F = np.array([fresnel_dielectric_ref(c, 1.6) for c in mu])
+    np.testing.assert_allclose(trans[mu > 0.1], 1.0 - F[mu > 0.1], rtol=3e-4)
+    R_int = np.array([fresnel_dielectric_ref(-c, 1.6) for c in mu])
+    assert abs(r_int - 2.0 * np.mean(R_int * mu)) < 1e-4
+    fdr = fresnel_diffuse_reflectance(1.0 / 1.6)
+    ratio = (1.0 - d * fdr) / (1.0 - d * r_int) if nonlinear else np.full(3, (1.0 - fdr) / (1.0 - r_int))
+    np.testing.assert_allclose(rough.eval(rows(n), wo, wi)[keep], smooth.eval(rows(n), wo, wi)[keep] * ratio,
+                               rtol=2e-3)
+
+
+def test_coating_table_normals_are_the_samplers():
+    """The tables' normals at the quadrature nodes are the visible-normal samplers' (Beckmann: the
+    run-time sampler, evaluated separably; GGX: the same distribution by Mitsuba's map of the square)."""
+    nodes = np.polynomial.legendre.leggauss(8)[0]
+    u = 0.5 * nodes + 0.5
+    for mu in (1e-6, 0.3, 0.9, 1.0):
+        wx, wz = np.sqrt(1.0 - mu * mu), mu
+        ms = K.coating_normals(False, 0.3, wx, wz, nodes)
+        ref = np.array([[K.beckmann_sample_visible(wx, 0.0, wz, 0.3, 0.3, a, b) for b in u] for a in u])
+        np.testing.assert_allclose(ms, ref, rtol=0, atol=1e-14)
+        g = K.coating_normals(True, 0.3, wx, wz, nodes).reshape(-1, 3)
+        np.testing.assert_allclose(np.linalg.norm(g, axis=1), 1.0, atol=1e-12)
+        assert np.all(g @ np.array([wx, 0.0, wz]) > 0.0)
+
+
+@pytest.mark.parametrize("dist", ["beckmann", "ggx"])
+def test_roughplastic_white_furnace(dist):
+    """White base: with an index-matched coating (eta = 1.0001: no Fresnel, transmittance ~1) the
+    albedo is ~1 (only masking of the refracted light is lost); with eta = 1.5 it stays <= 1 and
+    sampled and deterministic albedos agree."""
+    n = 200_000
+    matched = make("roughplastic", diffuse_reflectance=1.0, alpha=0.05, int_ior=1.0001, ext_ior=1.0, distribution=dist)
+    coated = make("roughplastic", diffuse_reflectance=1.0, alpha=0.3, distribution=dist, **DIEL)
+    for i, theta in enumerate((0.0, 0.6, 1.2)):
+        wo = direction(theta)
+        # (GGX's long tail masks more of the light leaving the layer: 0.69 at normal incidence)
+        for kind, lo in ((matched, 0.985), (coated, 0.8 if dist == "beckmann" else 0.6)):
+            _, bs = sample_fixed(kind, wo, n, 80 + i)
+            w = bs.weight[:, 0]
+            mean, se = w.mean(), w.std() / np.sqrt(n)
+            det = sphere_integrate(_eval_fixed(kind, wo), 20, 40, 32, 8).sum()
+            assert lo < mean <= 1.0 + 3 * se, f"theta={theta}: albedo {mean}"
+            assert abs(det - mean) < 4 * se + 2e-3, f"theta={theta}: sampled {mean} vs quadrature {det}"
+
+
+def test_roughplastic_rejects_anisotropy_and_invisible_coating():
+    from nlnrc_style.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="isotropic"):
+        make("roughplastic", alpha_u=0.1, alpha_v=0.3)
+    with pytest.raises(ConfigError, match="invisible"):
+        make("roughplastic", int_ior=1.3, ext_ior=1.3)
+    a = make("roughplastic", alpha_u=0.2, alpha_v=0.2)
+    b = make("roughplastic", alpha=0.2)
+    np.testing.assert_array_equal(a.packed, b.packed)
+
+
+# -- Mitsuba 3 as referee: eval and pdf at random direction pairs ---------------------------------
+MITSUBA_CASES = [
+    ("roughconductor", {"material": "Au", "alpha": 0.3}, "upper"),
+    ("roughconductor", {"material": "Cu", "alpha_u": 0.1, "alpha_v": 0.4}, "upper"),
+    ("roughconductor", {"material": "Al", "alpha": 0.2, **GGX}, "upper"),
+    ("roughdielectric", {"alpha": 0.3, **DIEL}, "both"),
+    ("roughdielectric", {"alpha_u": 0.05, "alpha_v": 0.3, "int_ior": 1.33, "ext_ior": 1.0,
+                         "specular_transmittance": [0.9, 0.8, 0.7]}, "both"),
+    ("roughplastic", {"diffuse_reflectance": [0.2, 0.5, 0.8], "alpha": 0.2}, "upper"),
+    ("roughplastic", {"diffuse_reflectance": [0.9, 0.5, 0.1], "alpha": 0.05, "int_ior": 1.7,
+                      "nonlinear": True}, "upper"),
+    ("roughplastic", {"diffuse_reflectance": 0.6, "specular_reflectance": [1.0, 0.5, 0.2], "alpha": 0.4,
+                      "int_ior": "bk7", **GGX}, "upper"),
+]
+
+
+def _mitsuba_dict(name, params):
+    d = {"type": name}
+    for k, v in params.items():
+        if k in ("diffuse_reflectance", "specular_reflectance", "specular_transmittance"):
+            v = {"type": "rgb", "value": v if isinstance(v, list) else [v] * 3}
+        d[k] = v
+    return d
+
+
+@pytest.mark.parametrize("name,params,hemi", MITSUBA_CASES, ids=[f"{c[0]}-{i}" for i, c in enumerate(MITSUBA_CASES)])
+def test_eval_and_pdf_match_mitsuba(name, params, hemi):
+    """eval (f cos) matches Mitsuba 3 scalar_rgb to float32 rounding (the roughplastic tables
+    included). pdf matches it to rounding for GGX; for Beckmann ours uses the exact Smith G1 (the
+    true density of the visible-normal sampler), Mitsuba the rational approximation, < 0.35 % apart."""
+    mi = pytest.importorskip("mitsuba")
+    mi.set_variant("scalar_rgb")
+    bsdf = mi.load_dict(_mitsuba_dict(name, params))
+    ctx = mi.BSDFContext()
+    kind = make(name, **params)
+    rng = np.random.default_rng(74)
+    n = 300
+    wo = random_dirs(n, rng, "both" if hemi == "both" else "upper")
+    wi = random_dirs(n, rng, hemi)
+    # half of the partners sampled from our BSDF, so that narrow lobes are compared where they matter
+    bs = kind.sample(rows(n), wo, rng.random(n), rng.random((n, 2)))
+    pick = valid_mask(bs) & (np.arange(n) % 2 == 0)
+    wi[pick] = bs.wi[pick]
+    f, pdf = kind.eval_pdf(rows(n), wo, wi)
+    mf, mpdf = np.zeros((n, 3)), np.zeros(n)
+    for j in range(n):
+        si = mi.SurfaceInteraction3f()
+        si.wi = mi.Vector3f(*wo[j])
+        mf[j] = np.array(bsdf.eval(ctx, si, mi.Vector3f(*wi[j])))
+        mpdf[j] = bsdf.pdf(ctx, si, mi.Vector3f(*wi[j]))
+    assert np.mean(np.any(mf > 0, axis=1)) > 0.4
+    scale = np.max(mf)
+    np.testing.assert_allclose(f, mf, rtol=2e-5, atol=1e-6 * scale)
+    beckmann = params.get("distribution", "beckmann") == "beckmann"
+    np.testing.assert_allclose(pdf, mpdf, rtol=3.6e-3 if beckmann else 2e-5, atol=1e-6 * np.max(mpdf))
+    if beckmann:
+        assert np.max(np.abs(pdf - mpdf) / np.maximum(mpdf, 1e-3)) > 1e-4  # the G1 forms do differ
+
+
 # -- robustness: grazing directions and degenerate random numbers ------------------------------
 ALL_CASES = [
     ("diffuse", {"reflectance": [0.2, 0.5, 0.8]}),
@@ -340,6 +576,12 @@ ALL_CASES = [
     ("roughdielectric", {"alpha": 0.01, **DIEL, **GGX}),
     ("roughdielectric", {"alpha": 4.0, **DIEL, **GGX}),
     ("plastic", {"diffuse_reflectance": 0.5, "int_ior": 1.5}),
+    ("roughconductor", {"material": "Cu", "alpha_u": 0.1, "alpha_v": 0.4, **BECK}),
+    ("roughconductor", {"material": "none", "alpha": 0.001, **BECK}),
+    ("roughdielectric", {"alpha": 0.01, **DIEL, **BECK}),
+    ("roughdielectric", {"alpha": 4.0, **DIEL, **BECK}),
+    ("roughplastic", {"diffuse_reflectance": 0.5, "alpha": 0.1}),
+    ("roughplastic", {"diffuse_reflectance": 0.5, "alpha": 4.0, **GGX}),
 ]
 ALL_IDS = [f"{c[0]}-{i}" for i, c in enumerate(ALL_CASES)]
 U_DEGENERATE = [0.0, 1.0 - 1e-16, np.nextafter(1.0, 0.0), 0.5, 1e-300]

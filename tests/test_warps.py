@@ -191,3 +191,27 @@ def test_compiled_concentric_map_and_its_polynomial_sincos_match_numpy():
     hemi = np.array([bk.square_to_cosine_hemisphere(a, b) for a, b in u])
     assert np.allclose(hemi, warps.square_to_cosine_hemisphere(u), rtol=0, atol=1e-7)
     assert np.allclose(np.linalg.norm(hemi, axis=1), 1.0, atol=1e-15)
+
+
+def test_compiled_erfinv_and_beckmann_slope_inversion():
+    """The kernels' erfinv (polynomial start, two Halley steps) matches scipy to ~1e-15, and the
+    visible Beckmann slope is the root of its CDF C(x) = erfc(-x) + t exp(-x^2) / sqrt(pi) at
+    u C(cot theta), from normal incidence (t = 0) to grazing (t = 1e6)."""
+    from scipy.special import erfc, erfinv
+
+    from nlnrc_style.kernels import bsdf_kernels as bk
+
+    z = np.concatenate([np.linspace(-0.999999, 0.999999, 4001), [0.0, 1e-300, -1e-8, 0.9999999999]])
+    ours = np.array([bk.erfinv(v) for v in z])
+    np.testing.assert_allclose(ours, erfinv(z), rtol=1e-13, atol=1e-15)
+    assert np.isfinite(bk.erfinv(1.0)) and np.isfinite(bk.erfinv(-1.0))
+    u = np.concatenate([uniforms(400, 8)[:, 0], [0.0, 1e-12, 0.5, 1.0 - 1e-12, 1.0]])
+    for t in (0.0, 1e-3, 0.1, 1.0, 3.0, 30.0, 1e6):
+        cot = 1.0 / t if t > 0 else np.inf
+        norm = erfc(-cot) + (t / np.sqrt(np.pi) * np.exp(-cot * cot) if t > 0 else 0.0)
+        for ui in u:
+            x = bk.beckmann_slope_x(t, ui)
+            assert np.isfinite(x) and x <= min(cot, 6.0)
+            uc = min(max(ui, 1e-12), 1.0 - 1e-12)
+            c = erfc(-x) + t / np.sqrt(np.pi) * np.exp(-x * x)
+            assert abs(c - uc * norm) <= 1e-11 * norm, (t, ui, x, c, uc * norm)

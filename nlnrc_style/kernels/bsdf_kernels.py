@@ -134,9 +134,27 @@ def beckmann_g1(vx, vy, vz, mx, my, mz, au, av):
 
 
 @nb.njit(**JIT)
+def beckmann_g1_exact(vx, vy, vz, mx, my, mz, au, av):
+    """Smith G1 of Beckmann, exact: 2 / (1 + erf(a) + exp(-a^2) / (a sqrt pi)). It normalises the
+    visible normals, so the sampling density uses it (eval keeps Mitsuba's approximation)."""
+    if (vx * mx + vy * my + vz * mz) * vz <= 0.0:
+        return 0.0
+    xy = (au * vx) ** 2 + (av * vy) ** 2
+    if xy == 0.0:
+        return 1.0
+    z2 = vz * vz
+    if z2 == 0.0:
+        return 0.0
+    a = math.sqrt(z2 / xy)
+    if a > 26.0:  # exp(-a^2) / a below 1e-294
+        return 1.0
+    return 2.0 / (1.0 + math.erf(a) + INV_SQRT_PI * math.exp(-a * a) / a)
+
+
+@nb.njit(**JIT)
 def erfinv(z):
     """Inverse error function on (-1, 1) (|z| clamped to 1 - 1e-15): Giles' single-precision
-    polynomial, then two Halley steps on erf (double precision)."""
+    polynomial, then two Halley steps (double precision)."""
     z = min(max(z, -1.0 + 1e-15), 1.0 - 1e-15)
     w = -math.log((1.0 - z) * (1.0 + z))
     if w < 5.0:
@@ -162,10 +180,13 @@ def erfinv(z):
         p = 1.00167406 + p * w
         p = 2.83297682 + p * w
     y = p * z
+    # Halley steps on erf(y) - z, written as (1 - |z|) - erfc(|y|) for |z| > 1/2 (exact 1 - |z|,
+    # no cancellation in the tails)
+    az, ay = abs(z), abs(y)
     for _ in range(2):
-        e = math.erf(y) - z
-        y -= e / (2.0 * INV_SQRT_PI * math.exp(-y * y) + y * e)
-    return y
+        e = (1.0 - az) - math.erfc(ay) if az > 0.5 else math.erf(ay) - az
+        ay -= e / (2.0 * INV_SQRT_PI * math.exp(-ay * ay) + ay * e)
+    return ay if z >= 0.0 else -ay
 
 
 @nb.njit(**JIT)
@@ -193,10 +214,10 @@ def beckmann_slope_x(t, u):
             lo = x
         d = 2.0 * INV_SQRT_PI * ex * (1.0 - t * x)
         xn = x - g / d if d > 0.0 else 0.5 * (lo + hi)
-        if not lo < xn < hi:
-            xn = 0.5 * (lo + hi)
         if abs(xn - x) <= 1e-13 * (1.0 + abs(x)):
             return xn
+        if not lo < xn < hi:
+            xn = 0.5 * (lo + hi)
         x = xn
     return x
 
@@ -237,6 +258,24 @@ def mf_g1(ggx, vx, vy, vz, mx, my, mz, au, av):
 
 
 @nb.njit(**JIT)
+def mf_g1_pdf(ggx, vx, vy, vz, mx, my, mz, au, av):
+    """The G1 that normalises the visible normals (exact Smith G1: differs from :func:`mf_g1` for
+    Beckmann, where eval uses Mitsuba's rational approximation, by < 0.35 %)."""
+    if ggx:
+        return smith_g1(vx, vy, vz, mx, my, mz, au, av)
+    return beckmann_g1_exact(vx, vy, vz, mx, my, mz, au, av)
+
+
+@nb.njit(**JIT)
+def mf_g1_ratio(ggx, vx, vy, vz, mx, my, mz, au, av):
+    """mf_g1 / mf_g1_pdf for w (1 for GGX): the factor a sampled weight keeps of the viewer's G1."""
+    if ggx:
+        return 1.0
+    e = beckmann_g1_exact(vx, vy, vz, mx, my, mz, au, av)
+    return beckmann_g1(vx, vy, vz, mx, my, mz, au, av) / e if e > 0.0 else 0.0
+
+
+@nb.njit(**JIT)
 def mf_sample(ggx, wx, wy, wz, au, av, u1, u2):
     if ggx:
         return sample_visible(wx, wy, wz, au, av, u1, u2)
@@ -245,11 +284,11 @@ def mf_sample(ggx, wx, wy, wz, au, av, u1, u2):
 
 @nb.njit(**JIT)
 def mf_pdf_visible(ggx, wx, wy, wz, mx, my, mz, au, av):
-    """Density of visible normals D(m) G1(w, m) |w.m| / w.z."""
+    """Density of visible normals D(m) G1(w, m) |w.m| / w.z (G1 exact, :func:`mf_g1_pdf`)."""
     if wz == 0.0:
         return 0.0
     wm = abs(wx * mx + wy * my + wz * mz)
-    return mf_D(ggx, mx, my, mz, au, av) * mf_g1(ggx, wx, wy, wz, mx, my, mz, au, av) * wm / abs(wz)
+    return mf_D(ggx, mx, my, mz, au, av) * mf_g1_pdf(ggx, wx, wy, wz, mx, my, mz, au, av) * wm / abs(wz)
 
 
 @nb.njit(**JIT)
@@ -365,15 +404,14 @@ def roughplastic_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
     hx, hy, hz = hx / ln, hy / ln, hz / ln
     woh = wox * hx + woy * hy + woz * hz
     d = mf_D(ggx, hx, hy, hz, alpha, alpha)
-    g1o = mf_g1(ggx, wox, woy, woz, hx, hy, hz, alpha, alpha)
-    g = g1o * mf_g1(ggx, wix, wiy, wiz, hx, hy, hz, alpha, alpha)
+    g = mf_g1(ggx, wox, woy, woz, hx, hy, hz, alpha, alpha) * mf_g1(ggx, wix, wiy, wiz, hx, hy, hz, alpha, alpha)
     f = fresnel_dielectric(woh, eta)[0]
     cs = f * d * g / (4.0 * woz)
     t_o = coating_transmittance(prm, row, woz)
     t_i = coating_transmittance(prm, row, wiz)
     cd = INV_PI * wiz * t_o * t_i / (eta * eta)
     ps = roughplastic_specular_prob(prm, row, t_o)
-    pdf = ps * d * g1o / (4.0 * woz) + (1.0 - ps) * wiz * INV_PI
+    pdf = ps * d * mf_g1_pdf(ggx, wox, woy, woz, hx, hy, hz, alpha, alpha) / (4.0 * woz) + (1.0 - ps) * wiz * INV_PI
     return (prm[row, 4] * cs + prm[row, 1] * cd, prm[row, 5] * cs + prm[row, 2] * cd,
             prm[row, 6] * cs + prm[row, 3] * cd, pdf)
 
@@ -425,10 +463,31 @@ def ggx_sample_visible_slopes(wx, wy, wz, au, av, u1, u2):
 
 
 @nb.njit(**JIT)
-def coating_sample(ggx, wx, wy, wz, au, av, u1, u2):
+def coating_normals(ggx, alpha, wx, wz, nodes):
+    """Visible normals seen from (wx, 0, wz) at the Gauss-Legendre nodes (mapped to [0, 1]) of both
+    sample coordinates: (n, n, 3). Beckmann's sampler is separable (slope x from u1 and the
+    direction, slope y from u2), so its n^2 normals cost n root solves."""
+    n = nodes.size
+    out = np.empty((n, n, 3))
     if ggx:
-        return ggx_sample_visible_slopes(wx, wy, wz, au, av, u1, u2)
-    return beckmann_sample_visible(wx, wy, wz, au, av, u1, u2)
+        for a in range(n):
+            for b in range(n):
+                out[a, b, 0], out[a, b, 1], out[a, b, 2] = ggx_sample_visible_slopes(
+                    wx, 0.0, wz, alpha, alpha, 0.5 * nodes[a] + 0.5, 0.5 * nodes[b] + 0.5)
+        return out
+    # beckmann_sample_visible with w in the xz-plane (cos phi = 1, sin phi = 0)
+    sx, sz = alpha * wx, wz
+    ln = math.sqrt(sx * sx + sz * sz)
+    t = (sx / ln) / max(sz / ln, 1e-300)
+    ys = np.empty(n)
+    for b in range(n):
+        ys[b] = erfinv(2.0 * (0.5 * nodes[b] + 0.5) - 1.0) * alpha
+    for a in range(n):
+        px = beckmann_slope_x(t, 0.5 * nodes[a] + 0.5) * alpha
+        for b in range(n):
+            ln = math.sqrt(px * px + ys[b] * ys[b] + 1.0)
+            out[a, b, 0], out[a, b, 1], out[a, b, 2] = -px / ln, -ys[b] / ln, 1.0 / ln
+    return out
 
 
 @nb.njit(**JIT)
@@ -442,10 +501,11 @@ def rough_coating_tables(ggx, alpha, eta, nodes_t, weights_t, nodes_r, weights_r
     for i in range(TABLE_RES):
         mu = max(1e-6, i / (TABLE_RES - 1))
         wx, wz = math.sqrt(1.0 - mu * mu), mu
+        ms = coating_normals(ggx, alpha, wx, wz, nodes_t)
         t = 0.0
         for a in range(nodes_t.size):
             for b in range(nodes_t.size):
-                mx, my, mz = coating_sample(ggx, wx, 0.0, wz, alpha, alpha, 0.5 * nodes_t[a] + 0.5, 0.5 * nodes_t[b] + 0.5)
+                mx, my, mz = ms[a, b, 0], ms[a, b, 1], ms[a, b, 2]
                 wm = wx * mx + wz * mz
                 f, cos_t, eta_it, eta_ti = fresnel_dielectric(wm, eta)
                 c = wm * eta_ti + cos_t
@@ -454,10 +514,11 @@ def rough_coating_tables(ggx, alpha, eta, nodes_t, weights_t, nodes_r, weights_r
                     continue
                 t += (1.0 - f) * mf_g1(ggx, tx, ty, tz, mx, my, mz, alpha, alpha) * weights_t[a] * weights_t[b] * 0.25
         trans[i] = t
+        ms = coating_normals(ggx, alpha, wx, wz, nodes_r)
         r = 0.0
         for a in range(nodes_r.size):
             for b in range(nodes_r.size):
-                mx, my, mz = coating_sample(ggx, wx, 0.0, wz, alpha, alpha, 0.5 * nodes_r[a] + 0.5, 0.5 * nodes_r[b] + 0.5)
+                mx, my, mz = ms[a, b, 0], ms[a, b, 1], ms[a, b, 2]
                 wm = wx * mx + wz * mz
                 f = fresnel_dielectric(wm, 1.0 / eta)[0]
                 rx, ry, rz = 2.0 * wm * mx - wx, 2.0 * wm * my, 2.0 * wm * mz - wz
@@ -496,7 +557,7 @@ def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
         pdf = mf_pdf_visible(ggx, wox, woy, woz, mx, my, mz, au, av) / (4.0 * woh) if woh > 0.0 else 0.0
         if wiz <= 0.0 or woh <= 0.0 or pdf <= 0.0:
             return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, 1.0
-        g = mf_g1(ggx, wix, wiy, wiz, mx, my, mz, au, av)
+        g = mf_g1(ggx, wix, wiy, wiz, mx, my, mz, au, av) * mf_g1_ratio(ggx, wox, woy, woz, mx, my, mz, au, av)
         return (wix, wiy, wiz, fresnel_conductor(woh, prm[row, 0], prm[row, 3]) * prm[row, 6] * g,
                 fresnel_conductor(woh, prm[row, 1], prm[row, 4]) * prm[row, 7] * g,
                 fresnel_conductor(woh, prm[row, 2], prm[row, 5]) * prm[row, 8] * g, pdf, False, 1.0)
@@ -534,7 +595,7 @@ def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
             pdf = abs(p_h * (1.0 - f) * eta_it * eta_it * wih / (den * den)) if ok else 0.0
             s = eta_ti * eta_ti
             r, g_, b, e = prm[row, 4] * s, prm[row, 5] * s, prm[row, 6] * s, eta_it
-        g1 = mf_g1(ggx, wix, wiy, wiz, mx, my, mz, au, av)
+        g1 = mf_g1(ggx, wix, wiy, wiz, mx, my, mz, au, av) * mf_g1_ratio(ggx, wox, woy, woz, mx, my, mz, au, av)
         if not ok or not pdf > 0.0 or not math.isfinite(pdf):
             return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, e
         return wix, wiy, wiz, r * g1, g_ * g1, b * g1, pdf, False, e
