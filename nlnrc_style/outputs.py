@@ -54,6 +54,23 @@ def atomic_path(path: str):
             os.remove(tmp)
 
 
+def new_run_dir(parent: str) -> str:
+    """Create and return a new run folder ``parent/<timestamp>`` that no other run shares.
+
+    The folder is made with an exclusive ``mkdir``: a run started in the same second as another
+    (parallel renders) gets ``<timestamp>-2``, ``-3``, ... instead of writing into the same folder."""
+    os.makedirs(parent, exist_ok=True)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for i in range(1, 10000):
+        d = os.path.join(parent, stamp if i == 1 else f"{stamp}-{i}")
+        try:
+            os.mkdir(d)
+        except FileExistsError:
+            continue
+        return d
+    raise OSError(f"no free run folder name under {parent}")
+
+
 def write_exr(path: str, images: dict[str, np.ndarray], meta: dict | None = None) -> None:
     """Write the film images of :meth:`Film.images` as one multi-layer EXR (float32)."""
     import OpenEXR

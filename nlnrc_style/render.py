@@ -16,7 +16,7 @@ import yaml
 from . import __version__
 from .errors import ConfigError
 from .integrators import PathTracer, RenderStats
-from .outputs import progress_bar, write_exr, write_json, write_png, write_text
+from .outputs import new_run_dir, progress_bar, write_exr, write_json, write_png, write_text
 from .scene_loader import apply_overrides, load_scene_dict, read_config_file, sensor_child
 from .tracing import EmbreeTracer
 
@@ -130,9 +130,10 @@ def apply_cli_overrides(d: dict, opts: RenderOptions, source: str, config: dict 
 
 
 def default_out(config_path: str) -> str:
+    """``runs/<config>/<timestamp>/render.exr`` in a run folder created for this render alone
+    (see :func:`~nlnrc_style.outputs.new_run_dir`)."""
     stem = os.path.splitext(os.path.basename(config_path))[0]
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    return os.path.join("runs", stem, stamp, "render.exr")
+    return os.path.join(new_run_dir(os.path.join("runs", stem)), "render.exr")
 
 
 class _PlainScene:

@@ -107,14 +107,15 @@ def tune_malloc() -> None:
 
 def _run_dir(config: str, out: str | None) -> str:
     import os
-    import time
 
     if out:
         if os.path.exists(out) and not os.path.isdir(out):
             raise ConfigError("exists and is not a directory (the run directory)", "--out", out)
         return out
+    from nlnrc_style.outputs import new_run_dir
+
     stem = os.path.splitext(os.path.basename(config))[0]
-    return os.path.join("runs", stem, time.strftime("%Y%m%d-%H%M%S"))
+    return new_run_dir(os.path.join("runs", stem))  # exclusive: parallel runs get their own folders
 
 
 def _train(args) -> int:
