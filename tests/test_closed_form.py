@@ -152,3 +152,86 @@ def test_cached_matches_the_closed_form_after_training(tmp_path, stylize):
     for k, want in ((0, LE + RHO * g(LE + RHO * g(LE))), (1, LE + RHO * g(LE)), (2, LE)):
         got = pred[tp.records.depth == k].mean()
         assert abs(got - want) < 0.015 * want, (k, got, want)
+
+
+class StubCache:
+    """A radiance cache that predicts the same I for every vertex."""
+
+    def __init__(self, value):
+        self.value = value
+        self.queried = 0
+
+    def query(self, records):
+        self.queried += len(records)
+        return np.full((len(records), 3), self.value)
+
+
+def _styleset(scene, stylize, bindings, styles=None):
+    styles = styles or {"g": make_style(gamma_style(), "styles.g", "g")}
+    return StyleSet(scene, styles, [BindingSpec(**b) for b in bindings], None, stylize_emitters=stylize)
+
+
+@pytest.mark.parametrize("stylize", [True, False], ids=["stylize_emitters", "plain_emitters"])
+def test_cached_control_variate_with_a_stub_cache(stylize):
+    """Closed box, camera vertex unstyled (skip_first_hit), every deeper vertex gamma-styled, a cache
+    that answers C. The gather at the camera vertex averages D + beta (g(C) - w_light c(Le)) over
+    K samples (c = g with stylize_emitters, else identity); light sampling D and the subtracted term
+    cancel in expectation, so the pixel is Le (seen directly) + rho g(C), whatever c is."""
+    s = load_scene_dict(box_dict(3, 8, 8))
+    ss = _styleset(s, stylize, [{"style": "g", "shape": "box", "skip_first_hit": True}])
+    C = 0.5
+    cache = StubCache(C)
+    ci = CachedIntegrator(s, EmbreeTracer(s), ss, ExactConfig(stylize_emitters=stylize), cache, 8)
+    m, se = mean_and_error(ci.render(4, 0).images()["rgb"])
+    ref = LE + RHO * C ** (1 / GAMMA)
+    assert cache.queried > 0
+    assert abs(m - ref) < 4 * se + 1e-3, (m, se, ref)
+
+
+def _glass_plane(w=12, h=12):
+    """Camera -> smooth glass rectangle -> constant sky of radiance 1 (both ways)."""
+    return load_scene_dict({
+        "type": "scene", "sensor": camera([0, 0, 0], [0, 0, -1], fov=30, w=w, h=h, spp=1),
+        "pane": {"type": "rectangle", "to_world": [{"translate": [0, 0, -1]}, {"rotate": {"axis": [1, 0, 0],
+                 "angle": 35}}, {"scale": 2}], "bsdf": {"type": "dielectric", "id": "glass"}},
+        "sky": {"type": "constant", "radiance": 1.0},
+        "integrator": {"type": "path", "max_depth": 4}})
+
+
+def test_cached_and_exact_agree_at_a_styled_glass_vertex():
+    """At the glass the inner samples are 1 (reflected sky, probability F) or the refracted sky's
+    value: cel with a threshold between them. g of one sample (the old cached rule) is far from
+    g of the mean of N_d samples, which the path tree computes; the cached render now runs the same
+    estimator over N_d continuations, so both estimate the same thing."""
+    s = _glass_plane()
+    cel = {"c": make_style({"type": "cel", "thresholds": [0.7], "levels": [0.2, 0.9]}, "styles.c", "c")}
+    ss = _styleset(s, True, [{"style": "c", "bsdf": "glass", "then": "disable"}], cel)
+    ex = ExactConfig(inner_samples=[4])
+    exact = PathTreeIntegrator(s, EmbreeTracer(s), ss, ex).render(16, 0).images()["rgb"]
+    cached = CachedIntegrator(s, EmbreeTracer(s), ss, ex, StubCache(0.0), 4).render(16, 1).images()["rgb"]
+    me, se = mean_and_error(exact)
+    mc, sc = mean_and_error(cached)
+    assert abs(me - mc) < 4 * np.hypot(se, sc) + 2e-3, (me, mc, se, sc)
+    one = CachedIntegrator(s, EmbreeTracer(s), ss, ExactConfig(inner_samples=[1]), StubCache(0.0), 4)
+    m1, s1 = mean_and_error(one.render(16, 1).images()["rgb"])
+    assert abs(m1 - me) > 6 * np.hypot(se, s1), "the test scene does not separate g(X) from g(mean X)"
+
+
+def test_unbounded_max_depth_is_the_same_bound_for_training_and_cached_renders():
+    """max_depth -1: the path tree is unbounded (Russian roulette); training paths and cached
+    renders were cut at 16 bounces. In a closed box with rho = 0.9 paths reach past 16."""
+    from nlnrc_style.integrators import NRCSampler
+    from nlnrc_style.integrators.path_tree import UNBOUNDED_DEPTH, depth_bound
+
+    d = box_dict(-1, 2, 2)
+    d["box"]["bsdf"]["reflectance"] = 0.9
+    d["integrator"]["rr_depth"] = 5
+    s = load_scene_dict(d)
+    assert depth_bound(s.integrator) == UNBOUNDED_DEPTH
+    ss = _styleset(s, True, [{"style": "g", "shape": "box"}])
+    tp = NRCSampler(s, EmbreeTracer(s), ss, ExactConfig()).training_paths(4096, 0, 0)
+    depth = tp.records.depth
+    assert depth.max() > 20
+    # Roulette ends paths without bias: survivors carry beta / q, the killed vertex has no successor.
+    assert np.all(tp.beta_next[(tp.nxt >= 0) & (depth >= 5)].max(axis=1) >= 0.9)
+    assert np.all(tp.nxt[depth == depth.max()] == -1)
