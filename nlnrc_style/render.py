@@ -27,15 +27,24 @@ def builtin_configs() -> list[str]:
     return sorted(f[:-5] for f in os.listdir(BUILTIN_DIR) if f.endswith(".yaml"))
 
 
+REPO_CONFIGS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
+
+
 def resolve_config_path(name: str) -> str:
-    """A path as given, else ``configs/<name>.yaml``, else a built-in config by name."""
+    """A path as given, else ``configs/<name>.yaml`` in the working folder, else the repository's
+    ``configs/`` (next to the package, so that ``render glass`` works from any folder), else a
+    built-in config by name. Not found: the message says where it looked."""
     if os.path.isfile(name):
         return name
-    for cand in (os.path.join("configs", name + ".yaml"), os.path.join(BUILTIN_DIR, name + ".yaml")):
+    stem = name[:-5] if name.endswith(".yaml") else name
+    places = [os.path.join("configs", stem + ".yaml")]
+    if os.path.abspath(REPO_CONFIGS) != os.path.abspath("configs"):
+        places.append(os.path.join(REPO_CONFIGS, stem + ".yaml"))
+    for cand in places + [os.path.join(BUILTIN_DIR, stem + ".yaml")]:
         if os.path.isfile(cand):
             return cand
-    raise ConfigError(f"config not found (not a file, not in configs/, built-ins: {', '.join(builtin_configs())})",
-                      source=name)
+    raise ConfigError(f"config not found (looked for {name} and {', '.join(places)}; built-ins: "
+                      f"{', '.join(builtin_configs())})", source=name)
 
 
 def config_hash(d: dict) -> str:
@@ -53,6 +62,8 @@ class RenderOptions:
     overrides: dict | None = None
     threads: int | None = None
     progress: bool = True
+    #: The ``--mode`` asked for (None: what the config implies).
+    mode: str | None = None
 
 
 # (option, nested object of the sensor, its field): what --spp / --width / --height set.
@@ -247,10 +258,19 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
         v = getattr(opts, k)
         if v is not None and v < 1:
             raise ConfigError(f"must be >= 1, got {v}", f"--{k}")
+    if opts.threads is not None and opts.threads < 1:
+        raise ConfigError(f"must be >= 1, got {opts.threads}", "--threads")
+    if opts.seed is not None and opts.seed < 0:
+        raise ConfigError(f"must be >= 0, got {opts.seed}", "--seed")
     if opts.out is not None and not opts.out.endswith(".exr"):
         raise ConfigError(f"output must end in .exr, got {opts.out!r}", "--out")
     t_load = time.perf_counter()
     path, scene, make_integrator, resolved, mode, seed = prepare(config, opts)
+    if seed < 0:
+        raise ConfigError(f"must be >= 0, got {seed}", "render.seed", path)
+    if opts.mode == "exact" and mode == "plain":
+        scene.warnings.append("--mode exact on a scene without styles: rendered with the plain path tracer "
+                              "(the same image: nothing is styled)")
     if integrator_hook is None and getattr(make_integrator, "run_overrides", None):
         k = next(iter(make_integrator.run_overrides))
         raise ConfigError("a run-config setting: a plain render of a scene does not read it (it goes with train "

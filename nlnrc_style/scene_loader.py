@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import re
 from typing import Any
 
 import numpy as np
@@ -198,6 +199,33 @@ def _nested_objects(d: dict, key: str, plugin: str, kinds: dict[str, tuple[str, 
     return objs, props
 
 
+# What a top-level key usually names (Mitsuba's dicts name objects freely; these hint the kind).
+_TOP_LEVEL_KINDS = (
+    (("sensor", "camera"), "sensor", SENSOR_PLUGINS),
+    (("integrator",), "integrator", INTEGRATOR_PLUGINS),
+    (("light", "emitter", "sky", "env", "lamp"), "emitter", ("constant", "point", "area on a shape")),
+    (("bsdf", "material"), "BSDF", tuple(BSDF_PLUGINS) + ("twosided",)),
+)
+
+
+def _unknown_top_level(key: str, t) -> str:
+    """The message for a top-level object of unknown type: the plugins of the kind its key
+    names (``sensor``, ``light``, ...); otherwise the kinds that may stand there and, for a
+    name close to a known plugin, that plugin."""
+    import difflib
+
+    words_of_key = [w for w in re.split(r"[^a-z]+", str(key).lower()) if w]
+    for words, kind, plugins in _TOP_LEVEL_KINDS:
+        if any(k.startswith(w) for k in words_of_key for w in words):
+            return f"unknown {kind} plugin {t!r} ({kind} plugins: {', '.join(plugins)})"
+    known = SHAPE_PLUGINS + ("constant", "point") + SENSOR_PLUGINS + INTEGRATOR_PLUGINS + tuple(BSDF_PLUGINS) \
+        + ("twosided",)
+    close = difflib.get_close_matches(str(t), known, n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return (f"unknown plugin {t!r} (a top-level object is a shape, an emitter, the sensor, the integrator or a "
+            f"BSDF{hint})")
+
+
 def _one(objs: dict, kind: str, key: str, plugin: str):
     """The only nested object of ``kind`` as ``(key, object)``, None if there is none."""
     found = objs[kind]
@@ -377,9 +405,7 @@ class _Builder:
             elif t in ("constant", "point"):
                 emitters.append(k)
             else:
-                allowed = SHAPE_PLUGINS + ("constant", "point") + SENSOR_PLUGINS + INTEGRATOR_PLUGINS \
-                    + tuple(BSDF_PLUGINS) + ("twosided",)
-                raise ConfigError(f"unknown plugin {t!r} (allowed: {', '.join(allowed)})", k + ".type")
+                raise ConfigError(_unknown_top_level(k, t), k + ".type")
         if sensor_key is None:
             raise ConfigError("scene has no sensor (add a 'perspective' or 'thinlens' object)", "sensor")
         if not shapes_in:
@@ -485,6 +511,9 @@ class _Builder:
                              sampler, f"{key}.{sk}", sampler["type"])
         w, h = fvals["width"], fvals["height"]
         fov = vals.get("fov")
+        if fov is not None and fov >= 180.0:  # tan(fov / 2) is infinite: every pixel sees one point
+            raise ConfigError(f"must be > 0.0 and < 180.0 (a perspective camera's field of view), got {fov:g}",
+                              key + ".fov")
         if fov is None:  # Mitsuba's default: 50 mm lens on 36 x 24 mm film, measured on the diagonal
             diag = np.hypot(36.0, 24.0)
             fov = float(np.degrees(2.0 * np.arctan(diag / (2.0 * 50.0))))

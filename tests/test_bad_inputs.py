@@ -42,6 +42,8 @@ T = ["train", "run.yaml", "--out", "trainrun"]
 CASES = [
     # files and parsing
     ("missing-config", ["render", "nope.yaml"], 2, "nope.yaml: config not found", {}),
+    ("missing-config-name-says-where", ["render", "nope"], 2,
+     "nope: config not found (looked for nope and configs/nope.yaml", {}),
     ("yaml-syntax", ["render", "bad.yaml"], 2, "bad.yaml: cannot parse", {"bad.yaml": "a: [1, 2\n"}),
     ("yaml-not-mapping", ["render", "list.yaml"], 2, "list.yaml: top level must be a mapping", {"list.yaml": "- 1\n"}),
     ("yaml-duplicate-key", ["render", "dup.yaml"], 2, "dup.yaml: duplicate key 'ball' on lines 10 and 11",
@@ -53,6 +55,13 @@ CASES = [
     ("config-not-utf8", ["render", "bin.yaml"], 2, "bin.yaml: cannot parse", {"bin.yaml": RANDOM_BYTES}),
     # plugins and parameters
     ("unknown-shape-plugin", R + ["--set", "ball.type=blob"], 2, "ball.type: unknown plugin 'blob'", {}),
+    ("unknown-plugin-near-a-known-one", R + ["--set", "ball.type=spher"], 2,
+     "ball.type: unknown plugin 'spher' (a top-level object is a shape, an emitter, the sensor, the integrator or a "
+     "BSDF; did you mean 'sphere'?)", {}),
+    ("unknown-sensor-plugin", R + ["--set", "sensor.type=perspectiv"], 2,
+     "sensor.type: unknown sensor plugin 'perspectiv' (sensor plugins: perspective, thinlens)", {}),
+    ("unknown-emitter-plugin", R + ["--set", "sky.type=sunsky"], 2,
+     "sky.type: unknown emitter plugin 'sunsky' (emitter plugins: constant, point, area on a shape)", {}),
     ("unknown-bsdf-plugin", R + ["--set", "ball.bsdf.type=velvet"], 2, "unknown BSDF plugin 'velvet'", {}),
     ("negative-radius", R + ["--set", "ball.radius=-1"], 2, "ball.radius: must be > 0, got -1", {}),
     ("reflectance-wrong-length", R + ["--set", "ball.bsdf.reflectance=[1,2]"], 2,
@@ -60,6 +69,7 @@ CASES = [
     ("reflectance-above-1", R + ["--set", "ball.bsdf.reflectance=1.5"], 2, "ball.bsdf.reflectance: must be >= 0.0 and <= 1.0", {}),
     ("radiance-overflows", R + ["--set", "sky.radiance=1e300"], 2, "sky.radiance: must be >= 0.0 and <= 1e+30", {}),
     ("fov-zero", R + ["--set", "sensor.fov=0"], 2, "sensor.fov: must be > 0.0", {}),
+    ("fov-180", R + ["--set", "sensor.fov=180"], 2, "sensor.fov: must be > 0.0 and < 180.0", {}),
     ("max-depth-below-minus-one", R + ["--set", "integrator.max_depth=-5"], 2, "must be >= -1, got -5", {}),
     ("rr-depth-zero", R + ["--set", "integrator.rr_depth=0"], 2, "integrator.rr_depth: must be >= 1, got 0", {}),
     ("set-without-equals", R + ["--set", "sensor.fov"], 2, "--set: expected key=value", {}),
@@ -77,6 +87,11 @@ CASES = [
     # command-line values
     ("spp-zero", R + ["--spp", "0"], 2, "--spp: must be >= 1, got 0", {}),
     ("width-zero", R + ["--width", "0"], 2, "--width: must be >= 1, got 0", {}),
+    ("threads-zero", R + ["--threads", "0"], 2, "--threads: must be >= 1, got 0", {}),
+    ("threads-negative", R + ["--threads", "-3"], 2, "--threads: must be >= 1, got -3", {}),
+    ("seed-negative", R + ["--seed", "-1"], 2, "--seed: must be >= 0, got -1", {}),
+    ("run-config-seed-negative", ["render", "run.yaml", "--set", "render.seed=-1"], 2,
+     "run.yaml: render.seed: must be >= 0, got -1", {}),
     ("checkpoint-without-cached", R + ["--checkpoint", "x.ckpt"], 2, "--checkpoint goes with --mode cached", {}),
     ("cached-without-checkpoint", ["render", "run.yaml", "--mode", "cached"], 2, "needs --checkpoint", {}),
     # run configs

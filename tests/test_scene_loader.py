@@ -86,7 +86,7 @@ def test_relative_mesh_paths_resolve_against_the_scene_file(tmp_path):
 
 @pytest.mark.parametrize("objs, match", [
     ({"m": {"type": "obj", "filename": "/nonexistent/x.obj"}}, r"m.filename: mesh file not found"),
-    ({"m": {"type": "teapot"}}, r"m.type: unknown plugin 'teapot' \(allowed: .*rectangle"),
+    ({"m": {"type": "teapot"}}, r"m.type: unknown plugin 'teapot' \(a top-level object is a shape, an emitter"),
     ({"m": {"type": "sphere", "bsdf": {"type": "diffuse", "albedo": 0.5}}},
      r"m.bsdf.albedo: unknown parameter 'albedo' of plugin 'diffuse' \(allowed: reflectance\)"),
     ({"m": {"type": "sphere", "bsdf": {"type": "diffuse", "reflectance": 1.5}}},

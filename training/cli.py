@@ -37,9 +37,14 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("render", help="render a scene or run config")
-    r.add_argument("config", help="a YAML/JSON file, a name in configs/, or a built-in (cornell-box)")
-    r.add_argument("--mode", choices=("exact", "cached"), default="exact")
-    r.add_argument("--checkpoint", default=None)
+    r.add_argument("config", help="a YAML/JSON file, a name in configs/ (of the working folder or the "
+                                  "repository), or a built-in (cornell-box)")
+    r.add_argument("--mode", choices=("exact", "cached"), default=None,
+                   help="exact: the SRE path tree (a run config's default; a scene without styles renders "
+                        "with the plain path tracer); cached: the neural radiance cache of --checkpoint")
+    r.add_argument("--checkpoint", default=None, metavar="CKPT",
+                   help="a cache checkpoint from 'nlnrc-style train' (runs/.../checkpoints/step-N.ckpt), "
+                        "for --mode cached")
     r.add_argument("--spp", type=int, default=None, help="samples per pixel (overrides sampler.sample_count)")
     r.add_argument("--seed", type=int, default=None, help="random seed (default: the config's, else 0)")
     r.add_argument("--width", type=int, default=None)
@@ -52,7 +57,7 @@ def _parser() -> argparse.ArgumentParser:
     for name, hlp in (("train", "train the neural radiance cache of a run config (NL-NRC)"),
                       ("compare", "exact vs cached: speed against error, report.json and report.html")):
         c = sub.add_parser(name, help=hlp)
-        c.add_argument("config")
+        c.add_argument("config", help="a run config (or a scene): a file, a name in configs/, or a built-in")
         c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
         c.add_argument("--width", type=int, default=None)
         c.add_argument("--height", type=int, default=None)
@@ -68,7 +73,8 @@ def _render(args) -> int:
     from nlnrc_style.render import RenderOptions, render_config
 
     opts = RenderOptions(spp=args.spp, seed=args.seed, width=args.width, height=args.height, out=args.out,
-                         overrides=_parse_set(args.set), threads=args.threads, progress=not args.no_progress)
+                         overrides=_parse_set(args.set), threads=args.threads, progress=not args.no_progress,
+                         mode=args.mode)
     hook = None
     if args.mode == "cached":
         if args.checkpoint is None:
