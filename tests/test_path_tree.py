@@ -319,3 +319,27 @@ def test_children_carry_eta_into_russian_roulette_on_both_routes():
     ref = general.render(2, 3).images()
     assert np.allclose(fused["rgb"], ref["rgb"], rtol=1e-6, atol=1e-7)
     assert np.array_equal(fused["tree_nodes"], ref["tree_nodes"])
+
+
+def test_theta_is_the_same_function_of_the_point_at_hits_and_at_light_samples():
+    """Closed emissive cube styled at every vertex: the probe sees BSDF hits and light-sampled
+    emitter points alike. uv is an affine function of the position on each face, and the normal is
+    the face's; emitter points used to get their triangle's mean uv (and the geometric normal)."""
+    d = {"type": "scene", "sensor": camera([0.1, 0, 0], [0.2, 0.3, -1], fov=60, w=4, h=4, spp=2),
+         "box": {"type": "cube", "flip_normals": True, "bsdf": {"type": "diffuse", "id": "boxmat", "reflectance": 0.5},
+                 "emitter": {"type": "area", "radiance": 0.5}},
+         "integrator": {"type": "path", "max_depth": 3, "rr_depth": 100}}
+    s = load_scene_dict(d)
+    it = tree(s, {"p": {"type": "probe_all"}}, [{"shape": "box", "style": "p"}], inner=(2, 1))
+    it.render(2, 0)
+    r = collected("p")
+    face = np.argmax(np.abs(r["normal"]), axis=1) * 2 + (r["normal"].max(axis=1) > 0.5)
+    assert len(np.unique(face)) == 6 and np.allclose(np.abs(r["normal"]).max(axis=1), 1.0)
+    for f in np.unique(face):
+        g = face == f
+        A = np.c_[r["position"][g], np.ones(g.sum())]
+        coef, *_ = np.linalg.lstsq(A, r["uv"][g], rcond=None)
+        assert np.abs(A @ coef - r["uv"][g]).max() < 1e-6, f
+        # The face's inward normal: -sign(position) along its axis.
+        ax = int(f) // 2
+        assert np.all(np.sign(r["normal"][g, ax]) == -np.sign(r["position"][g, ax]))
