@@ -308,3 +308,46 @@ def test_checkpoint_writes_are_atomic(tmp_path):
     p = str(tmp_path / "c.ckpt")
     save_checkpoint(p, c, "h", {})
     assert os.listdir(tmp_path) == ["c.ckpt"]
+
+
+def test_position_feature_maps_the_scene_bounds_to_0_and_1():
+    from nlnrc_style.integrators.nrc import VertexRecords
+
+    s = session("cel-cornell")
+    spec = FeatureSpec.for_scene(s.scene, s.styleset)
+    lo, hi = s.scene.bounds
+    p = np.stack([lo, hi, 0.5 * (lo + hi), np.array([lo[0], hi[1], lo[2]])])
+    n = len(p)
+    rec = VertexRecords(p=p, normal=np.tile([0.0, 0.0, 1.0], (n, 1)), wo=np.tile([0.0, 1.0, 0.0], (n, 1)),
+                        roughness=np.zeros(n), albedo=np.zeros((n, 3)), depth=np.zeros(n, np.int64),
+                        material=np.zeros(n, np.int64), shape=np.zeros(n, np.int64))
+    x = spec.build(rec)[:, :3]
+    pad = 2e-3  # the bounds are padded by 1e-3 of the extent
+    assert np.allclose(x[0], 0.0, atol=pad) and np.allclose(x[1], 1.0, atol=pad)
+    assert np.allclose(x[2], 0.5, atol=1e-6)
+    assert np.allclose(x[3], [0.0, 1.0, 0.0], atol=pad)
+    assert np.all((x >= 0) & (x <= 1))
+    # Normal and wo: n * 0.5 + 0.5.
+    full = spec.build(rec)
+    assert np.allclose(full[0, 3:6], [0.5, 0.5, 1.0]) and np.allclose(full[0, 6:9], [0.5, 1.0, 0.5])
+
+
+def test_training_target_holds_the_vertex_own_emission(tmp_path):
+    """T_i = Le_i + D_i + E_i + beta (...): with no light sampling, no escape and no successor the
+    target is the vertex's own emission, which is non-zero on the light."""
+    s = session("cel-cornell")
+    tr = Trainer(s, str(tmp_path))
+    tp = tr.sampler.training_paths(2048, 0, 0)
+    lit = tp.le.max(axis=1) > 0
+    assert lit.sum() > 10
+    T = tr.sampler.targets(tp, np.zeros_like(tp.le))
+    # The rest of the target by hand (cache predicts 0: g(0) = 0 for cel).
+    c = tr.sampler.cv_emission(tp.style, tp.le, tp.records)
+    rest = tp.direct + tp.escaped
+    has = tp.nxt >= 0
+    rest[has] -= tp.beta_next[has] * ((1.0 - tp.w_bsdf[tp.nxt[has]])[:, None] * c[tp.nxt[has]])
+    assert np.allclose(T - rest, tp.le)
+    tp.direct[:] = 0.0
+    tp.escaped[:] = 0.0
+    tp.nxt[:] = -1
+    assert np.array_equal(tr.sampler.targets(tp, np.ones_like(tp.le)), tp.le)
