@@ -351,3 +351,11 @@ def test_training_target_holds_the_vertex_own_emission(tmp_path):
     tp.escaped[:] = 0.0
     tp.nxt[:] = -1
     assert np.array_equal(tr.sampler.targets(tp, np.ones_like(tp.le)), tp.le)
+
+
+def test_compare_reports_what_both_sides_estimate():
+    from training.compare import conventions
+
+    c = conventions(session("cel-cornell", **{"cached.gather": 0}))
+    assert c["stylize_emitters"] is True and c["max_depth"] == 8
+    assert "inner_samples" in c["smooth_styled_vertices"] and c["rough_first_vertex"].startswith("g(cache(v))")

@@ -79,6 +79,8 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         ci = CachedIntegrator(sc, session.tracer, ss, cfg.exact, trainer.cache, side.cached.gather)
         imgs, t, st = _render(ci, cmp.cached_spp, session.seed)
         e = {"mode": "cached", "iterations": it, "spp": cmp.cached_spp, "gather": side.cached.gather,
+             # Styled smooth chain vertices (glass, mirrors) run the exact side's estimator over these.
+             "smooth_inner_samples": list(cfg.exact.inner_samples),
              "train_seconds": trainer.train_seconds, "render_seconds": t, "seconds": trainer.train_seconds + t,
              "rel_mse": rel_mse(imgs["rgb"], ref), "rays": int(sum(st.rays.values())),
              "image": f"cached-{it}it.png"}
@@ -101,6 +103,7 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
                     f"{e['ratio_to_exact']:.3f} x exact's error at equal time")
     report = {"config": session.path, "scene_hash": session.scene_hash, "width": sc.width, "height": sc.height,
               "reference": ref_info, "entries": [{k: v for k, v in e.items() if k != "_img"} for e in entries],
+              "conventions": conventions(session),
               "crossover_seconds": crossover(entries), "quarter_error_seconds": crossover(entries, 0.25),
               "by_exact_setting": {str(list(ns)): {"crossover_seconds": crossover(entries, 1.0, ns),
                                                    "quarter_error_seconds": crossover(entries, 0.25, ns)}
@@ -108,6 +111,25 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
     write_json(os.path.join(run_dir, "report.json"), report)
     write_text(os.path.join(run_dir, "report.html"), html_report(report, entries, ref))
     return report
+
+
+def conventions(session: Session) -> dict:
+    """What both sides estimate, and where the cached render's estimate differs from the exact one's
+    at a finite budget (both converge to the same image)."""
+    from nlnrc_style.integrators.path_tree import UNBOUNDED_DEPTH, depth_bound
+
+    cfg, side = session.cfg, session.side
+    md = depth_bound(session.scene.integrator)
+    return {
+        "max_depth": None if md == UNBOUNDED_DEPTH else md,  # None: unbounded, Russian roulette on both sides
+        "stylize_emitters": cfg.exact.stylize_emitters,  # changes the variance only (control variate)
+        "estimator": cfg.exact.estimator,
+        "smooth_styled_vertices": f"{cfg.exact.estimator} over inner_samples {list(cfg.exact.inner_samples)} "
+                                  "continuations on both sides",
+        "rough_first_vertex": ("g(cache(v))" if side.cached.gather == 0 else
+                               f"g(mean of {side.cached.gather} one-bounce samples with the cache behind them)")
+                              + f"; exact: {cfg.exact.estimator} over N_d full sub-paths",
+    }
 
 
 def _setting(e: dict) -> tuple:
