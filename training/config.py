@@ -6,16 +6,150 @@ opaque and this module validates them (unknown keys and bad values fail with the
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from nlnrc_style.errors import ConfigError
 from nlnrc_style.run_config import RunConfig
 from nlnrc_style.styles.base import pydantic_error
 
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+# -- the tiny-cuda-nn dicts of ``cache``, field by field (a NaN or negative learning rate, a zero
+# layer width... fail here in one line, before any work, instead of as a torch traceback) ----------
+def _f(default, **kw):
+    return Field(default, allow_inf_nan=False, **kw)
+
+
+class _Tcnn(_Model):
+    otype: str
+
+
+class AdamSchema(_Tcnn):
+    otype: Literal["Adam"]
+    learning_rate: float = _f(1e-3, gt=0.0)
+    beta1: float = _f(0.9, ge=0.0, lt=1.0)
+    beta2: float = _f(0.99, ge=0.0, lt=1.0)
+    epsilon: float = _f(1e-8, gt=0.0)
+    l2_reg: float = _f(0.0, ge=0.0)
+
+
+class ExponentialDecaySchema(_Tcnn):
+    otype: Literal["ExponentialDecay"]
+    decay_start: int = Field(0, ge=0)
+    decay_interval: int = Field(50, ge=1)
+    decay_base: float = _f(0.995, gt=0.0, le=1.0)
+    nested: dict[str, Any] | None = None
+
+
+class EMASchema(_Tcnn):
+    otype: Literal["EMA"]
+    decay: float = _f(0.95, ge=0.0, lt=1.0)
+    nested: dict[str, Any] | None = None
+
+
+class NetworkSchema(_Tcnn):
+    otype: Literal["FullyFusedMLP", "CutlassMLP", "MLP"] = "FullyFusedMLP"
+    n_neurons: int = Field(64, ge=1, le=4096)
+    n_hidden_layers: int = Field(4, ge=0, le=64)
+    activation: Literal["ReLU", "LeakyReLU", "Sigmoid", "Tanh"] = "ReLU"
+    output_activation: Literal["None", "ReLU", "LeakyReLU", "Sigmoid", "Tanh"] | None = "None"
+
+
+class LossSchema(_Tcnn):
+    otype: Literal["RelativeL2", "RelativeL2Luminance"] = "RelativeL2"
+
+
+class _EncodingSchema(_Tcnn):
+    #: In a Composite's nested list: how many inputs this encoding takes.
+    n_dims_to_encode: int | None = Field(None, ge=1)
+
+
+class IdentitySchema(_EncodingSchema):
+    otype: Literal["Identity"]
+    scale: float = _f(1.0)
+    offset: float = _f(0.0)
+
+
+class FrequencySchema(_EncodingSchema):
+    otype: Literal["Frequency", "TriangleWave"]
+    n_frequencies: int = Field(12, ge=1, le=32)
+
+
+class OneBlobSchema(_EncodingSchema):
+    otype: Literal["OneBlob"]
+    n_bins: int = Field(16, ge=1, le=1024)
+
+
+class HashGridSchema(_EncodingSchema):
+    otype: Literal["HashGrid", "Grid"]
+    n_levels: int = Field(8, ge=1, le=32)
+    n_features_per_level: int = Field(2, ge=1, le=16)
+    log2_hashmap_size: int = Field(15, ge=1, le=26)
+    base_resolution: int = Field(8, ge=1)
+    per_level_scale: float = _f(2.0, ge=1.0)
+
+
+class CompositeSchema(_EncodingSchema):
+    otype: Literal["Composite"]
+    nested: list[dict[str, Any]] = Field(min_length=1)
+
+
+_OPTIMIZERS = {"Adam": AdamSchema, "ExponentialDecay": ExponentialDecaySchema, "EMA": EMASchema}
+_ENCODINGS = {"Identity": IdentitySchema, "Frequency": FrequencySchema, "TriangleWave": FrequencySchema,
+              "OneBlob": OneBlobSchema, "HashGrid": HashGridSchema, "Grid": HashGridSchema,
+              "Composite": CompositeSchema}
+
+
+def _check(d: Any, key: str, schemas: dict[str, type[_Tcnn]] | type[_Tcnn], what: str) -> _Tcnn:
+    """Validate one tiny-cuda-nn dict (by its ``otype`` when ``schemas`` is a dict); a ConfigError
+    with the dotted key otherwise."""
+    if not isinstance(d, dict):
+        raise ConfigError(f"expected a mapping with 'otype', got {d!r}", key)
+    if isinstance(schemas, dict):
+        t = d.get("otype")
+        if t not in schemas:
+            raise ConfigError(f"unknown {what} otype {t!r} (allowed: {', '.join(schemas)})", key + ".otype")
+        schema = schemas[t]
+    else:
+        schema = schemas
+    try:
+        return schema(**d)
+    except ValidationError as e:
+        raise pydantic_error(e, key, schema) from None
+
+
+def check_cache_dicts(c: "CacheConfig") -> None:
+    """Every optimiser, encoding, network and loss field of ``cache`` (tiny-cuda-nn's schema)."""
+    if c.optimizer is not None:
+        cur, key = c.optimizer, "cache.optimizer"
+        while True:
+            o = _check(cur, key, _OPTIMIZERS, "optimizer")
+            if getattr(o, "nested", None) is None:
+                break
+            cur, key = o.nested, key + ".nested"
+    if c.network is not None:
+        _check(c.network, "cache.network", NetworkSchema, "network")
+    if c.loss is not None:
+        _check(c.loss, "cache.loss", LossSchema, "loss")
+
+    def encoding(d, key):
+        e = _check(d, key, _ENCODINGS, "encoding")
+        if isinstance(e, CompositeSchema):
+            for i, n in enumerate(e.nested):
+                sub = encoding(n, f"{key}.nested[{i}]")
+                if sub.n_dims_to_encode is None:
+                    raise ConfigError("every nested encoding needs 'n_dims_to_encode'", f"{key}.nested[{i}]")
+        return e
+
+    if c.encoding is not None:
+        encoding(c.encoding, "cache.encoding")
+    for name, d in c.encodings.items():
+        encoding(d, f"cache.encodings.{name}")
 
 
 class CacheConfig(_Model):
@@ -30,7 +164,7 @@ class CacheConfig(_Model):
     optimizer: dict[str, Any] | None = None
     #: Predict Le + max(albedo, 0.05) * network (NRC's reflectance factorization) instead of I.
     factorize: bool = True
-    seed: int = 0
+    seed: int = Field(0, ge=0)
 
 
 class TrainingConfig(_Model):
@@ -46,7 +180,7 @@ class TrainingConfig(_Model):
     td_lambda: float = Field(0.0, ge=0.0, le=1.0)
     #: Save a checkpoint every K iterations (and at the end).
     checkpoint_every: int = Field(50, ge=1)
-    seed: int = 0
+    seed: int = Field(0, ge=0)
     #: Torch threads (the machine has 2 cores).
     threads: int = Field(2, ge=1)
 
@@ -109,4 +243,8 @@ def parse_cached_side(cfg: RunConfig, source: str) -> CachedSide:
         except ValidationError as e:
             err = e.errors()[0]
             raise pydantic_error(e, name, model if len(err["loc"]) == 1 else None).with_source(source) from None
+    try:
+        check_cache_dicts(out["cache"])
+    except ConfigError as e:
+        raise e.with_source(source) from None
     return CachedSide(**out)
