@@ -134,8 +134,10 @@ def sample_lights(scene, p: np.ndarray, u_select: np.ndarray, u2: np.ndarray) ->
             cos_l = -np.einsum("ij,ij->i", w, nq)
             ok = (cos_l > 0.0) & (dd > 0.0)
             pd = np.where(ok, d2 / np.where(ok, cos_l, 1.0) / (em.area * ne), 0.0)
-            # Shorten the shadow ray so it stops before the emitter's own surface.
-            dist[idx] = dd - offset_scale(q, scene.extent) * 4.0
+            # Shorten the shadow ray so it ends in front of the emitter's plane whatever the shift
+            # of its origin (see kernels.path_kernels.sample_emitter).
+            clear = 4.0 * offset_scale(q, scene.extent) + 2.0 * offset_scale(p[idx], scene.extent)
+            dist[idx] = dd - clear / np.where(ok, cos_l, 1.0)
             wi[idx] = w
             le[idx] = np.where(ok[:, None], em.radiance / np.where(ok, pd, 1.0)[:, None], 0.0)
             pdf[idx] = pd

@@ -174,8 +174,15 @@ def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_c
         if cos_l <= 0.0:
             return False, dx, dy, dz, 0.0, 0.0, 0.0, 0.0, 0.0, False, e, f, qx, qy, qz
         g = cos_l * (em_area[e] * ne) * (inv_dd * inv_dd)
+        # The shadow ray must end in front of the light's plane although its origin is moved off p
+        # (by offset_scale(p), along p's normal), parallel to d: at the light the ray is cos_l to
+        # its plane, so the margin along it is the wanted clearance divided by cos_l (a fixed
+        # 4 offset_scale(q) let grazing rays from points farther from the origin than the light
+        # reach the light's own triangle and count as occluded: an emissive sphere lit the walls
+        # of a box around it 2-30 % too dark).
+        margin = (4.0 * offset_scale(qx, qy, qz, extent) + 2.0 * offset_scale(px, py, pz, extent)) / cos_l
         return (True, dx, dy, dz, em_radiance[e, 0] * g, em_radiance[e, 1] * g, em_radiance[e, 2] * g,
-                g, dd - 4.0 * offset_scale(qx, qy, qz, extent), False, e, f, qx, qy, qz)
+                g, dd - margin, False, e, f, qx, qy, qz)
     if et == EM_CONSTANT:
         z = 1.0 - 2.0 * u2
         r = math.sqrt(max(0.0, 1.0 - z * z))
