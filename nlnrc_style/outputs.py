@@ -14,7 +14,9 @@ EXR channel names (readable by tev, Blender, OIIO):
                 camera vertex (mean over channels), 0 where it is not styled
 ==============  ============================================================
 
-Header attributes: ``seed``, ``spp``, ``config_hash``, ``config``, ``renderer``.
+Header attributes: ``seed``, ``spp`` (requested), ``spp_done`` (samples per pixel in the image, less
+after an interrupt, a fraction when it stopped mid-pass), ``samples_done``, ``interrupted`` (0 / 1),
+``mode``, ``config_hash``, ``config``, ``renderer``.
 """
 
 from __future__ import annotations

@@ -303,7 +303,13 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
     images = film.images()
     stem = out[:-4]
     chash = config_hash(d)
-    meta = {"seed": int(seed), "spp": int(spp), "mode": mode, "config_hash": chash, "config": os.path.abspath(path),
+    # spp is the requested count; spp_done / samples_done / interrupted say what the image holds
+    # (less after Ctrl-C: spp_done is the mean over the pixels, a fraction when the stop fell mid-pass).
+    done = film.samples_done
+    spp_done = done / (scene.width * scene.height)
+    meta = {"seed": int(seed), "spp": int(spp), "spp_done": int(spp_done) if float(spp_done).is_integer()
+            else float(spp_done), "samples_done": int(done), "interrupted": int(bool(stats.interrupted)),
+            "mode": mode, "config_hash": chash, "config": os.path.abspath(path),
             "renderer": f"nlnrc-style {__version__}"}
     write_exr(out, images, meta)
     write_png(stem + ".png", images["rgb"])

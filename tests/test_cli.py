@@ -80,9 +80,20 @@ def test_interrupt_writes_the_image_so_far(tmp_path, monkeypatch, capsys):
     assert rc == 130
     rep = json.loads((tmp_path / "i.report.json").read_text())
     assert rep["interrupted"] and rep["samples_done"] == 64 < rep["samples_requested"]
-    ch, _ = read_exr(str(out))
+    ch, header = read_exr(str(out))
     assert np.count_nonzero(ch["R"]) > 0
     assert "interrupted" in capsys.readouterr().err
+    # The header says what the image holds, not only what was asked for.
+    assert header["spp"] == 4 and header["interrupted"] == 1
+    assert header["samples_done"] == 64 and header["spp_done"] == pytest.approx(64 / 256)
+
+
+def test_a_finished_render_says_so_in_its_header(tmp_path):
+    out = tmp_path / "f.exr"
+    assert main(["render", "cornell-box", "--spp", "2", "--width", "4", "--height", "4", "--out", str(out),
+                 "--no-progress"]) == 0
+    _, header = read_exr(str(out))
+    assert header["interrupted"] == 0 and header["spp_done"] == 2 and header["samples_done"] == 32
 
 
 @pytest.mark.parametrize("name", CONFIGS)
