@@ -7,7 +7,8 @@ The renderer never sees torch: a *radiance cache* is any object with
 where I(v) = Le(v) + integral f L cos is the inner expectation (ARCHITECTURE decision 5); styles
 are applied to the prediction, L(v) = g(I(v); theta_v).
 
-* :meth:`NRCSampler.training_paths` traces full paths (no Russian roulette) from random pixels
+* :meth:`NRCSampler.training_paths` traces full paths from random pixels (Russian roulette only
+  when ``max_depth`` is unbounded)
   and returns, per vertex, the cache inputs and the ingredients of the bootstrapped target
   T_i = Le_i + D_i + E_i + beta_{i+1} (G_{i+1} - (1 - w_{i+1}) c_{i+1}(Le_{i+1})), with D the
   light-sampling estimate (c(Le): the emitter's style applied to its radiance, or Le without
@@ -150,7 +151,8 @@ class NRCSampler(PathTreeIntegrator):
 
     # -- training paths -----------------------------------------------------------------------
     def training_paths(self, n_paths: int, seed: int, iteration: int) -> TrainingPaths:
-        """Trace ``n_paths`` full paths from uniformly random pixels (no Russian roulette)."""
+        """Trace ``n_paths`` full paths from uniformly random pixels (to the depth bound, or ended
+        by Russian roulette when it is unbounded)."""
         from .path_wavefront import RenderStats
 
         sc = self.scene
@@ -383,15 +385,19 @@ class CachedIntegrator(NRCSampler):
         state = est.begin(len(v), key[v])
         counts = est.counts(state)
         jmax = int(counts.max())
-        acts = [np.nonzero(counts > j)[0] for j in range(jmax)]
-        a = np.concatenate(acts)
-        child = np.concatenate([np.full(len(x), j, np.int64) for j, x in enumerate(acts)])
-        x = self._continue(v[a], depth, p, ng, frame, wo_l, mat, key, root, ps, child=child)
-        x += le[v[a]]
-        start = 0
-        for j, aj in enumerate(acts):
-            est.push(state, j, x[start:start + len(aj)], aj)
-            start += len(aj)
+        # Child indices in groups of about batch_size continuations (as the path tree's _inner).
+        group = max(1, self.batch_size // max(len(v), 1))
+        for j0 in range(0, jmax, group):
+            js = range(j0, min(j0 + group, jmax))
+            acts = [np.nonzero(counts > j)[0] for j in js]
+            a = np.concatenate(acts)
+            child = np.concatenate([np.full(len(x), j, np.int64) for j, x in zip(js, acts, strict=True)])
+            x = self._continue(v[a], depth, p, ng, frame, wo_l, mat, key, root, ps, child=child)
+            x += le[v[a]]
+            start = 0
+            for j, aj in zip(js, acts, strict=True):
+                est.push(state, j, x[start:start + len(aj)], aj)
+                start += len(aj)
         style = self.styleset.styles[k]
         sub = rec.take(rows)
         return est.finish(state, Theta(len(v), {f: sub.theta_get(f) for f in style.required_fields()}))
