@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
 import json
 import os
 import re
+import threading
 import time
 from dataclasses import dataclass
 
@@ -147,6 +149,38 @@ def default_out(config_path: str) -> str:
     return os.path.join(new_run_dir(os.path.join("runs", stem)), "render.exr")
 
 
+#: Seconds of kernel warm-up after which the compile notice is shown even with a kernel cache
+#: (a kernel that is not in it yet compiles: the first render of another kind, e.g. the path tree).
+COMPILE_NOTICE_AFTER = 3.0
+COMPILE_NOTICE = "compiling kernels (first run only; up to a minute)"
+
+
+def kernel_cache_is_cold() -> bool:
+    """True when the numba cache folder of these sources holds no compiled kernels yet."""
+    d = os.environ.get("NUMBA_CACHE_DIR", "")
+    for _, _, files in os.walk(d):
+        if any(f.endswith(".nbi") for f in files):
+            return False
+    return True
+
+
+@contextlib.contextmanager
+def compile_notice(log, after: float | None = None):
+    """Say ``compiling kernels`` while kernels compile: at once when the kernel cache is empty,
+    else when the block takes longer than ``after`` seconds (kernels missing from the cache)."""
+    if kernel_cache_is_cold():
+        log(COMPILE_NOTICE)
+        yield
+        return
+    timer = threading.Timer(COMPILE_NOTICE_AFTER if after is None else after, log, (COMPILE_NOTICE,))
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+
+
 class _PlainScene:
     """The integrator factory of a bare scene (the plain path tracer). A bare scene is also a
     run config without styles, which is what ``train`` and ``render --mode cached`` take: ``cfg``
@@ -284,15 +318,16 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
     for w in scene.warnings:
         log(f"warning: {w}")
     stats = RenderStats()
-    bar = None
-    if opts.progress:  # a bar on a terminal, a few plain lines in a log
-        bar = progress_bar(total=total, desc=f"render {os.path.basename(path)}", unit="spl", unit_scale=True)
     extra_report = {}
     if integrator_hook is not None:
         pt, mode, extra_report = integrator_hook(scene, tracer, make_integrator, mode)
     else:
         pt = make_integrator(scene, tracer)
-    t_warm = pt.warm_up()
+    with compile_notice(log):  # before the bar: the bar would sit at 0 % while kernels compile
+        t_warm = pt.warm_up()
+    bar = None
+    if opts.progress:  # a bar on a terminal, a few plain lines in a log
+        bar = progress_bar(total=total, desc=f"render {os.path.basename(path)}", unit="spl", unit_scale=True)
     t0 = time.perf_counter()
     try:
         film = pt.render(spp, seed, progress=bar.update if bar else None, stats=stats)

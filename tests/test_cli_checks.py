@@ -40,3 +40,29 @@ def test_unknown_plugin_lists_only_the_expected_kind(capsys):
     err = capsys.readouterr().err
     assert "sensor.type: unknown sensor plugin 'orthographic' (sensor plugins: perspective, thinlens)" in err
     assert "rectangle" not in err and "diffuse" not in err  # not every plugin of every kind
+
+
+def test_compiling_kernels_is_said_before_the_bar(tmp_path, monkeypatch, capsys):
+    import time as _time
+
+    from nlnrc_style import render
+    from nlnrc_style.integrators import path_wavefront
+
+    args = ["render", "cornell-box", "--out", str(tmp_path / "k.exr"), "--spp", "1", "--width", "4", "--height", "4"]
+    # An empty kernel cache: said at once, before the progress lines.
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "empty-cache"))
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert render.COMPILE_NOTICE in err and err.index(render.COMPILE_NOTICE) < err.index("render cornell-box.yaml:")
+    # A warm cache and a slow warm-up (a kernel not cached yet): said after a while.
+    monkeypatch.setattr(render, "kernel_cache_is_cold", lambda: False)
+    monkeypatch.setattr(render, "COMPILE_NOTICE_AFTER", 0.05)
+    orig = path_wavefront.PathTracer.warm_up
+    monkeypatch.setattr(path_wavefront.PathTracer, "warm_up", lambda self: (_time.sleep(0.3), orig(self))[1])
+    assert main(args + ["--no-progress"]) == 0
+    assert render.COMPILE_NOTICE in capsys.readouterr().err
+    # Fast warm-up from a warm cache: nothing said.
+    monkeypatch.setattr(path_wavefront.PathTracer, "warm_up", orig)
+    monkeypatch.setattr(render, "COMPILE_NOTICE_AFTER", 5.0)
+    assert main(args + ["--no-progress"]) == 0
+    assert render.COMPILE_NOTICE not in capsys.readouterr().err
