@@ -1,0 +1,300 @@
+"""Parity with Mitsuba 3 (``scalar_rgb``): every BSDF, emitter, sensor and a few ``to_world`` forms.
+
+Each case renders one scene dict with both renderers at a tiny resolution, each as ``REPS``
+independent seeds; the spread across the seeds gives each side's variance of the mean, so the
+tolerance comes from the two renders' own noise. Per 4x4-pixel block and channel,
+z = (ours - mitsuba) / sqrt(var_ours + var_mitsuba). With REPS seeds per side z is close to a
+Student t with about 2 (REPS - 1) degrees of freedom, so under parity:
+
+* at most ``MAX_OUTLIERS`` of the block-channels have |z| > 4 (expected under parity: < 0.1);
+* the mean of z^2 over the block-channels is at most ``MAX_MEAN_Z2`` (expected ~1.1; a bias of
+  b block standard deviations everywhere gives 1 + b^2, so with ~1 % block noise a broad bias of
+  ~1.5 % fails);
+* the global mean per channel is within 4 sigma.
+
+The renders are seeded, so the test is deterministic. Run with ``-s`` to see each case's figures.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+
+import mitsuba_ref as mr  # tests/ is on sys.path (rootdir conftest)
+import numpy as np
+import pytest
+from conftest import REPO
+
+from nlnrc_style.bsdfs import BSDF_PLUGINS
+from nlnrc_style.render import BUILTIN_DIR
+from nlnrc_style.scene_loader import read_config_file
+
+REPS = 8
+SPP = 64  # per seed: 512 spp per side
+MAX_OUTLIERS_FRAC = 0.02
+MAX_MEAN_Z2 = 2.0
+MESH_TORUS = os.path.join(REPO, "configs", "meshes", "torus.obj")  # has vertex normals
+MESH_ICO = os.path.join(REPO, "configs", "meshes", "ico.ply")  # no normals
+
+RESULTS: dict[str, mr.Comparison] = {}
+
+
+def _cornell(width=24, height=24, max_depth=8, **integ):
+    d = read_config_file(os.path.join(BUILTIN_DIR, "cornell-box.yaml"))
+    d["sensor"]["film"].update(width=width, height=height)
+    d["integrator"].update(max_depth=max_depth, **integ)
+    return d
+
+
+def _cornell_with(obj: dict, boxes: bool = False, **kw) -> dict:
+    d = _cornell(**kw)
+    if not boxes:
+        del d["small-box"], d["large-box"]
+    d["object"] = obj
+    return d
+
+
+def _sphere(bsdf):
+    return {"type": "sphere", "center": [0.05, -0.45, 0.1], "radius": 0.5, "bsdf": bsdf}
+
+
+def _mesh(bsdf):
+    # OBJ torus with file normals, placed with a step list.
+    return {"type": "obj", "filename": MESH_TORUS, "bsdf": bsdf,
+            "to_world": [{"translate": [0.0, -0.45, 0.1]}, {"rotate": {"axis": [1, 0, 0], "angle": 55}},
+                         {"scale": 0.85}]}
+
+
+BSDFS = {
+    "diffuse": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.2, 0.6, 0.4]}},
+    "conductor": {"type": "conductor", "material": "Au"},
+    "roughconductor": {"type": "roughconductor", "material": "Cu", "alpha": 0.2, "distribution": "ggx"},
+    "roughconductor_aniso": {"type": "roughconductor", "material": "Al", "alpha_u": 0.05, "alpha_v": 0.35,
+                             "distribution": "ggx"},
+    "dielectric": {"type": "dielectric", "int_ior": 1.5, "ext_ior": 1.0},
+    "roughdielectric": {"type": "roughdielectric", "int_ior": "bk7", "ext_ior": "air", "alpha": 0.25,
+                        "distribution": "ggx"},
+    "plastic": {"type": "plastic", "diffuse_reflectance": [0.1, 0.3, 0.7], "int_ior": 1.5},
+    "plastic_nonlinear": {"type": "plastic", "diffuse_reflectance": [0.7, 0.3, 0.1], "nonlinear": True},
+    "roughplastic": {"type": "roughplastic", "diffuse_reflectance": [0.1, 0.3, 0.7], "alpha": 0.2,
+                     "distribution": "ggx"},
+    "roughconductor_beckmann": {"type": "roughconductor", "material": "Cu", "alpha": 0.2,
+                                "distribution": "beckmann"},
+    "roughconductor_beckmann_aniso": {"type": "roughconductor", "material": "Au", "alpha_u": 0.3, "alpha_v": 0.08,
+                                      "distribution": "beckmann"},
+    "roughdielectric_beckmann": {"type": "roughdielectric", "int_ior": 1.5, "alpha": 0.2,
+                                 "distribution": "beckmann"},
+    "roughplastic_beckmann": {"type": "roughplastic", "diffuse_reflectance": [0.7, 0.3, 0.1], "alpha": 0.2,
+                              "distribution": "beckmann"},
+}
+
+
+def _supported(bsdf: dict) -> bool:
+    """Whether our renderer has the plugin (and distribution) yet: the cases of plugins another
+    developer is adding run as soon as they exist."""
+    kind = BSDF_PLUGINS.get(bsdf["type"])
+    if kind is None:
+        return False
+    dist = bsdf.get("distribution")
+    if dist is not None:
+        spec = kind.params.get("distribution")
+        return spec is not None and dist in (spec.choices or ())
+    return True
+
+
+def _bsdf_cases():
+    cases = {}
+    for name, b in BSDFS.items():
+        if not _supported(b):
+            continue
+        cases[f"{name}-sphere"] = lambda b=b: _cornell_with(_sphere(b))
+        cases[f"{name}-mesh"] = lambda b=b: _cornell_with(_mesh(b))
+    # twosided: the shape's normals point inwards, so a one-sided BSDF would be black from outside.
+    two = {"type": "twosided", "bsdf": BSDFS["diffuse"]}
+    cases["twosided-sphere"] = lambda: _cornell_with(dict(_sphere(two), flip_normals=True))
+    cases["twosided-mesh"] = lambda: _cornell_with(dict(_mesh(two), flip_normals=True))
+    two_rc = {"type": "twosided", "bsdf": BSDFS["roughconductor"]}
+    cases["twosided_roughconductor-mesh"] = lambda: _cornell_with(dict(_mesh(two_rc), flip_normals=True))
+    return cases
+
+
+# -- emitters --------------------------------------------------------------------------------
+def _open_scene(width=24, height=24):
+    """A floor with three objects in the open, seen from above at an angle."""
+    return {
+        "type": "scene",
+        "integrator": {"type": "path", "max_depth": 6},
+        "sensor": {"type": "perspective", "fov": 45,
+                   "to_world": {"lookat": {"origin": [0, 2.2, 3.2], "target": [0, 0, 0], "up": [0, 1, 0]}},
+                   "film": {"type": "hdrfilm", "width": width, "height": height}},
+        "floor": {"type": "rectangle", "to_world": [{"rotate": {"axis": [1, 0, 0], "angle": -90}}, {"scale": 2.0}],
+                  "bsdf": {"type": "diffuse", "reflectance": [0.6, 0.6, 0.5]}},
+        "ball": {"type": "sphere", "center": [-0.6, 0.4, 0.0], "radius": 0.4,
+                 "bsdf": {"type": "plastic", "diffuse_reflectance": [0.7, 0.2, 0.1]}},
+        "metal": {"type": "sphere", "center": [0.55, 0.35, 0.2], "radius": 0.35,
+                  "bsdf": {"type": "roughconductor", "material": "Au", "alpha": 0.3}},
+        "block": {"type": "cube", "to_world": [{"translate": [0.1, 0.25, -0.8]},
+                                               {"rotate": {"axis": [0, 1, 0], "angle": 30}}, {"scale": 0.25}],
+                  "bsdf": {"type": "diffuse", "reflectance": [0.2, 0.3, 0.8]}},
+    }
+
+
+def _emitter_cases():
+    cases = {}
+
+    def point():
+        d = _cornell_with(_sphere(BSDFS["plastic"]), boxes=False)
+        d["light"].pop("emitter")
+        d["bulb"] = {"type": "point", "position": [0.3, 0.6, 0.4], "intensity": [4.0, 3.5, 3.0]}
+        return d
+
+    def point_to_world():
+        d = point()
+        d["bulb"] = {"type": "point", "to_world": {"translate": [-0.3, 0.5, 0.3]}, "intensity": 3.0}
+        return d
+
+    def constant():
+        d = _open_scene()
+        d["sky"] = {"type": "constant", "radiance": {"type": "rgb", "value": [0.8, 0.9, 1.1]}}
+        return d
+
+    def area_sphere():
+        # A small emissive sphere as the only light (one-sided, outward). Its shadow rays from the
+        # walls (farther from the origin than the lamp) reached the lamp itself before a fix.
+        d = _cornell_with(_sphere(BSDFS["roughconductor"]), boxes=False)
+        del d["light"]
+        d["lamp"] = {"type": "sphere", "center": [-0.35, 0.4, 0.3], "radius": 0.15,
+                     "emitter": {"type": "area", "radiance": [12.0, 10.0, 8.0]}}
+        return d
+
+    def cornell_plus_point():
+        # Area-light selection pdf with two emitters, and emission MIS's emitter count: the BSDF-sampled
+        # hits of the area light on the glossy sphere and boxes weigh against 1/2 of its light pdf.
+        d = _cornell_with(_sphere({"type": "roughconductor", "material": "Ag", "alpha": 0.1}), boxes=True)
+        d["large-box"]["bsdf"] = {"type": "roughconductor", "material": "Al", "alpha": 0.3}
+        d["bulb"] = {"type": "point", "position": [0.5, 0.2, 0.6], "intensity": [1.5, 1.5, 2.0]}
+        return d
+
+    def several_open():
+        # Constant sky + point + an area rectangle in the open: three emitter types at once.
+        d = _open_scene()
+        d["sky"] = {"type": "constant", "radiance": 0.3}
+        d["bulb"] = {"type": "point", "position": [1.0, 1.5, 1.0], "intensity": [3.0, 2.5, 2.0]}
+        # A unit rotation axis: with [1, 0, 1] the (Mitsuba-compatible, unnormalised) rotation
+        # shears the rectangle, and Mitsuba 3.9's rectangle emitter then lights a floor point 40-57 %
+        # too dark against numerical integration (ours matches it to 0.4 %).
+        h = 0.5 ** 0.5
+        d["panel"] = {"type": "rectangle",
+                      "to_world": [{"translate": [-1.0, 1.6, 0.5]}, {"rotate": {"axis": [h, 0, h], "angle": 120}},
+                                   {"scale": 0.4}],
+                      "emitter": {"type": "area", "radiance": [4.0, 4.0, 6.0]}}
+        return d
+
+    cases.update({"emitter-point": point, "emitter-point_to_world": point_to_world, "emitter-constant": constant,
+                  "emitter-area_sphere": area_sphere, "emitters-cornell_plus_point": cornell_plus_point,
+                  "emitters-sky_point_area": several_open})
+    return cases
+
+
+# -- sensors ---------------------------------------------------------------------------------
+def _sensor_cases():
+    cases = {}
+    # smaller / larger on a portrait film, so that each of the five picks another axis than x on landscape.
+    for axis, (w, h) in {"x": (32, 20), "y": (32, 20), "smaller": (20, 32), "larger": (20, 32),
+                         "diagonal": (32, 20)}.items():
+        def f(axis=axis, w=w, h=h):
+            d = _cornell(width=w, height=h)
+            d["sensor"]["fov_axis"] = axis
+            d["sensor"]["fov"] = 30.0
+            return d
+        cases[f"sensor-perspective_fov_{axis}"] = f
+
+    def thinlens():
+        d = _cornell_with(_sphere(BSDFS["plastic"]), boxes=True, width=28, height=20)
+        d["sensor"]["type"] = "thinlens"
+        d["sensor"]["aperture_radius"] = 0.12
+        d["sensor"]["focus_distance"] = 3.0
+        return d
+
+    cases["sensor-thinlens"] = thinlens
+    return cases
+
+
+# -- to_world forms --------------------------------------------------------------------------
+def _rot_matrix():
+    a = np.radians(35.0)
+    r = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    m = np.eye(4)
+    m[:3, :3] = r @ np.diag([0.35, 0.5, 0.25])
+    m[:3, 3] = [0.3, -0.5, 0.2]
+    return m
+
+
+def _transform_cases():
+    def matrix():
+        d = _cornell()
+        d["small-box"]["to_world"] = {"matrix": _rot_matrix().tolist()}
+        d["large-box"]["to_world"] = _rot_matrix().ravel().tolist()  # flat row-major
+        d["large-box"]["to_world"][3] = -0.4
+        d["sensor"]["to_world"] = {"matrix": [[-1, 0, 0, 0.1], [0, 1, 0, 0.05], [0, 0, -1, 3.9], [0, 0, 0, 1]]}
+        return d
+
+    def steps():
+        d = _cornell()
+        d["small-box"]["to_world"] = [{"translate": [0.3, -0.55, 0.3]},
+                                      {"rotate": {"axis": [1, 1, 0], "angle": 40}},
+                                      {"scale": [0.3, 0.15, 0.25]}, {"rotate": {"axis": [0, 0, 1], "angle": 20}}]
+        d["large-box"]["to_world"] = {"translate": [-0.35, -0.5, -0.2], "rotate": {"axis": [0, 1, 0], "angle": 50},
+                                      "scale": 0.35}
+        return d
+
+    def lookat():
+        d = _cornell()
+        d["sensor"]["to_world"] = {"lookat": {"origin": [0.6, 0.3, 3.5], "target": [-0.1, -0.2, 0.0],
+                                              "up": [0.2, 1, 0]}}
+        return d
+
+    return {"to_world-matrix": matrix, "to_world-steps": steps, "to_world-lookat": lookat}
+
+
+# -- Russian roulette inside glass -----------------------------------------------------------
+def _rr_cases():
+    def glass(rr_depth=1):
+        d = _cornell_with(_sphere(BSDFS["dielectric"]), boxes=True, max_depth=24, rr_depth=rr_depth)
+        d["small-box"]["bsdf"] = {"type": "roughdielectric", "int_ior": 1.7, "alpha": 0.1}
+        return d
+
+    return {"rr-glass_rr_depth_1": glass}
+
+
+CASES = {**_bsdf_cases(), **_emitter_cases(), **_sensor_cases(), **_transform_cases(), **_rr_cases()}
+
+
+def check(name: str, d: dict, reps: int = REPS, spp: int = SPP) -> mr.Comparison:
+    c = mr.render_both(d, spp, reps)
+    RESULTS[name] = c
+    print(f"\n{name}: {c.summary()}; ours {c.info['seconds_ours']:.2f} s, mitsuba {c.info['seconds_ref']:.2f} s")
+    n = c.z_blocks.size
+    assert c.outlier_fraction(4.0) <= MAX_OUTLIERS_FRAC, (name, c.summary(), n)
+    assert float(np.mean(c.z_blocks**2)) <= MAX_MEAN_Z2, (name, c.summary(), float(np.mean(c.z_blocks**2)))
+    assert np.all(np.abs(c.z_global) < 4.0), (name, c.summary())
+    return c
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_parity_with_mitsuba(name):
+    check(name, CASES[name]())
+
+
+def test_converter_transforms_match_our_parser():
+    """The converter builds Mitsuba transforms with Mitsuba's own chain; both agree on each form."""
+    from nlnrc_style.transforms import parse_transform
+
+    forms = [None, {"translate": [1, 2, 3]}, {"scale": 2.0}, {"rotate": {"axis": [1, 1, 0], "angle": 33}},
+             [{"translate": [1, 2, 3]}, {"rotate": {"axis": [0, 1, 0], "angle": 90}}, {"scale": [1, 2, 3]}],
+             {"lookat": {"origin": [1, 2, 3], "target": [0, 0, 0], "up": [0, 1, 0]}},
+             {"matrix": _rot_matrix().tolist()}, _rot_matrix().ravel().tolist()]
+    for f in forms:
+        m = np.array(mr._to_transform(copy.deepcopy(f)).matrix)
+        assert np.allclose(m, parse_transform(f, "t"), atol=1e-6), f
