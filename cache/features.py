@@ -62,9 +62,12 @@ class FeatureSpec:
         """Derive the inputs from the scene (depth bound) and the styles (theta they read, flags)."""
         needs = styleset.needs() if styleset is not None else frozenset()
         fields = [("position", 3), ("normal", 3), ("wo", 3), ("roughness", 1), ("albedo", 3)]
-        md = scene.integrator.max_depth
-        if md >= 0 or "depth" in needs:
-            fields.append(("depth", min(md if md >= 1 else MAX_DEPTH_CAP, MAX_DEPTH_CAP)))
+        from nlnrc_style.integrators.path_tree import UNBOUNDED_DEPTH, depth_bound
+
+        md = depth_bound(scene.integrator)  # the bound every integrator uses
+        bounded = md != UNBOUNDED_DEPTH
+        if bounded or "depth" in needs:
+            fields.append(("depth", min(md if bounded and md >= 1 else MAX_DEPTH_CAP, MAX_DEPTH_CAP)))
         n_styles = len(styleset.styles) if styleset is not None else 0
         if styleset is not None and (styleset.any_flags or "flags" in needs):
             fields.append(("flags", 2 + n_styles))

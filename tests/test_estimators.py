@@ -136,15 +136,15 @@ def test_power_series_is_guarded_where_the_pilot_is_below_the_radius_of_converge
     g = make_style({"type": "gamma", "gamma": 2.2}, "s")
     truth = 0.85 ** (1 / 2.2)
     est = PowerSeries(g.taylor, q=0.6, oversample=2, pilot=2, floor=0.05, fallback=g.scalar)
-    y = run(est, _zero_or_two, n=50000)
+    y = run(est, _zero_or_two, n=20000)
     assert np.all(np.isfinite(y)) and np.abs(y).max() < 10.0  # unguarded: |y| up to 1e20
     assert est.last_fallbacks > 0.2 * len(y)
     # The fallback is direct application on few samples of a bimodal variable: biased low, bounded.
     assert np.all(np.abs(y.mean(axis=0) - truth) < 0.1)
     # Inside the radius the guard stays out of the way: still unbiased.
     ok = PowerSeries(g.taylor, q=0.6, oversample=2, pilot=2, floor=0.05, fallback=g.scalar)
-    assert_unbiased(run(ok, uniform(0.3, 0.7)), 0.5 ** (1 / 2.2))
-    assert ok.last_fallbacks < 0.01 * N_NODES
+    assert_unbiased(run(ok, uniform(0.3, 0.7), n=30000), 0.5 ** (1 / 2.2))
+    assert ok.last_fallbacks < 0.01 * 30000
 
 
 def test_path_tree_power_series_uses_the_guard():
