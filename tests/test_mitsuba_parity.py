@@ -87,24 +87,9 @@ BSDFS = {
 }
 
 
-def _supported(bsdf: dict) -> bool:
-    """Whether our renderer has the plugin (and distribution) yet: the cases of plugins another
-    developer is adding run as soon as they exist."""
-    kind = BSDF_PLUGINS.get(bsdf["type"])
-    if kind is None:
-        return False
-    dist = bsdf.get("distribution")
-    if dist is not None:
-        spec = kind.params.get("distribution")
-        return spec is not None and dist in (spec.choices or ())
-    return True
-
-
 def _bsdf_cases():
     cases = {}
     for name, b in BSDFS.items():
-        if not _supported(b):
-            continue
         cases[f"{name}-sphere"] = lambda b=b: _cornell_with(_sphere(b))
         cases[f"{name}-mesh"] = lambda b=b: _cornell_with(_mesh(b))
     # twosided: the shape's normals point inwards, so a one-sided BSDF would be black from outside.
@@ -118,7 +103,7 @@ def _bsdf_cases():
     for dist, (au, av) in {"ggx": (0.08, 0.4), "beckmann": (0.4, 0.08)}.items():
         for turn in (0, 90):
             b = {"type": "roughconductor", "material": "Au", "alpha_u": au, "alpha_v": av, "distribution": dist}
-            if not _supported(b) or (turn and dist == "beckmann"):
+            if turn and dist == "beckmann":
                 continue
             panel = {"type": "rectangle", "bsdf": b,
                      "to_world": [{"translate": [0, -0.1, -0.5]}, {"rotate": {"axis": [0, 0, 1], "angle": turn}},
@@ -309,3 +294,18 @@ def test_converter_transforms_match_our_parser():
     for f in forms:
         m = np.array(mr._to_transform(copy.deepcopy(f)).matrix)
         assert np.allclose(m, parse_transform(f, "t"), atol=1e-6), f
+
+
+def test_converter_resolves_refs_filenames_and_defaults(tmp_path):
+    d = {"type": "scene", "white": {"type": "diffuse", "reflectance": [0.1, 0.2, 0.3]},
+         "m": {"type": "obj", "filename": "meshes/torus.obj", "bsdf": {"type": "ref", "id": "white"}},
+         "r": {"type": "rectangle", "bsdf": {"type": "roughconductor", "alpha": 0.1}},
+         "sensor": {"type": "perspective", "film": {"type": "hdrfilm", "width": 4, "height": 4,
+                                                    "rfilter": {"type": "gaussian"}}}}
+    out = mr.to_mitsuba(d, base_dir="/some/dir")
+    assert "white" not in out and out["m"]["bsdf"] == {"type": "diffuse", "reflectance":
+                                                        {"type": "rgb", "value": [0.1, 0.2, 0.3]}}
+    assert out["m"]["filename"] == os.path.join("/some/dir", "meshes/torus.obj")
+    # Our default distribution, made explicit (Mitsuba's would apply otherwise).
+    assert out["r"]["bsdf"]["distribution"] == BSDF_PLUGINS["roughconductor"].params["distribution"].default
+    assert out["sensor"]["film"]["rfilter"] == {"type": "box"}
