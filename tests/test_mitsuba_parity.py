@@ -171,6 +171,17 @@ def _emitter_cases():
         d["bulb"] = {"type": "point", "position": [0.5, 0.2, 0.6], "intensity": [1.5, 1.5, 2.0]}
         return d
 
+    def glowing_ceiling_plus_point():
+        # emission_mis's emitter count: the whole ceiling glows, so near it (and on the rough ball)
+        # the BSDF and light pdfs of the ceiling are alike and a wrong 1/n_emitters in the MIS weight
+        # of BSDF-sampled hits moves the image by several percent.
+        d = _cornell_with(_sphere({"type": "roughconductor", "material": "Cu", "alpha": 0.35,
+                                   "distribution": "ggx"}), boxes=False)
+        del d["light"]
+        d["ceiling"]["emitter"] = {"type": "area", "radiance": [1.2, 1.1, 1.0]}
+        d["bulb"] = {"type": "point", "position": [0.5, -0.2, 0.6], "intensity": [1.0, 1.0, 1.2]}
+        return d
+
     def several_open():
         # Constant sky + point + an area rectangle in the open: three emitter types at once.
         d = _open_scene()
@@ -188,6 +199,7 @@ def _emitter_cases():
 
     cases.update({"emitter-point": point, "emitter-point_to_world": point_to_world, "emitter-constant": constant,
                   "emitter-area_sphere": area_sphere, "emitters-cornell_plus_point": cornell_plus_point,
+                  "emitters-glowing_ceiling_plus_point": glowing_ceiling_plus_point,
                   "emitters-sky_point_area": several_open})
     return cases
 
