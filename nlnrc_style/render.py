@@ -181,6 +181,103 @@ def compile_notice(log, after: float | None = None):
         timer.cancel()
 
 
+# Peak memory of a render, measured (peak RSS less the process before the render; cornell-box,
+# 2048^2 at 1 spp: 217 B per pixel for the film's float64 sums and the float32 images, EXR and PNG
+# written from them; the path tree at 1024^2: about 3 kB per sample of its wavefront).
+FILM_BYTES_PER_PIXEL = 220
+EXTRA_BYTES_PER_PIXEL = 24  # each extra AOV of the path tree (float64 sum, float32 image, EXR copy)
+PLAIN_BYTES_PER_SAMPLE = 600
+WAVEFRONT_BYTES_PER_SAMPLE = 3000
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (MemAvailable of /proc/meminfo, else the
+    free physical pages); None when the system does not say."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def estimate_memory(width: int, height: int, spp: int, mode: str, threads: int | None = None) -> int:
+    """Estimated peak bytes a render adds: the film's per-pixel arrays and the images written from
+    them, plus the sample buffers in flight (the plain tracer's window of parts, or one wavefront
+    batch of the path tree / cached render)."""
+    from .integrators import path_wavefront as pw
+
+    px = width * height
+    total = px * spp
+    if mode == "plain":
+        workers = threads or min(2, os.cpu_count() or 1)
+        batch, per = min(total, 4 * max(workers, 1) * pw.PART + pw.PART), PLAIN_BYTES_PER_SAMPLE
+        extras = 0
+    else:
+        batch, per = min(total, pw.DEFAULT_BATCH), WAVEFRONT_BYTES_PER_SAMPLE
+        extras = 3
+    return px * (FILM_BYTES_PER_PIXEL + extras * EXTRA_BYTES_PER_PIXEL) + batch * per
+
+
+def check_memory(width: int, height: int, spp: int, mode: str, threads: int | None, source: str) -> None:
+    """Refuse, in one line, a render whose estimated peak memory exceeds what is available."""
+    need = estimate_memory(width, height, spp, mode, threads)
+    have = available_memory()
+    if have is not None and need > have:
+        raise ConfigError(f"a {width}x{height} render needs about {need / 2**30:.1f} GiB of memory, "
+                          f"{have / 2**30:.1f} GiB is available (lower --width/--height)", source=source)
+
+
+def _duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 7200:
+        return f"{s / 60:.0f} min"
+    if s < 2 * 86400:
+        return f"{s / 3600:.1f} h"
+    if s < 2 * 365 * 86400:
+        return f"{s / 86400:.1f} days"
+    return f"{s / (365 * 86400):.3g} years"
+
+
+#: The expected time is said after the first part when the rest would take longer than this.
+EXPECTED_TIME_AFTER = 10.0
+#: Seconds after the first part over which the rate is measured.
+EXPECTED_TIME_WINDOW = 1.0
+
+
+class _Expected:
+    """A progress callback that says, once, how long the whole render should take (when that is
+    more than EXPECTED_TIME_AFTER), then passes on to ``inner``. The rate is measured from the end
+    of the first part (which also pays for starting the workers) over at least ``window`` seconds,
+    so the line comes about a second after the first part."""
+
+    def __init__(self, total: int, log, inner=None, window: float | None = None):
+        self.total, self.log, self.inner = total, log, inner
+        self.window = EXPECTED_TIME_WINDOW if window is None else window
+        self.done, self.said, self.first = 0, False, None
+
+    def __call__(self, n: int) -> None:
+        self.done += n
+        now = time.perf_counter()
+        if self.first is None:
+            self.first = (now, self.done)
+        elif not self.said and now - self.first[0] >= self.window:
+            self.said = True
+            rate = (self.done - self.first[1]) / (now - self.first[0])
+            rest = (self.total - self.done) / rate if rate > 0 else float("inf")
+            if rest > EXPECTED_TIME_AFTER:
+                self.log(f"expected time: about {_duration(rest)} more for {self.total:,} samples "
+                         f"({rate:,.0f} samples/s; Ctrl-C keeps the image so far)")
+        if self.inner is not None:
+            self.inner(n)
+
+
 class _PlainScene:
     """The integrator factory of a bare scene (the plain path tracer). A bare scene is also a
     run config without styles, which is what ``train`` and ``render --mode cached`` take: ``cfg``
@@ -309,6 +406,8 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
         k = next(iter(make_integrator.run_overrides))
         raise ConfigError("a run-config setting: a plain render of a scene does not read it (it goes with train "
                           "and --mode cached, or in a run config)", k, "--set")
+    check_memory(scene.width, scene.height, scene.spp, mode if integrator_hook is None else "cached", opts.threads,
+                 path)
     out = opts.out or default_out(path)
     tracer = EmbreeTracer(scene, threads=opts.threads)
     t_load = time.perf_counter() - t_load
@@ -330,7 +429,7 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
         bar = progress_bar(total=total, desc=f"render {os.path.basename(path)}", unit="spl", unit_scale=True)
     t0 = time.perf_counter()
     try:
-        film = pt.render(spp, seed, progress=bar.update if bar else None, stats=stats)
+        film = pt.render(spp, seed, progress=_Expected(total, log, bar.update if bar else None), stats=stats)
     finally:
         if bar is not None:
             bar.close()

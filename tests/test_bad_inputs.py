@@ -1,7 +1,8 @@
 """Bad input, table-driven: every case exits with its status and one line naming the problem,
 changes no file that existed before and leaves no file behind (temporary or not).
 
-Each case is (id, argv, expected exit status, message fragment, extra files). Paths in argv are
+Each case is (id, argv, expected exit status, message fragment, extra files[, patches]); patches
+map a dotted attribute to the value it has during the case (e.g. the available memory). Paths in argv are
 relative to a scratch folder that holds ``scene.yaml`` (a small valid scene), ``run.yaml`` (a
 run config on it) and the extra files; the command runs with that folder as its working
 directory."""
@@ -92,6 +93,12 @@ CASES = [
     ("seed-negative", R + ["--seed", "-1"], 2, "--seed: must be >= 0, got -1", {}),
     ("run-config-seed-negative", ["render", "run.yaml", "--set", "render.seed=-1"], 2,
      "run.yaml: render.seed: must be >= 0, got -1", {}),
+    ("memory-over-available", R + ["--width", "4096", "--height", "4096"], 2,
+     "scene.yaml: a 4096x4096 render needs about 3.6 GiB of memory, 1.0 GiB is available", {},
+     {"nlnrc_style.render.available_memory": lambda: 1 << 30}),
+    ("memory-over-available-path-tree", ["render", "run.yaml", "--width", "2048", "--height", "1024"], 2,
+     "run.yaml: a 2048x1024 render needs about 1.3 GiB of memory, 1.0 GiB is available", {},
+     {"nlnrc_style.render.available_memory": lambda: 1 << 30}),
     ("checkpoint-without-cached", R + ["--checkpoint", "x.ckpt"], 2, "--checkpoint goes with --mode cached", {}),
     ("cached-without-checkpoint", ["render", "run.yaml", "--mode", "cached"], 2, "needs --checkpoint", {}),
     # run configs
@@ -136,7 +143,9 @@ def _snapshot(root):
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_bad_input(case, tmp_path, monkeypatch, capsys):
-    _, argv, status, fragment, files = case
+    _, argv, status, fragment, files, *patches = case
+    for target, value in (patches[0] if patches else {}).items():
+        monkeypatch.setattr(target, value)
     (tmp_path / "scene.yaml").write_text(SCENE)
     (tmp_path / "run.yaml").write_text(RUN)
     for name, content in files.items():

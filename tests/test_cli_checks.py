@@ -66,3 +66,39 @@ def test_compiling_kernels_is_said_before_the_bar(tmp_path, monkeypatch, capsys)
     monkeypatch.setattr(render, "COMPILE_NOTICE_AFTER", 5.0)
     assert main(args + ["--no-progress"]) == 0
     assert render.COMPILE_NOTICE not in capsys.readouterr().err
+
+
+def test_memory_estimate_and_available_memory():
+    from nlnrc_style import render
+
+    # Measured: ~217 B per pixel at 2048^2 (film sums, images, EXR/PNG); 16384^2 needs ~55 GiB.
+    assert 50 * 2**30 < render.estimate_memory(16384, 16384, 1, "plain") < 65 * 2**30
+    assert render.estimate_memory(1024, 1024, 1, "exact") > render.estimate_memory(1024, 1024, 1, "plain")
+    have = render.available_memory()
+    assert have is None or have > 0
+
+
+def test_a_render_within_memory_is_not_refused(tmp_path, monkeypatch):
+    from nlnrc_style import render
+
+    monkeypatch.setattr(render, "available_memory", lambda: 1 << 30)
+    assert main(["render", "cornell-box", "--out", str(tmp_path / "m.exr")] + SMALL) == 0
+    monkeypatch.setattr(render, "available_memory", lambda: None)  # the system does not say: no check
+    assert main(["render", "cornell-box", "--out", str(tmp_path / "n.exr")] + SMALL) == 0
+
+
+def test_a_long_render_says_its_expected_time(tmp_path, monkeypatch, capsys):
+    from nlnrc_style import render
+    from nlnrc_style.integrators import path_wavefront
+
+    monkeypatch.setattr(path_wavefront, "PART", 64)
+    monkeypatch.setattr(render, "EXPECTED_TIME_WINDOW", 0.0)
+    monkeypatch.setattr(render, "EXPECTED_TIME_AFTER", 0.0)
+    assert main(["render", "cornell-box", "--spp", "16", "--width", "16", "--height", "16", "--out",
+                 str(tmp_path / "t.exr"), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("expected time: about ") == 1 and "more for 4,096 samples" in err
+    monkeypatch.setattr(render, "EXPECTED_TIME_AFTER", 1e9)  # short renders say nothing
+    assert main(["render", "cornell-box", "--spp", "16", "--width", "16", "--height", "16", "--out",
+                 str(tmp_path / "u.exr"), "--no-progress"]) == 0
+    assert "expected time" not in capsys.readouterr().err

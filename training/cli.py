@@ -206,6 +206,11 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"nlnrc-style: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before the work that keeps a partial result (loading, compiling kernels)
+        if args.debug:
+            raise
+        print("nlnrc-style: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

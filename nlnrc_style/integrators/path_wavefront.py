@@ -137,19 +137,23 @@ class PathTracer:
         other; the main thread adds finished parts to the film in sample order (so the sums do
         not depend on which part finished first) while the workers trace the next ones."""
         step = max(film.block, (min(PART, self.batch_size) // film.block) * film.block)
-        parts = [(a, min(total, a + step)) for a in range(0, total, step)]
+        starts = range(0, total, step)  # lazy: a list of every part would not fit for a huge --spp
+
+        def parts(r):
+            return ((a, min(total, a + step)) for a in r)
+
         stats = self.stats
         if self.workers <= 1:
-            results = (self._camera_part(np.arange(a, b), spp, seed) for a, b in parts)
+            results = (self._camera_part(np.arange(a, b), spp, seed) for a, b in parts(starts))
             pending = []
         else:
             pool = self._worker_pool()
             # A bounded window of parts in flight: memory stays at a few parts per worker.
             window = 4 * self.workers
-            pending = [pool.submit(self._camera_part, np.arange(a, b), spp, seed) for a, b in parts[:window]]
-            results = self._in_order(pool, pending, parts[window:], spp, seed)
+            pending = [pool.submit(self._camera_part, np.arange(a, b), spp, seed) for a, b in parts(starts[:window])]
+            results = self._in_order(pool, pending, parts(starts[window:]), spp, seed)
         try:
-            for (a, b), (out, nan, part_stats) in zip(parts, results, strict=False):
+            for (a, b), (out, nan, part_stats) in zip(parts(starts), results, strict=False):
                 self._merge_stats([part_stats], max(self.workers, 1))
                 stats.nan_caught += nan
                 with _Timer(stats, "film"):
