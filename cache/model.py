@@ -207,9 +207,40 @@ def save_checkpoint(path: str, cache: NeuralRadianceCache, scene_hash: str, conf
                            "format": "nlnrc-style-cache-1"}), tmp)
 
 
+def _flat(o, key: str = "") -> dict:
+    """Dotted keys of a nested dict / list -> leaf values (``encoding.nested[0].n_levels``)."""
+    if isinstance(o, dict):
+        out = {}
+        for k, v in o.items():
+            out.update(_flat(v, f"{key}.{k}" if key else str(k)))
+        return out or {key: {}}
+    if isinstance(o, (list, tuple)):
+        out = {}
+        for i, v in enumerate(o):
+            out.update(_flat(v, f"{key}[{i}]"))
+        return out or {key: []}
+    return {key: o}
+
+
+def cache_cfg_diff(saved: dict, current: dict, limit: int = 4) -> str:
+    """What differs between two cache settings (``NeuralRadianceCache.cfg``), in one line:
+    ``network.n_neurons 64 -> 32, ...`` (at most ``limit`` keys, then how many more)."""
+    import json
+
+    a, b = (_flat(json.loads(json.dumps(_plain(x), default=str))) for x in (saved, current))
+    keys = [k for k in dict.fromkeys([*a, *b]) if a.get(k, "<unset>") != b.get(k, "<unset>")]
+    parts = [f"{k} {a.get(k, '<unset>')} -> {b.get(k, '<unset>')}" for k in keys[:limit]]
+    if len(keys) > limit:
+        parts.append(f"and {len(keys) - limit} more")
+    return ", ".join(parts)
+
+
 def load_checkpoint(path: str, spec: FeatureSpec | None = None, scene_hash: str | None = None,
-                    seed: int = 0, bfloat16: bool = False) -> tuple[NeuralRadianceCache, dict]:
-    """Load a checkpoint; fails with one line if it belongs to another scene or feature spec."""
+                    seed: int = 0, bfloat16: bool = False,
+                    cache_cfg: dict | None = None) -> tuple[NeuralRadianceCache, dict]:
+    """Load a checkpoint; fails with one line if it belongs to another scene or feature spec, or
+    (given ``cache_cfg``, the settings of the config at hand) was made with other cache settings:
+    encoding, network, loss, optimiser, factorization."""
     if not os.path.isfile(path):
         raise ConfigError("checkpoint not found", source=path)
     try:
@@ -226,6 +257,11 @@ def load_checkpoint(path: str, spec: FeatureSpec | None = None, scene_hash: str 
         raise ConfigError(f"checkpoint's cache inputs {saved.names()} (width {saved.width}) differ from this "
                           f"scene's {spec.names()} (width {spec.width})", source=path)
     c = st["cache_cfg"]
+    if cache_cfg is not None:
+        diff = cache_cfg_diff(c, cache_cfg)
+        if diff:
+            raise ConfigError(f"the config's cache differs from the checkpoint's: cache.{diff} (a resumed run "
+                              "keeps the checkpoint's; start a new run, or undo the change)", source=path)
     cache = NeuralRadianceCache(saved, c["encoding"], c["network"], c["loss"], c["optimizer"], seed, bfloat16,
                                 c.get("factorize", False))
     cache.load_state(st)

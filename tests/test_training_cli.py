@@ -139,3 +139,28 @@ def test_cached_render_of_a_bare_builtin_scene(tmp_path, capsys):
     assert main(["render", "cornell-box", "--set", "cached.gather=0", "--spp", "1", "--width", "4", "--height",
                  "4", "--out", str(tmp_path / "p.exr"), "--no-progress"]) == 2
     assert "cached.gather: a run-config setting" in capsys.readouterr().err
+
+
+def _files(root):
+    return {p: p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_resume_refuses_a_changed_cache_and_says_when_nothing_is_left(tmp_path, capsys):
+    """--resume with another network or encoding continued with the checkpoint's while the run's
+    config.yaml claimed the new one; fewer iterations than done trained nothing without a word."""
+    run = tmp_path / "run"
+    assert main(["train", "configs/cel-cornell.yaml", "--set", "training.iterations=2", "--out", str(run)] + TINY) == 0
+    before = _files(run)
+    capsys.readouterr()
+    resume = ["train", "configs/cel-cornell.yaml", "--out", str(run), "--resume", "--set", "training.iterations=3"]
+    assert main(resume + ["--set", "cache.network.n_neurons=32"] + TINY) == 2
+    err = capsys.readouterr().err.strip()
+    assert "step-000000002.ckpt: the config's cache differs from the checkpoint's: cache.network.n_neurons 64 -> 32" \
+        in err and len(err.splitlines()) == 1, err
+    assert main(resume + ["--set", "cache.encodings={position: {otype: HashGrid, n_levels: 4}}"] + TINY) == 2
+    assert "cache.encoding.nested[0].otype TriangleWave -> HashGrid" in capsys.readouterr().err
+    assert _files(run) == before  # nothing written
+    assert main(["train", "configs/cel-cornell.yaml", "--out", str(run), "--resume", "--set",
+                 "training.iterations=1"] + TINY) == 0
+    assert "nothing to train: the run is at iteration 2 and training.iterations is 1" in capsys.readouterr().err
+    assert _files(run) == before

@@ -143,6 +143,11 @@ def _train(args) -> int:
         if ck is None:
             raise ConfigError(f"no checkpoint to resume in {run_dir}/checkpoints", "--resume")
         print(f"resumed from {ck} (iteration {tr.iteration})", file=sys.stderr)
+        target = s.side.training.iterations
+        if tr.iteration >= target:
+            print(f"nothing to train: the run is at iteration {tr.iteration} and training.iterations is {target} "
+                  f"(set training.iterations above {tr.iteration} to continue); nothing written", file=sys.stderr)
+            return 0
     print(f"cache inputs: {tr.cache.spec.fields} (width {tr.cache.spec.width})", file=sys.stderr)
     try:
         tr.run(progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))

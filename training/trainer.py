@@ -33,6 +33,17 @@ def make_cache(session: Session) -> NeuralRadianceCache:
                                bfloat16=session.side.cached.bfloat16, factorize=c.factorize)
 
 
+def cache_settings(session: Session, spec: FeatureSpec) -> dict:
+    """The ``NeuralRadianceCache.cfg`` that :func:`make_cache` gives this session (defaults filled
+    in), without building the network."""
+    from cache.model import DEFAULT_NETWORK, DEFAULT_OPTIMIZER
+
+    c = session.side.cache
+    return {"encoding": c.encoding or spec.default_encoding(c.encodings), "network": c.network or DEFAULT_NETWORK,
+            "loss": c.loss or {"otype": "RelativeL2"}, "optimizer": c.optimizer or DEFAULT_OPTIMIZER,
+            "factorize": c.factorize}
+
+
 def _rows(v, i):
     """Rows i of a tensor, of each tensor of a tuple, or None."""
     if v is None:
@@ -78,7 +89,8 @@ class Trainer:
         if not ckpts:
             return None
         spec = FeatureSpec.for_scene(self.s.scene, self.s.styleset)
-        cache, st = load_checkpoint(ckpts[-1], spec, self.s.scene_hash, bfloat16=self.s.side.cached.bfloat16)
+        cache, st = load_checkpoint(ckpts[-1], spec, self.s.scene_hash, bfloat16=self.s.side.cached.bfloat16,
+                                    cache_cfg=cache_settings(self.s, spec))  # refuses a changed cache
         self.cache = cache
         self.iteration = st["extra"]["iteration"]
         self.history = st["extra"]["history"]
