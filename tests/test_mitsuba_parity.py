@@ -92,6 +92,10 @@ def _bsdf_cases():
     for name, b in BSDFS.items():
         cases[f"{name}-sphere"] = lambda b=b: _cornell_with(_sphere(b))
         cases[f"{name}-mesh"] = lambda b=b: _cornell_with(_mesh(b))
+    # Each BSDF on a sphere under a sky, over a floor: no small light, so little noise and a tight
+    # test of the BSDF's own reflectance (a Fresnel bug hides in the Cornell box's caustic noise).
+    for name, b in BSDFS.items():
+        cases[f"{name}-sky"] = lambda b=b: _sky_ball(b)
     # twosided: the shape's normals point inwards, so a one-sided BSDF would be black from outside.
     two = {"type": "twosided", "bsdf": BSDFS["diffuse"]}
     cases["twosided-sphere"] = lambda: _cornell_with(dict(_sphere(two), flip_normals=True))
@@ -133,6 +137,15 @@ def _open_scene(width=24, height=24):
                                                {"rotate": {"axis": [0, 1, 0], "angle": 30}}, {"scale": 0.25}],
                   "bsdf": {"type": "diffuse", "reflectance": [0.2, 0.3, 0.8]}},
     }
+
+
+def _sky_ball(bsdf):
+    d = _open_scene()
+    del d["ball"], d["metal"]
+    d["object"] = {"type": "sphere", "center": [0.0, 0.55, 0.2], "radius": 0.55, "bsdf": bsdf}
+    d["sky"] = {"type": "constant", "radiance": {"type": "rgb", "value": [0.9, 1.0, 1.2]}}
+    d["integrator"]["max_depth"] = 12
+    return d
 
 
 def _emitter_cases():
