@@ -30,6 +30,8 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from .errors import NlnrcError
+
 MISS_ID = 0xFFFFFFFF
 
 
@@ -54,6 +56,46 @@ def atomic_path(path: str):
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
+
+
+class OutputError(NlnrcError):
+    """The result could not be written where asked; it was kept elsewhere (the message says where).
+    The command line exits with ``status``."""
+
+    status = 1
+
+
+def check_writable(folder: str, key: str | None) -> None:
+    """Fail (ConfigError naming ``key``) unless files can be created in ``folder``, or in the nearest
+    folder above it that exists (the folders below are made later): a file where a folder is
+    expected, a read-only or pseudo file system. Creates and removes one probe file, nothing else."""
+    from .errors import ConfigError
+
+    probe = os.path.abspath(folder)
+    while not os.path.lexists(probe):
+        parent = os.path.dirname(probe)
+        if parent == probe:
+            break
+        probe = parent
+    if not os.path.isdir(probe):
+        raise ConfigError(f"cannot write {folder}: {probe} is a file, not a folder", key)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".nlnrc-write-test-")
+        os.close(fd)
+        os.remove(tmp)
+    except OSError as e:
+        raise ConfigError(f"cannot write {folder}: cannot create files in {probe} ({e.strerror or e})", key) from None
+
+
+def rescue_dir() -> str:
+    """A new folder for a result that could not be written where asked: in the temporary folder
+    ($TMPDIR, /tmp), else the home folder."""
+    for base in (None, os.path.expanduser("~")):
+        try:
+            return tempfile.mkdtemp(prefix="nlnrc-style-rescue-", dir=base)
+        except OSError:
+            continue
+    raise OSError("no writable folder for the result (temporary folder and home)")
 
 
 def new_run_dir(parent: str) -> str:

@@ -18,7 +18,7 @@ import yaml
 from . import __version__
 from .errors import ConfigError
 from .integrators import PathTracer, RenderStats
-from .outputs import new_run_dir, progress_bar, write_exr, write_json, write_png, write_text
+from .outputs import OutputError, check_writable, new_run_dir, progress_bar, rescue_dir, write_exr, write_json, write_png, write_text
 from .scene_loader import apply_overrides, load_scene_dict, read_config_file, sensor_child
 from .tracing import EmbreeTracer
 
@@ -408,6 +408,12 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
                           "and --mode cached, or in a run config)", k, "--set")
     check_memory(scene.width, scene.height, scene.spp, mode if integrator_hook is None else "cached", opts.threads,
                  path)
+    # The destination, before the work (no folder is made yet): a file where a folder is expected,
+    # a read-only or missing file system fail here rather than after the render.
+    if opts.out is not None:
+        check_writable(os.path.dirname(opts.out) or ".", "--out")
+    else:
+        check_writable(os.path.join("runs", os.path.splitext(os.path.basename(path))[0]), None)
     out = opts.out or default_out(path)
     tracer = EmbreeTracer(scene, threads=opts.threads)
     t_load = time.perf_counter() - t_load
@@ -445,13 +451,11 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
             else float(spp_done), "samples_done": int(done), "interrupted": int(bool(stats.interrupted)),
             "mode": mode, "config_hash": chash, "config": os.path.abspath(path),
             "renderer": f"nlnrc-style {__version__}"}
-    write_exr(out, images, meta)
-    write_png(stem + ".png", images["rgb"])
+    png_path = stem + ".png"
     report_path = os.path.join(os.path.dirname(out), "report.json") if opts.out is None else stem + ".report.json"
+    config_out = stem + ".config.yaml" if opts.out else os.path.join(os.path.dirname(out), "config.yaml")
     # The resolved config, self-contained: a run config carries its scene inline.
     resolved_cfg = {**d["run"], "scene": d["scene"]} if "run" in d else d["scene"]
-    write_text(stem + ".config.yaml" if opts.out else os.path.join(os.path.dirname(out), "config.yaml"),
-               yaml.safe_dump(resolved_cfg, sort_keys=False))
     s = stats.as_dict()
     rays = s["rays_total"]
     report = {
@@ -472,7 +476,29 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
                           "styles": {n: s.name for n, s in zip(pt.styleset.names, pt.styleset.styles, strict=True)},
                           "theta_fields": sorted(pt.needs)}} if mode == "exact" else {}),
         **extra_report,
-        "outputs": {"exr": out, "png": stem + ".png", "report": report_path},
+        "outputs": {"exr": out, "png": png_path, "report": report_path},
     }
-    write_json(report_path, report)
+    config_text = yaml.safe_dump(resolved_cfg, sort_keys=False)
+
+    writing = [out]  # the file being written, for the message
+
+    def write_all(where):
+        """Write every output, each at ``where(path)``."""
+        o = report["outputs"] = {"exr": where(out), "png": where(png_path), "report": where(report_path)}
+        for target, fn, arg in ((o["exr"], write_exr, (images, meta)), (o["png"], write_png, (images["rgb"],)),
+                                (where(config_out), write_text, (config_text,)), (o["report"], write_json, (report,))):
+            writing[0] = target
+            fn(target, *arg)
+
+    try:
+        write_all(lambda p: p)
+    except OSError as e:  # full disk, a folder gone read-only...: keep the result where it can be written
+        failed, why = writing[0], e.strerror or str(e)
+        try:
+            rescue = rescue_dir()
+            write_all(lambda p: os.path.join(rescue, os.path.basename(p)))
+        except OSError as e2:
+            raise OutputError(f"could not write {failed} ({why}), nor a copy in a temporary folder "
+                              f"({e2.strerror or e2}): the render is lost") from None
+        raise OutputError(f"could not write {failed} ({why}); the render is in {rescue}{os.sep} instead") from None
     return report

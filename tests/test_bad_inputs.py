@@ -99,6 +99,13 @@ CASES = [
     ("memory-over-available-path-tree", ["render", "run.yaml", "--width", "2048", "--height", "1024"], 2,
      "run.yaml: a 2048x1024 render needs about 1.3 GiB of memory, 1.0 GiB is available", {},
      {"nlnrc_style.render.available_memory": lambda: 1 << 30}),
+    ("out-under-proc", R + ["--out", "/proc/nlnrc-style/x.exr"], 2,
+     "--out: cannot write /proc/nlnrc-style: cannot create files in /proc", {}),
+    ("out-folder-is-a-file", R + ["--out", "afile/sub/x.exr"], 2, "--out: cannot write afile/sub: ", {"afile": "keep"}),
+    ("train-out-under-a-file", ["train", "run.yaml", "--out", "afile/run"], 2,
+     "--out: cannot write afile/run: ", {"afile": "keep"}),
+    ("train-out-under-proc", ["train", "run.yaml", "--out", "/proc/nlnrc-style-run"], 2,
+     "--out: cannot write /proc/nlnrc-style-run: cannot create files in /proc", {}),
     ("checkpoint-without-cached", R + ["--checkpoint", "x.ckpt"], 2, "--checkpoint goes with --mode cached", {}),
     ("cached-without-checkpoint", ["render", "run.yaml", "--mode", "cached"], 2, "needs --checkpoint", {}),
     # run configs

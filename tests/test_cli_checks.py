@@ -102,3 +102,35 @@ def test_a_long_render_says_its_expected_time(tmp_path, monkeypatch, capsys):
     assert main(["render", "cornell-box", "--spp", "16", "--width", "16", "--height", "16", "--out",
                  str(tmp_path / "u.exr"), "--no-progress"]) == 0
     assert "expected time" not in capsys.readouterr().err
+
+
+def _enospc_under(folder, fn):
+    import errno
+    import os
+
+    def writer(path, *a, **kw):
+        if os.path.abspath(path).startswith(str(folder)):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return fn(path, *a, **kw)
+
+    return writer
+
+
+def test_a_write_failing_at_the_end_keeps_the_render_elsewhere(tmp_path, monkeypatch, capsys):
+    import os
+    import tempfile
+
+    from nlnrc_style import render
+
+    out_dir, tmp = tmp_path / "out", tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    monkeypatch.setattr(render, "write_png", _enospc_under(out_dir, render.write_png))  # the disk fills up
+    assert main(["render", "cornell-box", "--out", str(out_dir / "o.exr")] + SMALL) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]  # (after a compile notice on a cold cache)
+    (rescue,) = tmp.iterdir()
+    assert err == (f"nlnrc-style: error: could not write {out_dir / 'o.png'} (No space left on device); "
+                   f"the render is in {rescue}{os.sep} instead")
+    assert sorted(os.listdir(rescue)) == ["o.config.yaml", "o.exr", "o.png", "o.report.json"]
+    assert json.loads((rescue / "o.report.json").read_text())["outputs"]["exr"] == str(rescue / "o.exr")
+    assert not any(p.name.startswith(".tmp-") for p in out_dir.iterdir())

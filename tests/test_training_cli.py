@@ -164,3 +164,30 @@ def test_resume_refuses_a_changed_cache_and_says_when_nothing_is_left(tmp_path, 
                  "training.iterations=1"] + TINY) == 0
     assert "nothing to train: the run is at iteration 2 and training.iterations is 1" in capsys.readouterr().err
     assert _files(run) == before
+
+
+def test_a_checkpoint_that_cannot_be_written_keeps_the_run_elsewhere(tmp_path, monkeypatch, capsys):
+    import errno
+    import tempfile
+
+    from training import trainer
+
+    run, tmp = tmp_path / "run", tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    orig = trainer.save_checkpoint
+
+    def full_disk(path, *a, **kw):
+        if str(path).startswith(str(run)):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), path)
+        return orig(path, *a, **kw)
+
+    monkeypatch.setattr(trainer, "save_checkpoint", full_disk)
+    assert main(["train", "configs/cel-cornell.yaml", "--set", "training.iterations=2", "--out", str(run)] + TINY) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    (rescue,) = tmp.iterdir()
+    assert err == (f"nlnrc-style: error: could not write {run / 'checkpoints' / 'step-000000002.ckpt'} (No space "
+                   f"left on device); the run so far (iteration 2) is in {rescue}{os.sep} instead (continue with "
+                   f"--out {rescue} --resume)")
+    assert (rescue / "checkpoints" / "step-000000002.ckpt").exists()
+    assert json.loads((rescue / "report.json").read_text())["iterations"] == 2

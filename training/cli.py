@@ -114,13 +114,15 @@ def tune_malloc() -> None:
 def _run_dir(config: str, out: str | None) -> str:
     import os
 
+    from nlnrc_style.outputs import check_writable, new_run_dir
+
     if out:
         if os.path.exists(out) and not os.path.isdir(out):
             raise ConfigError("exists and is not a directory (the run directory)", "--out", out)
+        check_writable(out, "--out")  # before the work, not after it
         return out
-    from nlnrc_style.outputs import new_run_dir
-
     stem = os.path.splitext(os.path.basename(config))[0]
+    check_writable(os.path.join("runs", stem), None)
     return new_run_dir(os.path.join("runs", stem))  # exclusive: parallel runs get their own folders
 
 
@@ -149,20 +151,38 @@ def _train(args) -> int:
                   f"(set training.iterations above {tr.iteration} to continue); nothing written", file=sys.stderr)
             return 0
     print(f"cache inputs: {tr.cache.spec.fields} (width {tr.cache.spec.width})", file=sys.stderr)
-    try:
-        tr.run(progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))
-    except KeyboardInterrupt:
-        return 130
-    ck = tr.save()
     import yaml
 
-    write_text(os.path.join(run_dir, "config.yaml"), yaml.safe_dump({**s.resolved["run"], "scene": s.resolved["scene"]},
-                                                                    sort_keys=False))
-    last = tr.history[-1]
-    write_json(os.path.join(run_dir, "report.json"), {
-        "config": s.path, "scene_hash": s.scene_hash, "feature_spec": tr.cache.spec.to_dict(),
-        "iterations": tr.iteration, "steps": tr.cache.step, "final_loss": last["loss"],
-        "train_seconds": tr.train_seconds, "checkpoint": ck, "history": tr.history})
+    def finish():
+        """Final checkpoint, loss curve, config.yaml and report.json in tr.run_dir."""
+        ck = tr.save()
+        write_text(os.path.join(tr.run_dir, "config.yaml"),
+                   yaml.safe_dump({**s.resolved["run"], "scene": s.resolved["scene"]}, sort_keys=False))
+        last = tr.history[-1]
+        write_json(os.path.join(tr.run_dir, "report.json"), {
+            "config": s.path, "scene_hash": s.scene_hash, "feature_spec": tr.cache.spec.to_dict(),
+            "iterations": tr.iteration, "steps": tr.cache.step, "final_loss": last["loss"],
+            "train_seconds": tr.train_seconds, "checkpoint": ck, "history": tr.history})
+        return ck, last
+
+    try:
+        try:
+            tr.run(progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))
+        except KeyboardInterrupt:
+            return 130
+        ck, last = finish()
+    except OSError as e:  # a checkpoint or the report could not be written: keep the run so far elsewhere
+        from nlnrc_style.outputs import OutputError, rescue_dir
+
+        failed, why = e.filename or run_dir, e.strerror or str(e)
+        tr.run_dir = rescue_dir()
+        try:
+            finish()
+        except OSError as e2:
+            raise OutputError(f"could not write {failed} ({why}), nor a copy in a temporary folder "
+                              f"({e2.strerror or e2}): the run is lost") from None
+        raise OutputError(f"could not write {failed} ({why}); the run so far (iteration {tr.iteration}) is in "
+                          f"{tr.run_dir}{os.sep} instead (continue with --out {tr.run_dir} --resume)") from None
     print(f"wrote {ck}, {os.path.join(run_dir, 'loss.csv')}, {os.path.join(run_dir, 'loss.png')}, "
           f"{os.path.join(run_dir, 'report.json')}")
     print(json.dumps({"iterations": tr.iteration, "final_loss": round(last["loss"], 6),
@@ -210,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         print(f"nlnrc-style: error: {e}", file=sys.stderr)
-        return 2
+        return getattr(e, "status", 2)
     except KeyboardInterrupt:  # before the work that keeps a partial result (loading, compiling kernels)
         if args.debug:
             raise
