@@ -280,12 +280,23 @@ def _transform_cases():
 
 # -- Russian roulette inside glass -----------------------------------------------------------
 def _rr_cases():
-    def glass(rr_depth=1):
+    """Russian roulette from the first bounce, with most paths inside glass (eta^2 in the rule)."""
+    def cornell(rr_depth=1):
         d = _cornell_with(_sphere(BSDFS["dielectric"]), boxes=True, max_depth=24, rr_depth=rr_depth)
-        d["small-box"]["bsdf"] = {"type": "roughdielectric", "int_ior": 1.7, "alpha": 0.1}
+        d["small-box"]["bsdf"] = {"type": "roughdielectric", "int_ior": 1.7, "alpha": 0.1, "distribution": "ggx"}
+        # Lifted off the floor: a glass face coplanar with the floor is ambiguous (which surface a
+        # ray inside the glass meets first) and the two renderers break the tie differently (-4 %).
+        d["small-box"]["to_world"][0] = {"translate": [0.335, -0.69, 0.38]}
         return d
 
-    return {"rr-glass_rr_depth_1": glass}
+    def sky(rr_depth=1):
+        d = _sky_ball(BSDFS["dielectric"])
+        d["block"]["bsdf"] = {"type": "roughdielectric", "int_ior": 1.7, "alpha": 0.1, "distribution": "ggx"}
+        d["block"]["to_world"][0] = {"translate": [0.1, 0.27, -0.8]}
+        d["integrator"].update(max_depth=24, rr_depth=rr_depth)
+        return d
+
+    return {"rr-glass_cornell_rr_depth_1": cornell, "rr-glass_sky_rr_depth_1": sky}
 
 
 CASES = {**_bsdf_cases(), **_emitter_cases(), **_sensor_cases(), **_transform_cases(), **_rr_cases()}
