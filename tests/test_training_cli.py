@@ -191,3 +191,12 @@ def test_a_checkpoint_that_cannot_be_written_keeps_the_run_elsewhere(tmp_path, m
                    f"--out {rescue} --resume)")
     assert (rescue / "checkpoints" / "step-000000002.ckpt").exists()
     assert json.loads((rescue / "report.json").read_text())["iterations"] == 2
+
+
+def test_train_says_it_compiles_on_an_empty_kernel_cache(tmp_path, monkeypatch, capsys):
+    from nlnrc_style.render import COMPILE_NOTICE
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "empty-cache"))  # read by the check, not by numba
+    assert main(["train", "configs/cel-cornell.yaml", "--set", "training.iterations=1", "--out",
+                 str(tmp_path / "run")] + TINY) == 0
+    assert COMPILE_NOTICE in capsys.readouterr().err

@@ -165,6 +165,10 @@ def _train(args) -> int:
             "train_seconds": tr.train_seconds, "checkpoint": ck, "history": tr.history})
         return ck, last
 
+    from nlnrc_style.render import COMPILE_NOTICE, kernel_cache_is_cold
+
+    if kernel_cache_is_cold():  # the first iteration compiles the sampler's kernels
+        print(COMPILE_NOTICE, file=sys.stderr)
     try:
         try:
             tr.run(progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))
