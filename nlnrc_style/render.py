@@ -272,10 +272,19 @@ class _Expected:
             rate = (self.done - self.first[1]) / (now - self.first[0])
             rest = (self.total - self.done) / rate if rate > 0 else float("inf")
             if rest > EXPECTED_TIME_AFTER:
-                self.log(f"expected time: about {_duration(rest)} more for {self.total:,} samples "
+                self._say(f"expected time: about {_duration(rest)} more for {self.total:,} samples "
                          f"({rate:,.0f} samples/s; Ctrl-C keeps the image so far)")
         if self.inner is not None:
             self.inner(n)
+
+    def _say(self, msg: str) -> None:
+        bar = getattr(self.inner, "__self__", None)  # a tqdm bar on a terminal: clear it, print, redraw
+        if hasattr(bar, "clear") and hasattr(bar, "refresh"):
+            bar.clear()
+            self.log(msg)
+            bar.refresh()
+        else:
+            self.log(msg)
 
 
 class _PlainScene:
