@@ -18,7 +18,17 @@ import yaml
 from . import __version__
 from .errors import ConfigError
 from .integrators import PathTracer, RenderStats
-from .outputs import OutputError, check_writable, new_run_dir, progress_bar, rescue_dir, write_exr, write_json, write_png, write_text
+from .outputs import (
+    OutputError,
+    check_writable,
+    new_run_dir,
+    progress_bar,
+    rescue_dir,
+    write_exr,
+    write_json,
+    write_png,
+    write_text,
+)
 from .scene_loader import apply_overrides, load_scene_dict, read_config_file, sensor_child
 from .tracing import EmbreeTracer
 

@@ -7,9 +7,8 @@ import os
 import threading
 import time
 
-from training.cli import _run_dir, main
-
 from nlnrc_style.render import default_out
+from training.cli import _run_dir, main
 
 
 def _parallel(fn, n=4):
