@@ -41,7 +41,7 @@ MAX_RADIANCE = 1e30
 # Shape properties; nested objects (a BSDF, an area emitter) may sit under any key.
 _SHAPE_KEYS = {"to_world", "flip_normals", "filename", "face_normals", "center", "radius", "flip_tex_coords"}
 _SENSOR_SPECS = {
-    "fov": ParamSpec("float", None, lo=0.0, hi=180.0, lo_open=True),
+    "fov": ParamSpec("float", None, lo=0.0, lo_open=True),  # and < 180: checked in sensor()
     "fov_axis": ParamSpec("str", "x", choices=("x", "y", "smaller", "larger", "diagonal")),
     "near_clip": ParamSpec("float", 0.01, lo=0.0, lo_open=True),
     "far_clip": ParamSpec("float", 10000.0, lo=0.0, lo_open=True),

@@ -71,6 +71,7 @@ CASES = [
     ("radiance-overflows", R + ["--set", "sky.radiance=1e300"], 2, "sky.radiance: must be >= 0.0 and <= 1e+30", {}),
     ("fov-zero", R + ["--set", "sensor.fov=0"], 2, "sensor.fov: must be > 0.0", {}),
     ("fov-180", R + ["--set", "sensor.fov=180"], 2, "sensor.fov: must be > 0.0 and < 180.0", {}),
+    ("fov-above-180", R + ["--set", "sensor.fov=270"], 2, "sensor.fov: must be > 0.0 and < 180.0", {}),
     ("max-depth-below-minus-one", R + ["--set", "integrator.max_depth=-5"], 2, "must be >= -1, got -5", {}),
     ("rr-depth-zero", R + ["--set", "integrator.rr_depth=0"], 2, "integrator.rr_depth: must be >= 1, got 0", {}),
     ("set-without-equals", R + ["--set", "sensor.fov"], 2, "--set: expected key=value", {}),
