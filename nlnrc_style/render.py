@@ -433,7 +433,6 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
         check_writable(os.path.dirname(opts.out) or ".", "--out")
     else:
         check_writable(os.path.join("runs", os.path.splitext(os.path.basename(path))[0]), None)
-    out = opts.out or default_out(path)
     tracer = EmbreeTracer(scene, threads=opts.threads)
     t_load = time.perf_counter() - t_load
     d = resolved
@@ -460,6 +459,14 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
             bar.close()
     wall = time.perf_counter() - t0
     images = film.images()
+    # The run folder is made now, not before the work: an error on the way leaves no empty folder.
+    no_run_dir = None
+    try:
+        out = opts.out or default_out(path)
+    except OSError as e:  # it cannot be made any more (checked before the work): write to a rescue folder
+        out = os.path.join(rescue_dir(), "render.exr")
+        no_run_dir = (f"could not make a run folder in runs{os.sep} ({e.strerror or e}); the render is in "
+                      f"{os.path.dirname(out)}{os.sep} instead")
     stem = out[:-4]
     chash = config_hash(d)
     # spp is the requested count; spp_done / samples_done / interrupted say what the image holds
@@ -520,4 +527,6 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
             raise OutputError(f"could not write {failed} ({why}), nor a copy in a temporary folder "
                               f"({e2.strerror or e2}): the render is lost") from None
         raise OutputError(f"could not write {failed} ({why}); the render is in {rescue}{os.sep} instead") from None
+    if no_run_dir is not None:
+        raise OutputError(no_run_dir)
     return report

@@ -108,6 +108,8 @@ CASES = [
     ("train-out-under-proc", ["train", "run.yaml", "--out", "/proc/nlnrc-style-run"], 2,
      "--out: cannot write /proc/nlnrc-style-run: cannot create files in /proc", {}),
     ("checkpoint-without-cached", R + ["--checkpoint", "x.ckpt"], 2, "--checkpoint goes with --mode cached", {}),
+    ("cached-checkpoint-missing", ["render", "run.yaml", "--mode", "cached", "--checkpoint", "none.ckpt"], 2,
+     "none.ckpt: checkpoint not found", {}),  # and no empty run folder left behind
     ("cached-without-checkpoint", ["render", "run.yaml", "--mode", "cached"], 2, "needs --checkpoint", {}),
     # run configs
     ("learning-rate-nan", T + ["--set", "cache.optimizer={otype: Adam, learning_rate: .nan}"], 2,
@@ -142,6 +144,8 @@ def _snapshot(root):
     out = {}
     for dp, dn, fs in os.walk(root):
         dn[:] = [d for d in dn if d != "__pycache__"]
+        for d in dn:  # an empty folder left behind counts too
+            out[os.path.relpath(os.path.join(dp, d), root) + os.sep] = "folder"
         for f in fs:
             p = os.path.join(dp, f)
             with open(p, "rb") as fh:

@@ -134,3 +134,27 @@ def test_a_write_failing_at_the_end_keeps_the_render_elsewhere(tmp_path, monkeyp
     assert sorted(os.listdir(rescue)) == ["o.config.yaml", "o.exr", "o.png", "o.report.json"]
     assert json.loads((rescue / "o.report.json").read_text())["outputs"]["exr"] == str(rescue / "o.exr")
     assert not any(p.name.startswith(".tmp-") for p in out_dir.iterdir())
+
+
+def test_a_run_folder_that_cannot_be_made_at_the_end_keeps_the_render_elsewhere(tmp_path, monkeypatch, capsys):
+    import errno
+    import os
+    import tempfile
+
+    from nlnrc_style import render
+
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+
+    def gone(parent):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+
+    monkeypatch.setattr(render, "new_run_dir", gone)  # the file system went read-only during the render
+    assert main(["render", "cornell-box"] + SMALL) == 1
+    (rescue,) = tmp.iterdir()
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"nlnrc-style: error: could not make a run folder in runs{os.sep} (Read-only file system); the render is in "
+        f"{rescue}{os.sep} instead")
+    assert sorted(os.listdir(rescue)) == ["config.yaml", "render.exr", "render.png", "report.json"]  # as a run folder

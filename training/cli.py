@@ -138,8 +138,8 @@ def _train(args) -> int:
 
     s = open_session(args.config, RenderOptions(width=args.width, height=args.height,
                                                 overrides=_parse_set(args.set)))
-    run_dir = _run_dir(args.config, args.out)
-    tr = Trainer(s, run_dir)
+    tr = Trainer(s, None)  # before the run folder is made: a bad setting found here leaves no folder
+    run_dir = tr.run_dir = _run_dir(args.config, args.out)
     if args.resume:
         ck = tr.resume()
         if ck is None:
