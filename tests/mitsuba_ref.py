@@ -244,7 +244,7 @@ def compare(ours: Side, ref: Side, block: int = 4) -> Comparison:
     return Comparison(z, zg, ga, gb, rel, {"seconds_ours": ours.seconds, "seconds_ref": ref.seconds})
 
 
-def render_both(d: dict, spp: int, reps: int, base_dir: str = ".", block: int = 4) -> Comparison:
-    ours = render_ours(d, spp, reps, base_dir)
-    ref = render_mitsuba(d, spp, reps, base_dir)
+def render_both(d: dict, spp: int, reps: int, base_dir: str = ".", block: int = 4, seed0: int = 0) -> Comparison:
+    ours = render_ours(d, spp, reps, base_dir, seed0)
+    ref = render_mitsuba(d, spp, reps, base_dir, seed0)
     return compare(ours, ref, block)

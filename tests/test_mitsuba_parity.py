@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import copy
 import os
+import zlib
 
 import mitsuba_ref as mr  # tests/ is on sys.path (rootdir conftest)
 import numpy as np
@@ -96,6 +97,16 @@ def _bsdf_cases():
     # test of the BSDF's own reflectance (a Fresnel bug hides in the Cornell box's caustic noise).
     for name, b in BSDFS.items():
         cases[f"{name}-sky"] = lambda b=b: _sky_ball(b)
+    # A PLY without normals (320 faces) under the sky, as it is and with face_normals: Mitsuba
+    # computes smooth vertex normals for a mesh file without them unless face_normals is set; we
+    # shade it flat either way, so the first case fails (see the report).
+    def ply(**kw):
+        d = _sky_ball(BSDFS["diffuse"])
+        d["object"] = {"type": "ply", "filename": MESH_ICO, "bsdf": BSDFS["conductor"],
+                       "to_world": [{"translate": [0, 0.5, 0.2]}, {"scale": 0.5}], **kw}
+        return d
+    cases["conductor-ply_no_normals_sky"] = ply
+    cases["conductor-ply_face_normals_sky"] = lambda: ply(face_normals=True)
     # twosided: the shape's normals point inwards, so a one-sided BSDF would be black from outside.
     two = {"type": "twosided", "bsdf": BSDFS["diffuse"]}
     cases["twosided-sphere"] = lambda: _cornell_with(dict(_sphere(two), flip_normals=True))
@@ -303,7 +314,9 @@ CASES = {**_bsdf_cases(), **_emitter_cases(), **_sensor_cases(), **_transform_ca
 
 
 def check(name: str, d: dict, reps: int = REPS, spp: int = SPP) -> mr.Comparison:
-    c = mr.render_both(d, spp, reps)
+    # Seeds of their own per case: cases that share most of a scene (the Cornell box) would
+    # otherwise share their noise too, and pass or fail together.
+    c = mr.render_both(d, spp, reps, seed0=zlib.crc32(name.encode()) % 100_000 * 64)
     RESULTS[name] = c
     print(f"\n{name}: {c.summary()}; ours {c.info['seconds_ours']:.2f} s, mitsuba {c.info['seconds_ref']:.2f} s")
     n = c.z_blocks.size
@@ -313,10 +326,14 @@ def check(name: str, d: dict, reps: int = REPS, spp: int = SPP) -> mr.Comparison
     return c
 
 
+#: Cases rendered with more samples (cheap scenes whose mismatch is confined to a few blocks).
+SPP_FACTOR = {"conductor-ply_no_normals_sky": 4, "conductor-ply_face_normals_sky": 4}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_parity_with_mitsuba(name):
-    check(name, CASES[name]())
+    check(name, CASES[name](), spp=SPP * SPP_FACTOR.get(name, 1))
 
 
 def test_converter_transforms_match_our_parser():
