@@ -416,9 +416,9 @@ def test_roughplastic_black_base_is_the_rough_dielectric_reflection():
         np.testing.assert_allclose(a.eval(rows(n), wo, wi), b.eval(rows(n), wo, wi), rtol=1e-12, atol=1e-300)
         _, bs = sample_fixed(a, direction(0.7), 20_000, 72)
         ok = valid_mask(bs)
-        np.testing.assert_allclose(bs.pdf[ok], b.pdf(rows(ok.sum()), np.tile(direction(0.7), (ok.sum(), 1)),
-                                                       bs.wi[ok]) / _dielectric_fresnel_at(b, direction(0.7), bs.wi[ok]),
-                                   rtol=1e-9)
+        wo_k = np.tile(direction(0.7), (ok.sum(), 1))
+        spec_pdf = b.pdf(rows(ok.sum()), wo_k, bs.wi[ok]) / _dielectric_fresnel_at(b, direction(0.7), bs.wi[ok])
+        np.testing.assert_allclose(bs.pdf[ok], spec_pdf, rtol=1e-9)
 
 
 def _dielectric_fresnel_at(kind, wo, wi):

@@ -373,6 +373,117 @@ def square_to_cosine_hemisphere(u1, u2):
     return x, y, math.sqrt(max(0.0, 1.0 - r * r))
 
 
+# -- rough conductor and dielectric (out of line: the inlined dispatch stays small) --------------
+@nb.njit(**JIT)
+def roughconductor_sample(prm, row, wox, woy, woz, u1, u2):
+    """Visible-normal sample of the rough conductor (bsdf_sample's tuple)."""
+    au, av, ggx = prm[row, 9], prm[row, 10], prm[row, 11] != 0.0
+    if woz <= 0.0:
+        return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
+    mx, my, mz = mf_sample(ggx, wox, woy, woz, au, av, u1, u2)
+    woh = wox * mx + woy * my + woz * mz
+    wix, wiy, wiz = 2.0 * woh * mx - wox, 2.0 * woh * my - woy, 2.0 * woh * mz - woz
+    pdf = mf_pdf_visible(ggx, wox, woy, woz, mx, my, mz, au, av) / (4.0 * woh) if woh > 0.0 else 0.0
+    if wiz <= 0.0 or woh <= 0.0 or pdf <= 0.0:
+        return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, 1.0
+    g = mf_g1(ggx, wix, wiy, wiz, mx, my, mz, au, av) * mf_g1_ratio(ggx, wox, woy, woz, mx, my, mz, au, av)
+    return (wix, wiy, wiz, fresnel_conductor(woh, prm[row, 0], prm[row, 3]) * prm[row, 6] * g,
+            fresnel_conductor(woh, prm[row, 1], prm[row, 4]) * prm[row, 7] * g,
+            fresnel_conductor(woh, prm[row, 2], prm[row, 5]) * prm[row, 8] * g, pdf, False, 1.0)
+
+
+@nb.njit(**JIT)
+def roughconductor_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
+    """(fr, fg, fb, pdf) of the rough conductor."""
+    if woz <= 0.0 or wiz <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    au, av, ggx = prm[row, 9], prm[row, 10], prm[row, 11] != 0.0
+    hx, hy, hz = wox + wix, woy + wiy, woz + wiz
+    ln = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if ln <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    hx, hy, hz = hx / ln, hy / ln, hz / ln
+    woh = wox * hx + woy * hy + woz * hz
+    if woh <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    d = mf_D(ggx, hx, hy, hz, au, av)
+    g = mf_g1(ggx, wox, woy, woz, hx, hy, hz, au, av) * mf_g1(ggx, wix, wiy, wiz, hx, hy, hz, au, av)
+    c = d * g / (4.0 * woz)
+    pdf = mf_pdf_visible(ggx, wox, woy, woz, hx, hy, hz, au, av) / (4.0 * woh)
+    return (fresnel_conductor(woh, prm[row, 0], prm[row, 3]) * prm[row, 6] * c,
+            fresnel_conductor(woh, prm[row, 1], prm[row, 4]) * prm[row, 7] * c,
+            fresnel_conductor(woh, prm[row, 2], prm[row, 5]) * prm[row, 8] * c, pdf)
+
+
+@nb.njit(**JIT)
+def roughdielectric_sample(prm, row, wox, woy, woz, u_lobe, u1, u2):
+    """Visible-normal sample of the rough dielectric, reflection with probability F (bsdf_sample's tuple)."""
+    eta, au, av, ggx = prm[row, 0], prm[row, 7], prm[row, 8], prm[row, 9] != 0.0
+    if woz == 0.0:
+        return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
+    sg = 1.0 if woz >= 0.0 else -1.0
+    mx, my, mz = mf_sample(ggx, sg * wox, sg * woy, max(sg * woz, 1e-12), au, av, u1, u2)
+    p_h = mf_pdf_visible(ggx, sg * wox, sg * woy, sg * woz, mx, my, mz, au, av)
+    woh = wox * mx + woy * my + woz * mz
+    f, cos_t, eta_it, eta_ti = fresnel_dielectric(woh, eta)
+    if u_lobe <= f:
+        wix, wiy, wiz = 2.0 * woh * mx - wox, 2.0 * woh * my - woy, 2.0 * woh * mz - woz
+        wih = wix * mx + wiy * my + wiz * mz
+        ok = wiz * woz > 0.0 and wih != 0.0
+        pdf = abs(p_h * f / (4.0 * wih)) if ok else 0.0
+        r, g_, b, e = prm[row, 1], prm[row, 2], prm[row, 3], 1.0
+    else:
+        c = woh * eta_ti + cos_t
+        wix, wiy, wiz = c * mx - eta_ti * wox, c * my - eta_ti * woy, c * mz - eta_ti * woz
+        wih = wix * mx + wiy * my + wiz * mz
+        den = woh + eta_it * wih
+        ok = wiz * woz < 0.0 and wih != 0.0 and den != 0.0
+        pdf = abs(p_h * (1.0 - f) * eta_it * eta_it * wih / (den * den)) if ok else 0.0
+        s = eta_ti * eta_ti
+        r, g_, b, e = prm[row, 4] * s, prm[row, 5] * s, prm[row, 6] * s, eta_it
+    g1 = mf_g1(ggx, wix, wiy, wiz, mx, my, mz, au, av) * mf_g1_ratio(ggx, wox, woy, woz, mx, my, mz, au, av)
+    if not ok or not pdf > 0.0 or not math.isfinite(pdf):
+        return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, e
+    return wix, wiy, wiz, r * g1, g_ * g1, b * g1, pdf, False, e
+
+
+@nb.njit(**JIT)
+def roughdielectric_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
+    """(fr, fg, fb, pdf) of the rough dielectric (reflection or refraction by the sides of wo, wi)."""
+    eta, au, av, ggx = prm[row, 0], prm[row, 7], prm[row, 8], prm[row, 9] != 0.0
+    if woz == 0.0 or wiz == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    is_r = woz * wiz > 0.0
+    eta_ = eta if woz > 0.0 else 1.0 / eta
+    s = 1.0 if is_r else eta_
+    hx, hy, hz = wox + wix * s, woy + wiy * s, woz + wiz * s
+    ln = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if ln <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    if hz < 0.0:
+        ln = -ln
+    hx, hy, hz = hx / ln, hy / ln, hz / ln
+    woh = wox * hx + woy * hy + woz * hz
+    wih = wix * hx + wiy * hy + wiz * hz
+    if woh * woz <= 0.0 or wih * wiz <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    f = fresnel_dielectric(woh, eta)[0]
+    d = mf_D(ggx, hx, hy, hz, au, av)
+    g = mf_g1(ggx, wox, woy, woz, hx, hy, hz, au, av) * mf_g1(ggx, wix, wiy, wiz, hx, hy, hz, au, av)
+    sg = 1.0 if woz >= 0.0 else -1.0
+    p_h = mf_pdf_visible(ggx, sg * wox, sg * woy, sg * woz, hx, hy, hz, au, av)
+    if is_r:
+        c = f * d * g / (4.0 * abs(woz))
+        pdf = abs(p_h * f / (4.0 * wih))
+        return prm[row, 1] * c, prm[row, 2] * c, prm[row, 3] * c, pdf
+    den = woh + eta_ * wih
+    if den == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    c = abs((1.0 - f) * d * g * woh * wih / (abs(woz) * den * den))
+    pdf = abs(p_h * (1.0 - f) * eta_ * eta_ * wih / (den * den))
+    return prm[row, 4] * c, prm[row, 5] * c, prm[row, 6] * c, pdf
+
+
 # -- rough plastic ----------------------------------------------------------------------------
 @nb.njit(**JIT)
 def coating_transmittance(prm, row, c):
@@ -548,19 +659,7 @@ def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
                 fresnel_conductor(woz, prm[row, 1], prm[row, 4]) * prm[row, 7],
                 fresnel_conductor(woz, prm[row, 2], prm[row, 5]) * prm[row, 8], 1.0, True, 1.0)
     if code == ROUGHCONDUCTOR:
-        au, av, ggx = prm[row, 9], prm[row, 10], prm[row, 11] != 0.0
-        if woz <= 0.0:
-            return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
-        mx, my, mz = mf_sample(ggx, wox, woy, woz, au, av, u1, u2)
-        woh = wox * mx + woy * my + woz * mz
-        wix, wiy, wiz = 2.0 * woh * mx - wox, 2.0 * woh * my - woy, 2.0 * woh * mz - woz
-        pdf = mf_pdf_visible(ggx, wox, woy, woz, mx, my, mz, au, av) / (4.0 * woh) if woh > 0.0 else 0.0
-        if wiz <= 0.0 or woh <= 0.0 or pdf <= 0.0:
-            return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, 1.0
-        g = mf_g1(ggx, wix, wiy, wiz, mx, my, mz, au, av) * mf_g1_ratio(ggx, wox, woy, woz, mx, my, mz, au, av)
-        return (wix, wiy, wiz, fresnel_conductor(woh, prm[row, 0], prm[row, 3]) * prm[row, 6] * g,
-                fresnel_conductor(woh, prm[row, 1], prm[row, 4]) * prm[row, 7] * g,
-                fresnel_conductor(woh, prm[row, 2], prm[row, 5]) * prm[row, 8] * g, pdf, False, 1.0)
+        return roughconductor_sample(prm, row, wox, woy, woz, u1, u2)
     if code == DIELECTRIC:
         eta = prm[row, 0]
         f, cos_t, eta_it, eta_ti = fresnel_dielectric(woz, eta)
@@ -572,33 +671,7 @@ def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
         return (-eta_ti * wox, -eta_ti * woy, cos_t, prm[row, 4] * s, prm[row, 5] * s, prm[row, 6] * s, 1.0, True,
                 eta_it)
     if code == ROUGHDIELECTRIC:
-        eta, au, av, ggx = prm[row, 0], prm[row, 7], prm[row, 8], prm[row, 9] != 0.0
-        if woz == 0.0:
-            return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
-        sg = 1.0 if woz >= 0.0 else -1.0
-        mx, my, mz = mf_sample(ggx, sg * wox, sg * woy, max(sg * woz, 1e-12), au, av, u1, u2)
-        p_h = mf_pdf_visible(ggx, sg * wox, sg * woy, sg * woz, mx, my, mz, au, av)
-        woh = wox * mx + woy * my + woz * mz
-        f, cos_t, eta_it, eta_ti = fresnel_dielectric(woh, eta)
-        if u_lobe <= f:
-            wix, wiy, wiz = 2.0 * woh * mx - wox, 2.0 * woh * my - woy, 2.0 * woh * mz - woz
-            wih = wix * mx + wiy * my + wiz * mz
-            ok = wiz * woz > 0.0 and wih != 0.0
-            pdf = abs(p_h * f / (4.0 * wih)) if ok else 0.0
-            r, g_, b, e = prm[row, 1], prm[row, 2], prm[row, 3], 1.0
-        else:
-            c = woh * eta_ti + cos_t
-            wix, wiy, wiz = c * mx - eta_ti * wox, c * my - eta_ti * woy, c * mz - eta_ti * woz
-            wih = wix * mx + wiy * my + wiz * mz
-            den = woh + eta_it * wih
-            ok = wiz * woz < 0.0 and wih != 0.0 and den != 0.0
-            pdf = abs(p_h * (1.0 - f) * eta_it * eta_it * wih / (den * den)) if ok else 0.0
-            s = eta_ti * eta_ti
-            r, g_, b, e = prm[row, 4] * s, prm[row, 5] * s, prm[row, 6] * s, eta_it
-        g1 = mf_g1(ggx, wix, wiy, wiz, mx, my, mz, au, av) * mf_g1_ratio(ggx, wox, woy, woz, mx, my, mz, au, av)
-        if not ok or not pdf > 0.0 or not math.isfinite(pdf):
-            return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, e
-        return wix, wiy, wiz, r * g1, g_ * g1, b * g1, pdf, False, e
+        return roughdielectric_sample(prm, row, wox, woy, woz, u_lobe, u1, u2)
     if code == PLASTIC:
         eta = prm[row, 0]
         if woz <= 0.0:
@@ -634,57 +707,9 @@ def bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
     if code == CONDUCTOR or code == DIELECTRIC:
         return 0.0, 0.0, 0.0, 0.0
     if code == ROUGHCONDUCTOR:
-        if woz <= 0.0 or wiz <= 0.0:
-            return 0.0, 0.0, 0.0, 0.0
-        au, av, ggx = prm[row, 9], prm[row, 10], prm[row, 11] != 0.0
-        hx, hy, hz = wox + wix, woy + wiy, woz + wiz
-        ln = math.sqrt(hx * hx + hy * hy + hz * hz)
-        if ln <= 0.0:
-            return 0.0, 0.0, 0.0, 0.0
-        hx, hy, hz = hx / ln, hy / ln, hz / ln
-        woh = wox * hx + woy * hy + woz * hz
-        if woh <= 0.0:
-            return 0.0, 0.0, 0.0, 0.0
-        d = mf_D(ggx, hx, hy, hz, au, av)
-        g = mf_g1(ggx, wox, woy, woz, hx, hy, hz, au, av) * mf_g1(ggx, wix, wiy, wiz, hx, hy, hz, au, av)
-        c = d * g / (4.0 * woz)
-        pdf = mf_pdf_visible(ggx, wox, woy, woz, hx, hy, hz, au, av) / (4.0 * woh)
-        return (fresnel_conductor(woh, prm[row, 0], prm[row, 3]) * prm[row, 6] * c,
-                fresnel_conductor(woh, prm[row, 1], prm[row, 4]) * prm[row, 7] * c,
-                fresnel_conductor(woh, prm[row, 2], prm[row, 5]) * prm[row, 8] * c, pdf)
+        return roughconductor_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
     if code == ROUGHDIELECTRIC:
-        eta, au, av, ggx = prm[row, 0], prm[row, 7], prm[row, 8], prm[row, 9] != 0.0
-        if woz == 0.0 or wiz == 0.0:
-            return 0.0, 0.0, 0.0, 0.0
-        is_r = woz * wiz > 0.0
-        eta_ = eta if woz > 0.0 else 1.0 / eta
-        s = 1.0 if is_r else eta_
-        hx, hy, hz = wox + wix * s, woy + wiy * s, woz + wiz * s
-        ln = math.sqrt(hx * hx + hy * hy + hz * hz)
-        if ln <= 0.0:
-            return 0.0, 0.0, 0.0, 0.0
-        if hz < 0.0:
-            ln = -ln
-        hx, hy, hz = hx / ln, hy / ln, hz / ln
-        woh = wox * hx + woy * hy + woz * hz
-        wih = wix * hx + wiy * hy + wiz * hz
-        if woh * woz <= 0.0 or wih * wiz <= 0.0:
-            return 0.0, 0.0, 0.0, 0.0
-        f = fresnel_dielectric(woh, eta)[0]
-        d = mf_D(ggx, hx, hy, hz, au, av)
-        g = mf_g1(ggx, wox, woy, woz, hx, hy, hz, au, av) * mf_g1(ggx, wix, wiy, wiz, hx, hy, hz, au, av)
-        sg = 1.0 if woz >= 0.0 else -1.0
-        p_h = mf_pdf_visible(ggx, sg * wox, sg * woy, sg * woz, hx, hy, hz, au, av)
-        if is_r:
-            c = f * d * g / (4.0 * abs(woz))
-            pdf = abs(p_h * f / (4.0 * wih))
-            return prm[row, 1] * c, prm[row, 2] * c, prm[row, 3] * c, pdf
-        den = woh + eta_ * wih
-        if den == 0.0:
-            return 0.0, 0.0, 0.0, 0.0
-        c = abs((1.0 - f) * d * g * woh * wih / (abs(woz) * den * den))
-        pdf = abs(p_h * (1.0 - f) * eta_ * eta_ * wih / (den * den))
-        return prm[row, 4] * c, prm[row, 5] * c, prm[row, 6] * c, pdf
+        return roughdielectric_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
     if code == PLASTIC:  # the diffuse lobe only
         if woz <= 0.0 or wiz <= 0.0:
             return 0.0, 0.0, 0.0, 0.0
