@@ -180,6 +180,10 @@ class Comparison:
     def max_abs_z(self) -> float:
         return float(np.max(np.abs(self.z_blocks)))
 
+    @property
+    def mean_z2(self) -> float:
+        return float(np.mean(self.z_blocks**2))
+
     def outlier_fraction(self, limit: float = 4.0) -> float:
         return float(np.mean(np.abs(self.z_blocks) > limit))
 
@@ -190,6 +194,7 @@ class Comparison:
     def summary(self) -> str:
         d = self.rel_mean_diff * 100
         return (f"max|z| {self.max_abs_z:.2f}, blocks |z|>4 {self.outlier_fraction():.3f}, "
+                f"mean z^2 {self.mean_z2:.2f}, "
                 f"global z {np.array2string(self.z_global, precision=2)}, mean diff "
                 f"{d[0]:+.2f} {d[1]:+.2f} {d[2]:+.2f} %, block noise {100 * self.rel_block_noise:.2f} %")
 

@@ -321,7 +321,7 @@ def check(name: str, d: dict, reps: int = REPS, spp: int = SPP) -> mr.Comparison
     print(f"\n{name}: {c.summary()}; ours {c.info['seconds_ours']:.2f} s, mitsuba {c.info['seconds_ref']:.2f} s")
     n = c.z_blocks.size
     assert c.outlier_fraction(4.0) <= MAX_OUTLIERS_FRAC, (name, c.summary(), n)
-    assert float(np.mean(c.z_blocks**2)) <= MAX_MEAN_Z2, (name, c.summary(), float(np.mean(c.z_blocks**2)))
+    assert c.mean_z2 <= MAX_MEAN_Z2, (name, c.summary())
     assert np.all(np.abs(c.z_global) < 4.0), (name, c.summary())
     return c
 
