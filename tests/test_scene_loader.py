@@ -96,8 +96,8 @@ def test_relative_mesh_paths_resolve_against_the_scene_file(tmp_path):
     ({"m": {"type": "rectangle", "to_world": {"matrix": [[float("nan")] * 4] * 4}}}, r"NaN"),
     ({"m": {"type": "rectangle", "bsdf": {"type": "ref", "id": "nope"}}}, r"unknown BSDF id 'nope'"),
     ({"m": {"type": "rectangle", "bsdf": {"type": "roughconductor", "alpha": 0}}}, r"alpha: must be > 0.0"),
-    ({"m": {"type": "rectangle", "bsdf": {"type": "roughconductor", "distribution": "beckmann"}}},
-     r"distribution: must be one of ggx"),
+    ({"m": {"type": "rectangle", "bsdf": {"type": "roughconductor", "distribution": "phong"}}},
+     r"distribution: must be one of beckmann, ggx"),
     ({"m": {"type": "rectangle", "bsdf": {"type": "dielectric", "int_ior": "unobtainium"}}}, r"unknown IOR name"),
     ({"m": {"type": "rectangle", "emitter": {"type": "area"}}}, r"missing required parameter 'radiance'"),
 ])
