@@ -121,7 +121,31 @@ def load_mesh_file(path: str, key: str) -> TriMesh:
     F = np.asarray(mesh.faces, dtype=np.int64)
     uv = getattr(mesh.visual, "uv", None)
     uv = np.asarray(uv, dtype=np.float64) if uv is not None and len(uv) == len(V) else None
-    return TriMesh(V, F, _file_normals(path, V, F), UV=uv)
+    N = _file_normals(path, V, F)
+    return TriMesh(V, F, N if N is not None else vertex_normals(V, F), UV=uv)
+
+
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Smooth unit vertex normals (nv, 3): face normals summed with the weight of the angle at
+    each corner (Thuermer and Wuethrich 1998), the rule Mitsuba 3 applies to a mesh file without
+    normals unless ``face_normals`` is set. A vertex of only degenerate faces gets 0 (the loader
+    then shades its triangles flat)."""
+    p = V[F]  # (nf, 3 corners, 3)
+    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    ln = np.linalg.norm(fn, axis=1, keepdims=True)
+    fn = np.where(ln > 0, fn / np.where(ln > 0, ln, 1.0), 0.0)
+    N = np.zeros_like(V)
+    for c in range(3):
+        e1 = p[:, (c + 1) % 3] - p[:, c]
+        e2 = p[:, (c + 2) % 3] - p[:, c]
+        l1 = np.linalg.norm(e1, axis=1)
+        l2 = np.linalg.norm(e2, axis=1)
+        ok = (l1 > 0) & (l2 > 0)
+        cosang = np.einsum("ij,ij->i", e1, e2) / np.where(ok, l1 * l2, 1.0)
+        ang = np.where(ok, np.arccos(np.clip(cosang, -1.0, 1.0)), 0.0)
+        np.add.at(N, F[:, c], fn * ang[:, None])
+    ln = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.where(ln > 0, N / np.where(ln > 0, ln, 1.0), 0.0)
 
 
 def _file_normals(path: str, V: np.ndarray, F: np.ndarray) -> np.ndarray | None:
