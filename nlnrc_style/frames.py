@@ -49,9 +49,21 @@ class Frame:
 
     __slots__ = ("s", "t", "n")
 
-    def __init__(self, n: np.ndarray):
+    def __init__(self, n: np.ndarray, dpdu: np.ndarray | None = None, use: np.ndarray | None = None):
+        """n : (n, 3) unit normals. Rows where ``use`` (n,) bool is true take s = dp/du (``dpdu``,
+        (n, 3)) made orthogonal to n and t = n x s (degenerate rows keep the default basis)."""
         self.n = n
         self.s, self.t = coordinate_system(n)
+        if dpdu is not None and use is not None and np.any(use):
+            u = dpdu[use]
+            nn = n[use]
+            sv = u - dot(u, nn)[:, None] * nn
+            ls, lu = norm(sv), norm(u)
+            ok = (ls > 1e-9 * lu) & (ls > 0.0)
+            rows = np.flatnonzero(use)[ok]
+            s_ok = sv[ok] / ls[ok][:, None]
+            self.s[rows] = s_ok
+            self.t[rows] = np.cross(nn[ok], s_ok)
 
     def to_local(self, v: np.ndarray) -> np.ndarray:
         """World (n, 3) -> local (n, 3)."""

@@ -12,6 +12,7 @@ import numpy as np
 
 from .emitters import AreaEmitter, ConstantEmitter, PointEmitter, sample_area, sample_constant
 from .frames import Frame
+from .scene import FRAME_DISK, FRAME_SPHERE
 from .tracing import HitBatch, offset_scale
 
 
@@ -68,7 +69,15 @@ def surface_interaction(scene, hits: HitBatch, d: np.ndarray) -> Interaction:
     if np.any(two):
         back = two & (np.einsum("ij,ij->i", wo, ns) < 0.0)
         ns = np.where(back[:, None], -ns, ns)
-    frame = Frame(ns)
+    aniso = scene.mat_aniso[mat]
+    dpdu = None
+    if np.any(aniso):
+        # The tangent rule of kernels.path_kernels.shading_basis (Mitsuba 3's dp/du per shape).
+        kind = scene.shape_frame[shape]
+        q = p - scene.shape_frame_origin[shape]
+        dpdu = np.where((kind == FRAME_SPHERE)[:, None], np.cross(scene.shape_frame_axis[shape], q),
+                        np.where((kind == FRAME_DISK)[:, None], q, scene.tri_dpdu[tri]))
+    frame = Frame(ns, dpdu, aniso)
     return Interaction(p, ng, ns, frame, wo, frame.to_local(wo), tri, shape, mat, mt.mat_kind[mat],
                        mt.mat_row[mat], scene.tri_emitter[tri], hits.t)
 

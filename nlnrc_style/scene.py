@@ -30,6 +30,10 @@ class MaterialTable:
     names: list[str]
 
 
+# How a shape orients the tangent frame of anisotropic BSDFs (Mitsuba 3's dp/du of each shape).
+FRAME_MESH, FRAME_SPHERE, FRAME_DISK = 0, 1, 2
+
+
 @dataclass
 class ShapeInfo:
     name: str
@@ -40,6 +44,8 @@ class ShapeInfo:
     tri_count: int
     sphere: tuple[np.ndarray, float] | None = None
     flip: bool = False
+    #: (kind, origin (3,), axis (3,)) of the tangent rule, see FRAME_MESH / FRAME_SPHERE / FRAME_DISK.
+    frame: tuple | None = None
 
 
 @dataclass
@@ -72,6 +78,7 @@ class Scene:
     warnings: list[str] = field(default_factory=list)
     dropped_triangles: int = 0
     tri_uv: np.ndarray | None = None  # (nf, 3, 2) texture coordinates of the vertices
+    tri_dpdu: np.ndarray | None = None  # (nf, 3) world dp/du per face (tangent of anisotropic BSDFs)
 
     def __post_init__(self):
         self.shape_material = np.array([s.material for s in self.shapes], dtype=np.int64)
@@ -84,6 +91,13 @@ class Scene:
                 centers[i], radii[i] = s.sphere
             flips[i] = -1.0 if s.flip else 1.0
         self.shape_center, self.shape_radius, self.shape_flip = centers, radii, flips
+        self.shape_frame = np.array([s.frame[0] if s.frame else FRAME_MESH for s in self.shapes], dtype=np.int64)
+        self.shape_frame_origin = np.array([s.frame[1] if s.frame else np.zeros(3) for s in self.shapes],
+                                           dtype=np.float64).reshape(-1, 3)
+        self.shape_frame_axis = np.array([s.frame[2] if s.frame else np.zeros(3) for s in self.shapes],
+                                         dtype=np.float64).reshape(-1, 3)
+        if self.tri_dpdu is None:
+            self.tri_dpdu = self.tri_p[:, 1] - self.tri_p[:, 0]
         pts = self.tri_p.reshape(-1, 3)
         self.bounds = np.stack([pts.min(axis=0), pts.max(axis=0)]) if len(pts) else np.zeros((2, 3))
         self.extent = float(np.max(self.bounds[1] - self.bounds[0])) if len(pts) else 1.0
@@ -106,6 +120,7 @@ class Scene:
         self.mat_albedo = np.zeros((nm, 3))
         self.mat_roughness = np.zeros(nm)
         self.mat_smooth = np.zeros(nm, bool)
+        self.mat_aniso = np.zeros(nm, bool)
         for m in range(nm):
             kind = mt.kinds[mt.mat_kind[m]]
             r = mt.mat_row[m]
@@ -114,6 +129,7 @@ class Scene:
             self.mat_albedo[m] = kind.albedo_table[r]
             self.mat_roughness[m] = kind.roughness_table[r]
             self.mat_smooth[m] = kind.has_smooth
+            self.mat_aniso[m] = kind.anisotropic_table[r]
         ne = len(self.emitters)
         self.em_type = np.zeros(ne, np.int64)
         self.em_pos = np.zeros((ne, 3))
@@ -144,7 +160,8 @@ class Scene:
                          & (np.abs(np.linalg.norm(self.tri_n[:, 0], axis=1) - 1.0) < 1e-12))
         self.geo = (self.tri_p, self.tri_n, self.tri_ng, self.tri_shape, self.tri_sphere, self.shape_center,
                     self.shape_radius, self.shape_flip, self.shape_material, mt.twosided, self.tri_emitter,
-                    self.tri_flat)
+                    self.tri_flat, self.tri_dpdu, self.shape_frame, self.shape_frame_origin, self.shape_frame_axis,
+                    self.mat_aniso)
         self.lights = (self.em_type, self.emitter_radiance, self.em_pos, self.em_area, self.em_tri_start,
                        self.em_tri_count, self.em_tris, self.em_cdf)
 

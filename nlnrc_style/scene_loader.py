@@ -22,7 +22,7 @@ from .camera import Camera
 from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
 from .errors import ConfigError
 from .params import REQUIRED, ParamSpec, parse_params, parse_rgb, parse_vec3
-from .scene import IntegratorSettings, MaterialTable, Scene, ShapeInfo
+from .scene import FRAME_DISK, FRAME_MESH, FRAME_SPHERE, IntegratorSettings, MaterialTable, Scene, ShapeInfo
 from .transforms import parse_transform, transform_points
 
 SHAPE_PLUGINS = ("rectangle", "cube", "disk", "sphere") + shp.MESH_FILE_TYPES
@@ -329,7 +329,10 @@ class _Builder:
                              list(self.material_names))
 
     # -- shapes -----------------------------------------------------------------------------
-    def shape_mesh(self, d: dict, key: str, t: str) -> tuple[shp.TriMesh, bool]:
+    def shape_mesh(self, d: dict, key: str, t: str) -> tuple[shp.TriMesh, bool, tuple]:
+        """The shape's world mesh, its flip_normals, and its tangent rule (kind, origin, axis):
+        FRAME_MESH (per-face dp/du), FRAME_SPHERE (dp/du = axis x (p - origin), Mitsuba's
+        longitude direction) or FRAME_DISK (radial, p - origin)."""
         for k in d:
             if k not in _SHAPE_KEYS and k not in ("type", "id"):
                 allowed = {"sphere": "center, radius", "rectangle": "", "cube": "", "disk": ""}.get(
@@ -338,6 +341,7 @@ class _Builder:
                 raise ConfigError(f"unknown parameter {k!r} of plugin {t!r} (allowed: {common}"
                                   f"{', ' + allowed if allowed else ''})", f"{key}.{k}")
         m = parse_transform(d.get("to_world"), key + ".to_world")
+        frame = (FRAME_MESH, np.zeros(3), np.zeros(3))
         if t in shp.MESH_FILE_TYPES:
             fn = d.get("filename")
             if not isinstance(fn, str):
@@ -363,15 +367,19 @@ class _Builder:
             uv = np.stack([0.5 + np.arctan2(V[:, 0], V[:, 2]) / (2 * np.pi),
                            np.arccos(np.clip(V[:, 1], -1, 1)) / np.pi], -1)
             mesh = shp.TriMesh(V * r_world + c_world, F, V.copy(), (c_world, r_world), uv)
+            axis = m[:3, :3] @ np.array([0.0, 0.0, 1.0])
+            frame = (FRAME_SPHERE, c_world, axis / np.linalg.norm(axis))
         else:
             local = {"rectangle": shp.rectangle, "cube": shp.cube, "disk": shp.disk}[t]()
             mesh = shp.to_world(local, m, key)
+            if t == "disk":
+                frame = (FRAME_DISK, transform_points(m, np.zeros((1, 3)))[0], np.zeros(3))
         flip = d.get("flip_normals", False)
         if not isinstance(flip, bool):
             raise ConfigError(f"expected true or false, got {flip!r}", key + ".flip_normals")
         if flip:
             mesh = shp.flip(mesh)
-        return mesh, flip
+        return mesh, flip, frame
 
     # -- everything -------------------------------------------------------------------------
     def build(self, source: str) -> Scene:
@@ -412,7 +420,7 @@ class _Builder:
             raise ConfigError("scene has no shapes", "type")
 
         emitter_objs: list = []
-        infos, tri_p, tri_n, sphere_flags, tri_shape, tri_uv = [], [], [], [], [], []
+        infos, tri_p, tri_n, sphere_flags, tri_shape, tri_uv, tri_t = [], [], [], [], [], [], []
         dropped = 0
         n_tri = 0
         for si, k in enumerate(shapes_in):
@@ -421,7 +429,7 @@ class _Builder:
                                                    "emitter": SHAPE_EMITTER_PLUGINS}, _SHAPE_KEYS,
                                       {"bsdf": "BSDF", "emitter": "emitter"})
             bsdf, emitter = _one(objs, "BSDF", k, t), _one(objs, "emitter", k, t)
-            mesh, flip = self.shape_mesh(v, k, t)
+            mesh, flip, frame = self.shape_mesh(v, k, t)
             mesh, nd = shp.clean(mesh, k)
             dropped += nd
             mat = self.bsdf(bsdf[1], f"{k}.{bsdf[0]}") if bsdf else self.default_material()
@@ -444,7 +452,8 @@ class _Builder:
                 em_idx = len(emitter_objs)
                 emitter_objs.append(AreaEmitter(si, vals["radiance"], np.arange(n_tri, n_tri + len(area)),
                                                 cdf, float(cdf[-1])))
-            infos.append(ShapeInfo(k, t, mat, em_idx, n_tri, len(area), mesh.sphere, flip))
+            infos.append(ShapeInfo(k, t, mat, em_idx, n_tri, len(area), mesh.sphere, flip, frame))
+            tri_t.append(mesh.T if mesh.T is not None else shp.face_tangents(mesh.V, mesh.F, mesh.UV))
             tri_p.append(p)
             tri_n.append(nv)
             tri_uv.append(mesh.UV[mesh.F] if mesh.UV is not None else np.zeros((len(area), 3, 2)))
@@ -485,7 +494,7 @@ class _Builder:
                      tri_shape=np.concatenate(tri_shape), tri_sphere=np.concatenate(sphere_flags),
                      materials=self.material_table(), emitters=emitter_objs, env=env, camera=camera,
                      integrator=integ, spp=spp, warnings=self.warnings, dropped_triangles=dropped,
-                     tri_uv=np.concatenate(tri_uv))
+                     tri_uv=np.concatenate(tri_uv), tri_dpdu=np.concatenate(tri_t))
 
     def sensor(self, v: dict, key: str) -> tuple[Camera, int]:
         t = v["type"]

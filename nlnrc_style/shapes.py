@@ -33,6 +33,25 @@ class TriMesh:
     N: np.ndarray | None = None
     sphere: tuple[np.ndarray, float] | None = None
     UV: np.ndarray | None = None  # (nv, 2) texture coordinates
+    #: (nf, 3) per-face tangent dp/du (not unit), which orients anisotropic BSDFs; None = derive
+    #: it as Mitsuba 3 does (:func:`face_tangents`).
+    T: np.ndarray | None = None
+
+
+def face_tangents(V: np.ndarray, F: np.ndarray, UV: np.ndarray | None) -> np.ndarray:
+    """dp/du of every face (nf, 3), Mitsuba 3's rule for meshes: from the texture coordinates
+    when the face's uv map is not degenerate, else the first edge p1 - p0 (its default uv is the
+    barycentric (b1, b2))."""
+    p = V[F]
+    dp0, dp1 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    T = dp0.copy()
+    if UV is not None:
+        uv = UV[F]
+        d0, d1 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+        det = d0[:, 0] * d1[:, 1] - d0[:, 1] * d1[:, 0]
+        ok = det != 0.0
+        T[ok] = (d1[ok, 1, None] * dp0[ok] - d0[ok, 1, None] * dp1[ok]) / det[ok, None]
+    return T
 
 
 def rectangle() -> TriMesh:
@@ -59,7 +78,10 @@ def cube() -> TriMesh:
                       [[base, base + 2, base + 1], [base, base + 3, base + 2]])
     V = np.concatenate(Vs)
     uv = np.tile(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]), (6, 1))
-    return TriMesh(V, np.array(Fs).reshape(-1, 3), UV=uv)
+    # dp/du of Mitsuba 3's cube faces (read off its surface interactions), in face order
+    # -x, +x, -y, +y, -z, +z, two triangles each.
+    T = np.repeat(np.array([[0, 1, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0], [0, -1, 0], [0, 1, 0]], float), 2, axis=0)
+    return TriMesh(V, np.array(Fs).reshape(-1, 3), UV=uv, T=T)
 
 
 def disk(segments: int = 128) -> TriMesh:
@@ -182,15 +204,18 @@ def to_world(mesh: TriMesh, m: np.ndarray, key: str) -> TriMesh:
     det = np.linalg.det(m[:3, :3])
     if not np.isfinite(det) or abs(det) < 1e-300:
         raise ConfigError("to_world is singular (degenerate geometry)", key)
+    T = mesh.T if mesh.T is not None else face_tangents(mesh.V, F, mesh.UV)  # before any reordering
+    T = T @ m[:3, :3].T
     if det < 0:
         F = F[:, ::-1].copy()
     N = transform_normals(m, mesh.N) if mesh.N is not None else None
-    return TriMesh(V, F, N, UV=mesh.UV)
+    return TriMesh(V, F, N, UV=mesh.UV, T=T)
 
 
 def flip(mesh: TriMesh) -> TriMesh:
     """Reverse the orientation (``flip_normals``)."""
-    return TriMesh(mesh.V, mesh.F[:, ::-1].copy(), -mesh.N if mesh.N is not None else None, mesh.sphere, mesh.UV)
+    T = mesh.T if mesh.T is not None else face_tangents(mesh.V, mesh.F, mesh.UV)
+    return TriMesh(mesh.V, mesh.F[:, ::-1].copy(), -mesh.N if mesh.N is not None else None, mesh.sphere, mesh.UV, T)
 
 
 def clean(mesh: TriMesh, key: str) -> tuple[TriMesh, int]:
@@ -208,4 +233,5 @@ def clean(mesh: TriMesh, key: str) -> tuple[TriMesh, int]:
     keep = area2 > (scale * 1e-12) ** 2
     if not np.any(keep):
         raise ConfigError("degenerate geometry: every triangle has zero area", key)
-    return TriMesh(mesh.V, mesh.F[keep], mesh.N, mesh.sphere, mesh.UV), int(np.sum(~keep))
+    T = mesh.T[keep] if mesh.T is not None else None
+    return TriMesh(mesh.V, mesh.F[keep], mesh.N, mesh.sphere, mesh.UV, T), int(np.sum(~keep))

@@ -327,7 +327,10 @@ def check(name: str, d: dict, reps: int = REPS, spp: int = SPP) -> mr.Comparison
 
 
 #: Cases rendered with more samples (cheap scenes whose mismatch is confined to a few blocks).
-SPP_FACTOR = {"conductor-ply_no_normals_sky": 4, "conductor-ply_face_normals_sky": 4}
+#: The anisotropic sphere in the Cornell box reflects the light into fireflies on the walls; at
+#: 512 spp its seed-spread variance is itself heavy-tailed (block noise 2.7 % at the case seed,
+#: 1.0 % at four others, which pass with max |z| <= 3.3; 4096 spp: max |z| 3.25).
+SPP_FACTOR = {"conductor-ply_no_normals_sky": 4, "conductor-ply_face_normals_sky": 4, "roughconductor_aniso-sphere": 4}
 
 
 @pytest.mark.slow

@@ -59,6 +59,10 @@ class BSDFKind:
         self.albedo_table = np.stack([np.clip(np.asarray(m["albedo_aov"], np.float64), 0.0, 1.0)
                                       for m in materials])
         self.roughness_table = np.array([float(self.roughness_of(m)) for m in materials])
+        # Anisotropic rows (alpha_u != alpha_v) need the shape's tangent frame; others are
+        # invariant under a rotation about the normal.
+        self.anisotropic_table = np.array([bool("au" in m and "av" in m and float(m["au"]) != float(m["av"]))
+                                           for m in materials])
 
     @classmethod
     def resolve(cls, values: dict, key: str) -> dict[str, np.ndarray]:

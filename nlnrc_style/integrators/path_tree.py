@@ -49,7 +49,7 @@ def _shading_normals(tri, b1, b2, d, geo):
     kernels' own ``surface`` and the two-sided flip of ``store_vertex``, so a light-sampled emitter
     point gets the normal a BSDF hit at the same point would."""
     (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip, shape_material, mat_twosided,
-     tri_emitter, tri_flat) = geo
+     tri_emitter, tri_flat, tri_dpdu, shape_frame, shape_frame_origin, shape_frame_axis, mat_aniso) = geo
     n = tri.shape[0]
     out = np.empty((n, 3))
     for i in range(n):

@@ -24,6 +24,7 @@ from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample, concentric_disk
 from .rng_kernels import GOLDEN, mix64, uniform
 
 EM_AREA, EM_CONSTANT, EM_POINT = 0, 1, 2
+FRAME_MESH, FRAME_SPHERE, FRAME_DISK = 0, 1, 2  # must match nlnrc_style.scene
 # Must match nlnrc_style.rng.
 DIM_BOUNCE0, DIMS_PER_BOUNCE = 4, 8
 OFF_LIGHT_SELECT, OFF_LIGHT_U, OFF_BSDF_LOBE, OFF_BSDF_U, OFF_RR = 0, 1, 3, 4, 6
@@ -54,7 +55,8 @@ def basis(nx, ny, nz):
 
 # Scene arrays reach the kernels in two bundles (tuples), unpacked once per kernel call:
 #   geo = (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip,
-#          shape_material, mat_twosided, tri_emitter, tri_flat)
+#          shape_material, mat_twosided, tri_emitter, tri_flat, tri_dpdu, shape_frame, shape_frame_origin,
+#          shape_frame_axis, mat_aniso)
 #   lights = (em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf)
 # The per-ray device functions take the arrays themselves and are inlined: taking an array out of
 # a tuple inside the loop, or passing arrays to a call, updates their reference counts on every
@@ -96,12 +98,47 @@ def surface(tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_r
 
 
 @nb.njit(inline="always", **JIT)
-def store_vertex(i, tri_ng, mat_twosided, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l):
+def shading_basis(nx, ny, nz, aniso, f, sh, px, py, pz, tri_dpdu, shape_frame, shape_frame_origin, shape_frame_axis):
+    """Tangents (s, t) of the shading frame with unit normal n at point p of triangle f, shape sh.
+
+    Isotropic BSDFs do not depend on the tangents: they get :func:`basis` (the fast path). For an
+    anisotropic one (``aniso``) s is the shape's dp/du made orthogonal to n, as in Mitsuba 3:
+    the face's dp/du for meshes, the longitude direction axis x (p - c) for spheres, the radial
+    p - c for disks; t = n x s. A degenerate dp/du falls back to :func:`basis`."""
+    if aniso:
+        k = shape_frame[sh]
+        if k == FRAME_SPHERE:
+            ax, ay, az = shape_frame_axis[sh, 0], shape_frame_axis[sh, 1], shape_frame_axis[sh, 2]
+            qx = px - shape_frame_origin[sh, 0]
+            qy = py - shape_frame_origin[sh, 1]
+            qz = pz - shape_frame_origin[sh, 2]
+            ux, uy, uz = ay * qz - az * qy, az * qx - ax * qz, ax * qy - ay * qx
+        elif k == FRAME_DISK:
+            ux = px - shape_frame_origin[sh, 0]
+            uy = py - shape_frame_origin[sh, 1]
+            uz = pz - shape_frame_origin[sh, 2]
+        else:
+            ux, uy, uz = tri_dpdu[f, 0], tri_dpdu[f, 1], tri_dpdu[f, 2]
+        dn = ux * nx + uy * ny + uz * nz
+        sx, sy, sz = ux - dn * nx, uy - dn * ny, uz - dn * nz
+        ls = math.sqrt(sx * sx + sy * sy + sz * sz)
+        lu = math.sqrt(ux * ux + uy * uy + uz * uz)
+        if ls > 1e-9 * lu and ls > 0.0:
+            sx, sy, sz = sx / ls, sy / ls, sz / ls
+            return (sx, sy, sz), (ny * sz - nz * sy, nz * sx - nx * sz, nx * sy - ny * sx)
+    return basis(nx, ny, nz)
+
+
+@nb.njit(inline="always", **JIT)
+def store_vertex(i, tri_ng, mat_twosided, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l, sh, tri_dpdu,
+                 shape_frame, shape_frame_origin, shape_frame_axis, mat_aniso):
     """Write vertex i: position, geometric normal, shading frame (normal flipped to the viewer
-    for two-sided materials) and the local direction to the viewer. Returns the final normal."""
+    for two-sided materials; tangents by :func:`shading_basis`) and the local direction to the
+    viewer. Returns the final normal."""
     if mat_twosided[m] and cos_o < 0.0:
         nx, ny, nz = -nx, -ny, -nz
-    s, tt = basis(nx, ny, nz)
+    s, tt = shading_basis(nx, ny, nz, mat_aniso[m], f, sh, px, py, pz, tri_dpdu, shape_frame, shape_frame_origin,
+                          shape_frame_axis)
     wox, woy, woz = -d[i, 0], -d[i, 1], -d[i, 2]
     p[i, 0], p[i, 1], p[i, 2] = px, py, pz
     ng[i, 0], ng[i, 1], ng[i, 2] = tri_ng[f, 0], tri_ng[f, 1], tri_ng[f, 2]
@@ -443,7 +480,7 @@ def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, e
     le = np.zeros((n, 3))
     w_b = np.ones(n)
     (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip, shape_material, mat_twosided,
-     tri_emitter, tri_flat) = geo
+     tri_emitter, tri_flat, tri_dpdu, shape_frame, shape_frame_origin, shape_frame_axis, mat_aniso) = geo
     for i in nb.prange(n):
         f = tri[i]
         if f < 0:
@@ -456,7 +493,8 @@ def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, e
             for c in range(3):
                 le[i, c] = em_radiance[e, c]
             emit[i] = e
-        nx, ny, nz = store_vertex(i, tri_ng, mat_twosided, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l)
+        nx, ny, nz = store_vertex(i, tri_ng, mat_twosided, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l,
+                                  sh, tri_dpdu, shape_frame, shape_frame_origin, shape_frame_axis, mat_aniso)
         mat[i] = m
         shape[i] = sh
         if write_aov:
@@ -663,7 +701,7 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
     private to it. Call it with one numba thread (``numba.set_num_threads(1)`` in the worker)."""
     n = geom.shape[0]
     (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip, shape_material, mat_twosided,
-     tri_emitter, tri_flat) = geo
+     tri_emitter, tri_flat, tri_dpdu, shape_frame, shape_frame_origin, shape_frame_axis, mat_aniso) = geo
     em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf = lights
     ne = em_type.shape[0]
     n_em = max(ne, 1)
@@ -708,7 +746,8 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
                 aov_shape[j] = sh
             if not do_continue:
                 continue
-            s, tt = basis(nx, ny, nz)
+            s, tt = shading_basis(nx, ny, nz, mat_aniso[m], f, sh, px, py, pz, tri_dpdu, shape_frame,
+                                  shape_frame_origin, shape_frame_axis)
             wox, woy, woz = -dix, -diy, -diz
             wlx = wox * s[0] + woy * s[1] + woz * s[2]
             wly = wox * tt[0] + woy * tt[1] + woz * tt[2]
