@@ -244,7 +244,8 @@ def load_checkpoint(path: str, spec: FeatureSpec | None = None, scene_hash: str 
     if not os.path.isfile(path):
         raise ConfigError("checkpoint not found", source=path)
     try:
-        st = torch.load(path, map_location="cpu", weights_only=True)  # plain types and tensors only: loading runs no code
+        # Plain types and tensors only: loading a checkpoint runs no code.
+        st = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # corrupt or foreign file
         raise ConfigError(f"cannot read checkpoint: {e}", source=path) from None
     if not isinstance(st, dict) or st.get("format") != "nlnrc-style-cache-1":

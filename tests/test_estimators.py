@@ -148,13 +148,13 @@ def test_power_series_is_guarded_where_the_pilot_is_below_the_radius_of_converge
 
 
 def test_path_tree_power_series_uses_the_guard():
+    from conftest import camera
+
     from nlnrc_style.integrators import PathTreeIntegrator
     from nlnrc_style.run_config import ExactConfig
     from nlnrc_style.scene_loader import load_scene_dict
     from nlnrc_style.styles.binding import BindingSpec, StyleSet
     from nlnrc_style.tracing import EmbreeTracer
-
-    from conftest import camera
 
     s = load_scene_dict({"type": "scene", "sensor": camera([0, 0, 0], [0, 0, -1], w=2, h=2), "box": {"type": "cube"}})
     ss = StyleSet(s, {"g": make_style({"type": "gamma", "indirect_scale": 2.0}, "g", "g")},

@@ -377,8 +377,8 @@ class PathTreeIntegrator(PathTracer):
                                            None, None, None)
                     return _shading_normals(t[g], b1, b2, np.ascontiguousarray(sd[i]), sc.geo)
                 occ = ps.occ[i, mat[g]] + 1 if f == "occurrence" else None
-                return theta_field(f, sc, np.arange(len(g)), depth, y[i], None, -sd[i], t[g], None, None, mat[g], shape[g],
-                                   None if ps.flags is None else ps.flags[i], occ,
+                return theta_field(f, sc, np.arange(len(g)), depth, y[i], None, -sd[i], t[g], None, None, mat[g],
+                                   shape[g], None if ps.flags is None else ps.flags[i], occ,
                                    None if ps.pixel is None else ps.pixel[i])
 
             th = self.theta(style.required_fields(), len(g), get)
