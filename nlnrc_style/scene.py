@@ -30,6 +30,9 @@ class MaterialTable:
     names: list[str]
 
 
+#: ``max_depth: -1`` (unbounded) as a number of segments; paths end by Russian roulette long before.
+UNBOUNDED_DEPTH = 1 << 30
+
 # How a shape orients the tangent frame of anisotropic BSDFs (Mitsuba 3's dp/du of each shape).
 FRAME_MESH, FRAME_SPHERE, FRAME_DISK = 0, 1, 2
 
@@ -55,6 +58,12 @@ class IntegratorSettings:
     max_depth: int = -1
     rr_depth: int = 5
     hide_emitters: bool = False
+
+    @property
+    def depth_bound(self) -> int:
+        """``max_depth`` as a number of segments (-1 = unbounded -> UNBOUNDED_DEPTH): the one
+        place where every integrator (base tracer, reference, path tree, training, cached) reads it."""
+        return self.max_depth if self.max_depth >= 0 else UNBOUNDED_DEPTH
 
 
 @dataclass

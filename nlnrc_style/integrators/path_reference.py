@@ -17,7 +17,7 @@ from ..tracing import spawn_origin
 def _radiance(scene, tracer, o, d, tmax, key) -> np.ndarray:
     """Radiance of one camera path; o, d : (1, 3), key : (1,) uint64. Returns (3,)."""
     integ = scene.integrator
-    max_depth = integ.max_depth if integ.max_depth >= 0 else 1 << 30
+    max_depth = integ.depth_bound
     L = np.zeros(3)
     beta = np.ones(3)
     eta = 1.0

@@ -27,20 +27,16 @@ import numpy as np
 from ..interaction import env_mis_weight
 from ..kernels import JIT
 from ..kernels import path_kernels as K
+from ..scene import UNBOUNDED_DEPTH  # noqa: F401  (re-exported for the cache and training)
 from ..styles.base import Theta
 from ..styles.estimators import Chebyshev, Direct, PowerSeries, inner_variance
 from . import path_wavefront
 from .path_wavefront import PathTracer, RenderStats, _Timer
 
 SALT_CHILD = 0x7EE
-#: ``max_depth: -1`` (unbounded) as a number of segments, for every integrator of the package.
-UNBOUNDED_DEPTH = 1 << 30
-
-
 def depth_bound(integrator) -> int:
-    """The segment bound of ``integrator.max_depth`` (-1 = unbounded): the one place where every
-    integrator (path tree, training paths, cached render) resolves it."""
-    return integrator.max_depth if integrator.max_depth >= 0 else UNBOUNDED_DEPTH
+    """The segment bound of ``integrator.max_depth`` (:attr:`IntegratorSettings.depth_bound`)."""
+    return integrator.depth_bound
 
 
 @nb.njit(**JIT)

@@ -286,7 +286,7 @@ class PathTracer:
         sc = self.scene
         integ = sc.integrator
         tracer = self.tracer
-        max_depth = integ.max_depth if integ.max_depth >= 0 else 1 << 30
+        max_depth = integ.depth_bound
         st = RenderStats() if st is None else st
         m = len(d)
         # The part's own state, compacted in place by K.shade.
