@@ -25,6 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..kernels import bsdf_kernels as K
 from ..params import ParamSpec
 
@@ -114,3 +115,26 @@ def _row(*parts) -> np.ndarray:
     flat = np.concatenate([np.atleast_1d(np.asarray(p, dtype=np.float64)) for p in parts])
     out[:len(flat)] = flat
     return out
+
+
+def microfacet_params(alpha_doc: str = "isotropic roughness (default 0.1)") -> dict[str, ParamSpec]:
+    """The roughness parameters of Mitsuba's rough plugins: alpha or alpha_u / alpha_v,
+    distribution (Mitsuba's default beckmann), sample_visible."""
+    return {
+        "alpha": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True, doc=alpha_doc),
+        "alpha_u": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
+        "alpha_v": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
+        "distribution": ParamSpec("str", "beckmann", choices=("beckmann", "ggx"), doc="as Mitsuba"),
+        "sample_visible": ParamSpec("bool", True, doc="accepted; visible normals are always sampled"),
+    }
+
+
+def resolve_alpha(values: dict, key: str) -> tuple[float, float]:
+    """(alpha_u, alpha_v) from parsed ``microfacet_params`` values (default 0.1, as Mitsuba):
+    either ``alpha`` or both of ``alpha_u`` / ``alpha_v``."""
+    if "alpha" in values and ("alpha_u" in values or "alpha_v" in values):
+        raise ConfigError("give either 'alpha' or 'alpha_u'/'alpha_v', not both", key)
+    if ("alpha_u" in values) != ("alpha_v" in values):
+        raise ConfigError("'alpha_u' and 'alpha_v' must be given together", key)
+    a = values.get("alpha", 0.1)
+    return float(values.get("alpha_u", a)), float(values.get("alpha_v", a))

@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..kernels import bsdf_kernels as K
 from ..params import ParamSpec
-from .base import BSDFKind, _row
+from .base import BSDFKind, _row, microfacet_params, resolve_alpha
 
 # RGB complex IOR of named metals (eta, k), as Mitsuba 3 scalar_rgb uses them.
 METALS = {
@@ -73,23 +73,14 @@ class RoughConductor(BSDFKind):
     name = "roughconductor"
     code = K.ROUGHCONDUCTOR
     params = dict(_COMMON) | {
-        "alpha": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True, doc="isotropic roughness"),
-        "alpha_u": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
-        "alpha_v": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
-        "distribution": ParamSpec("str", "beckmann", choices=("beckmann", "ggx"), doc="as Mitsuba"),
-        "sample_visible": ParamSpec("bool", True, doc="accepted; visible normals are always sampled"),
+        **microfacet_params(),
     }
 
     @classmethod
     def resolve(cls, values, key):
         eta, k = _resolve_ior(values, key)
         spec = np.asarray(values["specular_reflectance"])
-        if "alpha" in values and ("alpha_u" in values or "alpha_v" in values):
-            raise ConfigError("give either 'alpha' or 'alpha_u'/'alpha_v', not both", key)
-        if ("alpha_u" in values) != ("alpha_v" in values):
-            raise ConfigError("'alpha_u' and 'alpha_v' must be given together", key)
-        au = values.get("alpha_u", values.get("alpha", 0.1))
-        av = values.get("alpha_v", values.get("alpha", 0.1))
+        au, av = resolve_alpha(values, key)
         return {"eta": eta, "k": k, "spec": spec, "au": np.float64(au), "av": np.float64(av),
                 "ggx": np.float64(values["distribution"] == "ggx"),
                 "albedo_aov": _normal_reflectance(eta, k, spec)}

@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..kernels import bsdf_kernels as K
 from ..params import ParamSpec
-from .base import BSDFKind, _row
+from .base import BSDFKind, _row, microfacet_params, resolve_alpha
 
 _IOR = {
     "int_ior": ParamSpec("ior", 1.5046, lo=1.0, hi=10.0, doc="interior IOR (float or name); bk7"),
@@ -54,19 +54,12 @@ class RoughDielectric(BSDFKind):
     name = "roughdielectric"
     code = K.ROUGHDIELECTRIC
     params = dict(_IOR) | {
-        "alpha": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
-        "alpha_u": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
-        "alpha_v": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True),
-        "distribution": ParamSpec("str", "beckmann", choices=("beckmann", "ggx"), doc="as Mitsuba"),
-        "sample_visible": ParamSpec("bool", True, doc="accepted; visible normals are always sampled"),
+        **microfacet_params(),
     }
 
     @classmethod
     def resolve(cls, values, key):
-        if "alpha" in values and ("alpha_u" in values or "alpha_v" in values):
-            raise ConfigError("give either 'alpha' or 'alpha_u'/'alpha_v', not both", key)
-        au = values.get("alpha_u", values.get("alpha", 0.1))
-        av = values.get("alpha_v", values.get("alpha", 0.1))
+        au, av = resolve_alpha(values, key)
         return {"eta": _eta(values, key), "refl": np.asarray(values["specular_reflectance"]),
                 "trans": np.asarray(values["specular_transmittance"]),
                 "au": np.float64(au), "av": np.float64(av),

@@ -25,7 +25,7 @@ from ..errors import ConfigError
 from ..kernels import bsdf_kernels as K
 from ..microfacet import fresnel_diffuse_reflectance
 from ..params import ParamSpec
-from .base import BSDFKind, _row
+from .base import BSDFKind, _row, microfacet_params, resolve_alpha
 
 _COATING = {
     "diffuse_reflectance": ParamSpec("rgb", np.full(3, 0.5), lo=0.0, hi=1.0),
@@ -77,22 +77,14 @@ class RoughPlastic(BSDFKind):
     name = "roughplastic"
     code = K.ROUGHPLASTIC
     params = dict(_COATING) | {
-        "alpha": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True, doc="roughness (default 0.1)"),
-        "alpha_u": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True, doc="must equal alpha_v"),
-        "alpha_v": ParamSpec("float", None, lo=0.0, hi=4.0, lo_open=True, doc="must equal alpha_u"),
-        "distribution": ParamSpec("str", "beckmann", choices=("beckmann", "ggx"), doc="as Mitsuba"),
-        "sample_visible": ParamSpec("bool", True, doc="accepted; visible normals are always sampled"),
+        **microfacet_params("roughness (default 0.1; alpha_u must equal alpha_v)"),
     }
 
     @classmethod
     def resolve(cls, values, key):
-        if "alpha" in values and ("alpha_u" in values or "alpha_v" in values):
-            raise ConfigError("give either 'alpha' or 'alpha_u'/'alpha_v', not both", key)
-        if ("alpha_u" in values) != ("alpha_v" in values):
-            raise ConfigError("'alpha_u' and 'alpha_v' must be given together", key)
-        if "alpha_u" in values and values["alpha_u"] != values["alpha_v"]:
+        alpha, av = resolve_alpha(values, key)
+        if alpha != av:
             raise ConfigError("roughplastic is isotropic (as in Mitsuba): alpha_u must equal alpha_v", key)
-        alpha = float(values.get("alpha", values.get("alpha_u", 0.1)))
         eta = values["int_ior"] / values["ext_ior"]
         if eta == 1.0:
             raise ConfigError("int_ior equals ext_ior: the coating is invisible (use diffuse)", key)
