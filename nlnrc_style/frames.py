@@ -59,7 +59,7 @@ class Frame:
             nn = n[use]
             sv = u - dot(u, nn)[:, None] * nn
             ls, lu = norm(sv), norm(u)
-            ok = (ls > 1e-9 * lu) & (ls > 0.0)
+            ok = (ls > 1e-6 * lu) & (ls > 0.0)
             rows = np.flatnonzero(use)[ok]
             s_ok = sv[ok] / ls[ok][:, None]
             self.s[rows] = s_ok

@@ -123,7 +123,7 @@ def shading_basis(nx, ny, nz, aniso, f, sh, px, py, pz, tri_dpdu, shape_frame, s
         sx, sy, sz = ux - dn * nx, uy - dn * ny, uz - dn * nz
         ls = math.sqrt(sx * sx + sy * sy + sz * sz)
         lu = math.sqrt(ux * ux + uy * uy + uz * uz)
-        if ls > 1e-9 * lu and ls > 0.0:
+        if ls > 1e-6 * lu and ls > 0.0:
             sx, sy, sz = sx / ls, sy / ls, sz / ls
             return (sx, sy, sz), (ny * sz - nz * sy, nz * sx - nx * sz, nx * sy - ny * sx)
     return basis(nx, ny, nz)

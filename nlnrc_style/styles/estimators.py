@@ -182,10 +182,12 @@ class PowerSeries(Estimator):
     The series of x^(1/gamma) about b converges only for |mu - b| < b, and an unlucky pilot
     (e.g. two samples that missed the light) puts b far below mu: the terms then grow like
     ((mu - b) / b)^k / q^k and one node can return 1e30. With ``fallback`` (the scalar map h) a
-    node whose series samples have a mean m with |m - b| >= radius * b (any channel) returns
-    h(mean of all its samples) instead, direct application: finite and consistent, biased like
-    :class:`Direct` with that many samples, and taken only where the series is at or past its
-    radius of convergence (``last_fallbacks`` counts them)."""
+    node channel whose samples have a mean m with |m - b| >= radius * b returns h(m) instead,
+    direct application: finite and consistent, biased like :class:`Direct` with that many
+    samples. The test reads the node's own noisy samples, not mu, so it also fires on noisy nodes
+    whose series would have converged (measured on gamma 2.2 with uniform(0.3, 1.7) samples: a
+    few per cent of the node channels): the guard trades the estimator's unbiasedness there for
+    finiteness. ``last_fallbacks`` counts the node channels that fell back."""
 
     SALT = 0x5E51E5
 
@@ -235,12 +237,13 @@ class PowerSeries(Estimator):
             out += np.where(use[:, None], term, 0.0)
         self.last_fallbacks = 0
         if self.fallback is not None:
-            # Mean of the series samples (all samples minus the pilot ones).
-            tot = state["m_mean"] * state["m_n"][:, None]
-            m = (tot - state["pilot_sum"]) / np.maximum(ns, 1)[:, None]
-            bad = np.any(np.abs(m - b) >= self.radius * b, axis=1)
+            # Per channel (power series takes per-channel styles only), against the mean of all the
+            # node's samples: a black channel (b at its floor, every sample 0) falls back to h(0),
+            # which is exact, without taking the lit channels with it.
+            m = state["m_mean"]
+            bad = np.abs(m - b) >= self.radius * b
             if np.any(bad):
-                out[bad] = self.fallback(state["m_mean"][bad])
+                out = np.where(bad, self.fallback(m), out)
                 self.last_fallbacks = int(bad.sum())
         return out
 
