@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import os
+import pickle
 
 import numpy as np
 import torch
@@ -224,12 +225,12 @@ def _flat(o, key: str = "") -> dict:
 
 def cache_cfg_diff(saved: dict, current: dict, limit: int = 4) -> str:
     """What differs between two cache settings (``NeuralRadianceCache.cfg``), in one line:
-    ``network.n_neurons 64 -> 32, ...`` (at most ``limit`` keys, then how many more)."""
+    ``cache.network.n_neurons 64 -> 32, ...`` (at most ``limit`` keys, then how many more)."""
     import json
 
     a, b = (_flat(json.loads(json.dumps(_plain(x), default=str))) for x in (saved, current))
     keys = [k for k in dict.fromkeys([*a, *b]) if a.get(k, "<unset>") != b.get(k, "<unset>")]
-    parts = [f"{k} {a.get(k, '<unset>')} -> {b.get(k, '<unset>')}" for k in keys[:limit]]
+    parts = [f"cache.{k} {a.get(k, '<unset>')} -> {b.get(k, '<unset>')}" for k in keys[:limit]]
     if len(keys) > limit:
         parts.append(f"and {len(keys) - limit} more")
     return ", ".join(parts)
@@ -246,8 +247,14 @@ def load_checkpoint(path: str, spec: FeatureSpec | None = None, scene_hash: str 
     try:
         # Plain types and tensors only: loading a checkpoint runs no code.
         st = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:  # objects other than tensors and plain values
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ConfigError(f"cannot read checkpoint: it holds objects a checkpoint of this version does not "
+                          f"(written by another program or an older nlnrc-style; retrain): {first}",
+                          source=path) from None
     except Exception as e:  # corrupt or foreign file
-        raise ConfigError(f"cannot read checkpoint: {e}", source=path) from None
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ConfigError(f"cannot read checkpoint: {first}", source=path) from None
     if not isinstance(st, dict) or st.get("format") != "nlnrc-style-cache-1":
         raise ConfigError("not an nlnrc-style cache checkpoint", source=path)
     if scene_hash is not None and st["scene_hash"] != scene_hash:
@@ -261,7 +268,7 @@ def load_checkpoint(path: str, spec: FeatureSpec | None = None, scene_hash: str 
     if cache_cfg is not None:
         diff = cache_cfg_diff(c, cache_cfg)
         if diff:
-            raise ConfigError(f"the config's cache differs from the checkpoint's: cache.{diff} (a resumed run "
+            raise ConfigError(f"the config's cache differs from the checkpoint's: {diff} (a resumed run "
                               "keeps the checkpoint's; start a new run, or undo the change)", source=path)
     cache = NeuralRadianceCache(saved, c["encoding"], c["network"], c["loss"], c["optimizer"], seed, bfloat16,
                                 c.get("factorize", False))

@@ -21,6 +21,7 @@ after an interrupt, a fraction when it stopped mid-pass), ``samples_done``, ``in
 
 from __future__ import annotations
 
+import contextvars
 import json
 import os
 import sys
@@ -41,21 +42,52 @@ def _umask() -> int:
     return mask
 
 
+#: (temporary, target) pairs of the innermost :func:`all_or_nothing` block, None outside one.
+_PENDING: contextvars.ContextVar[list | None] = contextvars.ContextVar("nlnrc_pending_writes", default=None)
+
+
 @contextmanager
 def atomic_path(path: str):
-    """Yield a temporary path next to ``path``; rename it over ``path`` only on success."""
+    """Yield a temporary path next to ``path``; rename it over ``path`` only on success (inside
+    :func:`all_or_nothing`, when the whole block succeeds)."""
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.splitext(path)[1])
     os.close(fd)
+    deferred = False
     try:
         yield tmp
         # mkstemp makes the file private (0600); the result gets the permissions of a normal file.
         os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+        pending = _PENDING.get()
+        if pending is not None:
+            pending.append((tmp, path))
+            deferred = True
+        else:
+            os.replace(tmp, path)
     finally:
-        if os.path.exists(tmp):
+        if not deferred and os.path.exists(tmp):
             os.remove(tmp)
+
+
+@contextmanager
+def all_or_nothing():
+    """Files written through :func:`atomic_path` inside this block replace their targets together,
+    after the last one is written; if any write fails, none does (the temporaries are removed and
+    every target keeps what it held), so a run's outputs never mix two runs."""
+    token = _PENDING.set([])
+    ok = False
+    try:
+        yield
+        ok = True
+    finally:
+        pending = _PENDING.get()
+        _PENDING.reset(token)
+        for tmp, path in pending:
+            if ok:
+                os.replace(tmp, path)
+            elif os.path.exists(tmp):
+                os.remove(tmp)
 
 
 class OutputError(NlnrcError):
@@ -89,13 +121,13 @@ def check_writable(folder: str, key: str | None) -> None:
 
 def rescue_dir() -> str:
     """A new folder for a result that could not be written where asked: in the temporary folder
-    ($TMPDIR, /tmp), else the home folder."""
+    ($TMPDIR, /tmp), else the home folder. OutputError (one line) when neither can be written."""
     for base in (None, os.path.expanduser("~")):
         try:
             return tempfile.mkdtemp(prefix="nlnrc-style-rescue-", dir=base)
         except OSError:
             continue
-    raise OSError("no writable folder for the result (temporary folder and home)")
+    raise OutputError("no writable folder for the result (temporary folder and home): it is lost")
 
 
 def new_run_dir(parent: str) -> str:

@@ -20,6 +20,7 @@ from .errors import ConfigError
 from .integrators import PathTracer, RenderStats
 from .outputs import (
     OutputError,
+    all_or_nothing,
     check_writable,
     new_run_dir,
     progress_bar,
@@ -416,8 +417,6 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
         raise ConfigError(f"output must end in .exr, got {opts.out!r}", "--out")
     t_load = time.perf_counter()
     path, scene, make_integrator, resolved, mode, seed = prepare(config, opts)
-    if seed < 0:
-        raise ConfigError(f"must be >= 0, got {seed}", "render.seed", path)
     if opts.mode == "exact" and mode == "plain":
         scene.warnings.append("--mode exact on a scene without styles: rendered with the plain path tracer "
                               "(the same image: nothing is styled)")
@@ -509,12 +508,15 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
     writing = [out]  # the file being written, for the message
 
     def write_all(where):
-        """Write every output, each at ``where(path)``."""
+        """Write every output, each at ``where(path)``, all or none (a failure leaves the targets as
+        they were, not a new EXR beside an earlier run's PNG and report)."""
         o = report["outputs"] = {"exr": where(out), "png": where(png_path), "report": where(report_path)}
-        for target, fn, arg in ((o["exr"], write_exr, (images, meta)), (o["png"], write_png, (images["rgb"],)),
-                                (where(config_out), write_text, (config_text,)), (o["report"], write_json, (report,))):
-            writing[0] = target
-            fn(target, *arg)
+        with all_or_nothing():
+            for target, fn, arg in ((o["exr"], write_exr, (images, meta)), (o["png"], write_png, (images["rgb"],)),
+                                    (where(config_out), write_text, (config_text,)),
+                                    (o["report"], write_json, (report,))):
+                writing[0] = target
+                fn(target, *arg)
 
     try:
         write_all(lambda p: p)

@@ -84,7 +84,7 @@ class ExactConfig(_Model):
 
 class RenderConfig(_Model):
     spp: int | None = Field(None, ge=1)
-    seed: int = 0
+    seed: int = Field(0, ge=0)
     width: int | None = Field(None, ge=1, le=16384)
     height: int | None = Field(None, ge=1, le=16384)
 

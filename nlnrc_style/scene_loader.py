@@ -68,6 +68,8 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     def construct_mapping(self, node, deep=False):
         seen: dict[Any, int] = {}
         for k, _ in node.value:
+            if k.tag == "tag:yaml.org,2002:merge":  # '<<: *anchor', merged by the base loader
+                continue
             key = self.construct_object(k, deep=True)
             line = k.start_mark.line + 1
             try:

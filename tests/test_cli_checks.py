@@ -124,9 +124,12 @@ def test_a_write_failing_at_the_end_keeps_the_render_elsewhere(tmp_path, monkeyp
 
     out_dir, tmp = tmp_path / "out", tmp_path / "tmp"
     tmp.mkdir()
+    out_dir.mkdir()
+    (out_dir / "o.exr").write_bytes(b"an earlier render")  # kept as it was, not mixed with the new run
     monkeypatch.setattr(tempfile, "tempdir", str(tmp))
     monkeypatch.setattr(render, "write_png", _enospc_under(out_dir, render.write_png))  # the disk fills up
     assert main(["render", "cornell-box", "--out", str(out_dir / "o.exr")] + SMALL) == 1
+    assert os.listdir(out_dir) == ["o.exr"] and (out_dir / "o.exr").read_bytes() == b"an earlier render"
     err = capsys.readouterr().err.strip().splitlines()[-1]  # (after a compile notice on a cold cache)
     (rescue,) = tmp.iterdir()
     assert err == (f"nlnrc-style: error: could not write {out_dir / 'o.png'} (No space left on device); "

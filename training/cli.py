@@ -136,6 +136,8 @@ def _train(args) -> int:
     from .session import open_session
     from .trainer import Trainer
 
+    if args.resume and not args.out:
+        raise ConfigError("needs --out RUN_DIR, the run to continue", "--resume")
     s = open_session(args.config, RenderOptions(width=args.width, height=args.height,
                                                 overrides=_parse_set(args.set)))
     tr = Trainer(s, None)  # before the run folder is made: a bad setting found here leaves no folder
@@ -154,15 +156,18 @@ def _train(args) -> int:
     import yaml
 
     def finish():
-        """Final checkpoint, loss curve, config.yaml and report.json in tr.run_dir."""
-        ck = tr.save()
-        write_text(os.path.join(tr.run_dir, "config.yaml"),
-                   yaml.safe_dump({**s.resolved["run"], "scene": s.resolved["scene"]}, sort_keys=False))
-        last = tr.history[-1]
-        write_json(os.path.join(tr.run_dir, "report.json"), {
-            "config": s.path, "scene_hash": s.scene_hash, "feature_spec": tr.cache.spec.to_dict(),
-            "iterations": tr.iteration, "steps": tr.cache.step, "final_loss": last["loss"],
-            "train_seconds": tr.train_seconds, "checkpoint": ck, "history": tr.history})
+        """Final checkpoint, loss curve, config.yaml and report.json in tr.run_dir, all or none."""
+        from nlnrc_style.outputs import all_or_nothing
+
+        with all_or_nothing():
+            ck = tr.save()
+            write_text(os.path.join(tr.run_dir, "config.yaml"),
+                       yaml.safe_dump({**s.resolved["run"], "scene": s.resolved["scene"]}, sort_keys=False))
+            last = tr.history[-1]
+            write_json(os.path.join(tr.run_dir, "report.json"), {
+                "config": s.path, "scene_hash": s.scene_hash, "feature_spec": tr.cache.spec.to_dict(),
+                "iterations": tr.iteration, "steps": tr.cache.step, "final_loss": last["loss"],
+                "train_seconds": tr.train_seconds, "checkpoint": ck, "history": tr.history})
         return ck, last
 
     from nlnrc_style.render import COMPILE_NOTICE, kernel_cache_is_cold
