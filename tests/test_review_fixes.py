@@ -49,3 +49,10 @@ def test_power_series_falls_back_per_channel():
     assert np.mean(np.isclose(out[:, 0], direct[:, 0])) < 0.1
     se = out[:, :2].std(0) / np.sqrt(n)
     assert np.all(np.abs(out[:, :2].mean(0) - 1.0) < 4 * se + 1e-3)
+
+
+def test_frame_kinds_agree_between_scene_and_kernels():
+    from nlnrc_style import scene
+    from nlnrc_style.kernels import path_kernels as K
+
+    assert (K.FRAME_MESH, K.FRAME_SPHERE, K.FRAME_DISK) == (scene.FRAME_MESH, scene.FRAME_SPHERE, scene.FRAME_DISK)
