@@ -59,6 +59,15 @@ def bf16_supported() -> bool:
     return "avx512_bf16" in flags or "amx_bf16" in flags
 
 
+def cache_cfg(spec: FeatureSpec, encoding: dict | None = None, network: dict | None = None,
+              loss: dict | None = None, optimizer: dict | None = None, factorize: bool = True) -> dict:
+    """The cache settings with defaults filled in (``NeuralRadianceCache.cfg``): what a
+    checkpoint stores and what a resumed run is compared against."""
+    return {"encoding": encoding or spec.default_encoding(), "network": network or DEFAULT_NETWORK,
+            "loss": loss or {"otype": "RelativeL2"}, "optimizer": optimizer or DEFAULT_OPTIMIZER,
+            "factorize": factorize}
+
+
 class NeuralRadianceCache:
     """Parameters
     ----------
@@ -73,9 +82,7 @@ class NeuralRadianceCache:
                  factorize: bool = True):
         self.spec = spec
         self.factorize = factorize
-        self.cfg = {"encoding": encoding or spec.default_encoding(), "network": network or DEFAULT_NETWORK,
-                    "loss": loss or {"otype": "RelativeL2"}, "optimizer": optimizer or DEFAULT_OPTIMIZER,
-                    "factorize": factorize}
+        self.cfg = cache_cfg(spec, encoding, network, loss, optimizer, factorize)
         torch.manual_seed(seed)
         enc = make_encoding(self.cfg["encoding"], spec.width)
         self.model = Model(enc, make_mlp(self.cfg["network"], enc.n_output_dims))

@@ -56,3 +56,30 @@ def test_frame_kinds_agree_between_scene_and_kernels():
     from nlnrc_style.kernels import path_kernels as K
 
     assert (K.FRAME_MESH, K.FRAME_SPHERE, K.FRAME_DISK) == (scene.FRAME_MESH, scene.FRAME_SPHERE, scene.FRAME_DISK)
+
+
+@pytest.mark.parametrize("field, match", [("aux_frame", "is reserved and not built yet"),
+                                          ("lifted_s", "is reserved and not built yet"),
+                                          ("curvature", "does not exist")])
+def test_a_style_reading_an_unbuilt_or_unknown_theta_field_is_refused(field, match, monkeypatch):
+    from nlnrc_style.styles import base
+
+    class Probe(base.Style):
+        name = f"probe_{field}"
+        Params = base.StyleParams
+        needs = frozenset({field})
+
+        def apply(self, I, theta):
+            return I
+
+    monkeypatch.setitem(base._REGISTRY, Probe.name, Probe)  # registered for this test only
+
+    with pytest.raises(ConfigError, match=f"styles.p: the style reads theta field '{field}', which {match}"):
+        make_style({"type": f"probe_{field}"}, "styles.p")
+
+
+def test_theta_field_raises_on_a_field_it_does_not_build():
+    from nlnrc_style.integrators.path_tree import theta_field
+
+    with pytest.raises(ValueError, match="aux_frame"):
+        theta_field("aux_frame", None, np.arange(1), 0, *([None] * 11))

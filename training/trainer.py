@@ -25,23 +25,22 @@ from nlnrc_style.outputs import atomic_path, progress_bar
 from .session import Session
 
 
+def cache_settings(session: Session, spec: FeatureSpec) -> dict:
+    """The ``NeuralRadianceCache.cfg`` that :func:`make_cache` gives this session (defaults filled
+    in by :func:`cache.model.cache_cfg`), without building the network."""
+    from cache.model import cache_cfg
+
+    c = session.side.cache
+    return cache_cfg(spec, c.encoding or spec.default_encoding(c.encodings), c.network, c.loss, c.optimizer,
+                     c.factorize)
+
+
 def make_cache(session: Session) -> NeuralRadianceCache:
     c = session.side.cache
     spec = FeatureSpec.for_scene(session.scene, session.styleset)
-    enc = c.encoding or spec.default_encoding(c.encodings)
-    return NeuralRadianceCache(spec, enc, c.network, c.loss, c.optimizer, seed=c.seed,
-                               bfloat16=session.side.cached.bfloat16, factorize=c.factorize)
-
-
-def cache_settings(session: Session, spec: FeatureSpec) -> dict:
-    """The ``NeuralRadianceCache.cfg`` that :func:`make_cache` gives this session (defaults filled
-    in), without building the network."""
-    from cache.model import DEFAULT_NETWORK, DEFAULT_OPTIMIZER
-
-    c = session.side.cache
-    return {"encoding": c.encoding or spec.default_encoding(c.encodings), "network": c.network or DEFAULT_NETWORK,
-            "loss": c.loss or {"otype": "RelativeL2"}, "optimizer": c.optimizer or DEFAULT_OPTIMIZER,
-            "factorize": c.factorize}
+    cfg = cache_settings(session, spec)
+    return NeuralRadianceCache(spec, cfg["encoding"], cfg["network"], cfg["loss"], cfg["optimizer"], seed=c.seed,
+                               bfloat16=session.side.cached.bfloat16, factorize=cfg["factorize"])
 
 
 def _rows(v, i):

@@ -102,7 +102,8 @@ def theta_field(f, sc, sel, depth, p, normal, wo, tri, b1, b2, mat, shape, flags
         return flags[sel]
     if f == "pixel":
         return pixel[sel]
-    return None  # aux_frame, lifted_s: slots for feature lines and tone
+    # Styles are checked when they are made (styles.base.check_needs): reaching here is a bug.
+    raise ValueError(f"theta field {f!r} is not built (declared fields only; aux_frame and lifted_s are reserved)")
 
 
 class PathState:

@@ -41,6 +41,20 @@ THETA_FIELDS = {
     "aux_frame": "auxiliary-path frame of feature lines (not available yet)",
     "lifted_s": "(n, 2) lifted image coordinate of tone (not available yet)",
 }
+#: Declared in THETA_FIELDS but not built yet: a style that asks for one is refused when it is
+#: made, instead of reading None at render time.
+RESERVED_THETA_FIELDS = frozenset({"aux_frame", "lifted_s"})
+
+
+def check_needs(needs, key: str) -> None:
+    """Refuse a style whose ``needs`` names an unknown theta field or a reserved, unbuilt one."""
+    for f in sorted(needs):
+        if f not in THETA_FIELDS:
+            raise ConfigError(f"the style reads theta field {f!r}, which does not exist "
+                              f"(fields: {', '.join(THETA_FIELDS)})", key)
+        if f in RESERVED_THETA_FIELDS:
+            raise ConfigError(f"the style reads theta field {f!r}, which is reserved and not built yet "
+                              f"({THETA_FIELDS[f]})", key)
 
 
 class Theta:
@@ -157,7 +171,9 @@ def make_style(d: dict, key: str, label: str = "") -> Style:
         params = cls.Params(**body)
     except ValidationError as e:
         raise pydantic_error(e, key, cls.Params) from None
-    return cls(params, label)
+    style = cls(params, label)
+    check_needs(style.required_fields(), key)
+    return style
 
 
 def pydantic_error(e: ValidationError, key: str, model: type[BaseModel] | None = None) -> ConfigError:
