@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pydantic import BaseModel, ValidationError
+
 
 class NlnrcError(Exception):
     """Base class of errors caused by bad input; the CLI prints them as one line, exit status 2."""
@@ -38,3 +40,20 @@ class ConfigError(NlnrcError):
     def with_source(self, source: str) -> "ConfigError":
         """Return a copy that names ``source`` as the file (keeps an already-set source)."""
         return ConfigError(self.problem, self.key, self.source or source)
+
+
+def pydantic_error(e: ValidationError, key: str, model: type[BaseModel] | None = None) -> ConfigError:
+    """The first pydantic error as a one-line ConfigError with the dotted path, the value and,
+    for unknown keys, the allowed ones."""
+    err = e.errors()[0]
+    loc = "".join(f"[{x}]" if isinstance(x, int) else f".{x}" for x in err["loc"]).lstrip(".")
+    where = (f"{key}{loc}" if loc.startswith("[") else f"{key}.{loc}") if key and loc else (key or loc)
+    if err["type"] == "extra_forbidden":
+        allowed = ""
+        if model is not None and len(err["loc"]) == 1:
+            allowed = f" (allowed: {', '.join(model.model_fields)})"
+        return ConfigError(f"unknown key {err['loc'][-1]!r}{allowed}", where)
+    msg = err["msg"]
+    if "input" in err and err["type"] != "missing":
+        msg += f", got {err['input']!r}"
+    return ConfigError(msg, where)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import yaml
 
 from . import __version__
+from .config_paths import BUILTIN_DIR, builtin_configs, resolve_config_path  # noqa: F401  (re-exported)
 from .errors import ConfigError
 from .integrators import PathTracer, RenderStats
 from .outputs import (
@@ -30,34 +31,9 @@ from .outputs import (
     write_png,
     write_text,
 )
+from .run_config import RunConfig, is_run_config, parse_run_config, resolve_scene_ref
 from .scene_loader import apply_overrides, load_scene_dict, read_config_file, sensor_child
 from .tracing import EmbreeTracer
-
-BUILTIN_DIR = os.path.join(os.path.dirname(__file__), "builtin_configs")
-
-
-def builtin_configs() -> list[str]:
-    return sorted(f[:-5] for f in os.listdir(BUILTIN_DIR) if f.endswith(".yaml"))
-
-
-REPO_CONFIGS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
-
-
-def resolve_config_path(name: str) -> str:
-    """A path as given, else ``configs/<name>.yaml`` in the working folder, else the repository's
-    ``configs/`` (next to the package, so that ``render glass`` works from any folder), else a
-    built-in config by name. Not found: the message says where it looked."""
-    if os.path.isfile(name):
-        return name
-    stem = name[:-5] if name.endswith(".yaml") else name
-    places = [os.path.join("configs", stem + ".yaml")]
-    if os.path.abspath(REPO_CONFIGS) != os.path.abspath("configs"):
-        places.append(os.path.join(REPO_CONFIGS, stem + ".yaml"))
-    for cand in places + [os.path.join(BUILTIN_DIR, stem + ".yaml")]:
-        if os.path.isfile(cand):
-            return cand
-    raise ConfigError(f"config not found (looked for {name} and {', '.join(places)}; built-ins: "
-                      f"{', '.join(builtin_configs())})", source=name)
 
 
 def config_hash(d: dict) -> str:
@@ -316,7 +292,6 @@ class _PlainScene:
 
     @functools.cached_property
     def cfg(self):
-        from .run_config import parse_run_config
 
         return parse_run_config(self.run_dict, self.path)
 
@@ -330,7 +305,6 @@ class _PlainScene:
 def run_sections() -> set[str]:
     """Top-level keys of a run config other than ``scene``: on a bare scene, ``--set`` keys that
     start with one of these address its run config (as ``train`` reads them), not the scene."""
-    from .run_config import RunConfig
 
     return set(RunConfig.model_fields) - {"scene"}
 
@@ -343,7 +317,6 @@ def prepare(config: str, opts: RenderOptions):
     :class:`_PlainScene`). ``--set`` keys address the run config; ``scene.*`` keys reach into a
     scene referenced by path."""
     from .integrators import PathTreeIntegrator
-    from .run_config import is_run_config, parse_run_config, resolve_scene_ref
     from .styles import make_style
     from .styles.binding import BindingSpec, StyleSet
 

@@ -12,9 +12,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .errors import ConfigError
+from .config_paths import resolve_config_path
+from .errors import ConfigError, pydantic_error
 from .scene_loader import read_config_file
-from .styles.base import pydantic_error
 
 
 class _Model(BaseModel):
@@ -127,7 +127,6 @@ def parse_run_config(d: dict, source: str = "<dict>") -> RunConfig:
 
 def resolve_scene_ref(cfg: RunConfig, config_path: str) -> tuple[dict, str, str]:
     """The scene dict, its source name and base directory for relative mesh paths."""
-    from .render import resolve_config_path
 
     if isinstance(cfg.scene, dict):
         return cfg.scene, config_path, os.path.dirname(os.path.abspath(config_path))

@@ -10,9 +10,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from nlnrc_style.errors import ConfigError
+from nlnrc_style.errors import ConfigError, pydantic_error
 from nlnrc_style.run_config import RunConfig
-from nlnrc_style.styles.base import pydantic_error
 
 
 class _Model(BaseModel):

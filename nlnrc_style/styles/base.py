@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from ..errors import ConfigError
+from ..errors import ConfigError, pydantic_error
 
 #: Every field a style may ask for. ``aux_frame`` (auxiliary paths of feature lines) and
 #: ``lifted_s`` (the lifted image coordinate of tone) are slots filled by later modules.
@@ -174,23 +174,6 @@ def make_style(d: dict, key: str, label: str = "") -> Style:
     style = cls(params, label)
     check_needs(style.required_fields(), key)
     return style
-
-
-def pydantic_error(e: ValidationError, key: str, model: type[BaseModel] | None = None) -> ConfigError:
-    """The first pydantic error as a one-line ConfigError with the dotted path, the value and,
-    for unknown keys, the allowed ones."""
-    err = e.errors()[0]
-    loc = "".join(f"[{x}]" if isinstance(x, int) else f".{x}" for x in err["loc"]).lstrip(".")
-    where = (f"{key}{loc}" if loc.startswith("[") else f"{key}.{loc}") if key and loc else (key or loc)
-    if err["type"] == "extra_forbidden":
-        allowed = ""
-        if model is not None and len(err["loc"]) == 1:
-            allowed = f" (allowed: {', '.join(model.model_fields)})"
-        return ConfigError(f"unknown key {err['loc'][-1]!r}{allowed}", where)
-    msg = err["msg"]
-    if "input" in err and err["type"] != "missing":
-        msg += f", got {err['input']!r}"
-    return ConfigError(msg, where)
 
 
 def luminance(I: np.ndarray) -> np.ndarray:
