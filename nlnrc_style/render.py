@@ -302,6 +302,22 @@ class _PlainScene:
         return StyleSet(self.scene, {}, [], None)
 
 
+class _StyledRun:
+    """The integrator factory of a run config (the SRE path tree) with its parsed config
+    ``cfg`` and its ``styleset`` (what the cached side reads from it too)."""
+
+    def __init__(self, cfg, styleset, path: str):
+        self.cfg, self.styleset, self.path = cfg, styleset, path
+
+    def __call__(self, sc, tr):
+        from .integrators import PathTreeIntegrator
+
+        try:
+            return PathTreeIntegrator(sc, tr, self.styleset, self.cfg.exact)
+        except ConfigError as e:
+            raise e.with_source(self.path) from None
+
+
 def run_sections() -> set[str]:
     """Top-level keys of a run config other than ``scene``: on a bare scene, ``--set`` keys that
     start with one of these address its run config (as ``train`` reads them), not the scene."""
@@ -316,7 +332,6 @@ def prepare(config: str, opts: RenderOptions):
     plain path tracer (its factory also gives the scene as a run config without styles, see
     :class:`_PlainScene`). ``--set`` keys address the run config; ``scene.*`` keys reach into a
     scene referenced by path."""
-    from .integrators import PathTreeIntegrator
     from .styles import make_style
     from .styles.binding import BindingSpec, StyleSet
 
@@ -360,15 +375,8 @@ def prepare(config: str, opts: RenderOptions):
     except ConfigError as e:
         raise e.with_source(path) from None
 
-    def make(sc, tr):
-        try:
-            return PathTreeIntegrator(sc, tr, styleset, cfg.exact)
-        except ConfigError as e:
-            raise e.with_source(path) from None
-
-    make.cfg, make.styleset = cfg, styleset
     seed = opts.seed if opts.seed is not None else r.seed
-    return path, scene, make, {"run": raw, "scene": sd}, "exact", seed
+    return path, scene, _StyledRun(cfg, styleset, path), {"run": raw, "scene": sd}, "exact", seed
 
 
 def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=None) -> dict:
