@@ -2,7 +2,8 @@
 
 Each builder returns a :class:`TriMesh` (float64 world vertices, int faces, optional vertex
 normals). ``sphere`` is tessellated for Embree but keeps its analytic centre and radius so hits
-are shaded with the exact normal and projected onto the true surface.
+are shaded with the exact normal (the hit point stays on the traced triangle: see
+``kernels.path_kernels.surface``).
 """
 
 from __future__ import annotations
