@@ -114,19 +114,28 @@ def beckmann_D(mx, my, mz, au, av):
     return d if d * mz > 1e-20 else 0.0
 
 
+@nb.njit(inline="always", **JIT)
+def _beckmann_a(vx, vy, vz, mx, my, mz, au, av):
+    """a = 1 / (alpha tan theta) of direction v for Smith's Beckmann G1: -1 where G1 = 0 (v and m
+    on opposite sides, or v in the surface), inf where G1 = 1 (v along the normal)."""
+    if (vx * mx + vy * my + vz * mz) * vz <= 0.0:
+        return -1.0
+    xy = (au * vx) ** 2 + (av * vy) ** 2
+    if xy == 0.0:
+        return np.inf
+    z2 = vz * vz
+    if z2 == 0.0:
+        return -1.0
+    return math.sqrt(z2 / xy)
+
+
 @nb.njit(**JIT)
 def beckmann_g1(vx, vy, vz, mx, my, mz, au, av):
     """Smith G1 of Beckmann with the rational approximation of 2 / (1 + erf(a) + exp(-a^2) / (a sqrt pi))
     (a = 1 / (alpha tan theta), 1 from a = 1.6; Mitsuba 3 uses the same, error < 0.35 %)."""
-    if (vx * mx + vy * my + vz * mz) * vz <= 0.0:
+    a = _beckmann_a(vx, vy, vz, mx, my, mz, au, av)
+    if a < 0.0:
         return 0.0
-    xy = (au * vx) ** 2 + (av * vy) ** 2
-    if xy == 0.0:
-        return 1.0
-    z2 = vz * vz
-    if z2 == 0.0:
-        return 0.0
-    a = math.sqrt(z2 / xy)
     if a >= 1.6:
         return 1.0
     a2 = a * a
@@ -137,16 +146,10 @@ def beckmann_g1(vx, vy, vz, mx, my, mz, au, av):
 def beckmann_g1_exact(vx, vy, vz, mx, my, mz, au, av):
     """Smith G1 of Beckmann, exact: 2 / (1 + erf(a) + exp(-a^2) / (a sqrt pi)). It normalises the
     visible normals, so the sampling density uses it (eval keeps Mitsuba's approximation)."""
-    if (vx * mx + vy * my + vz * mz) * vz <= 0.0:
+    a = _beckmann_a(vx, vy, vz, mx, my, mz, au, av)
+    if a < 0.0:
         return 0.0
-    xy = (au * vx) ** 2 + (av * vy) ** 2
-    if xy == 0.0:
-        return 1.0
-    z2 = vz * vz
-    if z2 == 0.0:
-        return 0.0
-    a = math.sqrt(z2 / xy)
-    if a > 26.0:  # exp(-a^2) / a below 1e-294
+    if a > 26.0:  # exp(-a^2) / a below 1e-294 (and a = inf)
         return 1.0
     return 2.0 / (1.0 + math.erf(a) + INV_SQRT_PI * math.exp(-a * a) / a)
 
