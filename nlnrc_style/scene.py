@@ -13,6 +13,7 @@ import numpy as np
 from .bsdfs import BSDFKind
 from .camera import Camera
 from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
+from .kernels.bundles import Geo, Lights, Materials
 
 
 @dataclass
@@ -167,12 +168,16 @@ class Scene:
         # Flat triangles (the same unit normal at the three vertices) skip the interpolation of normals.
         self.tri_flat = (np.all(self.tri_n == self.tri_n[:, :1], axis=(1, 2))
                          & (np.abs(np.linalg.norm(self.tri_n[:, 0], axis=1) - 1.0) < 1e-12))
-        self.geo = (self.tri_p, self.tri_n, self.tri_ng, self.tri_shape, self.tri_sphere, self.shape_center,
-                    self.shape_radius, self.shape_flip, self.shape_material, mt.twosided, self.tri_emitter,
-                    self.tri_flat, self.tri_dpdu, self.shape_frame, self.shape_frame_origin, self.shape_frame_axis,
-                    self.mat_aniso)
-        self.lights = (self.em_type, self.emitter_radiance, self.em_pos, self.em_area, self.em_tri_start,
-                       self.em_tri_count, self.em_tris, self.em_cdf)
+        self.geo = Geo(tri_p=self.tri_p, tri_n=self.tri_n, tri_ng=self.tri_ng, tri_shape=self.tri_shape,
+                       tri_sphere=self.tri_sphere, shape_center=self.shape_center, shape_radius=self.shape_radius,
+                       shape_flip=self.shape_flip, shape_material=self.shape_material, mat_twosided=mt.twosided,
+                       tri_emitter=self.tri_emitter, tri_flat=self.tri_flat, tri_dpdu=self.tri_dpdu,
+                       shape_frame=self.shape_frame, shape_frame_origin=self.shape_frame_origin,
+                       shape_frame_axis=self.shape_frame_axis, mat_aniso=self.mat_aniso)
+        self.lights = Lights(em_type=self.em_type, em_radiance=self.emitter_radiance, em_pos=self.em_pos,
+                             em_area=self.em_area, em_tri_start=self.em_tri_start, em_tri_count=self.em_tri_count,
+                             em_tris=self.em_tris, em_cdf=self.em_cdf)
+        self.mats = Materials(code=self.mat_code, prm=self.mat_prm, smooth=self.mat_smooth, albedo=self.mat_albedo)
 
     @property
     def width(self) -> int:

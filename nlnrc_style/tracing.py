@@ -21,6 +21,7 @@ import numba as nb
 import numpy as np
 
 from .kernels import JIT
+from .kernels.bundles import RawHits  # noqa: F401  (Embree's hits, re-exported)
 
 CHUNK = 65536
 # Origins are offset along the geometric normal by OFFSET_REL times the magnitude of the
@@ -44,21 +45,6 @@ class HitBatch:
 
     def __len__(self) -> int:
         return len(self.tri)
-
-
-@dataclass(frozen=True)
-class RawHits:
-    """Closest hits of n rays in Embree's own terms (what :func:`_map_hits` turns into a HitBatch).
-
-    geom, prim : (n,) int32 shape index and triangle within it, -1 for a miss ; u, v, t : (n,)
-    float32 barycentrics and distance (t = tmax for a miss). The global triangle is
-    ``tri_offset[geom] + prim`` (``tracer.tri_offset``)."""
-
-    geom: np.ndarray
-    prim: np.ndarray
-    u: np.ndarray
-    v: np.ndarray
-    t: np.ndarray
 
 
 def offset_scale(p: np.ndarray, extent: float) -> np.ndarray:

@@ -3,7 +3,8 @@
 from .nrc import CachedIntegrator, NRCSampler, TrainingPaths, VertexRecords
 from .path_reference import render_reference_paths
 from .path_tree import PathTreeIntegrator
-from .path_wavefront import PathTracer, RenderStats
+from .path_wavefront import PathTracer
+from .stats import RenderStats
 
 __all__ = ["CachedIntegrator", "NRCSampler", "PathTracer", "PathTreeIntegrator", "RenderStats", "TrainingPaths",
            "VertexRecords", "render_reference_paths"]

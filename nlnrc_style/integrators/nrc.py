@@ -32,9 +32,10 @@ import numpy as np
 from .. import rng
 from ..interaction import env_mis_weight
 from ..kernels import path_kernels as K
+from ..kernels.bundles import Aovs
 from ..styles.base import Theta
 from .path_tree import UNBOUNDED_DEPTH, PathTreeIntegrator, depth_bound
-from .path_wavefront import _Timer
+from .stats import Timer as _Timer
 
 ROUGH = 0.05
 SALT_SMOOTH = 0x5400
@@ -153,7 +154,7 @@ class NRCSampler(PathTreeIntegrator):
     def training_paths(self, n_paths: int, seed: int, iteration: int) -> TrainingPaths:
         """Trace ``n_paths`` full paths from uniformly random pixels (to the depth bound, or ended
         by Russian roulette when it is unbounded)."""
-        from .path_wavefront import RenderStats
+        from .stats import RenderStats
 
         sc = self.scene
         st = self.stats = RenderStats()
@@ -190,8 +191,8 @@ class NRCSampler(PathTreeIntegrator):
             hits = self.tracer.intersect(o32, d32, t32)
             count_em = not (integ.hide_emitters and depth == 0)
             p, ng, frame, wo_l, mat, shape, emit, le, w_b = K.interact_terms(
-                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo, sc.emitter_radiance,
-                sc.em_area, max(n_em, 1), False, slot, *self._no_aovs(1), sc.mat_albedo, cam.origin, cam.forward)
+                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo,
+                sc.lights, False, slot, Aovs(*self._no_aovs(1)), sc.mat_albedo, cam.origin, cam.forward)
             hit = np.nonzero(mat >= 0)[0]
             miss = np.nonzero(mat < 0)[0]
             # Escaped rays: environment light for the previous vertex.
@@ -218,8 +219,8 @@ class NRCSampler(PathTreeIntegrator):
                 if n_em:
                     self._nee(key, depth, p, ng, frame, wo_l, mat, np.ones((len(slot), 3)), D,
                               np.arange(len(slot)), np.arange(len(slot)), ps)
-                o, d, bnew, eta, prev_pdf, prev_delta, alive = K.scatter(
-                    key, depth, p, ng, frame, wo_l, mat, np.ones((len(slot), 3)), eta, sc.mat_code, sc.mat_prm,
+                o, d, bnew, eta, prev_pdf, prev_delta, alive, _, _ = K.scatter(
+                    key, depth, p, ng, frame, wo_l, mat, np.ones((len(slot), 3)), eta, sc.mats,
                     rr and depth + 1 >= integ.rr_depth, sc.extent)
             else:
                 alive = np.zeros(len(slot), bool)
@@ -329,8 +330,8 @@ class CachedIntegrator(NRCSampler):
         count_em = not (integ.hide_emitters and depth == 0)
         with _Timer(st, "interaction"):
             p, ng, frame, wo_l, mat, shape, emit, le, w_b = K.interact_terms(
-                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo, sc.emitter_radiance,
-                sc.em_area, max(n_em, 1), depth == 0, root, *self._aovs, sc.mat_albedo, cam.origin, cam.forward)
+                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo,
+                sc.lights, depth == 0, root, Aovs(*self._aovs), sc.mat_albedo, cam.origin, cam.forward)
         hit = np.nonzero(mat >= 0)[0]
         miss = np.nonzero(mat < 0)[0]
         if sc.env is not None and count_em and len(miss):
@@ -443,8 +444,8 @@ class CachedIntegrator(NRCSampler):
             n_em = len(sc.emitters)
             cam = sc.camera
             p2, ng2, fr2, wo2, mat2, shape2, emit2, le2, w_b2 = K.interact_terms(
-                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo, sc.emitter_radiance,
-                sc.em_area, max(n_em, 1), False, idx, *self._no_aovs(1), sc.mat_albedo, cam.origin, cam.forward)
+                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo,
+                sc.lights, False, idx, Aovs(*self._no_aovs(1)), sc.mat_albedo, cam.origin, cam.forward)
             psk = ps_a.take(keep)  # flags already hold what the gather vertex wrote
             h = np.nonzero(mat2 >= 0)[0]
             miss = np.nonzero(mat2 < 0)[0]

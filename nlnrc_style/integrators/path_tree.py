@@ -21,41 +21,23 @@ Conventions (ARCHITECTURE decision 4, THEORY.md 8.10):
 
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
 
 from ..interaction import env_mis_weight
-from ..kernels import JIT
 from ..kernels import path_kernels as K
+from ..kernels.bundles import Aovs, path_arrays, shadow_rays
 from ..scene import UNBOUNDED_DEPTH  # noqa: F401  (re-exported for the cache and training)
 from ..styles.base import Theta
 from ..styles.estimators import Chebyshev, Direct, PowerSeries, inner_variance
 from . import path_wavefront
-from .path_wavefront import PathTracer, RenderStats, _Timer
+from .path_wavefront import PathTracer
+from .stats import RenderStats
+from .stats import Timer as _Timer
 
 SALT_CHILD = 0x7EE
 def depth_bound(integrator) -> int:
     """The segment bound of ``integrator.max_depth`` (:attr:`IntegratorSettings.depth_bound`)."""
     return integrator.depth_bound
-
-
-@nb.njit(**JIT)
-def _shading_normals(tri, b1, b2, d, geo):
-    """Shading normals (n, 3) at barycentrics (b1, b2) of triangles ``tri`` seen along ``d``: the
-    kernels' own ``surface`` and the two-sided flip of ``store_vertex``, so a light-sampled emitter
-    point gets the normal a BSDF hit at the same point would."""
-    (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip, shape_material, mat_twosided,
-     tri_emitter, tri_flat, tri_dpdu, shape_frame, shape_frame_origin, shape_frame_axis, mat_aniso) = geo
-    n = tri.shape[0]
-    out = np.empty((n, 3))
-    for i in range(n):
-        px, py, pz, nx, ny, nz, cos_o, sh, m, e = K.surface(
-            tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
-            tri_emitter, tri[i], b1[i], b2[i], d[i, 0], d[i, 1], d[i, 2])
-        if mat_twosided[m] and cos_o < 0.0:
-            nx, ny, nz = -nx, -ny, -nz
-        out[i, 0], out[i, 1], out[i, 2] = nx, ny, nz
-    return out
 
 
 def barycentrics(tri_p: np.ndarray, tri: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -273,8 +255,8 @@ class PathTreeIntegrator(PathTracer):
             with _Timer(st, "interaction"):
                 p, ng, frame, wo_l, mat, shape, emit, le, w_b = K.interact_terms(
                     hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo,
-                    sc.emitter_radiance, sc.em_area, max(n_em, 1), top and depth == 0, root, *self._aovs,
-                    sc.mat_albedo, cam.origin, cam.forward)
+                sc.lights, top and depth == 0, root,
+                    Aovs(*self._aovs), sc.mat_albedo, cam.origin, cam.forward)
                 hit = mat >= 0
                 K.count_into(self._extra["tree_nodes"], root[hit])
                 st.vertices += int(hit.sum())
@@ -316,8 +298,8 @@ class PathTreeIntegrator(PathTracer):
                 self._nee(key, depth, p, ng, frame, wo_l, mat_c, beta, value, slot, root, ps)
 
             with _Timer(st, "bsdf_sampling"):
-                o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
-                    key, depth, p, ng, frame, wo_l, mat_c, beta, eta, sc.mat_code, sc.mat_prm,
+                o, d, beta, eta, prev_pdf, prev_delta, alive, _, _ = K.scatter(
+                    key, depth, p, ng, frame, wo_l, mat_c, beta, eta, sc.mats,
                     depth + 1 >= integ.rr_depth, sc.extent)
             with _Timer(st, "compact"):
                 keep = K.compact_index(alive)
@@ -335,8 +317,7 @@ class PathTreeIntegrator(PathTracer):
         st = self.stats
         with _Timer(st, "light_sampling"):
             fw, le, ytri, y, so, sd, stmax, valid = K.light_terms(
-                key, depth, p, ng, frame, wo_l, mat, beta, sc.mat_code, sc.mat_prm, sc.mat_smooth, sc.lights,
-                sc.tri_p, sc.tri_ng, sc.extent)
+                key, depth, p, ng, frame, wo_l, mat, beta, sc.mats, sc.lights, sc.geo, sc.extent)
             live = K.compact_index(valid)
             if len(live) and self.styleset.stylize_emitters and self._may_style(ps):
                 le = self._stylize_emitted(live, le, ytri, y, sd, depth + 1, root, ps)
@@ -372,7 +353,7 @@ class PathTreeIntegrator(PathTracer):
                     if f == "uv":
                         return theta_field(f, sc, np.arange(len(g)), depth, None, None, None, t[g], b1, b2, None, None,
                                            None, None, None)
-                    return _shading_normals(t[g], b1, b2, np.ascontiguousarray(sd[i]), sc.geo)
+                    return K.shading_normals(t[g], b1, b2, np.ascontiguousarray(sd[i]), sc.geo)
                 occ = ps.occ[i, mat[g]] + 1 if f == "occurrence" else None
                 return theta_field(f, sc, np.arange(len(g)), depth, y[i], None, -sd[i], t[g], None, None, mat[g],
                                    shape[g], None if ps.flags is None else ps.flags[i], occ,
@@ -432,9 +413,8 @@ class PathTreeIntegrator(PathTracer):
         if len(sc.emitters):
             self._nee(keys, depth, pa, nga, fra, woa, mat_a, ones, x, np.arange(m), root, ps)
         with _Timer(self.stats, "bsdf_sampling"):
-            o, d, beta, eta, prev_pdf, prev_delta, alive = K.scatter(
-                keys, depth, pa, nga, fra, woa, mat_a, ones, np.ones(m), sc.mat_code, sc.mat_prm, rr_active,
-                sc.extent)
+            o, d, beta, eta, prev_pdf, prev_delta, alive, _, _ = K.scatter(
+                keys, depth, pa, nga, fra, woa, mat_a, ones, np.ones(m), sc.mats, rr_active, sc.extent)
             keep = K.compact_index(alive)
         if not len(keep):
             return None
@@ -464,27 +444,23 @@ class PathTreeIntegrator(PathTracer):
             m = b - a
             st = RenderStats()
             # The part's path state (filled and compacted by child_bounce) and its shadow rays.
-            d, beta, contrib = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
-            o32, d32, so32, sd32 = (np.empty((m, 3), np.float32) for _ in range(4))
-            eta, prev_pdf, prev_delta, st32 = np.empty(m), np.empty(m), np.empty(m, bool), np.empty(m, np.float32)
-            kk = np.empty(m, np.uint64)
-            idx, root, s_idx = (np.empty(m, np.int64) for _ in range(3))
+            paths, shadow = path_arrays(m), shadow_rays(m)
             xp = x[a:b]
             with _Timer(st, "tree_bounce"):
                 n_alive, n_shadow = K.child_bounce(
                     vrows[a:b], child[a:b], salt, depth, rr_active, p, ng, frame, wo_l, mat, le, key, roots[a:b],
-                    sc.lights, sc.tri_p, sc.tri_ng, sc.mat_code, sc.mat_prm, sc.mat_smooth, sc.extent, xp, d, o32,
-                    d32, beta, eta, prev_pdf, prev_delta, kk, idx, root, so32, sd32, st32, s_idx, contrib)
+                    np.full(m, -1, np.int64), sc.lights, sc.geo, sc.mats, sc.extent, xp, paths, shadow)
             if n_shadow:
                 with _Timer(st, "shadow"):
-                    occ = self.tracer.occluded(so32[:n_shadow], sd32[:n_shadow], st32[:n_shadow], scratch_tmax=True,
-                                               serial=True)
+                    occ = self.tracer.occluded(shadow.so32[:n_shadow], shadow.sd32[:n_shadow], shadow.st32[:n_shadow],
+                                               scratch_tmax=True, serial=True)
                     st.rays["shadow"] += n_shadow
-                    K.add_unoccluded(xp, s_idx, occ, contrib)
+                    K.add_unoccluded(xp, shadow.s_idx, occ, shadow.contrib)
             if n_alive:
                 q = slice(0, n_alive)
-                self._trace_part(d[q], o32[q], d32[q], kk[q], idx[q], beta[q], eta[q], prev_pdf[q], prev_delta[q],
-                                 root[q], None, xp, sinks, depth + 1, counts, st, owned=True)
+                self._trace_part(paths.d[q], paths.o32[q], paths.d32[q], paths.key[q], paths.idx[q], paths.beta[q],
+                                 paths.eta[q], paths.prev_pdf[q], paths.prev_delta[q], paths.root[q], None, xp, sinks,
+                                 depth + 1, counts, st, owned=True, ref=paths.ref[q])
             return st.timings, st.rays, st.vertices
 
         self._run_parts(n, part)

@@ -14,16 +14,16 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import defaultdict
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
 from .. import rng
 from ..film import Film
 from ..kernels import path_kernels as K
+from ..kernels import serial_kernels
+from ..kernels.bundles import Aovs, PathArrays, RawHits, shadow_rays
+from .stats import RenderStats, Timer
 
 # Samples per wavefront of the integrators that keep per-vertex state (path tree, cache); the plain
 # tracer streams parts instead (see PathTracer._render_parts).
@@ -33,35 +33,6 @@ DEFAULT_BATCH = 1 << 18
 # 2.14 s (alternating, best of 4 each): smaller parts pay more per-call overhead, larger ones
 # leave the cache.
 PART = 1 << 15
-
-
-@dataclass
-class RenderStats:
-    """Counters and timings of one render (seconds per named stage; stages that run on several
-    worker threads at once count their worker-seconds divided by the number of workers)."""
-
-    timings: dict = field(default_factory=lambda: defaultdict(float))
-    rays: dict = field(default_factory=lambda: defaultdict(int))
-    nan_caught: int = 0
-    samples: int = 0
-    vertices: int = 0
-    interrupted: bool = False
-
-    def as_dict(self) -> dict:
-        return {"timings_s": dict(self.timings), "rays": dict(self.rays), "rays_total": sum(self.rays.values()),
-                "nan_caught": self.nan_caught, "samples": self.samples, "vertices": self.vertices,
-                "interrupted": self.interrupted}
-
-
-class _Timer:
-    def __init__(self, stats: RenderStats, name: str):
-        self.stats, self.name = stats, name
-
-    def __enter__(self):
-        self.t0 = time.perf_counter()
-
-    def __exit__(self, *exc):
-        self.stats.timings[self.name] += time.perf_counter() - self.t0
 
 
 class PathTracer:
@@ -122,7 +93,7 @@ class PathTracer:
                 for a in range(0, total, step):
                     b = min(total, a + step)
                     out = self.trace_samples(np.arange(a, b), spp, seed)
-                    with _Timer(stats, "film"):
+                    with Timer(stats, "film"):
                         film.add(a, *out)
                     stats.samples += b - a
                     if progress is not None:
@@ -156,7 +127,7 @@ class PathTracer:
             for (a, b), (out, nan, part_stats) in zip(parts(starts), results, strict=False):
                 self._merge_stats([part_stats], max(self.workers, 1))
                 stats.nan_caught += nan
-                with _Timer(stats, "film"):
+                with Timer(stats, "film"):
                     film.add(a, *out)
                 stats.samples += b - a
                 if progress is not None:
@@ -195,8 +166,8 @@ class PathTracer:
 
     def _worker_pool(self):
         if self._pool is None:
-            # Each worker is one thread of work: its kernels must not start numba threads.
-            self._pool = ThreadPoolExecutor(self.workers, initializer=numba.set_num_threads, initargs=(1,))
+            # Each worker is one thread of work: its kernels must not start threads of their own.
+            self._pool = ThreadPoolExecutor(self.workers, initializer=serial_kernels)
         return self._pool
 
     def camera_rays(self, flat: np.ndarray, spp: int, seed: int, stats: RenderStats | None = None):
@@ -204,7 +175,7 @@ class PathTracer:
         into ``stats`` (default: the render's)."""
         sc = self.scene
         cam = sc.camera
-        with _Timer(self.stats if stats is None else stats, "camera"):
+        with Timer(self.stats if stats is None else stats, "camera"):
             return K.camera_rays(flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R,
                                  cam.origin, cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance)
 
@@ -278,7 +249,7 @@ class PathTracer:
             st.vertices += vertices
 
     def _trace_part(self, d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta, root, tmax32, L, aovs, depth,
-                    counts, st=None, owned=False):
+                    counts, st=None, owned=False, ref=None):
         """:meth:`_trace` of one part (rows of views into the caller's arrays, which are not modified,
         unless ``owned`` says they belong to this part). ``st`` collects the part's stats.
 
@@ -294,13 +265,14 @@ class PathTracer:
             d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta = (
                 np.array(x) for x in (d, o32, d32, key, idx, beta, eta, prev_pdf, prev_delta))
         root = np.zeros(m, np.int64) if root is None else (root if owned else np.array(root))
-        so32, sd32 = np.empty((m, 3), np.float32), np.empty((m, 3), np.float32)
-        st32, s_idx, contrib = np.empty(m, np.float32), np.empty(m, np.int64), np.empty((m, 3))
-        n_em = len(sc.emitters)
+        ref = np.full(m, -1, np.int64) if ref is None else (ref if owned else np.array(ref))
+        paths = PathArrays(d, o32, d32, beta, eta, prev_pdf, prev_delta, key, idx, root, ref)
+        shadow = shadow_rays(m)
         env = sc.env.radiance if sc.env is not None else np.zeros(3)
         cam = sc.camera
+        aov = Aovs(*aovs)
         while m and depth < max_depth:
-            with _Timer(st, "intersect"):
+            with Timer(st, "intersect"):
                 hits = tracer.intersect_raw(o32[:m], d32[:m], tmax32)
                 st.rays["camera" if depth == 0 else "bounce"] += m
             if counts is not None:
@@ -309,25 +281,23 @@ class PathTracer:
 
             # One fused stage per vertex: interaction, emission (MIS-weighted), light sampling and
             # BSDF sampling with Russian roulette (kernels.path_kernels.shade).
-            with _Timer(st, "shade"):
+            with Timer(st, "shade"):
                 m_next, n_shadow, n_hit = K.shade(
-                    hits.geom, hits.prim, tracer.tri_offset, hits.u, hits.v, hits.t, d, beta, eta, prev_pdf,
-                    prev_delta, key, idx, root, L, depth,
+                    RawHits(hits.geom, hits.prim, hits.u, hits.v, hits.t), tracer.tri_offset, paths, L, depth,
                     not (integ.hide_emitters and depth == 0), depth + 1 < max_depth, depth + 1 >= integ.rr_depth,
-                    sc.geo, sc.lights, sc.mat_code, sc.mat_prm, sc.mat_smooth, env, sc.env is not None, sc.extent,
-                    depth == 0, *aovs, sc.mat_albedo, cam.origin, cam.forward, o32, d32, so32, sd32, st32, s_idx,
-                    contrib)
+                    sc.geo, sc.lights, sc.mats, env, sc.env is not None, sc.extent, depth == 0, aov, cam.origin,
+                    cam.forward, shadow)
             st.vertices += n_hit
             if depth + 1 >= max_depth:
                 break
 
             # Shadow rays of the light samples.
-            if n_em and n_shadow:
-                with _Timer(st, "shadow"):
-                    occ = tracer.occluded(so32[:n_shadow], sd32[:n_shadow], st32[:n_shadow], scratch_tmax=True,
-                                          serial=True)
+            if sc.emitters and n_shadow:
+                with Timer(st, "shadow"):
+                    occ = tracer.occluded(shadow.so32[:n_shadow], shadow.sd32[:n_shadow], shadow.st32[:n_shadow],
+                                          scratch_tmax=True, serial=True)
                     st.rays["shadow"] += n_shadow
-                    K.add_unoccluded(L, s_idx, occ, contrib)
+                    K.add_unoccluded(L, shadow.s_idx, occ, shadow.contrib)
             m = m_next
             tmax32 = None
             depth += 1

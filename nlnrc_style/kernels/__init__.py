@@ -9,3 +9,11 @@ kernels, so tests of those APIs test the code the integrators run.
 # error_model "numpy": a division by zero gives inf / nan (caught and counted downstream) instead
 # of raising inside a batch.
 JIT = dict(cache=True, fastmath={"nsz", "arcp", "contract", "afn"}, nogil=True, error_model="numpy")
+
+
+def serial_kernels() -> None:
+    """Make the calling thread's kernels run serially (a worker thread's initializer: each worker
+    is one thread of work)."""
+    import numba
+
+    numba.set_num_threads(1)

@@ -27,6 +27,9 @@ from . import JIT
 NPARAM = 80
 DIFFUSE, CONDUCTOR, ROUGHCONDUCTOR, DIELECTRIC, ROUGHDIELECTRIC, PLASTIC, ROUGHPLASTIC = range(7)
 BECKMANN, GGX = 0, 1
+# Lobes a BSDF sample reports (exported events): none (failed sample), diffuse, glossy reflection
+# or transmission (a microfacet normal), delta reflection or transmission.
+LOBE_NONE, LOBE_DIFFUSE, LOBE_GLOSSY_R, LOBE_GLOSSY_T, LOBE_DELTA_R, LOBE_DELTA_T = -1, 0, 1, 2, 3, 4
 #: Rough plastic: entries of the coating transmittance table and their offset in the row.
 TABLE_RES = 64
 TABLE_OFF = 16
@@ -728,6 +731,27 @@ def bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
     # ROUGHPLASTIC
     return roughplastic_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
 
+
+@nb.njit(inline="always", **JIT)
+def sampled_lobe(code, prm, row, woz, wiz, u_lobe, delta, ok):
+    """The lobe (LOBE_*) that :func:`bsdf_sample` picked for local wo, wi (z components given)
+    with lobe number ``u_lobe``; ``ok``: the sample has a non-zero weight. Reflection or
+    transmission is the side of wi; of roughplastic's two non-delta lobes, the specular one is
+    picked when u_lobe < its probability (as in :func:`roughplastic_sample`)."""
+    if not ok:
+        return LOBE_NONE
+    refl = wiz * woz > 0.0
+    if delta:
+        return LOBE_DELTA_R if refl else LOBE_DELTA_T
+    if code == ROUGHCONDUCTOR:
+        return LOBE_GLOSSY_R
+    if code == ROUGHDIELECTRIC:
+        return LOBE_GLOSSY_R if refl else LOBE_GLOSSY_T
+    if code == ROUGHPLASTIC:
+        if u_lobe < roughplastic_specular_prob(prm, row, coating_transmittance(prm, row, woz)):
+            return LOBE_GLOSSY_R
+        return LOBE_DIFFUSE
+    return LOBE_DIFFUSE
 
 # -- batch kernels (numpy-facing) ---------------------------------------------------------------
 @nb.njit(parallel=True, **JIT)

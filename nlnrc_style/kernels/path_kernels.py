@@ -20,7 +20,7 @@ import numba as nb
 import numpy as np
 
 from . import JIT
-from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample, concentric_disk
+from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample, concentric_disk, sampled_lobe
 from .rng_kernels import GOLDEN, mix64, uniform
 
 EM_AREA, EM_CONSTANT, EM_POINT = 0, 1, 2
@@ -53,15 +53,9 @@ def basis(nx, ny, nz):
     return (1.0 + sign * nx * nx * a, sign * b, -sign * nx), (b, sign + ny * ny * a, -ny)
 
 
-# Scene arrays reach the kernels in two bundles (tuples), unpacked once per kernel call:
-#   geo = (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip,
-#          shape_material, mat_twosided, tri_emitter, tri_flat, tri_dpdu, shape_frame, shape_frame_origin,
-#          shape_frame_axis, mat_aniso)
-#   lights = (em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf)
-# The per-ray device functions take the arrays themselves and are inlined: taking an array out of
-# a tuple inside the loop, or passing arrays to a call, updates their reference counts on every
-# ray (atomic operations on cache lines that both worker threads share); on the benchmark's
-# Cornell box that was a fifth of the shading time.
+# Scene arrays reach the kernels in named bundles (kernels.bundles: Geo, Lights, Materials), taken
+# apart by name once per kernel call; the per-ray device functions below take the arrays
+# themselves and are inlined (see kernels.bundles for why).
 @nb.njit(inline="always", **JIT)
 def surface(tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
             tri_emitter, f, b1, b2, dx, dy, dz):
@@ -271,7 +265,9 @@ def nee_factor(i, ok, dx, dy, dz, inv_pdf, delta, frame, wo_l, code, prm, row):
 def continue_path(k, base, code, prm, row, wlx, wly, wlz, s, tt, nx, ny, nz, br, bg, bb, eta, rr_active):
     """Sample the BSDF in the frame (s, t, n), update throughput and eta, play Russian roulette.
 
-    Returns (dx, dy, dz, br, bg, bb, eta, pdf, delta, alive) with d the world direction."""
+    Returns (dx, dy, dz, br, bg, bb, eta, pdf, delta, alive, lobe, event_eta) with d the world
+    direction, ``lobe`` the sampled lobe (bsdf_kernels.LOBE_*) and ``event_eta`` the relative IOR
+    of this event (wi, wo and it rebuild the half-vector, :func:`nlnrc_style.frames.half_vector`)."""
     ul = uniform(k, base + OFF_BSDF_LOBE)
     u1 = uniform(k, base + OFF_BSDF_U)
     u2 = uniform(k, base + OFF_BSDF_U + 1)
@@ -290,16 +286,19 @@ def continue_path(k, base, code, prm, row, wlx, wly, wlz, s, tt, nx, ny, nz, br,
             br, bg, bb = br / q, bg / q, bb / q
         else:
             ok = False
-    return dx, dy, dz, br, bg, bb, et, r[6], r[7], ok
+    lobe = sampled_lobe(code, prm, row, wlz, wz, ul, r[7], r[3] > 0.0 or r[4] > 0.0 or r[5] > 0.0)
+    return dx, dy, dz, br, bg, bb, et, r[6], r[7], ok, lobe, r[8]
 
 
 @nb.njit(parallel=True, **JIT)
-def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mat_code, mat_prm, rr_active, extent):
-    """BSDF sampling, throughput update and Russian roulette.
+def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mats, rr_active, extent):
+    """BSDF sampling, throughput update and Russian roulette at n stored vertices (mat -1: none).
 
-    Returns new origins (n, 3), directions (n, 3), beta (n, 3), eta (n,), pdf (n,), delta (n,)
-    and ``alive`` (n,) bool. Roulette (when ``rr_active``) keeps a path with probability
-    min(max(beta) eta^2, 0.95) and divides beta by it."""
+    Returns new origins (n, 3), directions (n, 3), beta (n, 3), eta (n,), pdf (n,), delta (n,),
+    ``alive`` (n,) bool, and the sampled event: lobe (n,) int8 (bsdf_kernels.LOBE_*, LOBE_NONE
+    where nothing was sampled) and its relative IOR (n,). Roulette (when ``rr_active``) keeps a
+    path with probability min(max(beta) eta^2, 0.95) and divides beta by it."""
+    mat_code, mat_prm = mats.code, mats.prm
     n = p.shape[0]
     o_new = np.empty((n, 3))
     d_new = np.empty((n, 3))
@@ -308,6 +307,8 @@ def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mat_code, mat_prm, r
     pdf = np.empty(n)
     delta = np.empty(n, np.bool_)
     alive = np.empty(n, np.bool_)
+    lobe = np.full(n, -1, np.int8)
+    ev_eta = np.ones(n)
     base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
     for i in nb.prange(n):
         k = key[i]
@@ -317,7 +318,7 @@ def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mat_code, mat_prm, r
             continue
         s = (frame[i, 0, 0], frame[i, 0, 1], frame[i, 0, 2])
         tt = (frame[i, 1, 0], frame[i, 1, 1], frame[i, 1, 2])
-        dx, dy, dz, br, bg, bb, et, pd, dl, ok = continue_path(
+        dx, dy, dz, br, bg, bb, et, pd, dl, ok, lb, ee = continue_path(
             k, base, mat_code[m], mat_prm, m, wo_l[i, 0], wo_l[i, 1], wo_l[i, 2], s, tt, frame[i, 2, 0],
             frame[i, 2, 1], frame[i, 2, 2], beta[i, 0], beta[i, 1], beta[i, 2], eta[i], rr_active)
         ox, oy, oz = _spawn(p[i, 0], p[i, 1], p[i, 2], ng[i, 0], ng[i, 1], ng[i, 2], dx, dy, dz, extent)
@@ -328,7 +329,9 @@ def scatter(key, depth, p, ng, frame, wo_l, mat, beta, eta, mat_code, mat_prm, r
         pdf[i] = pd
         delta[i] = dl
         alive[i] = ok
-    return o_new, d_new, b_new, e_new, pdf, delta, alive
+        lobe[i] = lb
+        ev_eta[i] = ee
+    return o_new, d_new, b_new, e_new, pdf, delta, alive, lobe, ev_eta
 
 
 @nb.njit(**JIT)
@@ -462,10 +465,13 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
 
 # -- path-tree (SRE) stages: emission and light terms kept apart, so styles can see them --------
 @nb.njit(parallel=True, **JIT)
-def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, em_radiance, em_area,
-                   n_emitters, write_aov, root, aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo,
-                   cam_origin, cam_forward):
+def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, lights, write_aov, root, aov,
+                   mat_albedo, cam_origin, cam_forward):
     """Surface interactions and the emission they see, kept apart from any accumulator.
+
+    tri, u, v, t : (n,) hit triangle (-1 = miss), barycentrics, distance ; d (n, 3) ray direction ;
+    geo, lights : scene bundles ; with ``write_aov`` the first-hit AOVs of row i go to
+    ``aov`` (:class:`~nlnrc_style.kernels.bundles.Aovs`) row root[i].
 
     Returns p, ng, frame, wo_local, material (-1 = miss), shape, emitter, Le (n, 3) (unweighted,
     0 when not seen) and w_bsdf (n,), the MIS weight of BSDF sampling for that emission."""
@@ -479,8 +485,15 @@ def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, e
     emit = np.full(n, -1, np.int64)
     le = np.zeros((n, 3))
     w_b = np.ones(n)
-    (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip, shape_material, mat_twosided,
-     tri_emitter, tri_flat, tri_dpdu, shape_frame, shape_frame_origin, shape_frame_axis, mat_aniso) = geo
+    tri_p, tri_n, tri_ng, tri_shape, tri_sphere = geo.tri_p, geo.tri_n, geo.tri_ng, geo.tri_shape, geo.tri_sphere
+    shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
+    shape_material, mat_twosided = geo.shape_material, geo.mat_twosided
+    tri_emitter, tri_flat = geo.tri_emitter, geo.tri_flat
+    tri_dpdu, shape_frame, shape_frame_origin = geo.tri_dpdu, geo.shape_frame, geo.shape_frame_origin
+    shape_frame_axis, mat_aniso = geo.shape_frame_axis, geo.mat_aniso
+    em_radiance, em_area = lights.em_radiance, lights.em_area
+    n_emitters = max(lights.em_type.shape[0], 1)
+    aov_albedo, aov_normal, aov_depth, aov_shape = aov.albedo, aov.normal, aov.depth, aov.shape
     for i in nb.prange(n):
         f = tri[i]
         if f < 0:
@@ -509,15 +522,18 @@ def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, e
 
 
 @nb.njit(parallel=True, **JIT)
-def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, mat_smooth, lights,
-                tri_p, tri_ng, extent):
+def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mats, lights, geo, extent):
     """Next-event estimation with the emitted radiance kept apart: contribution = fw * Le.
 
     Returns fw (n, 3) (beta f w_MIS / pdf, or beta f n_emitters / d^2 for point lights), Le (n, 3),
     the sampled emitter triangle (n,) (-1 unless an area light), the sampled point (n, 3), shadow
     origins, directions, tmax and ``valid``."""
     n = p.shape[0]
-    em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf = lights
+    em_type, em_radiance, em_pos, em_area = lights.em_type, lights.em_radiance, lights.em_pos, lights.em_area
+    em_tri_start, em_tri_count = lights.em_tri_start, lights.em_tri_count
+    em_tris, em_cdf = lights.em_tris, lights.em_cdf
+    mat_code, mat_prm, mat_smooth = mats.code, mats.prm, mats.smooth
+    tri_p, tri_ng = geo.tri_p, geo.tri_ng
     ne = em_type.shape[0]
     fw = np.zeros((n, 3))
     le = np.zeros((n, 3))
@@ -551,6 +567,26 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mat_code, mat_prm, ma
         tmax[i] = dist
         valid[i] = True
     return fw, le, ytri, y, so, sd, tmax, valid
+
+
+@nb.njit(**JIT)
+def shading_normals(tri, b1, b2, d, geo):
+    """Shading normals (n, 3) at barycentrics (b1, b2) of triangles ``tri`` seen along ``d``: the
+    kernels' own ``surface`` and the two-sided flip of ``store_vertex``, so a light-sampled emitter
+    point gets the normal a BSDF hit at the same point would."""
+    tri_p, tri_n, tri_shape, tri_sphere, tri_flat = geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat
+    shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
+    shape_material, tri_emitter, mat_twosided = geo.shape_material, geo.tri_emitter, geo.mat_twosided
+    n = tri.shape[0]
+    out = np.empty((n, 3))
+    for i in range(n):
+        px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(
+            tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
+            tri_emitter, tri[i], b1[i], b2[i], d[i, 0], d[i, 1], d[i, 2])
+        if mat_twosided[m] and cos_o < 0.0:
+            nx, ny, nz = -nx, -ny, -nz
+        out[i, 0], out[i, 1], out[i, 2] = nx, ny, nz
+    return out
 
 
 @nb.njit(**JIT)
@@ -649,14 +685,14 @@ def light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area,
 
 
 @nb.njit(inline="always", **JIT)
-def continue_into(k, base, m, vtx, j, r, rr_active, mat_code, mat_prm, extent, n_alive, o32, d32, d, beta, eta,
-                  prev_pdf, prev_delta, key, idx, root):
+def continue_into(k, base, m, vtx, j, r, ref, rr_active, mat_code, mat_prm, extent, n_alive, o32, d32, d, beta, eta,
+                  prev_pdf, prev_delta, key, idx, root, refs):
     """BSDF sampling and Russian roulette at vertex ``vtx`` (material m) of the path with key k,
-    row j, tree root r. A path that goes on is written as row ``n_alive`` of the compacted state
-    (o32, d32 float32 rays; d, beta, eta, prev_pdf, prev_delta, key, idx, root). Returns the new
-    n_alive."""
+    row j, tree root r, block reference ``ref``. A path that goes on is written as row ``n_alive``
+    of the compacted state (the arrays of :class:`~nlnrc_style.kernels.bundles.PathArrays`).
+    Returns the new n_alive."""
     s, tt = (vtx[6], vtx[7], vtx[8]), (vtx[9], vtx[10], vtx[11])
-    dx, dy, dz, br, bg, bb, et, pd, dl, ok = continue_path(
+    dx, dy, dz, br, bg, bb, et, pd, dl, ok, lb, ee = continue_path(
         k, base, mat_code[m], mat_prm, m, vtx[12], vtx[13], vtx[14], s, tt, vtx[3], vtx[4], vtx[5], vtx[18],
         vtx[19], vtx[20], vtx[21], rr_active)
     if not ok:
@@ -673,36 +709,49 @@ def continue_into(k, base, m, vtx, j, r, rr_active, mat_code, mat_prm, extent, n
     key[q] = k
     idx[q] = j
     root[q] = r
+    refs[q] = ref
     return n_alive + 1
 
 
 @nb.njit(parallel=True, **JIT)
-def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, key, idx, root, L, depth,
-          count_emission, do_continue, rr_active, geo, lights, mat_code, mat_prm, mat_smooth, env_radiance, has_env,
-          extent, write_aov, aov_albedo, aov_normal, aov_depth, aov_shape, mat_albedo, cam_origin, cam_forward,
-          o32, d32, so32, sd32, st32, s_idx, contrib):
-    """One fused vertex of the plain path tracer for the n = len(geom) paths in rows [0, n) of the
-    state arrays, from Embree's raw hits (geom, prim : (n,) int32, -1 for a miss ; u, v, t : (n,)
-    float32 ; global triangle = tri_offset[geom] + prim): interaction, emission, light sampling and
-    BSDF sampling with Russian roulette, without storing the vertex (same maths as
+def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_active, geo, lights, mats, env_radiance,
+          has_env, extent, write_aov, aov, cam_origin, cam_forward, shadow):
+    """One fused vertex of the plain path tracer for the n = len(hits.geom) paths in rows [0, n)
+    of ``paths`` (:class:`~nlnrc_style.kernels.bundles.PathArrays`), from Embree's raw hits
+    (``hits``: geom, prim (n,) int32, -1 for a miss ; u, v, t (n,) float32 ; global triangle =
+    tri_offset[geom] + prim): the named stages interaction, emission, light sampling and BSDF
+    sampling with Russian roulette, without storing the vertex (same maths as
     :func:`interact_terms`, :func:`light_terms` and :func:`scatter` in sequence). Serial: the
     caller runs one part of the wavefront per thread.
 
-    Adds emission to ``L[idx]``. The paths that continue are compacted in place, in order, into rows
-    [0, n_alive) of the state arrays: d (n, 3) float64, beta (n, 3), eta, prev_pdf, prev_delta, key,
-    idx, root (n,) and the float32 rays o32, d32 (n, 3) of the next intersection. The shadow rays are
-    written compacted too: rows [0, n_shadow) of so32, sd32 (n, 3) float32, st32 (n,) float32 (tmax),
-    s_idx (n,) (row of ``L``) and contrib (n, 3) (radiance added when unoccluded).
+    Adds emission to ``L[idx]``. The paths that continue are compacted in place, in order, into
+    rows [0, n_alive) of ``paths`` (the float32 rays are those of the next intersection). The
+    shadow rays are written compacted into rows [0, n_shadow) of ``shadow``
+    (:class:`~nlnrc_style.kernels.bundles.ShadowRays`, s_idx = row of ``L``). With ``write_aov``
+    the first-hit AOVs of row i go to ``aov`` row idx[i].
 
     Returns (n_alive, n_shadow, n_hit).
 
     The serial loop sits in a one-iteration ``prange``: numba then compiles it as a separate
     (gufunc) function, which runs this body ~1.7x faster than a plain loop; the counters are
     private to it. Call it with one numba thread (``numba.set_num_threads(1)`` in the worker)."""
+    geom, prim, u, v, t = hits.geom, hits.prim, hits.u, hits.v, hits.t
     n = geom.shape[0]
-    (tri_p, tri_n, tri_ng, tri_shape, tri_sphere, shape_center, shape_radius, shape_flip, shape_material, mat_twosided,
-     tri_emitter, tri_flat, tri_dpdu, shape_frame, shape_frame_origin, shape_frame_axis, mat_aniso) = geo
-    em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf = lights
+    tri_p, tri_n, tri_ng, tri_shape, tri_sphere = geo.tri_p, geo.tri_n, geo.tri_ng, geo.tri_shape, geo.tri_sphere
+    shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
+    shape_material, mat_twosided = geo.shape_material, geo.mat_twosided
+    tri_emitter, tri_flat = geo.tri_emitter, geo.tri_flat
+    tri_dpdu, shape_frame, shape_frame_origin = geo.tri_dpdu, geo.shape_frame, geo.shape_frame_origin
+    shape_frame_axis, mat_aniso = geo.shape_frame_axis, geo.mat_aniso
+    em_type, em_radiance, em_pos, em_area = lights.em_type, lights.em_radiance, lights.em_pos, lights.em_area
+    em_tri_start, em_tri_count = lights.em_tri_start, lights.em_tri_count
+    em_tris, em_cdf = lights.em_tris, lights.em_cdf
+    mat_code, mat_prm, mat_smooth, mat_albedo = mats.code, mats.prm, mats.smooth, mats.albedo
+    d, o32, d32, beta, eta = paths.d, paths.o32, paths.d32, paths.beta, paths.eta
+    prev_pdf, prev_delta, key, idx, root, refs = (paths.prev_pdf, paths.prev_delta, paths.key, paths.idx, paths.root,
+                                                  paths.ref)
+    so32, sd32, st32, s_idx, contrib = shadow.so32, shadow.sd32, shadow.st32, shadow.s_idx, shadow.contrib
+    aov_albedo, aov_normal, aov_depth, aov_shape = aov.albedo, aov.normal, aov.depth, aov.shape
     ne = em_type.shape[0]
     n_em = max(ne, 1)
     base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
@@ -758,27 +807,35 @@ def shade(geom, prim, tri_offset, u, v, t, d, beta, eta, prev_pdf, prev_delta, k
             n_shadow = light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area, em_tri_start,
                                          em_tri_count, em_tris, em_cdf, tri_p, tri_ng, mat_code, mat_prm, mat_smooth,
                                          extent, n_shadow, so32, sd32, st32, s_idx, contrib)
-            n_alive = continue_into(k, base, m, vtx, j, root[i], rr_active, mat_code, mat_prm, extent, n_alive, o32,
-                                    d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root)
+            n_alive = continue_into(k, base, m, vtx, j, root[i], refs[i], rr_active, mat_code, mat_prm, extent,
+                                    n_alive, o32, d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root, refs)
         out[0], out[1], out[2] = n_alive, n_shadow, n_hit
     return out[0], out[1], out[2]
 
 
 @nb.njit(parallel=True, **JIT)
-def child_bounce(rows, child, salt, depth, rr_active, p, ng, frame, wo_l, mat, le, pkey, root_in, lights, tri_p,
-                 tri_ng, mat_code, mat_prm, mat_smooth, extent, x, d, o32, d32, beta, eta, prev_pdf, prev_delta, key,
-                 idx, root, so32, sd32, st32, s_idx, contrib):
+def child_bounce(rows, child, salt, depth, rr_active, p, ng, frame, wo_l, mat, le, pkey, root_in, ref_in, lights, geo,
+                 mats, extent, x, paths, shadow):
     """The first step of n = len(rows) children of styled vertices, for one part (serial, like
     :func:`shade`): child i starts at vertex ``rows[i]`` of the wavefront's vertex records (p, ng,
     frame, wo_l, mat, le, pkey) with throughput 1 and key ``child_key(pkey[row], child[i], salt)``.
 
-    Sets x[i] = Le of its vertex, samples a light (shadow rays compacted into so32, sd32, st32,
-    s_idx = i, contrib, as in :func:`shade`) and the BSDF; the children that go on are compacted
-    into rows [0, n_alive) of d, o32, d32, beta, eta, prev_pdf, prev_delta, key, idx (= i) and root
-    (= root_in[i]). Same maths as :func:`gather_vertices`, :func:`child_keys`, :func:`light_terms`
-    and :func:`scatter` in sequence. Returns (n_alive, n_shadow)."""
+    Sets x[i] = Le of its vertex, samples a light (shadow rays compacted into ``shadow``, s_idx =
+    i, as in :func:`shade`) and the BSDF; the children that go on are compacted into rows
+    [0, n_alive) of ``paths`` with idx = i, root = root_in[i] and ref = ref_in[i] (a child
+    references its parent vertex's block, no copy). Same maths as :func:`gather_vertices`,
+    :func:`child_keys`, :func:`light_terms` and :func:`scatter` in sequence. Returns (n_alive,
+    n_shadow)."""
     n = rows.shape[0]
-    em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf = lights
+    em_type, em_radiance, em_pos, em_area = lights.em_type, lights.em_radiance, lights.em_pos, lights.em_area
+    em_tri_start, em_tri_count = lights.em_tri_start, lights.em_tri_count
+    em_tris, em_cdf = lights.em_tris, lights.em_cdf
+    mat_code, mat_prm, mat_smooth = mats.code, mats.prm, mats.smooth
+    tri_p, tri_ng = geo.tri_p, geo.tri_ng
+    d, o32, d32, beta, eta = paths.d, paths.o32, paths.d32, paths.beta, paths.eta
+    prev_pdf, prev_delta, key, idx, root, refs = (paths.prev_pdf, paths.prev_delta, paths.key, paths.idx, paths.root,
+                                                  paths.ref)
+    so32, sd32, st32, s_idx, contrib = shadow.so32, shadow.sd32, shadow.st32, shadow.s_idx, shadow.contrib
     base = DIM_BOUNCE0 + depth * DIMS_PER_BOUNCE
     out = np.zeros(2, np.int64)
     for _ in nb.prange(1):  # one iteration: see shade
@@ -795,7 +852,7 @@ def child_bounce(rows, child, salt, depth, rr_active, p, ng, frame, wo_l, mat, l
             n_shadow = light_sample_into(k, base, m, vtx, i, em_type, em_radiance, em_pos, em_area, em_tri_start,
                                          em_tri_count, em_tris, em_cdf, tri_p, tri_ng, mat_code, mat_prm, mat_smooth,
                                          extent, n_shadow, so32, sd32, st32, s_idx, contrib)
-            n_alive = continue_into(k, base, m, vtx, i, root_in[i], rr_active, mat_code, mat_prm, extent, n_alive,
-                                    o32, d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root)
+            n_alive = continue_into(k, base, m, vtx, i, root_in[i], ref_in[i], rr_active, mat_code, mat_prm, extent,
+                                    n_alive, o32, d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root, refs)
         out[0], out[1] = n_alive, n_shadow
     return out[0], out[1]
