@@ -27,7 +27,7 @@ import numpy as np
 from nlnrc_style import tracing
 from nlnrc_style.integrators import PathTracer, RenderStats
 from nlnrc_style.render import BUILTIN_DIR
-from nlnrc_style.scene_loader import load_scene_dict, read_config_file
+from nlnrc_style.scene.loader import load_scene_dict, read_config_file
 
 
 class RecordingTracer:

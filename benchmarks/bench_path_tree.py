@@ -24,7 +24,7 @@ import numpy as np
 from nlnrc_style.integrators import PathTracer, PathTreeIntegrator, RenderStats
 from nlnrc_style.render import BUILTIN_DIR
 from nlnrc_style.run_config import ExactConfig
-from nlnrc_style.scene_loader import load_scene_dict, read_config_file
+from nlnrc_style.scene.loader import load_scene_dict, read_config_file
 from nlnrc_style.styles import make_style
 from nlnrc_style.styles.binding import BindingSpec, StyleSet
 from nlnrc_style.tracing import EmbreeTracer

@@ -10,9 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .emitters import AreaEmitter, ConstantEmitter, PointEmitter, sample_area, sample_constant
 from .frames import Frame
-from .scene import FRAME_DISK, FRAME_SPHERE
+from .scene.emitters import AreaEmitter, ConstantEmitter, PointEmitter, sample_area, sample_constant
+from .scene.model import FRAME_DISK, FRAME_SPHERE
 from .tracing import HitBatch, offset_scale
 
 

@@ -32,7 +32,7 @@ from .outputs import (
     write_text,
 )
 from .run_config import RunConfig, is_run_config, parse_run_config, resolve_scene_ref
-from .scene_loader import apply_overrides, load_scene_dict, read_config_file, sensor_child
+from .scene.loader import apply_overrides, load_scene_dict, read_config_file, sensor_child
 from .tracing import EmbreeTracer
 
 
@@ -68,7 +68,7 @@ def _set_targets(d: dict, keys, sensor) -> dict[str, tuple[str, object]]:
     """Which ``--set`` keys (already applied to the scene dict ``d``) gave the film's width /
     height or the sampler's sample_count: ``{option: (dotted key of the field, value)}``. A key
     may name the field itself or the film / sampler object that holds it."""
-    from .scene_loader import FILM_PLUGINS, SAMPLER_PLUGINS
+    from .scene.loader import FILM_PLUGINS, SAMPLER_PLUGINS
 
     types = {"film": FILM_PLUGINS, "sampler": SAMPLER_PLUGINS}
     children = {kind: next((v for v in sensor.values() if isinstance(v, dict) and v.get("type") in t), None)

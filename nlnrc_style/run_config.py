@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .config_paths import resolve_config_path
 from .errors import ConfigError, pydantic_error
-from .scene_loader import read_config_file
+from .scene.loader import read_config_file
 
 
 class _Model(BaseModel):

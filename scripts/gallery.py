@@ -24,7 +24,7 @@ sys.path.insert(0, os.path.join(REPO, "tests"))
 
 from nlnrc_style.outputs import read_exr  # noqa: E402
 from nlnrc_style.run_config import is_run_config  # noqa: E402
-from nlnrc_style.scene_loader import read_config_file  # noqa: E402
+from nlnrc_style.scene.loader import read_config_file  # noqa: E402
 from training.cli import main as cli  # noqa: E402
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from nlnrc_style.render import BUILTIN_DIR
-from nlnrc_style.scene_loader import load_scene_dict, read_config_file
+from nlnrc_style.scene.loader import load_scene_dict, read_config_file
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from nlnrc_style.bsdfs import BSDF_PLUGINS
 from nlnrc_style.integrators import PathTracer
-from nlnrc_style.scene_loader import load_scene_dict
+from nlnrc_style.scene.loader import load_scene_dict
 from nlnrc_style.tracing import EmbreeTracer
 
 _mi = None

@@ -16,7 +16,7 @@ from nlnrc_style.bsdfs import BSDF_PLUGINS
 from nlnrc_style.bsdfs.conductor import METALS
 from nlnrc_style.bsdfs.plastic import coating_tables
 from nlnrc_style.kernels import bsdf_kernels as K
-from nlnrc_style.params import parse_params
+from nlnrc_style.scene.params import parse_params
 
 N_CHI2 = 1_000_000
 

@@ -10,9 +10,9 @@ posed camera are compared with Mitsuba's directly.
 import numpy as np
 import pytest
 
-from nlnrc_style.camera import Camera
-from nlnrc_style.scene_loader import load_scene_dict
-from nlnrc_style.transforms import look_at
+from nlnrc_style.scene.camera import Camera
+from nlnrc_style.scene.loader import load_scene_dict
+from nlnrc_style.scene.transforms import look_at
 
 FOV = 50.0
 FILMS = ((64, 36), (30, 50))

@@ -23,7 +23,7 @@ from conftest import camera
 
 from nlnrc_style.integrators import CachedIntegrator, PathTreeIntegrator
 from nlnrc_style.run_config import ExactConfig
-from nlnrc_style.scene_loader import load_scene_dict
+from nlnrc_style.scene.loader import load_scene_dict
 from nlnrc_style.styles import make_style
 from nlnrc_style.styles.binding import BindingSpec, StyleSet
 from nlnrc_style.tracing import EmbreeTracer

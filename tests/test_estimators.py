@@ -152,7 +152,7 @@ def test_path_tree_power_series_uses_the_guard():
 
     from nlnrc_style.integrators import PathTreeIntegrator
     from nlnrc_style.run_config import ExactConfig
-    from nlnrc_style.scene_loader import load_scene_dict
+    from nlnrc_style.scene.loader import load_scene_dict
     from nlnrc_style.styles.binding import BindingSpec, StyleSet
     from nlnrc_style.tracing import EmbreeTracer
 

@@ -5,7 +5,7 @@ import pytest
 from conftest import camera, cornell
 
 from nlnrc_style.integrators import PathTracer, RenderStats, render_reference_paths
-from nlnrc_style.scene_loader import load_scene_dict
+from nlnrc_style.scene.loader import load_scene_dict
 from nlnrc_style.tracing import EmbreeTracer
 
 
@@ -72,7 +72,7 @@ def test_wavefront_matches_one_path_reference(cornell_dict):
 
 @pytest.mark.parametrize("cfg", ["glass", "glossy", "dof"])
 def test_wavefront_matches_reference_on_configs(cfg):
-    from nlnrc_style.scene_loader import load_scene_file
+    from nlnrc_style.scene.loader import load_scene_file
 
     s = load_scene_file(f"configs/{cfg}.yaml", {"sensor.film.width": 5, "sensor.film.height": 4})
     tr = EmbreeTracer(s)

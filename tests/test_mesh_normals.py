@@ -3,8 +3,8 @@
 import numpy as np
 from conftest import camera
 
-from nlnrc_style.scene_loader import load_scene_dict
-from nlnrc_style.shapes import icosphere, vertex_normals
+from nlnrc_style.scene.loader import load_scene_dict
+from nlnrc_style.scene.shapes import icosphere, vertex_normals
 
 
 def test_angle_weighted_vertex_normals():
@@ -35,7 +35,7 @@ def test_vertex_normals_are_mitsubas():
     """Mitsuba 3's own normals of the PLY it loads without normals (angle-weighted)."""
     import mitsuba as mi
 
-    from nlnrc_style.shapes import load_mesh_file
+    from nlnrc_style.scene.shapes import load_mesh_file
 
     mi.set_variant("scalar_rgb")
     m = mi.load_dict({"type": "ply", "filename": "configs/meshes/ico.ply"})

@@ -6,7 +6,7 @@ import pytest
 import yaml
 
 from nlnrc_style.errors import ConfigError
-from nlnrc_style.scene_loader import load_scene_dict, sensor_child
+from nlnrc_style.scene.loader import load_scene_dict, sensor_child
 
 # The complete-scene example of Mitsuba 3's "Dictionary-based scene format" documentation
 # (docs/src/key_topics/scene_format.rst), written as YAML: its to_world, a

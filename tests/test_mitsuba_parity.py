@@ -28,7 +28,7 @@ from conftest import REPO
 
 from nlnrc_style.bsdfs import BSDF_PLUGINS
 from nlnrc_style.render import BUILTIN_DIR
-from nlnrc_style.scene_loader import read_config_file
+from nlnrc_style.scene.loader import read_config_file
 
 REPS = 8
 SPP = 64  # per seed: 512 spp per side
@@ -341,7 +341,7 @@ def test_parity_with_mitsuba(name):
 
 def test_converter_transforms_match_our_parser():
     """The converter builds Mitsuba transforms with Mitsuba's own chain; both agree on each form."""
-    from nlnrc_style.transforms import parse_transform
+    from nlnrc_style.scene.transforms import parse_transform
 
     forms = [None, {"translate": [1, 2, 3]}, {"scale": 2.0}, {"rotate": {"axis": [1, 1, 0], "angle": 33}},
              [{"translate": [1, 2, 3]}, {"rotate": {"axis": [0, 1, 0], "angle": 90}}, {"scale": [1, 2, 3]}],

@@ -7,7 +7,7 @@ import pytest
 from conftest import camera, cornell
 
 from nlnrc_style.integrators import PathTracer, RenderStats
-from nlnrc_style.scene_loader import load_scene_dict
+from nlnrc_style.scene.loader import load_scene_dict
 from nlnrc_style.tracing import EmbreeTracer, spawn_origin
 
 

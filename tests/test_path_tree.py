@@ -11,7 +11,7 @@ from conftest import camera, cornell
 
 from nlnrc_style.integrators import PathTracer, PathTreeIntegrator
 from nlnrc_style.run_config import ExactConfig
-from nlnrc_style.scene_loader import load_scene_dict
+from nlnrc_style.scene.loader import load_scene_dict
 from nlnrc_style.styles import Style, make_style, register
 from nlnrc_style.styles.binding import BindingSpec, StyleSet
 from nlnrc_style.tracing import EmbreeTracer
@@ -231,7 +231,7 @@ def hwm_kb():
             return int(line.split()[1])
 
 from nlnrc_style.render import BUILTIN_DIR
-from nlnrc_style.scene_loader import load_scene_dict, read_config_file
+from nlnrc_style.scene.loader import load_scene_dict, read_config_file
 from nlnrc_style.tracing import EmbreeTracer
 from nlnrc_style.integrators import PathTreeIntegrator
 from nlnrc_style.run_config import ExactConfig
@@ -307,7 +307,7 @@ def test_plain_children_in_worker_parts_match_the_general_route(cornell_dict):
 def test_children_carry_eta_into_russian_roulette_on_both_routes():
     """Refracted children keep their relative IOR product for Russian roulette (survival uses
     max(beta) eta^2), on the worker-part route and on the general one alike."""
-    from nlnrc_style.scene_loader import load_scene_file
+    from nlnrc_style.scene.loader import load_scene_file
 
     s = load_scene_file("configs/glass.yaml", {"sensor.film.width": 16, "sensor.film.height": 12,
                                                "integrator.rr_depth": 2})

@@ -6,7 +6,7 @@ import torch
 
 from cache.model import cache_cfg_diff, load_checkpoint
 from nlnrc_style.errors import ConfigError
-from nlnrc_style.scene_loader import read_config_file
+from nlnrc_style.scene.loader import read_config_file
 from nlnrc_style.styles import make_style
 from nlnrc_style.styles.estimators import PowerSeries
 

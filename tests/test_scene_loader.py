@@ -7,8 +7,8 @@ import trimesh
 from conftest import camera
 
 from nlnrc_style.errors import ConfigError
-from nlnrc_style.scene_loader import load_scene_dict, load_scene_file
-from nlnrc_style.transforms import parse_transform
+from nlnrc_style.scene.loader import load_scene_dict, load_scene_file
+from nlnrc_style.scene.transforms import parse_transform
 
 
 def base_scene(**objs):

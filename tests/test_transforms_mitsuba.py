@@ -10,8 +10,8 @@ loader (``mi.load_string`` of the equivalent ``<transform>``, read back through 
 import numpy as np
 import pytest
 
-from nlnrc_style.scene_loader import load_scene_dict
-from nlnrc_style.transforms import parse_transform
+from nlnrc_style.scene.loader import load_scene_dict
+from nlnrc_style.scene.transforms import parse_transform
 
 AFFINE = [[0.5, -0.2, 0.1, 1.5], [0.3, 1.2, 0.0, -0.5], [-0.1, 0.4, 0.9, 2.0], [0.0, 0.0, 0.0, 1.0]]
 

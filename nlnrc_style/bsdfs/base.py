@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..kernels import bsdf_kernels as K
-from ..params import ParamSpec
+from ..scene.params import ParamSpec
 
 
 @dataclass(frozen=True)

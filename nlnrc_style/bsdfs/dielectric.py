@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..kernels import bsdf_kernels as K
-from ..params import ParamSpec
+from ..scene.params import ParamSpec
 from .base import BSDFKind, _row, microfacet_params, resolve_alpha
 
 _IOR = {

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels import bsdf_kernels as K
-from ..params import ParamSpec
+from ..scene.params import ParamSpec
 from .base import BSDFKind, _row
 
 

@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..kernels import bsdf_kernels as K
 from ..microfacet import fresnel_diffuse_reflectance
-from ..params import ParamSpec
+from ..scene.params import ParamSpec
 from .base import BSDFKind, _row, microfacet_params, resolve_alpha
 
 _COATING = {

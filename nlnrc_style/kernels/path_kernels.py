@@ -24,7 +24,7 @@ from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample, concentric_disk
 from .rng_kernels import GOLDEN, mix64, uniform
 
 EM_AREA, EM_CONSTANT, EM_POINT = 0, 1, 2
-FRAME_MESH, FRAME_SPHERE, FRAME_DISK = 0, 1, 2  # must match nlnrc_style.scene
+FRAME_MESH, FRAME_SPHERE, FRAME_DISK = 0, 1, 2  # must match nlnrc_style.scene.model
 # Must match nlnrc_style.rng.
 DIM_BOUNCE0, DIMS_PER_BOUNCE = 4, 8
 OFF_LIGHT_SELECT, OFF_LIGHT_U, OFF_BSDF_LOBE, OFF_BSDF_U, OFF_RR = 0, 1, 3, 4, 6
@@ -416,7 +416,7 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
                 aperture, focus):
     """Primary rays and path keys of flat sample indices (pixel * spp + sample).
 
-    Same maths as :meth:`nlnrc_style.camera.Camera.generate_rays`. Returns o, d (n, 3) float64,
+    Same maths as :meth:`nlnrc_style.scene.camera.Camera.generate_rays`. Returns o, d (n, 3) float64,
     their float32 copies, tmax (n,) float32 and keys (n,) uint64."""
     n = flat.shape[0]
     o = np.empty((n, 3))

@@ -7,12 +7,15 @@ triangle index; ``tri_shape`` maps it to the shape, which gives material and emi
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .bsdfs import BSDFKind
 from .camera import Camera
 from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
+
+if TYPE_CHECKING:  # only an annotation; bsdfs imports scene.params, so a run-time import would be a cycle
+    from ..bsdfs import BSDFKind
 
 
 @dataclass
@@ -122,7 +125,7 @@ class Scene:
         """Flat per-material and per-emitter tables for the compiled kernels."""
         mt = self.materials
         nm = len(mt.names)
-        from .kernels.bsdf_kernels import NPARAM
+        from ..kernels.bsdf_kernels import NPARAM
 
         self.mat_code = np.zeros(nm, np.int64)
         self.mat_prm = np.zeros((nm, NPARAM))

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 # Refractive indices by name (Mitsuba's table of named IORs; values at ~589 nm).
 NAMED_IOR = {

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ConfigError
+from ..errors import ConfigError
 from .params import parse_vec3
 
 STEP_KEYS = ("matrix", "translate", "scale", "rotate", "lookat")

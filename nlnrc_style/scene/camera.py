@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .warps import square_to_uniform_disk_concentric
+from ..warps import square_to_uniform_disk_concentric
 
 
 @dataclass

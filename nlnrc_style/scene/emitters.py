@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .warps import INV_FOUR_PI, square_to_uniform_sphere, square_to_uniform_triangle
+from ..warps import INV_FOUR_PI, square_to_uniform_sphere, square_to_uniform_triangle
 
 
 @dataclass

@@ -16,13 +16,13 @@ from typing import Any
 import numpy as np
 import yaml
 
+from ..bsdfs import BSDF_PLUGINS
+from ..errors import ConfigError
 from . import shapes as shp
-from .bsdfs import BSDF_PLUGINS
 from .camera import Camera
 from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
-from .errors import ConfigError
+from .model import FRAME_DISK, FRAME_MESH, FRAME_SPHERE, IntegratorSettings, MaterialTable, Scene, ShapeInfo
 from .params import REQUIRED, ParamSpec, parse_params, parse_rgb, parse_vec3
-from .scene import FRAME_DISK, FRAME_MESH, FRAME_SPHERE, IntegratorSettings, MaterialTable, Scene, ShapeInfo
 from .transforms import parse_transform, transform_points
 
 SHAPE_PLUGINS = ("rectangle", "cube", "disk", "sphere") + shp.MESH_FILE_TYPES

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigError
+from ..errors import ConfigError
 from .transforms import transform_normals, transform_points
 
 MESH_FILE_TYPES = ("obj", "ply", "stl", "gltf", "glb", "off")
