@@ -13,7 +13,7 @@ import numpy as np
 
 from .camera import Camera
 from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
-from .kernels.bundles import Geo, Lights, Materials
+from ..kernels.bundles import Geo, Lights, Materials
 
 if TYPE_CHECKING:  # only an annotation; bsdfs imports scene.params, so a run-time import would be a cycle
     from ..bsdfs import BSDFKind
