@@ -279,7 +279,8 @@ def test_plain_children_in_worker_parts_match_the_general_route(cornell_dict):
     """Children that cannot be styled any more (cel at the first vertex only) are traced in
     worker parts; they must give what the general route (gather, one bounce, sub-paths) gives,
     for any thread count and part size."""
-    from nlnrc_style.integrators import path_wavefront
+    from nlnrc_style.integrators import base
+    from nlnrc_style.integrators.base import Workers
 
     s = cornell(cornell_dict, width=6, height=5, spp=2, max_depth=5, rr_depth=2)
     styles = {"c": {"type": "cel"}}
@@ -293,13 +294,13 @@ def test_plain_children_in_worker_parts_match_the_general_route(cornell_dict):
     for k in ("tree_nodes", "style_evals"):
         assert np.array_equal(fused[k], ref[k]), k
     one = tree(s, styles, binds, inner=(8,))
-    one.tracer, one.workers = EmbreeTracer(s, threads=1), 1
-    old_part = path_wavefront.PART
-    path_wavefront.PART = 37
+    one.tracer, one.workers = EmbreeTracer(s, threads=1), Workers(1)
+    old_part = base.PART
+    base.PART = 37
     try:
         small = one.render(2, 7).images()
     finally:
-        path_wavefront.PART = old_part
+        base.PART = old_part
     for k in ("rgb", "tree_nodes", "style_evals"):
         assert np.array_equal(fused[k], small[k]), k
 

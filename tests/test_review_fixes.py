@@ -78,8 +78,14 @@ def test_a_style_reading_an_unbuilt_or_unknown_theta_field_is_refused(field, mat
         make_style({"type": f"probe_{field}"}, "styles.p")
 
 
-def test_theta_field_raises_on_a_field_it_does_not_build():
-    from nlnrc_style.integrators.path_tree import theta_field
+def test_theta_raises_on_a_field_it_does_not_build():
+    from nlnrc_style.integrators.vertex import VertexRecords
 
-    with pytest.raises(ValueError, match="aux_frame"):
-        theta_field("aux_frame", None, np.arange(1), 0, *([None] * 11))
+    rec = VertexRecords(p=np.zeros((1, 3)), depth=np.zeros(1, np.int64))
+    assert rec.theta(["position", "first_hit"]).first_hit.tolist() == [True]
+    with pytest.raises(ValueError, match="aux_frame.*reserved"):
+        rec.theta(["aux_frame"])
+    with pytest.raises(ValueError, match="unknown"):
+        rec.theta(["nonsense"])
+    with pytest.raises(ValueError, match="'normal' was not built"):
+        rec.theta(["normal"])

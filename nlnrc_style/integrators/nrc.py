@@ -30,59 +30,26 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import rng
-from ..interaction import env_mis_weight
-from ..kernels import path_kernels as K
-from ..kernels.bundles import Aovs
-from ..styles.base import Theta
-from .path_tree import UNBOUNDED_DEPTH, PathTreeIntegrator, depth_bound
-from .stats import Timer as _Timer
+from ..kernels.bundles import aovs
+from .base import Integrator, camera_rays
+from .batch import PathBatch
+from .engine import VertexStep
+from .path_tree import UNBOUNDED_DEPTH
+from .stats import RenderStats, Timer
+from .styling import StyleEval
+from .vertex import CACHE_COLUMNS, VertexRecords, hit_records
+
+__all__ = ["ROUGH", "CachedIntegrator", "NRCSampler", "TrainingPaths", "VertexRecords"]
 
 ROUGH = 0.05
 SALT_SMOOTH = 0x5400
+SALT_GATHER = 0xCAC4E
 
 
-@dataclass
-class VertexRecords:
-    """Vertices for cache queries; every array has one row per vertex.
-
-    p, normal, wo : (n, 3) ; roughness : (n,) ; albedo : (n, 3) ; depth : (n,) int ;
-    material, shape : (n,) int ; flags : (n,) int or None ; pixel : (n, 2) or None ;
-    occurrence : (n,) int or None ; uv : (n, 2) or None ; emission : (n, 3) radiance the vertex
-    emits towards wo (part of I(v)), or None."""
-
-    p: np.ndarray
-    normal: np.ndarray
-    wo: np.ndarray
-    roughness: np.ndarray
-    albedo: np.ndarray
-    depth: np.ndarray
-    material: np.ndarray
-    shape: np.ndarray
-    flags: np.ndarray | None = None
-    pixel: np.ndarray | None = None
-    occurrence: np.ndarray | None = None
-    uv: np.ndarray | None = None
-    emission: np.ndarray | None = None
-
-    def __len__(self):
-        return len(self.p)
-
-    def take(self, idx) -> "VertexRecords":
-        return VertexRecords(*(None if a is None else a[idx] for a in self._fields()))
-
-    def _fields(self):
-        return (self.p, self.normal, self.wo, self.roughness, self.albedo, self.depth, self.material, self.shape,
-                self.flags, self.pixel, self.occurrence, self.uv, self.emission)
-
-    @staticmethod
-    def concat(parts: list["VertexRecords"]) -> "VertexRecords":
-        cols = list(zip(*(r._fields() for r in parts), strict=True))
-        return VertexRecords(*(None if c[0] is None else np.concatenate(c) for c in cols))
-
-    def theta_get(self, f):
-        return {"position": self.p, "normal": self.normal, "wo": self.wo, "uv": self.uv, "shape_id": self.shape,
-                "material_id": self.material, "depth": self.depth, "first_hit": self.depth == 0,
-                "occurrence": self.occurrence, "flags": self.flags, "pixel": self.pixel}.get(f)
+def cache_records(styling: StyleEval, v, sel, state) -> VertexRecords:
+    """Cache records of the rows ``sel`` of interactions ``v`` (path state ``state``): the cache's
+    inputs and every theta column the scene's styles read."""
+    return hit_records(styling.scene, v, sel, state, CACHE_COLUMNS | styling.theta_columns)
 
 
 @dataclass
@@ -105,62 +72,40 @@ class TrainingPaths:
     stats: dict = field(default_factory=dict)
 
 
-class NRCSampler(PathTreeIntegrator):
-    """Training-path sampler and shared helpers of the cached side (a path tree that never branches)."""
+class NRCSampler:
+    """Training paths of the cache and their bootstrapped targets (a path that never branches).
 
-    film_extras = ()
+    Parameters are those of :class:`~.path_tree.PathTreeIntegrator`; it holds a
+    :class:`~.styling.StyleEval` and a :class:`~.engine.VertexStep`."""
 
-    def __init__(self, *a, **k):
-        super().__init__(*a, **k)
-        self._extra = {}
-
-    def records_of(self, p, frame, d, mat, shape, depth, ps, hits, sel, le) -> VertexRecords:
-        """Cache records of the rows ``sel`` of a wavefront; ``le`` (n, 3) is the emission seen."""
-        sc = self.scene
-        need = self.needs
-        uv = None
-        if "uv" in need:
-            uv = self._vertex_field("uv", sel, depth, p, frame, d, hits.tri, hits.u, hits.v, mat, shape, ps)
-        m = mat[sel]
-        return VertexRecords(
-            p=p[sel], normal=frame[sel, 2], wo=-d[sel], roughness=sc.mat_roughness[m], albedo=sc.mat_albedo[m],
-            depth=np.full(len(sel), depth), material=m, shape=shape[sel],
-            flags=None if ps.flags is None else ps.flags[sel].copy(),
-            pixel=None if ps.pixel is None else ps.pixel[sel],
-            occurrence=None if ps.occ is None else ps.occ[sel, m], uv=uv, emission=le[sel])
-
-    def styles_at(self, mat, shape, depth, flags) -> np.ndarray:
-        ss = self.styleset
-        if not ss.active:
-            return np.full(len(mat), -1, np.int64)
-        return ss.resolve(mat, shape, depth, flags)
+    def __init__(self, scene, tracer, styles, exact, batch_size: int | None = None):
+        self.scene = scene
+        self.tracer = tracer
+        self.styling = StyleEval(scene, styles, exact)
+        self.styleset = styles
+        self.exact = exact
+        self.needs = self.styling.needs
+        self.step = VertexStep(self, self.styling.stylize_light)
+        self.stats = RenderStats()
+        self.blocks = None
 
     def apply_styles(self, style: np.ndarray, I: np.ndarray, rec: VertexRecords) -> np.ndarray:
         """g(I; theta) per vertex; unstyled rows unchanged. I : (n, 3)."""
-        out = I.copy()
-        for k in np.unique(style[style >= 0]):
-            g = np.nonzero(style == k)[0]
-            s = self.styleset.styles[k]
-            sub = rec.take(g)
-            out[g] = s(I[g], Theta(len(g), {f: sub.theta_get(f) for f in s.required_fields()}))
-        return out
+        return self.styling.apply(style, I, rec)
 
     def cv_emission(self, style: np.ndarray, le: np.ndarray, rec: VertexRecords) -> np.ndarray:
-        """c(Le) of the control-variate term: what light sampling returns for this emission, g(Le)
-        with ``stylize_emitters`` (NL-NRC) and Le without (the path tree's rule)."""
-        return self.apply_styles(style, le, rec) if self.styleset.stylize_emitters else le
+        """c(Le) of the control-variate term (:meth:`StyleEval.cv_emission`)."""
+        return self.styling.cv_emission(style, le, rec)
 
     # -- training paths -----------------------------------------------------------------------
     def training_paths(self, n_paths: int, seed: int, iteration: int) -> TrainingPaths:
         """Trace ``n_paths`` full paths from uniformly random pixels (to the depth bound, or ended
         by Russian roulette when it is unbounded)."""
-        from .stats import RenderStats
-
         sc = self.scene
         st = self.stats = RenderStats()
-        cam = sc.camera
         integ = sc.integrator
-        max_depth = depth_bound(integ)
+        styling, step, ss = self.styling, self.step, self.styleset
+        max_depth = integ.depth_bound
         # Unbounded paths end by Russian roulette from rr_depth, as in the path tree (a target of a
         # path that roulette ended is Le + D, and survivors' beta is divided by the survival
         # probability: still unbiased). Bounded paths run to the bound without it.
@@ -172,71 +117,58 @@ class NRCSampler(PathTreeIntegrator):
         # A distinct camera sample for every (iteration, path), even when two paths pick one pixel.
         slots = 1 << 36
         flat = pix * slots + (iteration * n_paths + np.arange(n_paths)) % slots
-        o, d, o32, d32, t32, key = self.camera_rays(flat, slots, seed)
-        n = n_paths
-        ss = self.styleset
-        ps = self.path_state(pix, key)
-        beta = np.ones((n, 3))
-        eta = np.ones(n)
-        prev_pdf = np.ones(n)
-        prev_delta = np.ones(n, bool)
-        slot = np.arange(n)  # row of each live path's previous vertex in the output, -1 at the camera
-        prev_row = np.full(n, -1, np.int64)
-        n_em = len(sc.emitters)
+        rays = camera_rays(sc, flat, slots, seed, st)
+        batch = PathBatch.start(rays, styling.path_state(pix, rays[5]))
+        if self.blocks is not None:
+            self.blocks.start(batch)
+        # Row of each live path's previous vertex in the output, -1 at the camera.
+        prev_row = np.full(n_paths, -1, np.int64)
         parts, les, wbs, dirs, styles = [], [], [], [], []
         nxt_parts, esc_parts, bnext_parts = [], [], []
         base = 0
-        depth = 0
-        while len(slot) and depth < max_depth:
-            hits = self.tracer.intersect(o32, d32, t32)
+        while len(batch) and batch.depth < max_depth:
+            depth = batch.depth
+            if self.blocks is not None:
+                self.blocks.observe("train", batch.ref, batch.root, depth)
             count_em = not (integ.hide_emitters and depth == 0)
-            p, ng, frame, wo_l, mat, shape, emit, le, w_b = K.interact_terms(
-                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo,
-                sc.lights, False, slot, Aovs(*self._no_aovs(1)), sc.mat_albedo, cam.origin, cam.forward)
-            hit = np.nonzero(mat >= 0)[0]
-            miss = np.nonzero(mat < 0)[0]
+            v = step.arrive(batch, count_em)
+            hit = np.nonzero(v.mat >= 0)[0]
             # Escaped rays: environment light for the previous vertex.
-            if sc.env is not None and count_em and len(miss):
-                w = env_mis_weight(prev_pdf[miss], prev_delta[miss], n_em)
-                has_prev = prev_row[miss] >= 0
-                esc_parts.append((prev_row[miss][has_prev], (beta[miss] * sc.env.radiance * w[:, None])[has_prev]))
-            if ps.occ is not None:
-                ps.occ[hit, mat[hit]] += 1
+            esc = step.escaped(batch, v, count_em)
+            if esc is not None:
+                has_prev = prev_row[esc[0]] >= 0
+                esc_parts.append((prev_row[esc[0]][has_prev], esc[1][has_prev]))
+            if self.blocks is not None:
+                self.blocks.at_vertices(batch, hit, v)
             rows = base + np.arange(len(hit))
             # Link the previous vertices to these.
             has_prev = prev_row[hit] >= 0
             nxt_parts.append((prev_row[hit][has_prev], rows[has_prev]))
-            bnext_parts.append((prev_row[hit][has_prev], beta[hit][has_prev]))
-            rec = self.records_of(p, frame, d, mat, shape, depth, ps, hits, hit, le)
+            bnext_parts.append((prev_row[hit][has_prev], batch.beta[hit][has_prev]))
+            rec = cache_records(styling, v, hit, batch.state)
             parts.append(rec)
-            les.append(le[hit])
-            wbs.append(w_b[hit])
-            styles.append(self.styles_at(mat[hit], shape[hit], depth, rec.flags))
-            if ps.flags is not None and ss.any_flags:
-                ps.flags[hit] = ss.update_flags(mat[hit], shape[hit], ps.flags[hit])
-            D = np.zeros((len(slot), 3))
-            if depth + 1 < max_depth:
-                if n_em:
-                    self._nee(key, depth, p, ng, frame, wo_l, mat, np.ones((len(slot), 3)), D,
-                              np.arange(len(slot)), np.arange(len(slot)), ps)
-                o, d, bnew, eta, prev_pdf, prev_delta, alive, _, _ = K.scatter(
-                    key, depth, p, ng, frame, wo_l, mat, np.ones((len(slot), 3)), eta, sc.mats,
-                    rr and depth + 1 >= integ.rr_depth, sc.extent)
-            else:
-                alive = np.zeros(len(slot), bool)
-                bnew = np.zeros((len(slot), 3))
+            les.append(v.le[hit])
+            wbs.append(v.w_b[hit])
+            styles.append(styling.resolve(v.mat[hit], v.shape[hit], depth, rec.flags))
+            flags = batch.state.flags
+            if flags is not None and ss.any_flags:
+                flags[hit] = ss.update_flags(v.mat[hit], v.shape[hit], flags[hit])
+            D = np.zeros((len(batch), 3))
+            last = depth + 1 >= max_depth
+            if not last:
+                ones = np.ones((len(batch), 3))
+                step.light(batch, v, v.mat, ones, D, np.arange(len(batch)))
             dirs.append(D[hit])
+            if last:
+                base += len(hit)
+                break
             # Next iteration: the live paths, whose previous vertex is this one.
-            row_of = np.full(len(slot), -1, np.int64)
+            row_of = np.full(len(batch), -1, np.int64)
             row_of[hit] = rows
-            keep = K.compact_index(alive)
-            o, d, o32, d32, beta, eta, prev_pdf, prev_delta, slot, key = K.compact_paths(
-                keep, o, d, bnew, eta, prev_pdf, prev_delta, slot, key)
-            prev_row = row_of[keep]
-            ps = ps.take(keep)
-            t32 = None
+            batch = step.scatter(batch, v, v.mat, np.ones((len(batch), 3)), rr and depth + 1 >= integ.rr_depth,
+                                 slot=row_of)
+            prev_row = batch.slot
             base += len(hit)
-            depth += 1
         total = base
         nxt = np.full(total, -1, np.int64)
         beta_next = np.zeros((total, 3))
@@ -261,8 +193,8 @@ class NRCSampler(PathTreeIntegrator):
         contributes g(cache(v')): g of a one-sample estimate would be biased. Every choice has
         E[T_i] = I(v_i) at the cache's fixed point; larger lambda propagates multi-bounce light
         without waiting for the cache, at the price of noisier targets."""
-        G = self.apply_styles(tp.style, np.maximum(predicted, 0.0), tp.records)
-        g_le = self.cv_emission(tp.style, tp.le, tp.records)
+        G = self.styling.apply(tp.style, np.maximum(predicted, 0.0), tp.records)
+        g_le = self.styling.cv_emission(tp.style, tp.le, tp.records)
         T = tp.le + tp.direct + tp.escaped
         has = tp.nxt >= 0
         if td_lambda <= 0.0:
@@ -281,192 +213,162 @@ class NRCSampler(PathTreeIntegrator):
         return T
 
 
-class CachedIntegrator(NRCSampler):
+class CachedIntegrator(Integrator):
     """Cached render: explicit delta chains, K-sample gather at the first rough vertex.
 
     Parameters
     ----------
+    scene, tracer, styles, exact : as :class:`~.path_tree.PathTreeIntegrator`
     cache : object with ``query(VertexRecords) -> (n, 3)``
     gather : K, one-bounce samples at the gather vertex (0: query the cache at the vertex itself)
     """
 
-    film_extras = ()
-
     def __init__(self, scene, tracer, styles, exact, cache, gather: int = 16, batch_size: int | None = None):
-        super().__init__(scene, tracer, styles, exact, batch_size)
+        super().__init__(scene, tracer, batch_size)
+        self.styling = StyleEval(scene, styles, exact)
+        self.styleset = styles
+        self.exact = exact
+        self.needs = self.styling.needs
+        self.step = VertexStep(self, self.styling.stylize_light)
+        self.blocks = None
         self.cache = cache
         self.gather = gather
         self.cache_queries = 0
 
-    def trace_samples(self, flat, spp, seed):
-        st = self.stats
-        n = len(flat)
-        o, d, o32, d32, t32, key = self.camera_rays(flat, spp, seed)
-        self._aovs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n), np.full(n, -1, dtype=np.int64))
-        L = self._chain(o, d, o32, d32, t32, key, np.arange(n), self.path_state(flat // spp, key), 0)
-        bad = ~np.all(np.isfinite(L), axis=1)
-        if np.any(bad):
-            st.nan_caught += int(bad.sum())
-            L[bad] = 0.0
-        return (L, *self._aovs)
+    def apply_styles(self, style: np.ndarray, I: np.ndarray, rec: VertexRecords) -> np.ndarray:
+        """g(I; theta) per vertex; unstyled rows unchanged (override to change what is applied)."""
+        return self.styling.apply(style, I, rec)
 
-    def _chain(self, o, d, o32, d32, t32, key, root, ps, depth, prev_pdf=None, prev_delta=None):
-        """Outgoing radiance L (n, 3) at the first vertex of each ray (styles applied)."""
+    def cv_emission(self, style: np.ndarray, le: np.ndarray, rec: VertexRecords) -> np.ndarray:
+        return self.apply_styles(style, le, rec) if self.styleset.stylize_emitters else le
+
+    def trace_samples(self, flat, spp, seed):
+        rays = self.camera_rays(flat, spp, seed)
+        batch = PathBatch.start(rays, self.styling.path_state(flat // spp, rays[5]))
+        if self.blocks is not None:
+            self.blocks.start(batch)
+        aov = aovs(len(flat))
+        L = self._chain(batch, aov)
+        return (self.finish(L), *aov)
+
+    def _query(self, rec: VertexRecords) -> np.ndarray:
+        with Timer(self.stats, "cache_query"):
+            pred = np.maximum(np.asarray(self.cache.query(rec), dtype=np.float64), 0.0)
+        self.cache_queries += len(rec)
+        return pred
+
+    def _chain(self, batch: PathBatch, aov=None) -> np.ndarray:
+        """Outgoing radiance L (n, 3) at the first vertex of each path of ``batch`` (styles applied,
+        its beta not included)."""
         sc = self.scene
-        st = self.stats
         integ = sc.integrator
-        n = len(o)
-        prev_pdf = np.ones(n) if prev_pdf is None else prev_pdf
-        prev_delta = np.ones(n, bool) if prev_delta is None else prev_delta
-        max_depth = depth_bound(integ)
-        n_em = len(sc.emitters)
-        cam = sc.camera
-        out = np.zeros((n, 3))
+        max_depth = integ.depth_bound
+        depth = batch.depth
+        out = np.zeros((len(batch), 3))
         if depth >= max_depth:
             return out
-        with _Timer(st, "intersect"):
-            hits = self.tracer.intersect(o32, d32, t32)
-            st.rays["camera" if depth == 0 else "bounce"] += n
+        if self.blocks is not None:
+            self.blocks.observe("chain", batch.ref, batch.root, depth)
         count_em = not (integ.hide_emitters and depth == 0)
-        with _Timer(st, "interaction"):
-            p, ng, frame, wo_l, mat, shape, emit, le, w_b = K.interact_terms(
-                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo,
-                sc.lights, depth == 0, root, Aovs(*self._aovs), sc.mat_albedo, cam.origin, cam.forward)
-        hit = np.nonzero(mat >= 0)[0]
-        miss = np.nonzero(mat < 0)[0]
-        if sc.env is not None and count_em and len(miss):
-            w = env_mis_weight(prev_pdf[miss], prev_delta[miss], n_em)
-            out[miss] = sc.env.radiance * w[:, None]
+        v = self.step.arrive(batch, count_em, aov if depth == 0 else None)
+        hit = np.nonzero(v.mat >= 0)[0]
+        esc = self.step.escaped(batch, v, count_em, weighted=False)
+        if esc is not None:
+            out[esc[0]] = esc[1]
         if not len(hit):
             return out
-        if ps.occ is not None:
-            ps.occ[hit, mat[hit]] += 1
-        rec = self.records_of(p, frame, d, mat, shape, depth, ps, hits, hit, le)
-        style = self.styles_at(mat[hit], shape[hit], depth, rec.flags)
-        if ps.flags is not None and self.styleset.any_flags:
-            ps.flags[hit] = self.styleset.update_flags(mat[hit], shape[hit], ps.flags[hit])
-        I = le[hit].copy()
+        if self.blocks is not None:
+            self.blocks.at_vertices(batch, hit, v)
+        state = batch.state
+        rec = cache_records(self.styling, v, hit, state)
+        style = self.styling.resolve(v.mat[hit], v.shape[hit], depth, rec.flags)
+        if state.flags is not None and self.styleset.any_flags:
+            state.flags[hit] = self.styleset.update_flags(v.mat[hit], v.shape[hit], state.flags[hit])
+        I = v.le[hit].copy()
         if depth + 1 < max_depth:
-            rough = sc.mat_roughness[mat[hit]] > ROUGH
+            rough = sc.mat_roughness[v.mat[hit]] > ROUGH
             gi = hit[rough]
             if len(gi) and self.gather > 0:
-                I[rough] += self._gather(gi, depth, p, ng, frame, wo_l, mat, key, root, ps)
+                I[rough] += self._gather(batch, v, gi)
             elif len(gi):
                 # No final gather: the cache's prediction of I at the vertex itself (emission included).
-                with _Timer(st, "cache_query"):
-                    sub = rec if len(gi) == len(hit) else rec.take(np.nonzero(rough)[0])
-                    I[rough] = np.maximum(np.asarray(self.cache.query(sub), dtype=np.float64), 0.0)
-                self.cache_queries += len(gi)
+                I[rough] = self._query(rec if len(gi) == len(hit) else rec.take(np.nonzero(rough)[0]))
             smooth = np.nonzero(~rough)[0]
             plain = smooth[style[smooth] < 0]
             if len(plain):
-                I[plain] += self._continue(hit[plain], depth, p, ng, frame, wo_l, mat, key, root, ps)
+                I[plain] += self._continue(batch, v, hit[plain])
         else:
-            smooth = plain = np.zeros(0, np.int64)
+            smooth = np.zeros(0, np.int64)
         L_hit = self.apply_styles(style, I, rec)
         # Styled smooth vertices (glass, mirrors): the exact side's estimator over its N_d samples
         # (each Le + one continuation traced on), not g of one sample.
         for k in np.unique(style[smooth][style[smooth] >= 0]):
             rows = smooth[style[smooth] == k]
-            L_hit[rows] = self._smooth_styled(k, rows, hit, depth, p, ng, frame, wo_l, mat, le, key, root, ps, rec)
+            L_hit[rows] = self._smooth_styled(k, batch, v, hit[rows], rec.take(rows))
         # Light sampling at the parent already covered w_light c(Le) (control variate).
-        em = emit[hit] >= 0
+        em = v.emit[hit] >= 0
         if np.any(em):
-            g_le = self.cv_emission(style, le[hit], rec)
-            L_hit[em] -= (1.0 - w_b[hit][em])[:, None] * g_le[em]
+            g_le = self.cv_emission(style, v.le[hit], rec)
+            L_hit[em] -= (1.0 - v.w_b[hit][em])[:, None] * g_le[em]
         out[hit] = L_hit
         return out
 
-    def _smooth_styled(self, k, rows, hit, depth, p, ng, frame, wo_l, mat, le, key, root, ps, rec):
-        """L = estimate of g_k(I) at the styled smooth vertices ``hit[rows]`` with the exact side's
-        estimator (:meth:`~.path_tree.PathTreeIntegrator.estimator`, N_d samples at this depth),
-        each sample X_j = Le + light sampling + one BSDF continuation traced on (:meth:`_chain`)."""
-        est = self.estimator(k, depth)
-        v = hit[rows]
-        state = est.begin(len(v), key[v])
-        counts = est.counts(state)
-        jmax = int(counts.max())
-        # Child indices in groups of about batch_size continuations (as the path tree's _inner).
-        group = max(1, self.batch_size // max(len(v), 1))
-        for j0 in range(0, jmax, group):
-            js = range(j0, min(j0 + group, jmax))
-            acts = [np.nonzero(counts > j)[0] for j in js]
-            a = np.concatenate(acts)
-            child = np.concatenate([np.full(len(x), j, np.int64) for j, x in zip(js, acts, strict=True)])
-            x = self._continue(v[a], depth, p, ng, frame, wo_l, mat, key, root, ps, child=child)
-            x += le[v[a]]
-            start = 0
-            for j, aj in zip(js, acts, strict=True):
-                est.push(state, j, x[start:start + len(aj)], aj)
-                start += len(aj)
+    def _smooth_styled(self, k, batch, v, sel, rec) -> np.ndarray:
+        """L = estimate of g_k(I) at the styled smooth vertices ``sel`` with the exact side's
+        estimator (N_d samples at this depth, :meth:`StyleEval.run_estimator`), each sample
+        X_j = Le + light sampling + one BSDF continuation traced on (:meth:`_chain`)."""
         style = self.styleset.styles[k]
-        sub = rec.take(rows)
-        return est.finish(state, Theta(len(v), {f: sub.theta_get(f) for f in style.required_fields()}))
 
-    def _continue(self, sel, depth, p, ng, frame, wo_l, mat, key, root, ps, child=None):
-        """Smooth vertex of a chain: light sampling + one BSDF sample, traced on explicitly.
-        ``child`` (len(sel),): sample indices of repeated vertices (their own random streams)."""
+        def samples(a, child):
+            return self._continue(batch, v, sel[a], child) + v.le[sel[a]]
+
+        Lv, _ = self.styling.run_estimator(k, v.depth, batch.key[sel], self.batch_size, samples,
+                                           self.styling.theta(style, rec))
+        return Lv
+
+    def _continue(self, batch, v, sel, child=None) -> np.ndarray:
+        """Smooth vertices ``sel`` of a chain: light sampling + one BSDF sample, traced on
+        explicitly. ``child`` (len(sel),): sample indices of repeated vertices (their own random
+        streams)."""
+        integ = self.scene.integrator
         x = np.zeros((len(sel), 3))
-        pa, nga, fra, woa, mat_a, _, ka = K.gather_vertices(sel, p, ng, frame, wo_l, mat, np.zeros((len(p), 3)), key)
-        if child is not None:
-            ka = K.child_keys(ka, child, SALT_SMOOTH + depth)
-        ps_a = ps.take(sel)
-        rr = depth_bound(self.scene.integrator) == UNBOUNDED_DEPTH and depth + 1 >= self.scene.integrator.rr_depth
-        cont = self._one_bounce(ka, depth, (pa, nga, fra, woa, mat_a), x, root[sel], ps_a, rr)
-        if cont is not None:
-            o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep, _ = cont
-            x[idx] += beta * self._chain(o, d, o32, d32, None, kk, root[sel][keep], ps_a.take(keep), depth + 1,
-                                         prev_pdf, prev_delta)
+        rr = integ.depth_bound == UNBOUNDED_DEPTH and v.depth + 1 >= integ.rr_depth
+        nxt = self.step.branch(v, batch.key, sel, x, batch.root[sel], batch.state.take(sel), rr, child,
+                               SALT_SMOOTH + v.depth, batch.ref[sel])
+        if nxt is not None:
+            x[nxt.slot] += nxt.beta * self._chain(nxt)
         return x
 
-    def _gather(self, sel, depth, p, ng, frame, wo_l, mat, key, root, ps):
+    def _gather(self, batch, v, sel) -> np.ndarray:
         """Mean over K samples of D + beta (g(cache(next)) - w_light g(Le(next))) + escaped light."""
-        sc = self.scene
-        st = self.stats
-        integ = sc.integrator
+        integ = self.scene.integrator
         K_ = self.gather
         m = len(sel)
-        rows = np.tile(np.arange(m), K_)
+        rows = sel[np.tile(np.arange(m), K_)]
         child = np.repeat(np.arange(K_), m)
-        pa, nga, fra, woa, mat_a, _, ka = K.gather_vertices(sel[rows], p, ng, frame, wo_l, mat,
-                                                            np.zeros((len(p), 3)), key)
-        kj = K.child_keys(ka, child, 0xCAC4E + depth)
         x = np.zeros((len(rows), 3))
-        ps_a = ps.take(sel[rows])
-        cont = self._one_bounce(kj, depth, (pa, nga, fra, woa, mat_a), x, root[sel][rows], ps_a, False)
-        if cont is not None:
-            o, d, o32, d32, beta, prev_pdf, prev_delta, idx, kk, keep, _ = cont
-            with _Timer(st, "intersect"):
-                hits = self.tracer.intersect(o32, d32, None)
-                st.rays["bounce"] += len(keep)
-            nd = depth + 1
-            count_em = True
-            n_em = len(sc.emitters)
-            cam = sc.camera
-            p2, ng2, fr2, wo2, mat2, shape2, emit2, le2, w_b2 = K.interact_terms(
-                hits.tri, hits.u, hits.v, hits.t, d, prev_pdf, prev_delta, count_em, sc.geo,
-                sc.lights, False, idx, Aovs(*self._no_aovs(1)), sc.mat_albedo, cam.origin, cam.forward)
-            psk = ps_a.take(keep)  # flags already hold what the gather vertex wrote
-            h = np.nonzero(mat2 >= 0)[0]
-            miss = np.nonzero(mat2 < 0)[0]
-            if sc.env is not None and len(miss):
-                w = env_mis_weight(prev_pdf[miss], prev_delta[miss], n_em)
-                x[idx[miss]] += beta[miss] * sc.env.radiance * w[:, None]
+        nxt = self.step.branch(v, batch.key, rows, x, batch.root[rows], batch.state.take(rows), False, child,
+                               SALT_GATHER + v.depth, batch.ref[rows])
+        if nxt is not None:
+            if self.blocks is not None:
+                self.blocks.observe("gather", nxt.ref, nxt.root, nxt.depth)
+            nd = nxt.depth
+            v2 = self.step.arrive(nxt, True)
+            esc = self.step.escaped(nxt, v2, True)
+            if esc is not None:
+                x[nxt.slot[esc[0]]] += esc[1]
+            h = np.nonzero(v2.mat >= 0)[0]
             if len(h):
-                if psk.occ is not None:
-                    psk.occ[h, mat2[h]] += 1
-                rec = self.records_of(p2, fr2, d, mat2, shape2, nd, psk, hits, h, le2)
-                with _Timer(st, "cache_query"):
-                    pred = np.maximum(np.asarray(self.cache.query(rec), dtype=np.float64), 0.0)
-                self.cache_queries += len(h)
-                if nd + 1 >= depth_bound(integ):
-                    pred = le2[h]  # the last vertex has only its emission
-                style = self.styles_at(mat2[h], shape2[h], nd, rec.flags)
+                # The path state already holds what the gather vertex wrote.
+                rec = cache_records(self.styling, v2, h, nxt.state)
+                pred = self._query(rec)
+                if nd + 1 >= integ.depth_bound:
+                    pred = v2.le[h]  # the last vertex has only its emission
+                style = self.styling.resolve(v2.mat[h], v2.shape[h], nd, rec.flags)
                 G = self.apply_styles(style, pred, rec)
-                em = emit2[h] >= 0
+                em = v2.emit[h] >= 0
                 if np.any(em):
-                    g_le = self.cv_emission(style, le2[h], rec)
-                    G[em] -= (1.0 - w_b2[h][em])[:, None] * g_le[em]
-                x[idx[h]] += beta[h] * G
+                    g_le = self.cv_emission(style, v2.le[h], rec)
+                    G[em] -= (1.0 - v2.w_b[h][em])[:, None] * g_le[em]
+                x[nxt.slot[h]] += nxt.beta[h] * G
         return x.reshape(K_, m, 3).mean(axis=0)
-

@@ -1,0 +1,171 @@
+"""Styles at vertices, shared by the exact and the cached integrators (held, not inherited).
+
+:class:`StyleEval` resolves which style a vertex gets, builds its theta from
+:class:`~.vertex.VertexRecords`, applies styles, stylizes emitter radiance that light sampling
+brings (NL-NRC's rule) and keeps the inner-sample estimators of the SRE.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import rng
+from ..errors import ConfigError
+from ..kernels import path_kernels as K
+from ..styles.estimators import Chebyshev, Direct, PowerSeries
+from .batch import PathState
+from .vertex import columns_for, emitter_records
+
+
+class StyleEval:
+    """Parameters
+    ----------
+    scene : Scene
+    styles : StyleSet
+    exact : ExactConfig (estimator, inner samples per depth)
+    """
+
+    def __init__(self, scene, styles, exact):
+        self.scene = scene
+        self.styleset = styles
+        self.exact = exact
+        self.needs = styles.needs()
+        #: Theta fields built so far (field -> number of builds), for tests and reports.
+        self.theta_computed: dict[str, int] = {}
+        self._estimators: dict = {}
+        for s in styles.styles:
+            if exact.estimator != "direct" and not s.channelwise:
+                raise ConfigError(f"estimator {exact.estimator!r} needs a per-channel style; "
+                                  f"{s.label!r} ({s.name}) works with 'direct' only", "exact.estimator")
+
+    # -- which style, and theta --------------------------------------------------------------
+    def may_style(self, state: PathState) -> bool:
+        """False when no vertex of these paths can be styled: no styles, or every path disabled
+        and no binding that could enable it again (``then: enable`` / ``then: switch``)."""
+        ss = self.styleset
+        if not ss.active:
+            return False
+        return state.flags is None or ss.can_reenable or bool(np.any(state.flags != -1))
+
+    def resolve(self, mat, shape, depth: int, flags) -> np.ndarray:
+        """Style index (n,) of vertices (-1: unstyled)."""
+        ss = self.styleset
+        if not ss.active:
+            return np.full(len(mat), -1, np.int64)
+        return ss.resolve(mat, shape, depth, flags)
+
+    def theta(self, style, rec):
+        """Theta of ``style`` at records ``rec`` (its declared fields only)."""
+        need = style.required_fields()
+        for f in need:
+            self.theta_computed[f] = self.theta_computed.get(f, 0) + 1
+        return rec.theta(need)
+
+    @property
+    def theta_columns(self) -> frozenset[str]:
+        """Record columns the scene's styles read."""
+        return columns_for(self.needs)
+
+    def path_state(self, pixel: np.ndarray, key: np.ndarray) -> PathState:
+        """Initial path state of camera paths through flat pixel indices ``pixel`` (n,)."""
+        sc = self.scene
+        n = len(pixel)
+        ss = self.styleset
+        flags = np.zeros(n, np.int64) if (ss.any_flags or "flags" in self.needs) else None
+        occ = np.zeros((n, len(sc.materials.names)), np.int32) if "occurrence" in self.needs else None
+        film = None
+        if "pixel" in self.needs:
+            film = np.stack([(pixel % sc.width) + rng.uniform(key, rng.DIM_FILM_X),
+                             (pixel // sc.width) + rng.uniform(key, rng.DIM_FILM_Y)], axis=-1)
+        return PathState(flags, occ, film)
+
+    # -- applying styles -----------------------------------------------------------------------
+    def apply(self, style: np.ndarray, I: np.ndarray, rec) -> np.ndarray:
+        """g(I; theta) per vertex, style index ``style`` (n,); unstyled rows unchanged. I : (n, 3)."""
+        out = I.copy()
+        for k in np.unique(style[style >= 0]):
+            g = np.nonzero(style == k)[0]
+            s = self.styleset.styles[k]
+            out[g] = s(I[g], self.theta(s, rec.take(g)))
+        return out
+
+    def cv_emission(self, style: np.ndarray, le: np.ndarray, rec) -> np.ndarray:
+        """c(Le) of the control-variate term: what light sampling returns for this emission, g(Le)
+        with ``stylize_emitters`` (NL-NRC) and Le without (the path tree's rule)."""
+        return self.apply(style, le, rec) if self.styleset.stylize_emitters else le
+
+    def stylize_light(self, batch, live, le, ytri, y, sd, counts=None) -> np.ndarray:
+        """g_y(Le(y)) for the light samples ``live`` of ``batch`` that reached styled area
+        emitters (y's style with theta at y, a vertex one depth below the batch's); ``counts``
+        (per tree root) counts the evaluations."""
+        if not (self.styleset.stylize_emitters and self.may_style(batch.state)):
+            return le
+        sc = self.scene
+        area = live[ytri[live] >= 0]
+        if not len(area):
+            return le
+        t = ytri[area]
+        shape = sc.tri_shape[t].astype(np.int64)
+        mat = sc.shape_material[shape]
+        flags = batch.state.flags
+        sid = self.styleset.resolve(mat, shape, batch.depth + 1, None if flags is None else flags[area])
+        le = le.copy()
+        for k in np.unique(sid[sid >= 0]):
+            g = np.nonzero(sid == k)[0]
+            i = area[g]
+            style = self.styleset.styles[k]
+            rec = emitter_records(sc, batch.depth + 1, t[g], y[i], sd[i], batch.state, i,
+                                  columns_for(style.required_fields()))
+            le[i] = style(le[i], self.theta(style, rec))
+            if counts is not None:
+                K.count_into(counts, batch.root[i])
+        return le
+
+    # -- inner-sample estimators ---------------------------------------------------------------
+    def estimator(self, k: int, depth: int):
+        """The estimator of g_k(I) at ``depth`` (N_d inner samples, ``exact.estimator``)."""
+        n = self.exact.n_at(depth)
+        style = self.styleset.styles[k]
+        # The fitted map depends on the depth through indirect_scale (Style.scalar_at).
+        key = (k, n, style.depth_scale(depth))
+        if key not in self._estimators:
+            e = self.exact
+            if e.estimator == "direct":
+                est = Direct(n, style)
+            elif e.estimator == "chebyshev":
+                c = e.chebyshev
+                est = Chebyshev(style.scalar_at(depth), c.degree, c.lo, c.hi, max(n, c.degree))
+            else:
+                if not hasattr(style, "taylor"):
+                    raise ConfigError(f"power_series needs a style with Taylor coefficients (gamma); got "
+                                      f"{style.name!r}", "exact.estimator")
+                c = e.power_series
+                est = PowerSeries(style.taylor_at(depth), c.q, c.oversample, c.pilot, c.floor, radius=c.radius,
+                                  fallback=style.scalar_at(depth))
+            self._estimators[key] = est
+        return self._estimators[key]
+
+    def run_estimator(self, k: int, depth: int, v_keys: np.ndarray, batch_size: int, samples, theta):
+        """Estimate g_k(I) at m vertices from their N_d inner samples.
+
+        ``samples(rows, child)`` returns the samples X (len(rows), 3) of the vertices ``rows`` for
+        child indices ``child``; child indices go in groups of about ``batch_size`` samples, pushed
+        to the online estimator in child order, so memory is bounded whatever N_d is. ``v_keys``
+        (m,) seed the estimator's own randomness. Returns (L (m, 3), estimator state)."""
+        est = self.estimator(k, depth)
+        m = len(v_keys)
+        state = est.begin(m, v_keys)
+        counts = est.counts(state)
+        jmax = int(counts.max())
+        group = max(1, batch_size // max(m, 1))
+        for j0 in range(0, jmax, group):
+            js = range(j0, min(j0 + group, jmax))
+            acts = [np.nonzero(counts > j)[0] for j in js]
+            rows = np.concatenate(acts)
+            child = np.concatenate([np.full(len(a), j, np.int64) for a, j in zip(acts, js, strict=True)])
+            x = samples(rows, child)
+            start = 0
+            for a, j in zip(acts, js, strict=True):
+                est.push(state, j, x[start:start + len(a)], a)
+                start += len(a)
+        return est.finish(state, theta), state
