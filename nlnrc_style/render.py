@@ -3,22 +3,18 @@
 from __future__ import annotations
 
 import contextlib
-import dataclasses
-import functools
 import hashlib
 import json
 import os
-import re
 import threading
 import time
-from dataclasses import dataclass
 
 import yaml
 
 from . import __version__
 from .config_paths import BUILTIN_DIR, builtin_configs, resolve_config_path  # noqa: F401  (re-exported)
 from .errors import ConfigError
-from .integrators import PathTracer, RenderStats
+from .integrators import PathTracer, PathTreeIntegrator, RenderStats
 from .outputs import (
     OutputError,
     all_or_nothing,
@@ -31,102 +27,18 @@ from .outputs import (
     write_png,
     write_text,
 )
-from .run_config import RunConfig, is_run_config, parse_run_config, resolve_scene_ref
-from .scene_loader import apply_overrides, load_scene_dict, read_config_file, sensor_child
-from .tracing import EmbreeTracer
+from .resolved_run import (  # noqa: F401  (RenderOptions, apply_cli_overrides, run_sections re-exported)
+    RenderOptions,
+    ResolvedRun,
+    apply_cli_overrides,
+    resolve_run,
+    run_sections,
+)
 
 
 def config_hash(d: dict) -> str:
     """Stable short hash of a config dict."""
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-
-@dataclass
-class RenderOptions:
-    spp: int | None = None
-    seed: int | None = None
-    width: int | None = None
-    height: int | None = None
-    out: str | None = None
-    overrides: dict | None = None
-    threads: int | None = None
-    progress: bool = True
-    #: The ``--mode`` asked for (None: what the config implies).
-    mode: str | None = None
-
-
-# (option, nested object of the sensor, its field): what --spp / --width / --height set.
-_SIZE_FIELDS = (("spp", "sampler", "sample_count"), ("width", "film", "width"), ("height", "film", "height"))
-
-
-def _sensor_of(d: dict):
-    return next((v for v in d.values() if isinstance(v, dict) and v.get("type") in ("perspective", "thinlens")),
-                None)
-
-
-def _set_targets(d: dict, keys, sensor) -> dict[str, tuple[str, object]]:
-    """Which ``--set`` keys (already applied to the scene dict ``d``) gave the film's width /
-    height or the sampler's sample_count: ``{option: (dotted key of the field, value)}``. A key
-    may name the field itself or the film / sampler object that holds it."""
-    from .scene_loader import FILM_PLUGINS, SAMPLER_PLUGINS
-
-    types = {"film": FILM_PLUGINS, "sampler": SAMPLER_PLUGINS}
-    children = {kind: next((v for v in sensor.values() if isinstance(v, dict) and v.get("type") in t), None)
-                for kind, t in types.items()}
-    found = {}
-    for key in keys:
-        parts = [p for p in re.split(r"\.|\[(\d+)\]", key) if p]
-        chain = [d]
-        try:
-            for p in parts:
-                chain.append(chain[-1][int(p)] if isinstance(chain[-1], list) else chain[-1][p])
-        except (KeyError, IndexError, TypeError, ValueError):
-            continue
-        for opt, kind, field in _SIZE_FIELDS:
-            child = children[kind]
-            if child is None:
-                continue
-            if len(chain) >= 2 and chain[-2] is child and parts[-1] == field:
-                found[opt] = (key, chain[-1])
-            elif chain[-1] is child and field in child:
-                found[opt] = (f"{key}.{field}", child[field])
-    return found
-
-
-def apply_cli_overrides(d: dict, opts: RenderOptions, source: str, config: dict | None = None,
-                        applied=(), prefix: str = "", warnings: list | None = None) -> dict:
-    """Apply ``--set`` pairs, then the image size and samples, to a scene dict (in place).
-
-    Precedence, highest first: ``--spp`` / ``--width`` / ``--height``; ``--set`` on the scene;
-    ``config`` (a run config's ``render.spp/width/height``: ``{option: (value, from_set)}``,
-    ``from_set`` when a ``--set render.*`` gave it); the scene's own values. ``applied`` are
-    ``--set`` keys already applied to ``d`` (an inline scene's); ``prefix`` is how the user wrote
-    them (``scene.``). Each ``--set`` that loses adds a line to ``warnings``."""
-    apply_overrides(d, opts.overrides, source)
-    sensor = _sensor_of(d)
-    if sensor is None:
-        return d
-    targets = _set_targets(d, [*(opts.overrides or {}), *applied], sensor)
-    for opt, kind, field in _SIZE_FIELDS:
-        flag = getattr(opts, opt)
-        cfg_val, cfg_from_set = (config or {}).get(opt, (None, False))
-        lost = []  # (the --set that loses, to what)
-        if flag is not None:
-            value, winner = flag, f"--{opt} {flag}"
-            if opt in targets:
-                lost.append(f"{prefix}{targets[opt][0]}={targets[opt][1]}")
-        elif opt in targets:
-            value, winner = None, f"--set {prefix}{targets[opt][0]}={targets[opt][1]}"
-        else:
-            value, winner = cfg_val, None
-        if cfg_from_set and cfg_val is not None and winner is not None:
-            lost.append(f"render.{opt}={cfg_val}")
-        for what in lost:
-            if warnings is not None:
-                warnings.append(f"--set {what} is overridden by {winner}")
-        if value is not None:
-            sensor_child(sensor, kind)[field] = value
-    return d
 
 
 def default_out(config_path: str) -> str:
@@ -274,116 +186,20 @@ class _Expected:
             self.log(msg)
 
 
-class _PlainScene:
-    """The integrator factory of a bare scene (the plain path tracer). A bare scene is also a
-    run config without styles, which is what ``train`` and ``render --mode cached`` take: ``cfg``
-    and ``styleset`` give it, with the run-config sections (``training.*``, ``cached.*``, ...)
-    that ``--set`` gave (``run_overrides``)."""
-
-    def __init__(self, scene, scene_dict: dict, run_overrides: dict, path: str):
-        self.scene, self.scene_dict, self.run_overrides, self.path = scene, scene_dict, run_overrides, path
-
-    def __call__(self, sc, tr):
-        return PathTracer(sc, tr)
-
-    @functools.cached_property
-    def run_dict(self) -> dict:
-        return apply_overrides({"scene": self.scene_dict}, self.run_overrides, self.path, create=True)
-
-    @functools.cached_property
-    def cfg(self):
-
-        return parse_run_config(self.run_dict, self.path)
-
-    @functools.cached_property
-    def styleset(self):
-        from .styles.binding import StyleSet
-
-        return StyleSet(self.scene, {}, [], None)
-
-
-class _StyledRun:
-    """The integrator factory of a run config (the SRE path tree) with its parsed config
-    ``cfg`` and its ``styleset`` (what the cached side reads from it too)."""
-
-    def __init__(self, cfg, styleset, path: str):
-        self.cfg, self.styleset, self.path = cfg, styleset, path
-
-    def __call__(self, sc, tr):
-        from .integrators import PathTreeIntegrator
-
-        try:
-            return PathTreeIntegrator(sc, tr, self.styleset, self.cfg.exact)
-        except ConfigError as e:
-            raise e.with_source(self.path) from None
-
-
-def run_sections() -> set[str]:
-    """Top-level keys of a run config other than ``scene``: on a bare scene, ``--set`` keys that
-    start with one of these address its run config (as ``train`` reads them), not the scene."""
-
-    return set(RunConfig.model_fields) - {"scene"}
-
-
-def prepare(config: str, opts: RenderOptions):
-    """Resolve a config into (path, scene, integrator factory, resolved dicts, mode, seed).
-
-    A run config (top-level ``scene``) renders with the SRE path tree; a bare scene with the
-    plain path tracer (its factory also gives the scene as a run config without styles, see
-    :class:`_PlainScene`). ``--set`` keys address the run config; ``scene.*`` keys reach into a
-    scene referenced by path."""
-    from .styles import make_style
-    from .styles.binding import BindingSpec, StyleSet
-
-    path = resolve_config_path(config)
-    raw = read_config_file(path)
-    warnings: list[str] = []  # --set values that lose to a higher precedence (see apply_cli_overrides)
-    if not is_run_config(raw):
-        sections = run_sections()
-        over = opts.overrides or {}
-        run_over = {k: v for k, v in over.items() if re.split(r"[.\[]", k)[0] in sections}
-        sopts = dataclasses.replace(opts, overrides={k: v for k, v in over.items() if k not in run_over})
-        d = apply_cli_overrides(raw, sopts, path, warnings=warnings)
-        scene = load_scene_dict(d, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
-        scene.warnings[:0] = warnings
-        make = _PlainScene(scene, d, run_over, path)
-        resolved = {"run": make.run_dict, "scene": d} if run_over else {"scene": d}
-        return path, scene, make, resolved, "plain", opts.seed or 0
-    run_over, scene_over = {}, {}
-    for k, v in (opts.overrides or {}).items():
-        (scene_over if k.startswith("scene.") and not isinstance(raw.get("scene"), dict) else run_over)[k] = v
-    apply_overrides(raw, run_over, path, create=True)
-    cfg = parse_run_config(raw, path)
-    sd, scene_src, base_dir = resolve_scene_ref(cfg, path)
-    r = cfg.render
-    # render.spp/width/height are config values: --set on the scene beats them, flags beat both.
-    sopts = RenderOptions(spp=opts.spp, width=opts.width, height=opts.height,
-                          overrides={k[len("scene."):]: v for k, v in scene_over.items()})
-    inline = [k[len("scene."):] for k in run_over if k.startswith("scene.")]
-    sd = apply_cli_overrides(sd, sopts, scene_src, applied=inline, prefix="scene.", warnings=warnings,
-                             config={o: (getattr(r, o), f"render.{o}" in run_over) for o in ("spp", "width", "height")})
-    scene = load_scene_dict(sd, source=scene_src, base_dir=base_dir)
-    scene.warnings[:0] = warnings
-    if isinstance(raw.get("render"), dict):  # the resolved config renders as this run did
-        for o in ("spp", "width", "height"):
-            if raw["render"].get(o) is not None:
-                raw["render"][o] = getattr(scene, o)
+def integrator_of(run: ResolvedRun):
+    """The integrator of a ``plain`` or ``exact`` run: the plain path tracer or the SRE path tree
+    (with the run's tracer and styles)."""
+    if run.mode == "plain":
+        return PathTracer(run.scene, run.tracer)
     try:
-        styles = {name: make_style(sdict, f"styles.{name}", name) for name, sdict in cfg.styles.items()}
-        styleset = StyleSet(scene, styles, [BindingSpec(**b.model_dump()) for b in cfg.bindings],
-                            cfg.global_style, cfg.exact.stylize_emitters, source=path)
+        return PathTreeIntegrator(run.scene, run.tracer, run.styleset, run.cfg.exact)
     except ConfigError as e:
-        raise e.with_source(path) from None
-
-    seed = opts.seed if opts.seed is not None else r.seed
-    return path, scene, _StyledRun(cfg, styleset, path), {"run": raw, "scene": sd}, "exact", seed
+        raise e.with_source(run.path) from None
 
 
-def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=None) -> dict:
-    """Render a scene or run config end to end. Returns the report dict (also written to disk).
-
-    ``integrator_hook(scene, tracer, make, mode) -> (integrator, mode, extra_report)`` lets a
-    caller substitute the integrator (the cached render of ``training``)."""
+def resolve_render(config: str, opts: RenderOptions) -> ResolvedRun:
+    """Check the render flags (``--spp``, ``--width``, ``--height``, ``--threads``, ``--seed``,
+    ``--out``), then resolve ``config`` for a render (:func:`~nlnrc_style.resolved_run.resolve_run`)."""
     if opts.spp is not None and opts.spp < 1:
         raise ConfigError(f"must be >= 1, got {opts.spp}", "--spp")
     for k in ("width", "height"):
@@ -396,36 +212,36 @@ def render_config(config: str, opts: RenderOptions, log=print, integrator_hook=N
         raise ConfigError(f"must be >= 0, got {opts.seed}", "--seed")
     if opts.out is not None and not opts.out.endswith(".exr"):
         raise ConfigError(f"output must end in .exr, got {opts.out!r}", "--out")
+    return resolve_run(config, opts, "render")
+
+
+def render_config(run: str | ResolvedRun, opts: RenderOptions, log=print, integrator_hook=None) -> dict:
+    """Render a scene or run config end to end. Returns the report dict (also written to disk).
+
+    ``run`` is a config name or path (resolved here, :func:`resolve_render`) or a run resolved
+    already (the command line's, shared with the cached side). ``integrator_hook(run) ->
+    (integrator, extra_report)`` lets a caller substitute the integrator (the cached render of
+    ``training``); else :func:`integrator_of`."""
+    if not isinstance(run, ResolvedRun):
+        run = resolve_render(run, opts)
     t_load = time.perf_counter()
-    path, scene, make_integrator, resolved, mode, seed = prepare(config, opts)
-    if opts.mode == "exact" and mode == "plain":
-        scene.warnings.append("--mode exact on a scene without styles: rendered with the plain path tracer "
-                              "(the same image: nothing is styled)")
-    if integrator_hook is None and getattr(make_integrator, "run_overrides", None):
-        k = next(iter(make_integrator.run_overrides))
-        raise ConfigError("a run-config setting: a plain render of a scene does not read it (it goes with train "
-                          "and --mode cached, or in a run config)", k, "--set")
-    check_memory(scene.width, scene.height, scene.spp, mode if integrator_hook is None else "cached", opts.threads,
-                 path)
+    path, scene, mode, seed = run.path, run.scene, run.mode, run.seed
+    check_memory(scene.width, scene.height, scene.spp, mode, opts.threads, path)
     # The destination, before the work (no folder is made yet): a file where a folder is expected,
     # a read-only or missing file system fail here rather than after the render.
     if opts.out is not None:
         check_writable(os.path.dirname(opts.out) or ".", "--out")
     else:
         check_writable(os.path.join("runs", os.path.splitext(os.path.basename(path))[0]), None)
-    tracer = EmbreeTracer(scene, threads=opts.threads)
-    t_load = time.perf_counter() - t_load
-    d = resolved
+    run.tracer  # noqa: B018 - the BVH, built now (after the checks), timed as loading
+    t_load = run.load_seconds + time.perf_counter() - t_load
+    d = run.resolved
     spp = scene.spp
     total = scene.width * scene.height * spp
     for w in scene.warnings:
         log(f"warning: {w}")
     stats = RenderStats()
-    extra_report = {}
-    if integrator_hook is not None:
-        pt, mode, extra_report = integrator_hook(scene, tracer, make_integrator, mode)
-    else:
-        pt = make_integrator(scene, tracer)
+    pt, extra_report = integrator_hook(run) if integrator_hook is not None else (integrator_of(run), {})
     with compile_notice(log):  # before the bar: the bar would sit at 0 % while kernels compile
         t_warm = pt.warm_up()
     bar = None

@@ -83,10 +83,10 @@ def test_every_writer_goes_through_atomic_path(tmp_path, monkeypatch):
 def _cache():
     from cache.features import FeatureSpec
     from cache.model import NeuralRadianceCache
-    from nlnrc_style.render import RenderOptions, prepare
+    from nlnrc_style.resolved_run import RenderOptions, resolve_run
 
-    _, scene, make, *_ = prepare("cornell-box", RenderOptions(width=4, height=4))
-    return NeuralRadianceCache(FeatureSpec.for_scene(scene, make.styleset),
+    run = resolve_run("cornell-box", RenderOptions(width=4, height=4), "train")
+    return NeuralRadianceCache(FeatureSpec.for_scene(run.scene, run.styleset),
                                network={"otype": "FullyFusedMLP", "n_neurons": 8, "n_hidden_layers": 1})
 
 

@@ -6,13 +6,12 @@ import json
 
 import pytest
 
-from nlnrc_style.render import RenderOptions, prepare
+from nlnrc_style.resolved_run import RenderOptions, resolve_run
 from training.cli import main
 
 
 def _prep(config, **kw):
-    _, scene, *_ = prepare(config, RenderOptions(**kw))
-    return scene
+    return resolve_run(config, RenderOptions(**kw)).scene
 
 
 def _override_warnings(scene):
@@ -90,5 +89,5 @@ def test_flags_without_set_do_not_warn(flag):
 
 def test_resolved_run_config_records_the_size_rendered():
     opts = RenderOptions(overrides={"scene.sensor.film.width": 256})
-    _, s, _, resolved, _, _ = prepare("configs/hatching.yaml", opts)
+    resolved = resolve_run("configs/hatching.yaml", opts).resolved
     assert resolved["run"]["render"]["width"] == 256 and resolved["scene"]["sensor"]["film"]["width"] == 256

@@ -6,20 +6,21 @@ from cache.features import FeatureSpec
 from cache.model import load_checkpoint
 from nlnrc_style.integrators import CachedIntegrator
 
-from .config import parse_cached_side
-from .session import open_session
+from .session import Session
 
 
-def cached_hook(config: str, opts, checkpoint: str):
-    """An integrator hook for :func:`nlnrc_style.render.render_config`."""
-    s = open_session(config, opts)
+def cached_hook(session: Session, checkpoint: str):
+    """An integrator hook for :func:`nlnrc_style.render.render_config` of ``session.run``: the
+    cached render on the run's scene, tracer and styles (one scene, one BVH for both sides)."""
 
-    def hook(scene, tracer, make, mode):
-        side = parse_cached_side(make.cfg, s.path)
-        spec = FeatureSpec.for_scene(scene, make.styleset)
-        cache, st = load_checkpoint(checkpoint, spec, s.scene_hash, bfloat16=side.cached.bfloat16)
-        it = CachedIntegrator(scene, tracer, make.styleset, make.cfg.exact, cache, side.cached.gather)
-        return it, "cached", {"cached": {"checkpoint": checkpoint, "step": cache.step, "gather": side.cached.gather,
-                                         "feature_spec": spec.fields, "bfloat16": cache.bfloat16}}
+    def hook(run):
+        if run is not session.run:
+            raise ValueError("cached_hook: render_config was given another run than the session's")
+        side = session.side
+        spec = FeatureSpec.for_scene(run.scene, run.styleset)
+        cache, _ = load_checkpoint(checkpoint, spec, session.scene_hash, bfloat16=side.cached.bfloat16)
+        it = CachedIntegrator(run.scene, run.tracer, run.styleset, run.cfg.exact, cache, side.cached.gather)
+        return it, {"cached": {"checkpoint": checkpoint, "step": cache.step, "gather": side.cached.gather,
+                               "feature_spec": spec.fields, "bfloat16": cache.bfloat16}}
 
     return hook

@@ -70,21 +70,23 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _render(args) -> int:
-    from nlnrc_style.render import RenderOptions, render_config
+    from nlnrc_style.render import RenderOptions, render_config, resolve_render
 
     opts = RenderOptions(spp=args.spp, seed=args.seed, width=args.width, height=args.height, out=args.out,
                          overrides=_parse_set(args.set), threads=args.threads, progress=not args.no_progress,
                          mode=args.mode)
+    if args.mode == "cached" and args.checkpoint is None:
+        raise ConfigError("--mode cached needs --checkpoint CKPT (from nlnrc-style train)", "--checkpoint")
+    if args.mode != "cached" and args.checkpoint is not None:
+        raise ConfigError("--checkpoint goes with --mode cached", "--checkpoint")
+    run = resolve_render(args.config, opts)  # once: the cached side renders the same scene and BVH
     hook = None
     if args.mode == "cached":
-        if args.checkpoint is None:
-            raise ConfigError("--mode cached needs --checkpoint CKPT (from nlnrc-style train)", "--checkpoint")
         from .cached import cached_hook
+        from .session import open_session
 
-        hook = cached_hook(args.config, opts, args.checkpoint)
-    elif args.checkpoint is not None:
-        raise ConfigError("--checkpoint goes with --mode cached", "--checkpoint")
-    rep = render_config(args.config, opts, log=lambda m: print(m, file=sys.stderr), integrator_hook=hook)
+        hook = cached_hook(open_session(run), args.checkpoint)
+    rep = render_config(run, opts, log=lambda m: print(m, file=sys.stderr), integrator_hook=hook)
     o = rep["outputs"]
     print(f"wrote {o['exr']}, {o['png']}, {o['report']}")
     print(f"{rep['samples_done']} samples in {rep['timings_s']['render']:.2f} s "
@@ -139,7 +141,7 @@ def _train(args) -> int:
     if args.resume and not args.out:
         raise ConfigError("needs --out RUN_DIR, the run to continue", "--resume")
     s = open_session(args.config, RenderOptions(width=args.width, height=args.height,
-                                                overrides=_parse_set(args.set)))
+                                                overrides=_parse_set(args.set)), "train")
     tr = Trainer(s, None)  # before the run folder is made: a bad setting found here leaves no folder
     run_dir = tr.run_dir = _run_dir(args.config, args.out)
     if args.resume:
@@ -208,7 +210,7 @@ def _compare(args) -> int:
     from .session import open_session
 
     s = open_session(args.config, RenderOptions(width=args.width, height=args.height,
-                                                overrides=_parse_set(args.set)))
+                                                overrides=_parse_set(args.set)), "compare")
     run_dir = _run_dir(args.config, args.out)
     rep = run_compare(s, run_dir, progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))
     print(f"wrote {os.path.join(run_dir, 'report.json')}, {os.path.join(run_dir, 'report.html')}")

@@ -1,45 +1,54 @@
-"""A resolved run config: scene, styles, tracer, cached-side settings, hashes."""
+"""The cached side of a resolved run: its typed settings and the hash checkpoints are checked against."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from nlnrc_style.render import RenderOptions, config_hash, prepare
-from nlnrc_style.tracing import EmbreeTracer
+from nlnrc_style.render import config_hash
+from nlnrc_style.resolved_run import RenderOptions, ResolvedRun, resolve_run
 
 from .config import CachedSide, parse_cached_side
 
 
-@dataclass
+def _of_run(name: str) -> property:
+    """A read-only attribute of the session that is the run's attribute ``name``."""
+    return property(lambda self: getattr(self.run, name), doc=f"``run.{name}``")
+
+
+@dataclass(eq=False)
 class Session:
-    path: str
-    cfg: object  # RunConfig
+    """A :class:`~nlnrc_style.resolved_run.ResolvedRun` with the cached-side settings ``side`` and
+    ``scene_hash`` (what a checkpoint must match); the run's scene, tracer (one BVH), styles
+    and seed are those of ``run``."""
+
+    run: ResolvedRun
     side: CachedSide
-    scene: object
-    styleset: object
-    tracer: EmbreeTracer
-    resolved: dict
     scene_hash: str
-    seed: int
+
+    # What the trainer, the comparison and the cached render read from the run, passed on.
+    path = _of_run("path")
+    cfg = _of_run("cfg")
+    scene = _of_run("scene")
+    styleset = _of_run("styleset")
+    tracer = _of_run("tracer")
+    resolved = _of_run("resolved")
+    seed = _of_run("seed")
 
 
-def open_session(config: str, opts: RenderOptions | None = None) -> Session:
-    """Resolve a run config (a bare scene is rejected: the cache needs a run config)."""
-    opts = opts or RenderOptions()
-    # A bare scene is a run config without styles (the cache learns plain radiance): its factory
-    # (render._PlainScene) gives that config, with the run-config sections that --set addressed.
-    path, scene, make, resolved, mode, seed = prepare(config, opts)
-    if mode != "exact":
-        resolved = {"run": make.run_dict, "scene": resolved["scene"]}
-    cfg = make.cfg
-    side = parse_cached_side(cfg, path)
+def open_session(config: str | ResolvedRun, opts: RenderOptions | None = None, mode: str = "train") -> Session:
+    """The cached side of ``config``: a run resolved already (``render --mode cached`` resolves
+    it once for both sides), or a config name resolved here for ``mode`` (``train`` or
+    ``compare``). A bare scene is a run config without styles (the cache learns plain radiance),
+    with the run-config sections that ``--set`` addressed."""
+    run = config if isinstance(config, ResolvedRun) else resolve_run(config, opts or RenderOptions(), mode)
+    side = parse_cached_side(run.cfg, run.path)
+    cfg = run.cfg
     # The cache learns I(v) under these styles: the hash covers the scene (without the camera and
     # film, which I(v) does not depend on unless a style reads the pixel) and the style settings.
-    sd = resolved["scene"]
-    if "pixel" not in make.styleset.needs():
+    sd = run.scene_dict
+    if "pixel" not in run.styleset.needs():
         sd = {k: v for k, v in sd.items() if not (isinstance(v, dict) and v.get("type") in ("perspective", "thinlens"))}
     h = config_hash({"scene": sd, "styles": cfg.styles,
                      "bindings": [b.model_dump() for b in cfg.bindings], "global_style": cfg.global_style,
                      "stylize_emitters": cfg.exact.stylize_emitters})
-    return Session(path, cfg, side, scene, make.styleset, EmbreeTracer(scene, threads=opts.threads), resolved, h,
-                   seed)
+    return Session(run, side, h)
