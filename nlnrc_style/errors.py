@@ -42,6 +42,13 @@ class ConfigError(NlnrcError):
         return ConfigError(self.problem, self.key, self.source or source)
 
 
+class PrepassError(NlnrcError):
+    """A style's prepass failed (not bad input: the command line exits with ``status`` 1). The
+    message is one line naming the config file, the style and the error."""
+
+    status = 1
+
+
 def pydantic_error(e: ValidationError, key: str, model: type[BaseModel] | None = None) -> ConfigError:
     """The first pydantic error as a one-line ConfigError with the dotted path, the value and,
     for unknown keys, the allowed ones."""

@@ -221,7 +221,9 @@ def render_config(run: str | ResolvedRun, opts: RenderOptions, log=print, integr
     ``run`` is a config name or path (resolved here, :func:`resolve_render`) or a run resolved
     already (the command line's, shared with the cached side). ``integrator_hook(run) ->
     (integrator, extra_report)`` lets a caller substitute the integrator (the cached render of
-    ``training``); else :func:`integrator_of`."""
+    ``training``); else :func:`integrator_of`. The styles' prepasses run once, after the
+    integrator is made and before its kernels warm up (``timings_s.prepass`` in the report when
+    there is one)."""
     if not isinstance(run, ResolvedRun):
         run = resolve_render(run, opts)
     t_load = time.perf_counter()
@@ -242,6 +244,7 @@ def render_config(run: str | ResolvedRun, opts: RenderOptions, log=print, integr
         log(f"warning: {w}")
     stats = RenderStats()
     pt, extra_report = integrator_hook(run) if integrator_hook is not None else (integrator_of(run), {})
+    run.run_prepass()  # before the warm-up, which evaluates styles
     with compile_notice(log):  # before the bar: the bar would sit at 0 % while kernels compile
         t_warm = pt.warm_up()
     bar = None
@@ -285,7 +288,8 @@ def render_config(run: str | ResolvedRun, opts: RenderOptions, log=print, integr
         "width": scene.width, "height": scene.height, "mode": mode,
         "scene": scene.summary(), "warnings": scene.warnings,
         "interrupted": stats.interrupted, "samples_done": film.samples_done, "samples_requested": total,
-        "timings_s": {"load": t_load, "kernel_warm_up": t_warm, "render": wall, **s["timings_s"]},
+        "timings_s": {"load": t_load, **({} if run.prepass_seconds is None else {"prepass": run.prepass_seconds}),
+                      "kernel_warm_up": t_warm, "render": wall, **s["timings_s"]},
         "rays": s["rays"], "rays_total": rays,
         "rays_per_s": rays / wall if wall > 0 else 0.0,
         "samples_per_s": film.samples_done / wall if wall > 0 else 0.0,

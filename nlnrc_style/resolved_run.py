@@ -4,7 +4,7 @@
 and the command-line options and pass it down: it holds the config path, the validated run
 config, the scene dict as rendered, the loaded :class:`~nlnrc_style.scene.Scene` with its tracer
 (one BVH per command), the :class:`~nlnrc_style.styles.binding.StyleSet`, the seed, the mode and
-its tracer.
+the results of the styles' prepasses (run once, shared by every render of the command).
 
 Its own module so that ``render`` and ``training`` build on it without importing each other,
 and so that it imports ``run_config`` without ``run_config`` importing ``render``.
@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass, field
 
 from .config_paths import resolve_config_path
-from .errors import ConfigError
+from .errors import ConfigError, PrepassError
 from .run_config import RunConfig, is_run_config, parse_run_config, resolve_scene_ref
 from .scene import Scene
 from .scene_loader import apply_overrides, load_scene_dict, read_config_file, sensor_child
@@ -63,7 +63,10 @@ class ResolvedRun:
     bare : True when the config is a bare scene, not a run config
     run_overrides : on a bare scene, the ``--set`` keys that address its run config
     threads : tracing threads (``--threads``; None: the tracer's default)
-    load_seconds : wall time of resolving (reading the config, loading the scene)
+    load_seconds : wall time of resolving in seconds (reading the config, loading the scene)
+    prepass_results : ``{prepass key: result}`` once :meth:`run_prepass` has run (None before;
+        ``{}`` when no style declares a prepass)
+    prepass_seconds : wall time of all prepasses in seconds; None when no style declares one
     """
 
     path: str
@@ -78,6 +81,8 @@ class ResolvedRun:
     run_overrides: dict = field(default_factory=dict)
     threads: int | None = None
     load_seconds: float = 0.0
+    prepass_results: dict | None = field(default=None, init=False)
+    prepass_seconds: float | None = field(default=None, init=False)
 
     @functools.cached_property
     def tracer(self) -> EmbreeTracer:
@@ -93,6 +98,33 @@ class ResolvedRun:
         if self.bare and not self.run_overrides and self.mode in ("plain", "cached"):
             return {"scene": self.scene_dict}
         return {"run": self.run_dict, "scene": self.scene_dict}
+
+    def run_prepass(self) -> dict:
+        """Run every prepass the styles declare (:meth:`~nlnrc_style.styles.Style.prepass`), once
+        per run: later calls return the same results. Each result goes to the styles that share
+        its key (through the StyleSet). A prepass that raises fails in one line naming the file
+        and the style (:class:`~nlnrc_style.errors.PrepassError`, or its ``ConfigError``)."""
+        if self.prepass_results is not None:
+            return self.prepass_results
+        todo = self.styleset.prepasses()
+        results = {}
+        t0 = time.perf_counter()
+        for key, (pp, idx) in todo.items():
+            who = ", ".join(f"styles.{self.styleset.names[k]}" for k in idx)
+            try:
+                results[key] = pp.run(self.scene, self.tracer, self.seed)
+            except ConfigError as e:
+                raise ConfigError(e.problem, e.key or who, e.source or self.path) from e
+            except Exception as e:  # any failure of the style's code, said in one line
+                name = self.styleset.styles[idx[0]].name
+                why = " ".join(str(e).split()) or "(no message)"
+                raise PrepassError(f"{self.path}: {who}: the prepass of style type {name!r} failed: "
+                                   f"{type(e).__name__}: {why}") from e
+        self.styleset.bind_prepass(results)
+        self.prepass_results = results
+        if todo:
+            self.prepass_seconds = time.perf_counter() - t0
+        return results
 
 
 # (option, nested object of the sensor, its field): what --spp / --width / --height set.

@@ -113,18 +113,29 @@ def tune_malloc() -> None:
         pass
 
 
-def _run_dir(config: str, out: str | None) -> str:
+def _check_run_dir(config: str, out: str | None) -> None:
+    """The run directory can be written (before the work, not after it); nothing is made."""
     import os
 
-    from nlnrc_style.outputs import check_writable, new_run_dir
+    from nlnrc_style.outputs import check_writable
 
     if out:
         if os.path.exists(out) and not os.path.isdir(out):
             raise ConfigError("exists and is not a directory (the run directory)", "--out", out)
-        check_writable(out, "--out")  # before the work, not after it
+        check_writable(out, "--out")
+    else:
+        check_writable(os.path.join("runs", os.path.splitext(os.path.basename(config))[0]), None)
+
+
+def _run_dir(config: str, out: str | None) -> str:
+    """``--out``, else a new folder ``runs/<config>/<timestamp>`` (checked by :func:`_check_run_dir`)."""
+    import os
+
+    from nlnrc_style.outputs import new_run_dir
+
+    if out:
         return out
     stem = os.path.splitext(os.path.basename(config))[0]
-    check_writable(os.path.join("runs", stem), None)
     return new_run_dir(os.path.join("runs", stem))  # exclusive: parallel runs get their own folders
 
 
@@ -143,17 +154,20 @@ def _train(args) -> int:
     s = open_session(args.config, RenderOptions(width=args.width, height=args.height,
                                                 overrides=_parse_set(args.set)), "train")
     tr = Trainer(s, None)  # before the run folder is made: a bad setting found here leaves no folder
-    run_dir = tr.run_dir = _run_dir(args.config, args.out)
+    _check_run_dir(args.config, args.out)
     if args.resume:
+        tr.run_dir = args.out
         ck = tr.resume()
         if ck is None:
-            raise ConfigError(f"no checkpoint to resume in {run_dir}/checkpoints", "--resume")
+            raise ConfigError(f"no checkpoint to resume in {args.out}/checkpoints", "--resume")
         print(f"resumed from {ck} (iteration {tr.iteration})", file=sys.stderr)
         target = s.side.training.iterations
         if tr.iteration >= target:
             print(f"nothing to train: the run is at iteration {tr.iteration} and training.iterations is {target} "
                   f"(set training.iterations above {tr.iteration} to continue); nothing written", file=sys.stderr)
             return 0
+    s.run.run_prepass()  # before a new run folder is made: a failing prepass leaves none
+    run_dir = tr.run_dir = _run_dir(args.config, args.out)
     print(f"cache inputs: {tr.cache.spec.fields} (width {tr.cache.spec.width})", file=sys.stderr)
     import yaml
 
@@ -166,10 +180,11 @@ def _train(args) -> int:
             write_text(os.path.join(tr.run_dir, "config.yaml"),
                        yaml.safe_dump({**s.resolved["run"], "scene": s.resolved["scene"]}, sort_keys=False))
             last = tr.history[-1]
+            prepass = {} if s.run.prepass_seconds is None else {"timings_s": {"prepass": s.run.prepass_seconds}}
             write_json(os.path.join(tr.run_dir, "report.json"), {
                 "config": s.path, "scene_hash": s.scene_hash, "feature_spec": tr.cache.spec.to_dict(),
                 "iterations": tr.iteration, "steps": tr.cache.step, "final_loss": last["loss"],
-                "train_seconds": tr.train_seconds, "checkpoint": ck, "history": tr.history})
+                "train_seconds": tr.train_seconds, **prepass, "checkpoint": ck, "history": tr.history})
         return ck, last
 
     from nlnrc_style.render import COMPILE_NOTICE, kernel_cache_is_cold
@@ -211,6 +226,8 @@ def _compare(args) -> int:
 
     s = open_session(args.config, RenderOptions(width=args.width, height=args.height,
                                                 overrides=_parse_set(args.set)), "compare")
+    _check_run_dir(args.config, args.out)
+    s.run.run_prepass()  # before the run folder is made: a failing prepass leaves none
     run_dir = _run_dir(args.config, args.out)
     rep = run_compare(s, run_dir, progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))
     print(f"wrote {os.path.join(run_dir, 'report.json')}, {os.path.join(run_dir, 'report.html')}")

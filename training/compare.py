@@ -36,7 +36,10 @@ def _render(integrator, spp, seed):
 
 
 def run_compare(session: Session, run_dir: str, progress: bool = True, log=print) -> dict:
+    """Reference, exact and cached renders of ``session``'s run into ``run_dir``; returns the report.
+    The styles' prepasses run once (if they have not yet) and every render shares their results."""
     sc, ss, cfg, side = session.scene, session.styleset, session.cfg, session.side
+    session.run.run_prepass()
     cmp = side.compare
     os.makedirs(run_dir, exist_ok=True)
     entries = []
@@ -101,8 +104,10 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
             if ex is not None:
                 log(f"cached {e['iterations']:>4} it at {e['seconds']:.1f} s: "
                     f"{e['ratio_to_exact']:.3f} x exact's error at equal time")
+    prepass = session.run.prepass_seconds
     report = {"config": session.path, "scene_hash": session.scene_hash, "width": sc.width, "height": sc.height,
-              "reference": ref_info, "entries": [{k: v for k, v in e.items() if k != "_img"} for e in entries],
+              **({} if prepass is None else {"timings_s": {"prepass": prepass}}), "reference": ref_info,
+              "entries": [{k: v for k, v in e.items() if k != "_img"} for e in entries],
               "conventions": conventions(session),
               "crossover_seconds": crossover(entries), "quarter_error_seconds": crossover(entries, 0.25),
               "by_exact_setting": {str(list(ns)): {"crossover_seconds": crossover(entries, 1.0, ns),

@@ -19,7 +19,7 @@ def _of_run(name: str) -> property:
 class Session:
     """A :class:`~nlnrc_style.resolved_run.ResolvedRun` with the cached-side settings ``side`` and
     ``scene_hash`` (what a checkpoint must match); the run's scene, tracer (one BVH), styles
-    and seed are those of ``run``."""
+    (with their prepass results) and seed are those of ``run``."""
 
     run: ResolvedRun
     side: CachedSide

@@ -98,7 +98,9 @@ class Trainer:
 
     # -- training -------------------------------------------------------------------------------
     def iterate(self) -> dict:
-        """One training iteration; returns its log row."""
+        """One training iteration; returns its log row. The run's prepasses run first if they
+        have not (once per run: the cached and exact renders of the run share their results)."""
+        self.s.run.run_prepass()
         t = self.s.side.training
         t0 = time.perf_counter()
         tp = self.sampler.training_paths(t.paths_per_iter, t.seed, self.iteration)
@@ -129,6 +131,7 @@ class Trainer:
         """Train until ``iterations`` (default: the config's) are done, checkpointing every K."""
         t = self.s.side.training
         target = iterations if iterations is not None else t.iterations
+        self.s.run.run_prepass()  # before the loop: Ctrl-C here saves no checkpoint
         bar = None
         if progress:  # a bar on a terminal, a few plain lines in a log
             bar = progress_bar(total=target, desc="train", unit="it", initial=self.iteration)

@@ -17,6 +17,8 @@ which the polynomial and power-series estimators fit. The common parameter ``ind
 
 from __future__ import annotations
 
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -102,8 +104,29 @@ def style_types() -> list[str]:
     return sorted(_REGISTRY)
 
 
+_NOT_RUN = object()  # Style._prepass_result before its prepass has run
+
+
+@dataclass(frozen=True)
+class Prepass:
+    """A computation a style needs once per run, before any path is traced (tone's anchor cache).
+
+    key : hashable
+        Styles whose prepasses have equal keys share one run of ``run`` and its result; include
+        the parameters the result depends on.
+    run : ``(scene, tracer, seed) -> result``
+        ``scene`` the loaded :class:`~nlnrc_style.scene.Scene` (camera and film included),
+        ``tracer`` its :class:`~nlnrc_style.tracing.EmbreeTracer`, ``seed`` the run's seed (int);
+        the result is any object, read by the style as :attr:`Style.prepass_result`.
+    """
+
+    key: Hashable
+    run: Callable[[Any, Any, int], Any]
+
+
 class Style:
-    """Base class: subclasses set ``name``, ``citation``, ``Params``, ``needs`` and :meth:`apply`."""
+    """Base class: subclasses set ``name``, ``citation``, ``Params``, ``needs`` and :meth:`apply`,
+    and may declare a :meth:`prepass`."""
 
     name: ClassVar[str] = ""
     citation: ClassVar[str] = ""
@@ -112,10 +135,33 @@ class Style:
     channelwise: ClassVar[bool] = False
     #: True for the identity: vertices styled with it do not branch (cost nothing extra).
     is_identity: ClassVar[bool] = False
+    _prepass_result: Any = _NOT_RUN  # set per instance by bind_prepass
 
     def __init__(self, params: StyleParams, label: str = ""):
         self.p = params
         self.label = label or self.name
+
+    def prepass(self) -> Prepass | None:
+        """The prepass this style needs, or None (the default: no prepass).
+
+        Every declared prepass runs once per render, training run or compare
+        (:meth:`nlnrc_style.resolved_run.ResolvedRun.run_prepass`), before any path is traced, and
+        its result is shared by every render of the run (exact, training, cached, reference); the
+        :class:`~nlnrc_style.styles.binding.StyleSet` hands it to the style, which reads it as
+        :attr:`prepass_result` when it is evaluated."""
+        return None
+
+    @property
+    def prepass_result(self) -> Any:
+        """The result of :meth:`prepass` for the run being rendered."""
+        if self._prepass_result is _NOT_RUN:
+            raise RuntimeError(f"style {self.label!r} ({self.name}): its prepass has not run "
+                               "(ResolvedRun.run_prepass runs it before the first render)")
+        return self._prepass_result
+
+    def bind_prepass(self, result: Any) -> None:
+        """Hand the style its prepass result (:meth:`StyleSet.bind_prepass` does)."""
+        self._prepass_result = result
 
     def required_fields(self) -> frozenset[str]:
         extra = {"depth"} if self.p.indirect_scale != 1.0 else set()

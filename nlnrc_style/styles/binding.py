@@ -9,12 +9,14 @@ the path-state flags that a binding writes for the *later* vertices of its branc
 
 from __future__ import annotations
 
+from collections.abc import Hashable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..errors import ConfigError
-from .base import Style
+from .base import Prepass, Style
 
 NO_OVERRIDE = -2
 UNSTYLED = -1
@@ -111,6 +113,23 @@ class StyleSet:
         return bool(np.any(self.mat_style >= 0) or np.any(self.shape_style >= 0) or self.global_style >= 0
                     or np.any(self.mat_switch[self.mat_act == ACT_SWITCH] >= 0)
                     or np.any(self.shape_switch[self.shape_act == ACT_SWITCH] >= 0))
+
+    def prepasses(self) -> dict[Hashable, tuple[Prepass, list[int]]]:
+        """The prepasses the styles declare (:meth:`Style.prepass`), by key, each with the indices
+        of the styles that share it; empty when no style has one."""
+        out: dict[Hashable, tuple[Prepass, list[int]]] = {}
+        for k, s in enumerate(self.styles):
+            pp = s.prepass()
+            if pp is not None:
+                out.setdefault(pp.key, (pp, []))[1].append(k)
+        return out
+
+    def bind_prepass(self, results: dict[Hashable, Any]) -> None:
+        """Hand each style with a prepass its result (``results`` by prepass key); the style reads
+        it as :attr:`Style.prepass_result` when it is evaluated, so the integrators need nothing."""
+        for key, (_, idx) in self.prepasses().items():
+            for k in idx:
+                self.styles[k].bind_prepass(results[key])
 
     def needs(self) -> frozenset[str]:
         out: set[str] = set()
