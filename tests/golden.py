@@ -42,7 +42,7 @@ class FakeCache:
 
 
 def _prepare(config, overrides=None):
-    from nlnrc_style.render import RenderOptions, prepare
+    from nlnrc_style.render import RenderOptions, resolve_run
 
     opts = RenderOptions(spp=SPP, seed=SEED, overrides=dict(overrides or {}), **SIZE)
     if isinstance(config, dict):
@@ -54,10 +54,10 @@ def _prepare(config, overrides=None):
         with os.fdopen(fd, "w") as f:
             yaml.safe_dump(config, f)
         try:
-            return prepare(path, opts)
+            return resolve_run(path, opts)
         finally:
             os.unlink(path)
-    return prepare(config, opts)
+    return resolve_run(config, opts)
 
 
 def _film(integ, spp=SPP, seed=SEED) -> dict[str, np.ndarray]:
@@ -73,36 +73,32 @@ def _cfg(name):
 
 
 def plain(config):
-    from nlnrc_style.tracing import EmbreeTracer
+    from nlnrc_style.render import integrator_of
 
-    path, scene, make, *_ = _prepare(config)
-    return _film(make(scene, EmbreeTracer(scene)))
+    return _film(integrator_of(_prepare(config)))
 
 
 def exact(config, overrides=None, fuse=True):
-    from nlnrc_style.tracing import EmbreeTracer
+    from nlnrc_style.render import integrator_of
 
-    path, scene, make, *_ = _prepare(config, overrides)
-    integ = make(scene, EmbreeTracer(scene))
+    integ = integrator_of(_prepare(config, overrides))
     integ.fuse_plain_children = fuse
     return _film(integ)
 
 
 def cached(config, gather, overrides=None):
     from nlnrc_style.integrators import CachedIntegrator
-    from nlnrc_style.tracing import EmbreeTracer
 
-    path, scene, make, *_ = _prepare(config, overrides)
-    integ = CachedIntegrator(scene, EmbreeTracer(scene), make.styleset, make.cfg.exact, FakeCache(), gather=gather)
+    run = _prepare(config, overrides)
+    integ = CachedIntegrator(run.scene, run.tracer, run.styleset, run.cfg.exact, FakeCache(), gather=gather)
     return _film(integ)
 
 
 def training(config, td_lambda=0.0):
     from nlnrc_style.integrators import NRCSampler
-    from nlnrc_style.tracing import EmbreeTracer
 
-    path, scene, make, *_ = _prepare(config)
-    s = NRCSampler(scene, EmbreeTracer(scene), make.styleset, make.cfg.exact)
+    run = _prepare(config)
+    s = NRCSampler(run.scene, run.tracer, run.styleset, run.cfg.exact)
     tp = s.training_paths(512, SEED, 3)
     pred = FakeCache().query(tp.records)
     T = s.targets(tp, pred, td_lambda)

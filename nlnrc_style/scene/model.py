@@ -11,9 +11,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..kernels.bundles import Geo, Lights, Materials
 from .camera import Camera
 from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
-from ..kernels.bundles import Geo, Lights, Materials
 
 if TYPE_CHECKING:  # only an annotation; bsdfs imports scene.params, so a run-time import would be a cycle
     from ..bsdfs import BSDFKind
