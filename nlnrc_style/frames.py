@@ -82,3 +82,20 @@ class Frame:
 def reflect(wo: np.ndarray) -> np.ndarray:
     """Mirror reflection about local +z of local directions (n, 3)."""
     return np.stack([-wo[:, 0], -wo[:, 1], wo[:, 2]], axis=-1)
+
+
+def half_vector(wo: np.ndarray, wi: np.ndarray, eta: np.ndarray, lobe: np.ndarray) -> np.ndarray:
+    """Microfacet normals (n, 3) of sampled BSDF events in the local shading frame (z = normal),
+    from the event the sample reported (kernels.bsdf_kernels.LOBE_*, exported by the path
+    engine): wo, wi (n, 3) unit directions to the viewer and to the next vertex, eta (n,) the
+    event's relative IOR (the IOR on wi's side over wo's).
+
+    Reflection: normalize(wo + wi); transmission: the generalised half-vector
+    normalize(wo + eta wi); both turned to the normal's side (z >= 0). A delta event gives the
+    shading normal itself. Diffuse events have no microfacet: their rows are normalize(wo + wi)."""
+    from .kernels.bsdf_kernels import LOBE_DELTA_T, LOBE_GLOSSY_T
+
+    t = (lobe == LOBE_GLOSSY_T) | (lobe == LOBE_DELTA_T)
+    h = wo + np.where(t, eta, 1.0)[:, None] * wi
+    h = h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-300)
+    return np.where(h[:, 2:3] < 0.0, -h, h)

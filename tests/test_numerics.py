@@ -97,15 +97,15 @@ def test_rays_starting_on_edges_and_vertices_escape_a_convex_shape(rng):
 def test_non_finite_samples_are_caught_and_counted(cornell_dict, monkeypatch):
     s = cornell(cornell_dict, width=4, height=4, spp=2)
     pt = PathTracer(s, EmbreeTracer(s))
-    orig = pt._trace_part
+    orig = pt.plain.trace_part
 
-    def poisoned(*args, **kw):
-        rows = args[4].copy()  # idx: the part's rows of L (compacted in place while tracing)
-        out = orig(*args, **kw)
-        args[11][rows[::5]] = np.nan  # L
+    def poisoned(paths, m, tmax32, L, *args, **kw):
+        rows = paths.idx[:m].copy()  # the part's rows of L (compacted in place while tracing)
+        out = orig(paths, m, tmax32, L, *args, **kw)
+        L[rows[::5]] = np.nan
         return out
 
-    monkeypatch.setattr(pt, "_trace_part", poisoned)
+    monkeypatch.setattr(pt.plain, "trace_part", poisoned)
     st = RenderStats()
     img = pt.render(2, 0, stats=st).images()
     assert st.nan_caught == len(range(0, 32, 5))

@@ -14,10 +14,12 @@ def th(n, **f):
 def test_every_style_cites_its_source_and_returns_rgb():
     I = np.random.default_rng(0).random((7, 3)) * 1.5
     t = th(7, position=np.random.default_rng(1).random((7, 3)), depth=np.zeros(7, int))
-    library = [n for n in style_types() if n not in ("probe_all", "probe_depth")]  # test probes excluded
+    # The library's styles: test modules register probes of their own.
+    made = {n: make_style({"type": n}, "styles.x") for n in style_types()}
+    library = [n for n, s in made.items() if type(s).__module__.startswith("nlnrc_style.")]
     assert len(library) >= 12
     for name in library:
-        s = make_style({"type": name}, "styles.x")
+        s = made[name]
         assert s.citation, name
         out = s(I, t)
         assert out.shape == (7, 3) and np.all(np.isfinite(out)), name

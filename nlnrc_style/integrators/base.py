@@ -148,7 +148,9 @@ def camera_rays(sc, flat: np.ndarray, spp: int, seed: int, stats: RenderStats, o
     ``offset`` (n, 2), in pixels, moves each sample's image position while keeping its own lens
     sample and key (the auxiliary rays of feature lines); None is no offset."""
     cam = sc.camera
-    off = np.zeros((0, 2)) if offset is None else np.ascontiguousarray(offset, np.float64)
+    off = np.zeros((len(flat), 2)) if offset is None else np.ascontiguousarray(offset, np.float64)
+    if off.shape != (len(flat), 2):
+        raise ValueError(f"camera offset: expected shape ({len(flat)}, 2), got {off.shape}")
     with Timer(stats, "camera"):
         return K.camera_rays(flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R,
                              cam.origin, cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance, off)

@@ -70,6 +70,8 @@ class TrainingPaths:
     beta_next: np.ndarray
     style: np.ndarray
     stats: dict = field(default_factory=dict)
+    #: (n, 3) what next vertices that a vertex test ended return, beta included (0 elsewhere).
+    fixed: np.ndarray | None = None
 
 
 class NRCSampler:
@@ -124,7 +126,7 @@ class NRCSampler:
         # Row of each live path's previous vertex in the output, -1 at the camera.
         prev_row = np.full(n_paths, -1, np.int64)
         parts, les, wbs, dirs, styles = [], [], [], [], []
-        nxt_parts, esc_parts, bnext_parts = [], [], []
+        nxt_parts, esc_parts, bnext_parts, fixed_parts = [], [], [], []
         base = 0
         while len(batch) and batch.depth < max_depth:
             depth = batch.depth
@@ -140,6 +142,17 @@ class NRCSampler:
                 esc_parts.append((prev_row[esc[0]][has_prev], esc[1][has_prev]))
             if self.blocks is not None:
                 self.blocks.at_vertices(batch, hit, v)
+            if ss.tests and len(hit):
+                ended = styling.run_tests(batch, v, hit, batch.state.flags)
+                if ended is not None:
+                    # A vertex a test ended is no training sample: what it returns goes to its
+                    # parent's target directly.
+                    e, radiance, scale = ended
+                    has_prev = prev_row[e] >= 0
+                    fixed_parts.append((prev_row[e][has_prev], (batch.beta[e] * radiance)[has_prev]))
+                    hit = hit[~np.isin(hit, e)]
+                    if scale is not None:
+                        batch.beta = batch.beta * scale
             rows = base + np.arange(len(hit))
             # Link the previous vertices to these.
             has_prev = prev_row[hit] >= 0
@@ -155,9 +168,12 @@ class NRCSampler:
                 flags[hit] = ss.update_flags(v.mat[hit], v.shape[hit], flags[hit])
             D = np.zeros((len(batch), 3))
             last = depth + 1 >= max_depth
+            # The vertices that go on (a vertex test may have ended some).
+            live = v.mat if len(hit) == np.count_nonzero(v.mat >= 0) else np.where(np.isin(
+                np.arange(len(batch)), hit), v.mat, -1)
             if not last:
                 ones = np.ones((len(batch), 3))
-                step.light(batch, v, v.mat, ones, D, np.arange(len(batch)))
+                step.light(batch, v, live, ones, D, np.arange(len(batch)))
             dirs.append(D[hit])
             if last:
                 base += len(hit)
@@ -165,7 +181,7 @@ class NRCSampler:
             # Next iteration: the live paths, whose previous vertex is this one.
             row_of = np.full(len(batch), -1, np.int64)
             row_of[hit] = rows
-            batch = step.scatter(batch, v, v.mat, np.ones((len(batch), 3)), rr and depth + 1 >= integ.rr_depth,
+            batch = step.scatter(batch, v, live, np.ones((len(batch), 3)), rr and depth + 1 >= integ.rr_depth,
                                  slot=row_of)
             prev_row = batch.slot
             base += len(hit)
@@ -179,9 +195,12 @@ class NRCSampler:
         for src, e in esc_parts:
             escaped[src] += e
             # The escaped bounce's weight is already in e.
+        fixed = np.zeros((total, 3))
+        for src, f in fixed_parts:
+            np.add.at(fixed, src, f)
         records = VertexRecords.concat(parts) if parts else None
         return TrainingPaths(records, np.concatenate(les), np.concatenate(wbs), np.concatenate(dirs), escaped, nxt,
-                             beta_next, np.concatenate(styles), {"rays": dict(st.rays), "vertices": total})
+                             beta_next, np.concatenate(styles), {"rays": dict(st.rays), "vertices": total}, fixed)
 
     def targets(self, tp: TrainingPaths, predicted: np.ndarray, td_lambda: float = 0.0) -> np.ndarray:
         """Training targets T_i (n, 3) from the cache's predictions at every vertex.
@@ -196,6 +215,8 @@ class NRCSampler:
         G = self.styling.apply(tp.style, np.maximum(predicted, 0.0), tp.records)
         g_le = self.styling.cv_emission(tp.style, tp.le, tp.records)
         T = tp.le + tp.direct + tp.escaped
+        if tp.fixed is not None:
+            T = T + tp.fixed
         has = tp.nxt >= 0
         if td_lambda <= 0.0:
             cont = G - (1.0 - tp.w_bsdf)[:, None] * g_le  # what v contributes to its parent
@@ -280,6 +301,16 @@ class CachedIntegrator(Integrator):
         if self.blocks is not None:
             self.blocks.at_vertices(batch, hit, v)
         state = batch.state
+        scale = None
+        if self.styleset.tests:
+            ended = self.styling.run_tests(batch, v, hit, state.flags)
+            if ended is not None:
+                # A path a vertex test ended returns its colour (the chain's throughput up to here
+                # is the caller's); a scale applies to all the vertex returns.
+                e, out[ended[0]], scale = ended
+                hit = hit[~np.isin(hit, e)]
+                if not len(hit):
+                    return out
         rec = cache_records(self.styling, v, hit, state)
         style = self.styling.resolve(v.mat[hit], v.shape[hit], depth, rec.flags)
         if state.flags is not None and self.styleset.any_flags:
@@ -310,7 +341,7 @@ class CachedIntegrator(Integrator):
         if np.any(em):
             g_le = self.cv_emission(style, v.le[hit], rec)
             L_hit[em] -= (1.0 - v.w_b[hit][em])[:, None] * g_le[em]
-        out[hit] = L_hit
+        out[hit] = L_hit if scale is None else L_hit * scale[hit]
         return out
 
     def _smooth_styled(self, k, batch, v, sel, rec) -> np.ndarray:
@@ -358,6 +389,13 @@ class CachedIntegrator(Integrator):
             if esc is not None:
                 x[nxt.slot[esc[0]]] += esc[1]
             h = np.nonzero(v2.mat >= 0)[0]
+            scale = None
+            if self.styleset.tests and len(h):
+                ended = self.styling.run_tests(nxt, v2, h, nxt.state.flags)
+                if ended is not None:
+                    e, radiance, scale = ended
+                    x[nxt.slot[e]] += nxt.beta[e] * radiance
+                    h = h[~np.isin(h, e)]
             if len(h):
                 # The path state already holds what the gather vertex wrote.
                 rec = cache_records(self.styling, v2, h, nxt.state)
@@ -370,5 +408,5 @@ class CachedIntegrator(Integrator):
                 if np.any(em):
                     g_le = self.cv_emission(style, v2.le[h], rec)
                     G[em] -= (1.0 - v2.w_b[h][em])[:, None] * g_le[em]
-                x[nxt.slot[h]] += nxt.beta[h] * G
+                x[nxt.slot[h]] += nxt.beta[h] * (G if scale is None else G * scale[h])
         return x.reshape(K_, m, 3).mean(axis=0)

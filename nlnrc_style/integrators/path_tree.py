@@ -141,6 +141,15 @@ class PathTreeIntegrator(Integrator):
                     value[batch.slot[esc[0]]] += esc[1]
                 if self.blocks is not None:
                     self.blocks.at_vertices(batch, hi, v)
+                ended = styling.run_tests(batch, v, hi, batch.state.flags) if ss.tests else None
+                if ended is not None:
+                    # Paths a vertex test ended return its colour; the vertex neither emits, nor
+                    # branches, nor goes on. A scale applies to all the vertex adds.
+                    e, radiance, scale = ended
+                    value[batch.slot[e]] += batch.beta[e] * radiance
+                    hit[e] = False
+                    if scale is not None:
+                        batch.beta = batch.beta * scale
                 sid = np.full(len(batch), -1, np.int64)
                 if styling.may_style(batch.state):
                     flags = batch.state.flags
@@ -150,7 +159,7 @@ class PathTreeIntegrator(Integrator):
                             sid[sid == k] = -1
                 styled = np.nonzero(sid >= 0)[0]
                 # Emission of unstyled vertices (only emitter hits carry any).
-                plain_em = np.nonzero((v.emit >= 0) & (sid < 0))[0]
+                plain_em = np.nonzero((v.emit >= 0) & (sid < 0) & hit)[0]
                 value[batch.slot[plain_em]] += batch.beta[plain_em] * (v.w_b[plain_em, None] * v.le[plain_em])
 
             # Path state written here holds for the later vertices (children included); theta sees
@@ -166,7 +175,7 @@ class PathTreeIntegrator(Integrator):
                 value[batch.slot[styled]] += batch.beta[styled] * Ls
             if depth + 1 >= max_depth:
                 break
-            mat_c = v.mat.copy()
+            mat_c = np.where(hit, v.mat, -1)
             mat_c[styled] = -1  # styled vertices were handled by their children
             step.light(batch, v, mat_c, batch.beta, value, batch.slot)
             batch = step.scatter(batch, v, mat_c, batch.beta, depth + 1 >= integ.rr_depth)

@@ -17,6 +17,7 @@ import numpy as np
 from ..kernels import path_kernels as K
 from ..kernels.bundles import PathArrays, aovs
 from .base import PART, Integrator, merge_stats
+from .batch import NO_BLOCK, PathBatch, PathState
 from .plain_paths import PlainPaths
 from .stats import RenderStats, Timer
 
@@ -90,9 +91,18 @@ class PathTracer(Integrator):
         L = np.zeros((m, 3))
         aov = aovs(m)
         pst = RenderStats()
-        o, d, o32, d32, t32, key = self.camera_rays(flat, spp, seed, pst)
+        rays = self.camera_rays(flat, spp, seed, pst)
+        o, d, o32, d32, t32, key = rays
+        ref = np.full(m, NO_BLOCK, np.int64)
+        if self.blocks is not None:
+            # Per-path blocks start at the camera; the fused route carries their references.
+            with self.plain.lock:
+                b = PathBatch.start(rays, PathState(), root=flat)
+                self.blocks.start(b)
+                ref = b.ref
+        # Tree root = the film sample.
         paths = PathArrays(d, o32, d32, np.ones((m, 3)), np.ones(m), np.ones(m), np.ones(m, bool), key, np.arange(m),
-                           np.zeros(m, np.int64), np.full(m, -1, np.int64))
+                           np.array(flat, np.int64), ref)  # a copy: compacted in place
         st = self.plain.trace_part(paths, m, t32, L, aov, 0, None, pst)
         return (L, *aov), K.zero_non_finite(L), st
 

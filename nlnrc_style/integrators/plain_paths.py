@@ -24,7 +24,7 @@ class PlainPaths:
 
     def __init__(self, owner):
         self.owner = owner
-        self._lock = threading.Lock()
+        self.lock = threading.Lock()
 
     def trace(self, batch, L: np.ndarray, aov: Aovs | None = None, counts: np.ndarray | None = None) -> None:
         """Trace the paths of ``batch`` (:class:`~.batch.PathBatch`, not modified) to their end,
@@ -68,7 +68,7 @@ class PlainPaths:
                 hits = tracer.intersect_raw(paths.o32[:m], paths.d32[:m], tmax32)
                 st.rays["camera" if depth == 0 else "bounce"] += m
             if counts is not None:
-                with self._lock:
+                with self.lock:
                     K.count_into(counts, paths.root[:m][hits.geom >= 0])
 
             # One fused stage per vertex: interaction, emission (MIS-weighted), light sampling and
@@ -93,7 +93,7 @@ class PlainPaths:
             tmax32 = None
             depth += 1
             if blocks is not None and m:
-                with self._lock:
+                with self.lock:
                     blocks.observe("plain", paths.ref[:m], paths.root[:m], depth)
         return st.timings, st.rays, st.vertices
 
@@ -134,7 +134,7 @@ class PlainPaths:
             if n_alive:
                 blocks = getattr(owner, "blocks", None)
                 if blocks is not None:
-                    with self._lock:
+                    with self.lock:
                         blocks.observe("plain_children", paths.ref[:n_alive], paths.root[:n_alive], depth + 1)
                 self.trace_part(paths, n_alive, None, xp, sinks, depth + 1, counts, st, write_aov=False)
             return st.timings, st.rays, st.vertices

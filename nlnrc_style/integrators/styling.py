@@ -14,7 +14,9 @@ from ..errors import ConfigError
 from ..kernels import path_kernels as K
 from ..styles.estimators import Chebyshev, Direct, PowerSeries
 from .batch import PathState
-from .vertex import columns_for, emitter_records
+from .vertex import columns_for, emitter_records, hit_records
+
+SALT_TEST = 0x7E57
 
 
 class StyleEval:
@@ -40,9 +42,14 @@ class StyleEval:
 
     # -- which style, and theta --------------------------------------------------------------
     def may_style(self, state: PathState) -> bool:
-        """False when no vertex of these paths can be styled: no styles, or every path disabled
-        and no binding that could enable it again (``then: enable`` / ``then: switch``)."""
+        """False when no vertex of these paths can be styled: no vertex test, and no material
+        style or every path disabled with no binding that could enable it again (``then:
+        enable`` / ``then: switch``). This is the rule by which the fused routes (plain parts,
+        streamed children) are taken: they run no style and no test, so any vertex test in the
+        scene keeps every path on the general route, and a scene without one loses nothing."""
         ss = self.styleset
+        if ss.tests:
+            return True
         if not ss.active:
             return False
         return state.flags is None or ss.can_reenable or bool(np.any(state.flags != -1))
@@ -78,6 +85,55 @@ class StyleEval:
             film = np.stack([(pixel % sc.width) + rng.uniform(key, rng.DIM_FILM_X),
                              (pixel // sc.width) + rng.uniform(key, rng.DIM_FILM_Y)], axis=-1)
         return PathState(flags, occ, film)
+
+    # -- vertex tests ---------------------------------------------------------------------------
+    def run_tests(self, batch, v, rows: np.ndarray, flags=None):
+        """The vertex tests at the hit rows ``rows`` of ``batch`` (interactions ``v``), in order of
+        priority (:attr:`StyleSet.tests`), before the vertices branch.
+
+        Returns None when no test fired, else (ended rows (m,), the radiance (m, 3) each returns:
+        its colour minus the emission its parent's light sampling covered, scale (n, 3) or None:
+        the factor on the throughput of the paths that go on, for the caller to apply).
+        ``flags`` : the path state before these vertices' own update (theta's ``flags``). Test k
+        reads its uniforms from child stream (depth, SALT_TEST + k) of the path key."""
+        ended = np.zeros(len(batch), bool)
+        colour = np.zeros((len(batch), 3))
+        scale = None
+        sc = self.scene
+        for k, mat_mask, shape_mask in self.styleset.tests:
+            style = self.styleset.styles[k]
+            r = rows[~ended[rows]]
+            r = r[mat_mask[v.mat[r]] | shape_mask[v.shape[r]]]
+            if not len(r):
+                continue
+            rec = hit_records(sc, v, r, batch.state, columns_for(style.required_fields()), flags)
+            keys = rng.child_key(batch.key[r], v.depth, salt=SALT_TEST + k)
+            u = np.stack([rng.uniform(keys, j) for j in range(style.n_random)], axis=1) if style.n_random else \
+                np.zeros((len(r), 0))
+            res = style.test(self.theta(style, rec), u)
+            end = np.asarray(res.end, bool)
+            ended[r[end]] = True
+            colour[r[end]] = np.asarray(res.colour)[end]
+            if res.scale is not None:
+                scale = np.ones((len(batch), 3)) if scale is None else scale
+                scale[r[~end]] *= np.asarray(res.scale)[~end]
+        e = np.nonzero(ended)[0]
+        if not len(e) and scale is None:
+            return None
+        return e, colour[e] - self._ended_cv(batch, v, e, flags), scale
+
+    def _ended_cv(self, batch, v, e, flags) -> np.ndarray:
+        """(1 - w_bsdf) c(Le) (m, 3) at ended vertices ``e`` that emit (0 elsewhere): light
+        sampling at their parents covered it (the control-variate convention), so a path that a
+        test ends there returns its colour minus it, as a styled vertex returns L - w_light c(Le)."""
+        out = np.zeros((len(e), 3))
+        em = np.nonzero(v.emit[e] >= 0)[0]
+        if len(em):
+            r = e[em]
+            rec = hit_records(self.scene, v, r, batch.state, self.theta_columns, flags)
+            sid = self.resolve(v.mat[r], v.shape[r], v.depth, None if flags is None else flags[r])
+            out[em] = (1.0 - v.w_b[r])[:, None] * self.cv_emission(sid, v.le[r], rec)
+        return out
 
     # -- applying styles -----------------------------------------------------------------------
     def apply(self, style: np.ndarray, I: np.ndarray, rec) -> np.ndarray:

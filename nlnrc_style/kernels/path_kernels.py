@@ -420,8 +420,7 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
     """Primary rays and path keys of flat sample indices (pixel * spp + sample).
 
     ``offset`` (n, 2) float64 moves sample i's film position by offset[i] pixels, keeping its key
-    and its lens sample (an image-space neighbour of the same camera path); an empty (0, 2)
-    array is no offset. Same maths as :meth:`nlnrc_style.scene.camera.Camera.generate_rays`.
+    and its lens sample (an image-space neighbour of the same camera path); zeros for none. Same maths as :meth:`nlnrc_style.scene.camera.Camera.generate_rays`.
     Returns o, d (n, 3) float64, their float32 copies, tmax (n,) float32 and keys (n,) uint64."""
     n = flat.shape[0]
     o = np.empty((n, 3))
@@ -430,18 +429,14 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
     d32 = np.empty((n, 3), np.float32)
     t32 = np.empty(n, np.float32)
     keys = np.empty(n, np.uint64)
-    has_offset = offset.shape[0] > 0
     for i in nb.prange(n):
         pix = flat[i] // spp
         smp = flat[i] % spp
         k = mix64(mix64(seed_mix ^ (np.uint64(pix) * GOLDEN)) + np.uint64(smp))
         keys[i] = k
-        sx = (pix % width) + uniform(k, 0)
-        sy = (pix // width) + uniform(k, 1)
-        if has_offset:
-            sx, sy = sx + offset[i, 0], sy + offset[i, 1]
-        fx = sx / width
-        fy = sy / height
+        # The offset is added to the jittered film point (+ 0.0 without one: the same value).
+        fx = ((pix % width) + uniform(k, 0) + offset[i, 0]) / width
+        fy = ((pix // width) + uniform(k, 1) + offset[i, 1]) / height
         x = (1.0 - 2.0 * fx) * tan_x
         y = (1.0 - 2.0 * fy) * tan_y
         z = 1.0

@@ -124,9 +124,35 @@ class Prepass:
     run: Callable[[Any, Any, int], Any]
 
 
+@dataclass
+class VertexTestResult:
+    """What a vertex test decides at m vertices: ``end`` (m,) bool ends the path there with
+    radiance ``colour`` (m, 3) (the vertex's outgoing radiance, its subtree weight 0); the paths
+    that go on have their throughput multiplied by ``scale`` (m, 3) (None: unchanged)."""
+
+    end: np.ndarray
+    colour: np.ndarray
+    scale: np.ndarray | None = None
+
+
+class VertexTestParams(StyleParams):
+    """Parameters of a vertex-test style."""
+
+    #: Tests run in decreasing priority at a vertex (ties: the order of ``styles``); the first
+    #: that ends the path decides, and the vertex's material style applies only if none does.
+    priority: int = 0
+
+
 class Style:
     """Base class: subclasses set ``name``, ``citation``, ``Params``, ``needs`` and :meth:`apply`,
-    and may declare a :meth:`prepass`."""
+    and may declare a :meth:`prepass`.
+
+    A *vertex test* (``vertex_test = True``, e.g. feature lines) is a style of another kind: it
+    runs at every vertex it is bound to (globally, or by a binding) after the interaction and
+    before the path branches, reads theta and ``n_random`` random numbers of its own, and may end
+    the path with a colour or scale its throughput (:meth:`test`); it never branches. Tests apply
+    to vertices that have no material style too, and a path-state ``then: disable`` does not turn
+    them off."""
 
     name: ClassVar[str] = ""
     citation: ClassVar[str] = ""
@@ -135,6 +161,10 @@ class Style:
     channelwise: ClassVar[bool] = False
     #: True for the identity: vertices styled with it do not branch (cost nothing extra).
     is_identity: ClassVar[bool] = False
+    #: True for a vertex test (see the class docstring); its Params derive from VertexTestParams.
+    vertex_test: ClassVar[bool] = False
+    #: Uniform random numbers per vertex a vertex test reads (its own stream).
+    n_random: ClassVar[int] = 0
     _prepass_result: Any = _NOT_RUN  # set per instance by bind_prepass
 
     def __init__(self, params: StyleParams, label: str = ""):
@@ -197,6 +227,11 @@ class Style:
         return lambda b, kmax: self.taylor(np.asarray(b) / s, kmax) * (s ** (1.0 - np.arange(kmax + 1)))
 
     def apply(self, I: np.ndarray, theta: Theta) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def test(self, theta: Theta, u: np.ndarray) -> VertexTestResult:  # pragma: no cover - interface
+        """A vertex test's decision at m vertices: theta (its declared fields), u (m, n_random)
+        uniform numbers in [0, 1) of its own stream."""
         raise NotImplementedError
 
     def scalar(self, x: np.ndarray) -> np.ndarray:

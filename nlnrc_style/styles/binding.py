@@ -43,12 +43,18 @@ class StyleSet:
     scene : Scene
     styles : name -> Style
     bindings : list of BindingSpec
-    global_style : name or None, applied to every vertex without a binding
+    global_style : name or None, applied to every vertex without a binding (a vertex-test style
+        named here is a test at every vertex instead)
     stylize_emitters : apply the emitter's style to radiance reached by light sampling (NL-NRC)
+    tests : names of vertex-test styles that run at every vertex (the global line dictionary)
+
+    Vertex tests (:attr:`Style.vertex_test`) are kept apart from material styles: a binding to a
+    test style runs the test at that BSDF's or shape's vertices, and :attr:`tests` lists them in
+    the order they run (decreasing priority).
     """
 
     def __init__(self, scene, styles: dict[str, Style], bindings: list[BindingSpec], global_style: str | None,
-                 stylize_emitters: bool = True, source: str = "<config>"):
+                 stylize_emitters: bool = True, source: str = "<config>", tests=()):
         self.names = list(styles)
         self.styles = [styles[n] for n in self.names]
         nm, ns = len(scene.materials.names), len(scene.shapes)
@@ -71,6 +77,9 @@ class StyleSet:
                 raise ConfigError(f"unknown style {name!r} (defined: {defined})", key, source)
             return self.names.index(name)
 
+        is_test = [s.vertex_test for s in self.styles]
+        test_mat = {k: np.zeros(nm, bool) for k, t in enumerate(is_test) if t}
+        test_shape = {k: np.zeros(ns, bool) for k in test_mat}
         for i, b in enumerate(bindings):
             key = f"bindings[{i}]"
             sidx = style_index(b.style, key + ".style")
@@ -78,6 +87,23 @@ class StyleSet:
             sw = style_index(b.switch, key + ".switch") if act == ACT_SWITCH else 0
             if (b.bsdf is None) == (b.shape is None):
                 raise ConfigError("give exactly one of 'bsdf' or 'shape'", key, source)
+            if act == ACT_SWITCH and sw >= 0 and is_test[sw]:
+                raise ConfigError(f"{b.switch!r} is a vertex test, not a material style to switch to", key + ".switch",
+                                  source)
+            if sidx >= 0 and is_test[sidx]:
+                if act != ACT_NONE or b.skip_first_hit:
+                    raise ConfigError(f"{b.style!r} is a vertex test: it writes no path state ('then') and runs at "
+                                      "every depth ('skip_first_hit')", key, source)
+                if b.bsdf is not None and b.bsdf not in mat_ids or b.shape is not None and b.shape not in shape_ids:
+                    what = "bsdf" if b.bsdf is not None else "shape"
+                    ids = mat_ids if b.bsdf is not None else shape_ids
+                    raise ConfigError(f"unknown {'BSDF' if b.bsdf is not None else 'shape'} id "
+                                      f"{getattr(b, what)!r} (scene has: {', '.join(ids)})", f"{key}.{what}", source)
+                if b.bsdf is not None:
+                    test_mat[sidx][mat_ids[b.bsdf]] = True
+                else:
+                    test_shape[sidx][shape_ids[b.shape]] = True
+                continue
             if b.bsdf is not None:
                 if b.bsdf not in mat_ids:
                     raise ConfigError(f"unknown BSDF id {b.bsdf!r} (scene has: {', '.join(mat_ids)})",
@@ -93,6 +119,20 @@ class StyleSet:
                 self.shape_style[s], self.shape_skip[s], self.shape_act[s] = sidx, b.skip_first_hit, act
                 self.shape_switch[s] = sw
         self.global_style = style_index(global_style, "global_style") if global_style else UNSTYLED
+        global_tests = [style_index(t, f"tests[{i}]") for i, t in enumerate(tests)]
+        for i, k in enumerate(global_tests):
+            if k < 0 or not is_test[k]:
+                raise ConfigError(f"{tests[i]!r} is not a vertex-test style", f"tests[{i}]", source)
+        if self.global_style >= 0 and is_test[self.global_style]:
+            global_tests.append(self.global_style)
+            self.global_style = UNSTYLED
+        for k in global_tests:
+            test_mat[k][:] = True
+            test_shape[k][:] = True
+        #: Vertex tests in the order they run: (style index, material mask (M,), shape mask (S,)).
+        self.tests = [(k, test_mat[k], test_shape[k]) for k in
+                      sorted((k for k in test_mat if test_mat[k].any() or test_shape[k].any()),
+                             key=lambda k: (-self.styles[k].p.priority, k))]
         # A BSDF binding does not reach an emissive shape: a light often shares a wall's BSDF
         # (mitsuba.cornell_box() gives its light `white`), and a style with absolute levels (cel,
         # ramp, toon) applied to the light's own vertex collapses the radiance of the scene's only
