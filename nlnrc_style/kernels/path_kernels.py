@@ -421,7 +421,8 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
 
     ``offset`` (n, 2) float64 moves sample i's film position by offset[i] pixels, keeping its key
     and its lens sample (an image-space neighbour of the same camera path); zeros for none.
-    Same maths as :meth:`nlnrc_style.scene.camera.Camera.generate_rays`. Returns o, d (n, 3) float64, their float32 copies, tmax (n,) float32 and keys (n,) uint64."""
+    Same maths as :meth:`nlnrc_style.scene.camera.Camera.generate_rays`. Returns o, d (n, 3)
+    float64, their float32 copies, tmax (n,) float32 and keys (n,) uint64."""
     n = flat.shape[0]
     o = np.empty((n, 3))
     d = np.empty((n, 3))
