@@ -197,3 +197,4 @@ def test_camera_offset_moves_the_film_point_and_keeps_the_lens_sample(config):
         lens_o = o - d * (cam.near_clip / (d @ cam.forward))[:, None]
         lens_b = base[0] - base[1] * (cam.near_clip / (base[1] @ cam.forward))[:, None]
         assert np.allclose(lens_o, lens_b, atol=1e-9)
+

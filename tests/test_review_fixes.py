@@ -82,6 +82,8 @@ def test_theta_raises_on_a_field_it_does_not_build():
     from nlnrc_style.integrators.vertex import VertexRecords
 
     rec = VertexRecords(p=np.zeros((1, 3)), depth=np.zeros(1, np.int64))
+    # Records built without columns still know how many vertices they hold (theta.n).
+    assert VertexRecords(n=3).theta([]).n == 3 and len(VertexRecords(n=3).take(np.array([0, 2]))) == 2
     assert rec.theta(["position", "first_hit"]).first_hit.tolist() == [True]
     with pytest.raises(ValueError, match="aux_frame.*reserved"):
         rec.theta(["aux_frame"])

@@ -17,6 +17,8 @@ from ..kernels import path_kernels as K
 from ..kernels.bundles import Aovs, PathArrays, RawHits, aovs, path_arrays, shadow_rays
 from .stats import RenderStats, Timer
 
+_NO_COUNTS = np.zeros(1)
+
 
 class PlainPaths:
     """The fused route of integrator ``owner`` (its scene, tracer, workers and stats; its
@@ -39,19 +41,24 @@ class PlainPaths:
                 batch.slot, batch.root, batch.ref)
         sinks = aovs(1) if aov is None else aov
         depth, tmax32 = batch.depth, batch.tmax32
+        # Vertices per row of L (rows are distinct between paths, so parts do not race).
+        row_nodes = np.zeros(len(L)) if counts is not None else None
 
         def part(ab):
             a, b = ab
             paths = PathArrays(*(np.array(x[a:b]) for x in cols))
-            return self.trace_part(paths, b - a, None if tmax32 is None else tmax32[a:b], L, sinks, depth, counts,
+            return self.trace_part(paths, b - a, None if tmax32 is None else tmax32[a:b], L, sinks, depth, row_nodes,
                                    write_aov=aov is not None)
 
         self.owner.workers.run(len(batch), part, self.owner.stats)
+        if counts is not None:
+            np.add.at(counts, batch.root, row_nodes[batch.slot])
 
-    def trace_part(self, paths: PathArrays, m: int, tmax32, L, aov: Aovs, depth: int, counts, st=None,
+    def trace_part(self, paths: PathArrays, m: int, tmax32, L, aov: Aovs, depth: int, row_nodes=None, st=None,
                    write_aov: bool = True):
         """Trace rows [0, m) of ``paths`` (the part's own arrays, compacted in place) to their end.
-        AOVs are written at the camera vertex (depth 0, with ``write_aov``). ``st`` collects the
+        AOVs are written at the camera vertex (depth 0, with ``write_aov``); ``row_nodes`` (rows of
+        L) counts the vertices each row's path reaches (None: not counted). ``st`` collects the
         part's stats. Returns (timings (seconds per stage), ray counts, vertices) of the part."""
         owner = self.owner
         sc = owner.scene
@@ -67,9 +74,6 @@ class PlainPaths:
             with Timer(st, "intersect"):
                 hits = tracer.intersect_raw(paths.o32[:m], paths.d32[:m], tmax32)
                 st.rays["camera" if depth == 0 else "bounce"] += m
-            if counts is not None:
-                with self.lock:
-                    K.count_into(counts, paths.root[:m][hits.geom >= 0])
 
             # One fused stage per vertex: interaction, emission (MIS-weighted), light sampling and
             # BSDF sampling with Russian roulette (kernels.path_kernels.shade).
@@ -78,7 +82,8 @@ class PlainPaths:
                     RawHits(hits.geom, hits.prim, hits.u, hits.v, hits.t), tracer.tri_offset, paths, L, depth,
                     not (integ.hide_emitters and depth == 0), depth + 1 < max_depth, depth + 1 >= integ.rr_depth,
                     sc.geo, sc.lights, sc.mats, env, sc.env is not None, sc.extent, write_aov and depth == 0, aov,
-                    cam.origin, cam.forward, shadow)
+                    cam.origin, cam.forward, shadow, row_nodes is not None,
+                    _NO_COUNTS if row_nodes is None else row_nodes)
             st.vertices += n_hit
             if depth + 1 >= max_depth:
                 break
@@ -136,7 +141,10 @@ class PlainPaths:
                 if blocks is not None:
                     with self.lock:
                         blocks.observe("plain_children", paths.ref[:n_alive], paths.root[:n_alive], depth + 1)
-                self.trace_part(paths, n_alive, None, xp, sinks, depth + 1, counts, st, write_aov=False)
+                nodes = np.zeros(m)  # per child of the part
+                self.trace_part(paths, n_alive, None, xp, sinks, depth + 1, nodes, st, write_aov=False)
+                with self.lock:
+                    np.add.at(counts, roots[a:b], nodes)
             return st.timings, st.rays, st.vertices
 
         owner.workers.run(n, part, owner.stats)

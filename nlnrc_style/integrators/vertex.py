@@ -83,23 +83,30 @@ class VertexRecords:
     uv: np.ndarray | None = None
     emission: np.ndarray | None = None
 
+    #: Number of vertices (needed when no column is built); None: the length of a column.
+    n: int | None = None
+
     def __len__(self):
-        for f in fields(self):
-            a = getattr(self, f.name)
+        if self.n is not None:
+            return self.n
+        for a in self._columns():
             if a is not None:
                 return len(a)
         return 0
 
     def _columns(self):
-        return tuple(getattr(self, f.name) for f in fields(self))
+        return tuple(getattr(self, f.name) for f in fields(self) if f.name != "n")
 
     def take(self, idx) -> "VertexRecords":
-        return VertexRecords(*(None if a is None else a[idx] for a in self._columns()))
+        idx = np.asarray(idx)
+        n = int(idx.sum()) if idx.dtype == bool else len(idx)
+        return VertexRecords(*(None if a is None else a[idx] for a in self._columns()), n=n)
 
     @staticmethod
     def concat(parts: list["VertexRecords"]) -> "VertexRecords":
         cols = list(zip(*(r._columns() for r in parts), strict=True))
-        return VertexRecords(*(None if c[0] is None else np.concatenate(c) for c in cols))
+        return VertexRecords(*(None if c[0] is None else np.concatenate(c) for c in cols),
+                             n=sum(len(r) for r in parts))
 
     def theta_value(self, f: str):
         """Theta field ``f`` of every row. Raises on a reserved field (not built yet), an
@@ -132,7 +139,7 @@ def hit_records(sc, v: Vertices, sel: np.ndarray, state, columns, flags=None) ->
     include these vertices); ``flags`` : (n,) the path state before these vertices' own update
     (default ``state.flags``)."""
     m = v.mat[sel]
-    r = VertexRecords()
+    r = VertexRecords(n=len(sel))
     if "p" in columns:
         r.p = v.p[sel]
     if "normal" in columns:
@@ -170,7 +177,7 @@ def emitter_records(sc, depth: int, tri, y, sd, state, rows, columns) -> VertexR
     its occurrence counts itself)."""
     shape = sc.tri_shape[tri].astype(np.int64)
     mat = sc.shape_material[shape]
-    r = VertexRecords()
+    r = VertexRecords(n=len(tri))
     b1 = b2 = None
     if "normal" in columns or "uv" in columns:
         b1, b2 = barycentrics(sc.tri_p, tri, y)

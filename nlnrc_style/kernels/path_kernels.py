@@ -718,7 +718,7 @@ def continue_into(k, base, m, vtx, j, r, ref, rr_active, mat_code, mat_prm, exte
 
 @nb.njit(parallel=True, **JIT)
 def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_active, geo, lights, mats, env_radiance,
-          has_env, extent, write_aov, aov, cam_origin, cam_forward, shadow):
+          has_env, extent, write_aov, aov, cam_origin, cam_forward, shadow, count_nodes, row_nodes):
     """One fused vertex of the plain path tracer for the n = len(hits.geom) paths in rows [0, n)
     of ``paths`` (:class:`~nlnrc_style.kernels.bundles.PathArrays`), from Embree's raw hits
     (``hits``: geom, prim (n,) int32, -1 for a miss ; u, v, t (n,) float32 ; global triangle =
@@ -731,7 +731,8 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
     rows [0, n_alive) of ``paths`` (the float32 rays are those of the next intersection). The
     shadow rays are written compacted into rows [0, n_shadow) of ``shadow``
     (:class:`~nlnrc_style.kernels.bundles.ShadowRays`, s_idx = row of ``L``). With ``write_aov``
-    the first-hit AOVs of row i go to ``aov`` row idx[i].
+    the first-hit AOVs of row i go to ``aov`` row idx[i]; with ``count_nodes`` each hit adds 1 to
+    ``row_nodes[idx[i]]`` (the path tree's node counts, per row of ``L``).
 
     Returns (n_alive, n_shadow, n_hit).
 
@@ -778,6 +779,8 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
                     L[j, 2] += b2 * env_radiance[2] * w
                 continue
             n_hit += 1
+            if count_nodes:
+                row_nodes[j] += 1.0
             dix, diy, diz = d[i, 0], d[i, 1], d[i, 2]
             px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(
                 tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
