@@ -52,7 +52,7 @@ class PlainPaths:
 
         self.owner.workers.run(len(batch), part, self.owner.stats)
         if counts is not None:
-            np.add.at(counts, batch.root, row_nodes[batch.slot])
+            counts += np.bincount(batch.root, weights=row_nodes[batch.slot], minlength=len(counts))
 
     def trace_part(self, paths: PathArrays, m: int, tmax32, L, aov: Aovs, depth: int, row_nodes=None, st=None,
                    write_aov: bool = True):
@@ -143,8 +143,9 @@ class PlainPaths:
                         blocks.observe("plain_children", paths.ref[:n_alive], paths.root[:n_alive], depth + 1)
                 nodes = np.zeros(m)  # per child of the part
                 self.trace_part(paths, n_alive, None, xp, sinks, depth + 1, nodes, st, write_aov=False)
+                add = np.bincount(roots[a:b], weights=nodes, minlength=len(counts))
                 with self.lock:
-                    np.add.at(counts, roots[a:b], nodes)
+                    np.add(counts, add, out=counts)
             return st.timings, st.rays, st.vertices
 
         owner.workers.run(n, part, owner.stats)
