@@ -21,35 +21,31 @@ class EndParams(VertexTestParams):
     colour: list[float] = [0.0, 0.0, 0.0]
 
 
+class NoopParams(VertexTestParams):
+    scale: float = 1.0
+
+
+class _Probe(Style):
+    citation = "test"
+    vertex_test = True
+
+
 @register
-class EndOnShape(Style):
+class EndOnShape(_Probe):
     """Test-only vertex test: ends every path that reaches shape ``shape`` with ``colour``."""
 
-    name = "test_end_on_shape"
-    citation = "test"
-    Params = EndParams
-    needs = frozenset({"shape_id"})
-    vertex_test = True
+    name, Params, needs = "test_end_on_shape", EndParams, frozenset({"shape_id"})
 
     def test(self, theta, u):
         end = theta.shape_id == self.p.shape
         return VertexTestResult(end, np.tile(self.p.colour, (len(end), 1)))
 
 
-class NoopParams(VertexTestParams):
-    scale: float = 1.0
-
-
 @register
-class Noop(Style):
+class Noop(_Probe):
     """Test-only vertex test that ends nothing, scales by ``scale`` and records what it saw."""
 
-    name = "test_noop"
-    citation = "test"
-    Params = NoopParams
-    needs = frozenset({"depth"})
-    vertex_test = True
-    n_random = 2
+    name, Params, needs, n_random = "test_noop", NoopParams, frozenset({"depth"}), 2
 
     def test(self, theta, u):
         SEEN.setdefault(self.label, []).append((np.array(theta.depth), u.copy()))
