@@ -29,8 +29,9 @@ from .vertex import Vertices
 class VertexStep:
     """The stages of a vertex for the integrator ``owner`` (its scene, tracer and stats).
 
-    ``stylize_light(batch, rows, le, ytri, y, sd)`` (optional) returns the radiance light
-    samples bring from emitter points (c(Le) of the control-variate convention)."""
+    ``stylize_light(batch, rows, le, ytri, y, sd, counts)`` (optional) returns the radiance light
+    samples bring from emitter points (c(Le) of the control-variate convention), counting its
+    style evaluations into ``counts`` (per tree root) when given."""
 
     def __init__(self, owner, stylize_light=None):
         self.owner = owner
@@ -76,9 +77,10 @@ class VertexStep:
         return mi, batch.beta[mi] * sc.env.radiance * w[:, None]
 
     def light(self, batch: PathBatch, v: Vertices, mat: np.ndarray, beta: np.ndarray, sink: np.ndarray,
-              rows: np.ndarray, stylize: bool = True) -> None:
+              rows: np.ndarray, stylize: bool = True, counts: np.ndarray | None = None) -> None:
         """Light sampling at the vertices with ``mat`` >= 0: adds f w Le / pdf (times ``beta``)
-        to ``sink[rows]`` where the shadow ray is not blocked."""
+        to ``sink[rows]`` where the shadow ray is not blocked; ``counts`` : per-root counter of
+        the emitter styles applied (None: not counted)."""
         sc, st = self.scene, self.owner.stats
         if not len(sc.emitters):
             return
@@ -87,7 +89,7 @@ class VertexStep:
                 batch.key, v.depth, v.p, v.ng, v.frame, v.wo_l, mat, beta, sc.mats, sc.lights, sc.geo, sc.extent)
             live = K.compact_index(valid)
             if len(live) and stylize and self.stylize_light is not None:
-                le = self.stylize_light(batch, live, le, ytri, y, sd)
+                le = self.stylize_light(batch, live, le, ytri, y, sd, counts)
             so32, sd32, st32 = K.gather_rays(live, so, sd, stmax)
         with Timer(st, "shadow"):
             if len(live):
@@ -109,7 +111,7 @@ class VertexStep:
 
     def branch(self, v: Vertices, vkeys: np.ndarray, rows: np.ndarray, sink: np.ndarray, root: np.ndarray,
                state: PathState, rr_active: bool, child: np.ndarray | None = None, salt: int = 0,
-               ref: np.ndarray | None = None) -> PathBatch | None:
+               ref: np.ndarray | None = None, counts: np.ndarray | None = None) -> PathBatch | None:
         """Light sampling into ``sink`` (m, 3) and one BSDF sample, throughput 1, from the vertices
         ``rows`` (m,) of ``v``: vertex i adds to ``sink[i]`` and has tree root ``root[i]``, path
         state row i of ``state`` and block reference ``ref[i]``. Its random stream is
@@ -126,7 +128,7 @@ class VertexStep:
         src = PathBatch(None, None, None, None, None, keys, np.arange(m), root,
                         np.full(m, -1, np.int64) if ref is None else ref, None, np.ones(m), None, None, state, v.depth)
         ones = np.ones((m, 3))
-        self.light(src, g, mat_a, ones, sink, src.slot)
+        self.light(src, g, mat_a, ones, sink, src.slot, counts=counts)
         nxt = self.scatter(src, g, mat_a, ones, rr_active)
         return nxt if len(nxt) else None
 

@@ -80,10 +80,9 @@ class PathTreeIntegrator(Integrator):
         self.styleset = styles
         self.exact = exact
         self.needs = self.styling.needs
-        self.step = VertexStep(self, self._stylize_light)
+        self.step = VertexStep(self, self.styling.stylize_light)
         self.plain = PlainPaths(self)
         self.blocks = None
-        self._out = None
 
     @property
     def theta_computed(self) -> dict[str, int]:
@@ -95,10 +94,6 @@ class PathTreeIntegrator(Integrator):
     def path_state(self, pixel: np.ndarray, key: np.ndarray) -> PathState:
         return self.styling.path_state(pixel, key)
 
-    def _stylize_light(self, batch, live, le, ytri, y, sd):
-        counts = self._out.extra.get("style_evals") if self._out is not None else None
-        return self.styling.stylize_light(batch, live, le, ytri, y, sd, counts)
-
     # -- samples --------------------------------------------------------------------------------
     def trace_samples(self, flat: np.ndarray, spp: int, seed: int):
         n = len(flat)
@@ -106,17 +101,18 @@ class PathTreeIntegrator(Integrator):
         batch = PathBatch.start(rays, self.path_state(flat // spp, rays[5]))
         if self.blocks is not None:
             self.blocks.start(batch)
-        self._out = out = TreeOutputs(n, self.film_extras)
-        L = self._subpaths(batch, top=True)
+        out = TreeOutputs(n, self.film_extras)
+        L = self._subpaths(batch, out, top=True)
         return (self.finish(L), *out.aov, out.extra)
 
-    def _subpaths(self, batch: PathBatch, top: bool = False) -> np.ndarray:
+    def _subpaths(self, batch: PathBatch, out: TreeOutputs, top: bool = False) -> np.ndarray:
         """Radiance (n, 3) carried back to the start of the n sub-paths of ``batch``, their beta
-        included. Styled vertices branch (:meth:`_styled`); the rest continue here."""
+        included; the camera wavefront's AOVs and counters go to ``out``. Styled vertices branch
+        (:meth:`_styled`); the rest continue here."""
         sc = self.scene
         ss = self.styleset
         integ = sc.integrator
-        step, styling, out = self.step, self.styling, self._out
+        step, styling = self.step, self.styling
         max_depth = integ.depth_bound
         value = np.zeros((len(batch), 3))
         batch = batch.with_slot(np.arange(len(batch)))
@@ -171,20 +167,20 @@ class PathTreeIntegrator(Integrator):
                 state.flags[hit] = ss.update_flags(v.mat[hit], v.shape[hit], state.flags[hit])
 
             if len(styled):
-                Ls = self._styled(batch, v, styled, sid[styled], flags_in)
+                Ls = self._styled(batch, v, styled, sid[styled], out, flags_in)
                 value[batch.slot[styled]] += batch.beta[styled] * Ls
             if depth + 1 >= max_depth:
                 break
             mat_c = np.where(hit, v.mat, -1)
             mat_c[styled] = -1  # styled vertices were handled by their children
-            step.light(batch, v, mat_c, batch.beta, value, batch.slot)
+            step.light(batch, v, mat_c, batch.beta, value, batch.slot, counts=out.extra["style_evals"])
             batch = step.scatter(batch, v, mat_c, batch.beta, depth + 1 >= integ.rr_depth)
         return value
 
-    def _styled(self, batch: PathBatch, v, sel, sid, flags_in=None) -> np.ndarray:
+    def _styled(self, batch: PathBatch, v, sel, sid, out: TreeOutputs, flags_in=None) -> np.ndarray:
         """L(v) - w_light g(Le) at styled vertices ``sel`` of the current wavefront, (m, 3)."""
-        styling, extra = self.styling, self._out.extra
-        out = np.zeros((len(sel), 3))
+        styling, extra = self.styling, out.extra
+        Ls = np.zeros((len(sel), 3))
         last = v.depth + 1 >= self.scene.integrator.depth_bound
         for k in np.unique(sid):
             gi = np.nonzero(sid == k)[0]
@@ -198,7 +194,7 @@ class PathTreeIntegrator(Integrator):
                 Lv = style(v.le[rows], th)
                 K.count_into(extra["style_evals"], r)
             else:
-                Lv = self._inner(k, batch, v, rows, th)
+                Lv = self._inner(k, batch, v, rows, th, out)
             # Light sampling already covers w_light c(Le) of emitters (control variate, c = g with
             # stylize_emitters, else the identity: the same c as light sampling's).
             em = v.emit[rows] >= 0
@@ -210,10 +206,10 @@ class PathTreeIntegrator(Integrator):
                 else:
                     g_le = v.le[rows[ei]]
                 Lv[ei] -= (1.0 - v.w_b[rows[ei]])[:, None] * g_le
-            out[gi] = Lv
-        return out
+            Ls[gi] = Lv
+        return Ls
 
-    def _inner(self, k, batch: PathBatch, v, rows, th) -> np.ndarray:
+    def _inner(self, k, batch: PathBatch, v, rows, th, out: TreeOutputs) -> np.ndarray:
         """The estimator of style k at the vertices ``rows`` of ``batch``: N_d children each,
         child j of vertex i with key child_key(key_i, j, SALT_CHILD + depth)."""
         depth = v.depth
@@ -223,25 +219,25 @@ class PathTreeIntegrator(Integrator):
         # Children whose sub-paths can have no styled vertex are plain paths from their first step.
         plain = self.fuse_plain_children and not self.styling.may_style(state)
         salt = SALT_CHILD + depth
-        counts = self._out.extra["tree_nodes"]
+        counts = out.extra["tree_nodes"]
 
         def samples(a, child):
             if plain:
                 return self.plain.children(v, batch.key, rows[a], child, salt, r[a], refs[a], counts)
-            return self._children(v, batch.key, rows[a], child, salt, r[a], refs[a], state.take(a))
+            return self._children(v, batch.key, rows[a], child, salt, r[a], refs[a], state.take(a), out)
 
         Lv, est_state = self.styling.run_estimator(k, depth, batch.key[rows], self.batch_size, samples, th)
-        K.count_into(self._out.extra["style_evals"], r)
+        K.count_into(out.extra["style_evals"], r)
         if depth == 0:
-            self._out.extra["inner_variance"][r] = inner_variance(est_state)
+            out.extra["inner_variance"][r] = inner_variance(est_state)
         return Lv
 
-    def _children(self, v, vkeys, vrows, child, salt, roots, refs, state) -> np.ndarray:
+    def _children(self, v, vkeys, vrows, child, salt, roots, refs, state, out: TreeOutputs) -> np.ndarray:
         """Estimates X (n, 3) of n children whose sub-paths may be styled (the general route):
         X = Le + light sampling + beta L(sub-path), from :meth:`VertexStep.branch`."""
         x = v.le[vrows].copy()
         nxt = self.step.branch(v, vkeys, vrows, x, roots, state, v.depth + 1 >= self.scene.integrator.rr_depth,
-                               child, salt, refs)
+                               child, salt, refs, counts=out.extra["style_evals"])
         if nxt is not None:
-            x[nxt.slot] += self._subpaths(nxt)
+            x[nxt.slot] += self._subpaths(nxt, out)
         return x
