@@ -198,3 +198,29 @@ def test_camera_offset_moves_the_film_point_and_keeps_the_lens_sample(config):
         lens_b = base[0] - base[1] * (cam.near_clip / (base[1] @ cam.forward))[:, None]
         assert np.allclose(lens_o, lens_b, atol=1e-9)
 
+
+
+@pytest.mark.parametrize("config", ["glass", "cel-compare"])
+def test_the_pipelined_wavefront_gives_the_image_of_the_plain_one(config, monkeypatch):
+    """With several workers the path tree traces a wavefront as a pipeline of chunks (the
+    children of one chunk on the workers while the main thread runs the next chunk's camera
+    vertex). Same samples, same counters and rays; the radiance to rounding (a chunk may take
+    the fused route where the whole wavefront took the general one)."""
+    from nlnrc_style.integrators import path_tree
+    from nlnrc_style.integrators.base import Workers
+
+    run = _prepare(GLASS_STYLED if config == "glass" else _cfg("cel-compare.yaml"), {"exact.inner_samples": [3, 2]})
+    one = integrator_of(run)
+    one.workers = Workers(1)
+    st1 = RenderStats()
+    a = one.render(4, 9, stats=st1)
+    monkeypatch.setattr(path_tree, "PIPE_CHUNK", 96)
+    two = integrator_of(run)
+    assert two.workers.n == 2
+    st2 = RenderStats()
+    b = two.render(4, 9, stats=st2)
+    assert np.count_nonzero(a.rgb) > 0.5 * a.rgb.size
+    assert np.allclose(a.rgb, b.rgb, rtol=1e-9, atol=1e-12) and np.array_equal(a.shape_id, b.shape_id)
+    for k in ("tree_nodes", "style_evals"):
+        assert np.array_equal(a.extra[k], b.extra[k]), k
+    assert dict(st1.rays) == dict(st2.rays) and st1.vertices == st2.vertices

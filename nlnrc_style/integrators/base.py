@@ -44,13 +44,23 @@ class Workers:
     def run(self, n: int, part, stats: RenderStats) -> None:
         """Run ``part((a, b))`` over [0, n) in parts of at most PART rows on the workers and add
         the parts' (timings, rays, vertices) to ``stats``."""
+        self.submit(n, part, inline=True)(stats)
+
+    def submit(self, n: int, part, inline: bool = False):
+        """:meth:`run` without waiting: returns ``wait(stats)``, which waits for the parts and
+        adds their stats. The parts run on the workers meanwhile (with one worker, or with
+        ``inline`` and a single part, in the calling thread at ``wait``)."""
         parts = [(a, min(a + PART, n)) for a in range(0, n, PART)]
-        workers = min(self.n, len(parts))
+        workers = min(self.n, len(parts)) if inline else self.n
         if workers > 1:
-            results = list(self.pool().map(part, parts))
+            futures = [self.pool().submit(part, ab) for ab in parts]
+
+            def wait(stats):
+                merge_stats(stats, [f.result() for f in futures], workers)
         else:
-            results = [part(ab) for ab in parts]
-        merge_stats(stats, results, workers)
+            def wait(stats):
+                merge_stats(stats, [part(ab) for ab in parts], workers)
+        return wait
 
 
 def merge_stats(stats: RenderStats, results, workers: int) -> None:

@@ -36,6 +36,8 @@ from .styling import StyleEval
 from .vertex import columns_for, hit_records
 
 SALT_CHILD = 0x7EE
+# Samples per chunk of the path tree's pipelined wavefront (PathTreeIntegrator.trace_samples).
+PIPE_CHUNK = 1 << 14
 
 
 def depth_bound(integrator) -> int:
@@ -96,19 +98,48 @@ class PathTreeIntegrator(Integrator):
 
     # -- samples --------------------------------------------------------------------------------
     def trace_samples(self, flat: np.ndarray, spp: int, seed: int):
-        n = len(flat)
-        rays = self.camera_rays(flat, spp, seed)
-        batch = PathBatch.start(rays, self.path_state(flat // spp, rays[5]))
-        if self.blocks is not None:
-            self.blocks.start(batch)
-        out = TreeOutputs(n, self.film_extras)
-        L = self._subpaths(batch, out, top=True)
-        return (self.finish(L), *out.aov, out.extra)
+        """Per-sample radiance, AOVs and counters of the flat sample indices ``flat``.
 
-    def _subpaths(self, batch: PathBatch, out: TreeOutputs, top: bool = False) -> np.ndarray:
+        With several workers the wavefront is a pipeline of chunks of ``PIPE_CHUNK`` samples: the
+        main thread runs a chunk's camera vertex and hands the children of its styled vertices
+        to the workers without waiting, then runs the next chunk's camera vertex while they
+        trace; the chunks' estimators finish when their children are in."""
+        n = len(flat)
+        chunks = [(a, min(a + PIPE_CHUNK, n)) for a in range(0, n, PIPE_CHUNK)]
+        if self.workers.n <= 1 or len(chunks) < 2 or self.blocks is not None:
+            chunks = [(0, n)]
+        outs, started = [], []
+        for a, b in chunks:
+            rays = self.camera_rays(flat[a:b], spp, seed)
+            batch = PathBatch.start(rays, self.path_state(flat[a:b] // spp, rays[5]))
+            if self.blocks is not None:
+                self.blocks.start(batch)
+            out = TreeOutputs(b - a, self.film_extras)
+            started.append(self._subpaths(batch, out, top=True, defer=len(chunks) > 1))
+            outs.append(out)
+        Ls = []
+        for res in started:
+            value, pending = res if isinstance(res, tuple) else (res, [])
+            for slot, beta, finish in pending:
+                value[slot] += beta * finish()
+            Ls.append(value)
+        L = np.concatenate(Ls) if len(Ls) > 1 else Ls[0]
+        if len(outs) == 1:
+            out = outs[0]
+            return (self.finish(L), *out.aov, out.extra)
+        aov = tuple(np.concatenate([o.aov[j] for o in outs]) for j in range(4))
+        extra = {k: np.concatenate([o.extra[k] for o in outs]) for k in self.film_extras}
+        return (self.finish(L), *aov, extra)
+
+    def _subpaths(self, batch: PathBatch, out: TreeOutputs, top: bool = False, defer: bool = False):
         """Radiance (n, 3) carried back to the start of the n sub-paths of ``batch``, their beta
         included; the camera wavefront's AOVs and counters go to ``out``. Styled vertices branch
-        (:meth:`_styled`); the rest continue here."""
+        (:meth:`_styled`); the rest continue here.
+
+        With ``defer`` the styled vertices of the first depth do not wait for their children:
+        returns (radiance so far, [(rows, beta, finish)]) and ``finish()`` gives what adds
+        ``beta`` times to those rows."""
+        pending = []
         sc = self.scene
         ss = self.styleset
         integ = sc.integrator
@@ -166,7 +197,10 @@ class PathTreeIntegrator(Integrator):
                 flags_in = state.flags.copy() if len(styled) else None
                 state.flags[hit] = ss.update_flags(v.mat[hit], v.shape[hit], state.flags[hit])
 
-            if len(styled):
+            if len(styled) and defer and not pending:
+                finish = self._styled(batch, v, styled, sid[styled], out, flags_in, defer=True)
+                pending.append((batch.slot[styled], batch.beta[styled], finish))
+            elif len(styled):
                 Ls = self._styled(batch, v, styled, sid[styled], out, flags_in)
                 value[batch.slot[styled]] += batch.beta[styled] * Ls
             if depth + 1 >= max_depth:
@@ -175,13 +209,15 @@ class PathTreeIntegrator(Integrator):
             mat_c[styled] = -1  # styled vertices were handled by their children
             step.light(batch, v, mat_c, batch.beta, value, batch.slot, counts=out.extra["style_evals"])
             batch = step.scatter(batch, v, mat_c, batch.beta, depth + 1 >= integ.rr_depth)
-        return value
+        return (value, pending) if defer else value
 
-    def _styled(self, batch: PathBatch, v, sel, sid, out: TreeOutputs, flags_in=None) -> np.ndarray:
-        """L(v) - w_light g(Le) at styled vertices ``sel`` of the current wavefront, (m, 3)."""
+    def _styled(self, batch: PathBatch, v, sel, sid, out: TreeOutputs, flags_in=None, defer: bool = False):
+        """L(v) - w_light g(Le) at styled vertices ``sel`` of the current wavefront, (m, 3); with
+        ``defer``, a function that returns it once the children are in (:meth:`_inner`)."""
         styling, extra = self.styling, out.extra
         Ls = np.zeros((len(sel), 3))
         last = v.depth + 1 >= self.scene.integrator.depth_bound
+        finishers = []
         for k in np.unique(sid):
             gi = np.nonzero(sid == k)[0]
             rows = sel[gi]
@@ -194,24 +230,41 @@ class PathTreeIntegrator(Integrator):
                 Lv = style(v.le[rows], th)
                 K.count_into(extra["style_evals"], r)
             else:
-                Lv = self._inner(k, batch, v, rows, th, out)
-            # Light sampling already covers w_light c(Le) of emitters (control variate, c = g with
-            # stylize_emitters, else the identity: the same c as light sampling's).
-            em = v.emit[rows] >= 0
-            if np.any(em):
-                ei = np.nonzero(em)[0]
-                if self.styleset.stylize_emitters:
-                    g_le = style(v.le[rows[ei]], th.subset(ei))
-                    K.count_into(extra["style_evals"], r[ei])
-                else:
-                    g_le = v.le[rows[ei]]
-                Lv[ei] -= (1.0 - v.w_b[rows[ei]])[:, None] * g_le
-            Ls[gi] = Lv
-        return Ls
+                Lv = self._inner(k, batch, v, rows, th, out, defer)
 
-    def _inner(self, k, batch: PathBatch, v, rows, th, out: TreeOutputs) -> np.ndarray:
+            def complete(Lv, gi=gi, rows=rows, style=style, th=th, r=r):
+                # Light sampling already covers w_light c(Le) of emitters (control variate, c = g
+                # with stylize_emitters, else the identity: the same c as light sampling's).
+                em = v.emit[rows] >= 0
+                if np.any(em):
+                    ei = np.nonzero(em)[0]
+                    if self.styleset.stylize_emitters:
+                        g_le = style(v.le[rows[ei]], th.subset(ei))
+                        K.count_into(extra["style_evals"], r[ei])
+                    else:
+                        g_le = v.le[rows[ei]]
+                    Lv[ei] -= (1.0 - v.w_b[rows[ei]])[:, None] * g_le
+                Ls[gi] = Lv
+
+            if callable(Lv):
+                finishers.append((Lv, complete))
+            else:
+                complete(Lv)
+        if not defer:
+            return Ls
+
+        def finish():
+            for fin, complete in finishers:
+                complete(fin())
+            return Ls
+
+        return finish
+
+    def _inner(self, k, batch: PathBatch, v, rows, th, out: TreeOutputs, defer: bool = False):
         """The estimator of style k at the vertices ``rows`` of ``batch``: N_d children each,
-        child j of vertex i with key child_key(key_i, j, SALT_CHILD + depth)."""
+        child j of vertex i with key child_key(key_i, j, SALT_CHILD + depth). With ``defer``,
+        plain children that fit in one group are handed to the workers and a function that
+        finishes the estimate is returned."""
         depth = v.depth
         r = batch.root[rows]
         refs = batch.ref[rows]
@@ -221,16 +274,21 @@ class PathTreeIntegrator(Integrator):
         salt = SALT_CHILD + depth
         counts = out.extra["tree_nodes"]
 
-        def samples(a, child):
+        def samples(a, child, later=False):
             if plain:
-                return self.plain.children(v, batch.key, rows[a], child, salt, r[a], refs[a], counts)
+                return self.plain.children(v, batch.key, rows[a], child, salt, r[a], refs[a], counts, wait=not later)
             return self._children(v, batch.key, rows[a], child, salt, r[a], refs[a], state.take(a), out)
 
-        Lv, est_state = self.styling.run_estimator(k, depth, batch.key[rows], self.batch_size, samples, th)
-        K.count_into(out.extra["style_evals"], r)
-        if depth == 0:
-            out.extra["inner_variance"][r] = inner_variance(est_state)
-        return Lv
+        def done(Lv, est_state):
+            K.count_into(out.extra["style_evals"], r)
+            if depth == 0:
+                out.extra["inner_variance"][r] = inner_variance(est_state)
+            return Lv
+
+        res = self.styling.run_estimator(k, depth, batch.key[rows], self.batch_size, samples, th, defer)
+        if callable(res):
+            return lambda: done(*res())
+        return done(*res)
 
     def _children(self, v, vkeys, vrows, child, salt, roots, refs, state, out: TreeOutputs) -> np.ndarray:
         """Estimates X (n, 3) of n children whose sub-paths may be styled (the general route):

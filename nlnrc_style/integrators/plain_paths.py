@@ -102,7 +102,7 @@ class PlainPaths:
                     blocks.observe("plain", paths.ref[:m], paths.root[:m], depth)
         return st.timings, st.rays, st.vertices
 
-    def children(self, v, vkeys, vrows, child, salt, roots, refs, counts) -> np.ndarray:
+    def children(self, v, vkeys, vrows, child, salt, roots, refs, counts, wait: bool = True):
         """Estimates X (n, 3) of n children that are plain paths: child i starts at vertex
         ``vrows[i]`` of the wavefront's vertices ``v`` (:class:`~.vertex.Vertices`, keys ``vkeys``)
         with child index ``child[i]``, key salt ``salt``, tree root ``roots[i]`` and block
@@ -111,7 +111,8 @@ class PlainPaths:
         Like the base tracer, the children are cut into parts that the worker threads trace to
         their end: first step (``child_bounce``), shadow rays, then :meth:`trace_part`. Same result
         as :meth:`~.engine.VertexStep.branch` and the general route, which the children of styled
-        sub-paths take."""
+        sub-paths take. With ``wait`` False the parts are only submitted: returns (x, done) and
+        x is complete after ``done()``."""
         owner = self.owner
         sc = owner.scene
         depth = v.depth
@@ -148,5 +149,8 @@ class PlainPaths:
                     np.add(counts, add, out=counts)
             return st.timings, st.rays, st.vertices
 
-        owner.workers.run(n, part, owner.stats)
-        return x
+        pending = owner.workers.submit(n, part)
+        if wait:
+            pending(owner.stats)
+            return x
+        return x, lambda: pending(owner.stats)

@@ -201,27 +201,51 @@ class StyleEval:
             self._estimators[key] = est
         return self._estimators[key]
 
-    def run_estimator(self, k: int, depth: int, v_keys: np.ndarray, batch_size: int, samples, theta):
+    def run_estimator(self, k: int, depth: int, v_keys: np.ndarray, batch_size: int, samples, theta,
+                      defer: bool = False):
         """Estimate g_k(I) at m vertices from their N_d inner samples.
 
         ``samples(rows, child)`` returns the samples X (len(rows), 3) of the vertices ``rows`` for
         child indices ``child``; child indices go in groups of about ``batch_size`` samples, pushed
         to the online estimator in child order, so memory is bounded whatever N_d is. ``v_keys``
-        (m,) seed the estimator's own randomness. Returns (L (m, 3), estimator state)."""
+        (m,) seed the estimator's own randomness. Returns (L (m, 3), estimator state).
+
+        With ``defer``, when all the samples fit in one group, ``samples(rows, child, True)`` may
+        return (x, done) with x complete after ``done()`` (its work under way on the workers),
+        and this returns ``finish()`` -> (L, state) instead; otherwise it works as without."""
         est = self.estimator(k, depth)
         m = len(v_keys)
         state = est.begin(m, v_keys)
         counts = est.counts(state)
         jmax = int(counts.max())
         group = max(1, batch_size // max(m, 1))
-        for j0 in range(0, jmax, group):
-            js = range(j0, min(j0 + group, jmax))
+
+        def plan(js):
             acts = [np.nonzero(counts > j)[0] for j in js]
-            rows = np.concatenate(acts)
             child = np.concatenate([np.full(len(a), j, np.int64) for a, j in zip(acts, js, strict=True)])
-            x = samples(rows, child)
+            return acts, np.concatenate(acts), child
+
+        def push(js, acts, x):
             start = 0
             for a, j in zip(acts, js, strict=True):
                 est.push(state, j, x[start:start + len(a)], a)
                 start += len(a)
+
+        if defer and jmax <= group:
+            js = range(jmax)
+            acts, rows, child = plan(js)
+            res = samples(rows, child, True)
+            x, done = res if isinstance(res, tuple) else (res, None)
+
+            def finish():
+                if done is not None:
+                    done()
+                push(js, acts, x)
+                return est.finish(state, theta), state
+
+            return finish
+        for j0 in range(0, jmax, group):
+            js = range(j0, min(j0 + group, jmax))
+            acts, rows, child = plan(js)
+            push(js, acts, samples(rows, child))
         return est.finish(state, theta), state
