@@ -31,10 +31,10 @@ import numpy as np
 
 from .. import rng
 from ..kernels.bundles import aovs
+from ..scene import UNBOUNDED_DEPTH
 from .base import Integrator, camera_rays
 from .batch import PathBatch
 from .engine import VertexStep
-from .path_tree import UNBOUNDED_DEPTH
 from .stats import RenderStats, Timer
 from .styling import StyleEval
 from .vertex import CACHE_COLUMNS, VertexRecords, hit_records

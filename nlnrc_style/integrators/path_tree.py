@@ -100,29 +100,37 @@ class PathTreeIntegrator(Integrator):
     def trace_samples(self, flat: np.ndarray, spp: int, seed: int):
         """Per-sample radiance, AOVs and counters of the flat sample indices ``flat``.
 
-        With several workers the wavefront is a pipeline of chunks of ``PIPE_CHUNK`` samples: the
-        main thread runs a chunk's camera vertex and hands the children of its styled vertices
-        to the workers without waiting, then runs the next chunk's camera vertex while they
-        trace; the chunks' estimators finish when their children are in."""
+        With several workers the wavefront is a pipeline of chunks of at most ``PIPE_CHUNK``
+        samples (the first a quarter of that, so the workers start early): the main thread runs
+        a chunk's camera vertex and hands the children of its styled vertices to the workers
+        without waiting, then finishes the previous chunk's estimators (whose children the
+        workers traced first) and goes on to the next chunk while they trace."""
         n = len(flat)
-        chunks = [(a, min(a + PIPE_CHUNK, n)) for a in range(0, n, PIPE_CHUNK)]
+        cuts = [0] + list(range(PIPE_CHUNK // 4, n, PIPE_CHUNK)) + [n]
+        chunks = [(a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True) if b > a]
         if self.workers.n <= 1 or len(chunks) < 2 or self.blocks is not None:
             chunks = [(0, n)]
-        outs, started = [], []
+        outs, Ls = [], []
+
+        def complete(res):
+            value, pending = res if isinstance(res, tuple) else (res, [])
+            for slot, beta, finish in pending:
+                value[slot] += beta * finish()
+            Ls.append(value)
+
+        started = None
         for a, b in chunks:
             rays = self.camera_rays(flat[a:b], spp, seed)
             batch = PathBatch.start(rays, self.path_state(flat[a:b] // spp, rays[5]))
             if self.blocks is not None:
                 self.blocks.start(batch)
             out = TreeOutputs(b - a, self.film_extras)
-            started.append(self._subpaths(batch, out, top=True, defer=len(chunks) > 1))
+            res = self._subpaths(batch, out, top=True, defer=len(chunks) > 1)
             outs.append(out)
-        Ls = []
-        for res in started:
-            value, pending = res if isinstance(res, tuple) else (res, [])
-            for slot, beta, finish in pending:
-                value[slot] += beta * finish()
-            Ls.append(value)
+            if started is not None:
+                complete(started)
+            started = res
+        complete(started)
         L = np.concatenate(Ls) if len(Ls) > 1 else Ls[0]
         if len(outs) == 1:
             out = outs[0]

@@ -52,11 +52,6 @@ class Vertices:
     def __len__(self) -> int:
         return len(self.mat)
 
-    @property
-    def stored(self):
-        """(p, ng, frame, wo_local, material): what a BSDF or light step reads."""
-        return self.p, self.ng, self.frame, self.wo_l, self.mat
-
 
 @dataclass
 class VertexRecords:
