@@ -34,9 +34,8 @@ from ..kernels.bundles import aovs
 from ..scene import UNBOUNDED_DEPTH
 from .base import Integrator, camera_rays
 from .batch import PathBatch
-from .engine import VertexStep
 from .stats import RenderStats, Timer
-from .styling import StyleEval
+from .styling import StyleEval, hold_style_parts
 from .vertex import CACHE_COLUMNS, VertexRecords, hit_records
 
 __all__ = ["ROUGH", "CachedIntegrator", "NRCSampler", "TrainingPaths", "VertexRecords"]
@@ -83,13 +82,8 @@ class NRCSampler:
     def __init__(self, scene, tracer, styles, exact, batch_size: int | None = None):
         self.scene = scene
         self.tracer = tracer
-        self.styling = StyleEval(scene, styles, exact)
-        self.styleset = styles
-        self.exact = exact
-        self.needs = self.styling.needs
-        self.step = VertexStep(self, self.styling.stylize_light)
         self.stats = RenderStats()
-        self.blocks = None
+        hold_style_parts(self, scene, styles, exact)
 
     def apply_styles(self, style: np.ndarray, I: np.ndarray, rec: VertexRecords) -> np.ndarray:
         """g(I; theta) per vertex; unstyled rows unchanged. I : (n, 3)."""
@@ -246,12 +240,7 @@ class CachedIntegrator(Integrator):
 
     def __init__(self, scene, tracer, styles, exact, cache, gather: int = 16, batch_size: int | None = None):
         super().__init__(scene, tracer, batch_size)
-        self.styling = StyleEval(scene, styles, exact)
-        self.styleset = styles
-        self.exact = exact
-        self.needs = self.styling.needs
-        self.step = VertexStep(self, self.styling.stylize_light)
-        self.blocks = None
+        hold_style_parts(self, scene, styles, exact)
         self.cache = cache
         self.gather = gather
         self.cache_queries = 0

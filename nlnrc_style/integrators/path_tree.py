@@ -29,10 +29,9 @@ from ..scene import UNBOUNDED_DEPTH  # noqa: F401  (re-exported for the cache an
 from ..styles.estimators import inner_variance
 from .base import Integrator
 from .batch import PathBatch, PathState  # noqa: F401  (PathState re-exported)
-from .engine import VertexStep
 from .plain_paths import PlainPaths
 from .stats import Timer
-from .styling import StyleEval
+from .styling import hold_style_parts
 from .vertex import columns_for, hit_records
 
 SALT_CHILD = 0x7EE
@@ -78,13 +77,8 @@ class PathTreeIntegrator(Integrator):
 
     def __init__(self, scene, tracer, styles, exact, batch_size: int | None = None):
         super().__init__(scene, tracer, batch_size)
-        self.styling = StyleEval(scene, styles, exact)
-        self.styleset = styles
-        self.exact = exact
-        self.needs = self.styling.needs
-        self.step = VertexStep(self, self.styling.stylize_light)
+        hold_style_parts(self, scene, styles, exact)
         self.plain = PlainPaths(self)
-        self.blocks = None
 
     @property
     def theta_computed(self) -> dict[str, int]:

@@ -19,6 +19,20 @@ from .vertex import columns_for, emitter_records, hit_records
 SALT_TEST = 0x7E57
 
 
+def hold_style_parts(owner, scene, styles, exact) -> None:
+    """Give integrator ``owner`` the parts every styled integrator holds: ``styling`` (a
+    :class:`StyleEval`), ``styleset``, ``exact``, ``needs`` (theta fields its styles read),
+    ``step`` (its :class:`~.engine.VertexStep`) and ``blocks`` (per-path blocks, None)."""
+    from .engine import VertexStep
+
+    owner.styling = StyleEval(scene, styles, exact)
+    owner.styleset = styles
+    owner.exact = exact
+    owner.needs = owner.styling.needs
+    owner.step = VertexStep(owner, owner.styling.stylize_light)
+    owner.blocks = None
+
+
 class StyleEval:
     """Parameters
     ----------
