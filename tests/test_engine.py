@@ -224,3 +224,21 @@ def test_the_pipelined_wavefront_gives_the_image_of_the_plain_one(config, monkey
     for k in ("tree_nodes", "style_evals"):
         assert np.array_equal(a.extra[k], b.extra[k]), k
     assert dict(st1.rays) == dict(st2.rays) and st1.vertices == st2.vertices
+
+
+def test_light_sampling_reports_its_light_points():
+    run = _prepare("cornell-box")
+    it = integrator_of(run)
+    sc = it.scene
+    rays = camera_rays(sc, np.arange(sc.width * sc.height), 1, 3, RenderStats())
+    batch = PathBatch.start(rays, PathState())
+    step = VertexStep(it)
+    v = step.arrive(batch, True)
+    sink = np.zeros((len(batch), 3))
+    rows, tri, y, unblocked = step.light(batch, v, v.mat, batch.beta, sink, batch.slot)
+    light = next(i for i, s in enumerate(sc.shapes) if s.emitter >= 0)
+    assert len(rows) > 0.5 * len(batch) and np.all(sc.tri_shape[tri] == light)
+    # The points lie on the light's triangles, and only unblocked samples added radiance.
+    lo, hi = sc.tri_p[tri].min(axis=1), sc.tri_p[tri].max(axis=1)
+    assert np.all((y >= lo - 1e-9) & (y <= hi + 1e-9))
+    assert np.all(sink[rows[~unblocked]] == 0) and np.all(sink[rows[unblocked]].sum(axis=1) > 0)

@@ -77,13 +77,17 @@ class VertexStep:
         return mi, batch.beta[mi] * sc.env.radiance * w[:, None]
 
     def light(self, batch: PathBatch, v: Vertices, mat: np.ndarray, beta: np.ndarray, sink: np.ndarray,
-              rows: np.ndarray, stylize: bool = True, counts: np.ndarray | None = None) -> None:
+              rows: np.ndarray, stylize: bool = True, counts: np.ndarray | None = None):
         """Light sampling at the vertices with ``mat`` >= 0: adds f w Le / pdf (times ``beta``)
         to ``sink[rows]`` where the shadow ray is not blocked; ``counts`` : per-root counter of
-        the emitter styles applied (None: not counted)."""
+        the emitter styles applied (None: not counted).
+
+        Returns the light samples' event, or None without emitters: (batch rows (m,) of the
+        samples that can contribute, their emitter triangle (m,) (-1: not an area light), the
+        light point (m, 3), unoccluded (m,) bool)."""
         sc, st = self.scene, self.owner.stats
         if not len(sc.emitters):
-            return
+            return None
         with Timer(st, "light_sampling"):
             fw, le, ytri, y, so, sd, stmax, valid = K.light_terms(
                 batch.key, v.depth, v.p, v.ng, v.frame, v.wo_l, mat, beta, sc.mats, sc.lights, sc.geo, sc.extent)
@@ -91,11 +95,13 @@ class VertexStep:
             if len(live) and stylize and self.stylize_light is not None:
                 le = self.stylize_light(batch, live, le, ytri, y, sd, counts)
             so32, sd32, st32 = K.gather_rays(live, so, sd, stmax)
+        occ = np.zeros(0, bool)
         with Timer(st, "shadow"):
             if len(live):
                 occ = self.owner.tracer.occluded(so32, sd32, st32)
                 st.rays["shadow"] += len(live)
                 K.add_unoccluded_product(sink, rows, live, occ, fw, le)
+        return live, ytri[live], y[live], ~occ
 
     def scatter(self, batch: PathBatch, v: Vertices, mat: np.ndarray, beta: np.ndarray, rr_active: bool,
                 **carry) -> PathBatch:
