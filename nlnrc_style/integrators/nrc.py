@@ -163,8 +163,8 @@ class NRCSampler:
             D = np.zeros((len(batch), 3))
             last = depth + 1 >= max_depth
             # The vertices that go on (a vertex test may have ended some).
-            live = v.mat if len(hit) == np.count_nonzero(v.mat >= 0) else np.where(np.isin(
-                np.arange(len(batch)), hit), v.mat, -1)
+            live = np.full(len(batch), -1, np.int64)
+            live[hit] = v.mat[hit]
             if not last:
                 ones = np.ones((len(batch), 3))
                 step.light(batch, v, live, ones, D, np.arange(len(batch)))

@@ -28,7 +28,7 @@ from ..kernels.bundles import aovs
 from ..scene import UNBOUNDED_DEPTH  # noqa: F401  (re-exported for the cache and training)
 from ..styles.estimators import inner_variance
 from .base import Integrator
-from .batch import PathBatch, PathState  # noqa: F401  (PathState re-exported)
+from .batch import PathBatch, PathState
 from .plain_paths import PlainPaths
 from .stats import Timer
 from .styling import hold_style_parts
