@@ -228,24 +228,37 @@ def beckmann_slope_x(t, u):
     return x
 
 
-@nb.njit(**JIT)
-def beckmann_sample_visible(wx, wy, wz, au, av, u1, u2):
-    """Visible Beckmann normals seen from w (w.z > 0): stretch w, sample the alpha = 1 slopes
-    (x by inverting its CDF, y Gaussian), rotate, unstretch. Returns m."""
+@nb.njit(inline="always", **JIT)
+def stretched_azimuth(wx, wy, wz, au, av):
+    """The slope samplers' view of w: the direction stretched by (au, av) to unit roughness and
+    normalised; returns its z, its length in the xy plane and the cos / sin of its azimuth."""
     sx, sy, sz = au * wx, av * wy, wz
     ln = math.sqrt(sx * sx + sy * sy + sz * sz)
     sx, sy, sz = sx / ln, sy / ln, sz / ln
     st = math.sqrt(sx * sx + sy * sy)
     if st > 0.0:
-        cp, sp = sx / st, sy / st
-    else:
-        cp, sp = 1.0, 0.0
+        return sz, st, sx / st, sy / st
+    return sz, st, 1.0, 0.0
+
+
+@nb.njit(inline="always", **JIT)
+def slope_normal(tx, ty, cp, sp, au, av):
+    """The microfacet normal of unit-roughness slope (tx, ty) sampled in the frame of azimuth
+    (cp, sp): rotated back, unstretched by (au, av)."""
+    qx = (cp * tx - sp * ty) * au
+    qy = (sp * tx + cp * ty) * av
+    ln = math.sqrt(qx * qx + qy * qy + 1.0)
+    return -qx / ln, -qy / ln, 1.0 / ln
+
+
+@nb.njit(**JIT)
+def beckmann_sample_visible(wx, wy, wz, au, av, u1, u2):
+    """Visible Beckmann normals seen from w (w.z > 0): stretch w, sample the alpha = 1 slopes
+    (x by inverting its CDF, y Gaussian), rotate, unstretch. Returns m."""
+    sz, st, cp, sp = stretched_azimuth(wx, wy, wz, au, av)
     tx = beckmann_slope_x(st / max(sz, 1e-300), u1)
     ty = erfinv(2.0 * u2 - 1.0)
-    px = (cp * tx - sp * ty) * au
-    py = (sp * tx + cp * ty) * av
-    ln = math.sqrt(px * px + py * py + 1.0)
-    return -px / ln, -py / ln, 1.0 / ln
+    return slope_normal(tx, ty, cp, sp, au, av)
 
 
 # -- distribution dispatch (ggx: bool) ---------------------------------------------------------
@@ -559,24 +572,14 @@ def ggx_sample_visible_slopes(wx, wy, wz, au, av, u1, u2):
     the visible half, projected, turned into a slope): the same distribution as
     :func:`sample_visible` with Mitsuba's map of the unit square, so quadratures over the square
     (the rough plastic tables) follow Mitsuba's nodes. w.z > 0."""
-    sx, sy, sz = au * wx, av * wy, wz
-    ln = math.sqrt(sx * sx + sy * sy + sz * sz)
-    sx, sy, sz = sx / ln, sy / ln, sz / ln
-    st = math.sqrt(sx * sx + sy * sy)
-    if st > 0.0:
-        cp, sp = sx / st, sy / st
-    else:
-        cp, sp = 1.0, 0.0
+    sz, st, cp, sp = stretched_azimuth(wx, wy, wz, au, av)
     px, py = concentric_disk(u1, u2)
     s = 0.5 * (1.0 + sz)
     py = (1.0 - s) * math.sqrt(max(0.0, 1.0 - px * px)) + s * py
     pz = math.sqrt(max(0.0, 1.0 - px * px - py * py))
     norm = 1.0 / (st * py + sz * pz)
     tx, ty = (sz * py - st * pz) * norm, px * norm
-    qx = (cp * tx - sp * ty) * au
-    qy = (sp * tx + cp * ty) * av
-    ln = math.sqrt(qx * qx + qy * qy + 1.0)
-    return -qx / ln, -qy / ln, 1.0 / ln
+    return slope_normal(tx, ty, cp, sp, au, av)
 
 
 @nb.njit(**JIT)
