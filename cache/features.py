@@ -60,7 +60,8 @@ class FeatureSpec:
     @classmethod
     def for_scene(cls, scene, styleset) -> "FeatureSpec":
         """Derive the inputs from the scene (depth bound) and the styles (theta they read, flags)."""
-        needs = styleset.needs() if styleset is not None else frozenset()
+        # Vertex tests (feature lines) are evaluated outside the network: only material styles' theta.
+        needs = styleset.needs(tests=False) if styleset is not None else frozenset()
         fields = [("position", 3), ("normal", 3), ("wo", 3), ("roughness", 1), ("albedo", 3)]
         from nlnrc_style.integrators.path_tree import UNBOUNDED_DEPTH, depth_bound
 

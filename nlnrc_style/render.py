@@ -190,6 +190,10 @@ def integrator_of(run: ResolvedRun):
     """The integrator of a ``plain`` or ``exact`` run: the plain path tracer or the SRE path tree
     (with the run's tracer and styles)."""
     if run.mode == "plain":
+        if run.styleset.tests:
+            # Feature lines (vertex tests) are linear blends: the plain render runs them on the
+            # path tree's general route with no material style, so nothing branches.
+            return PathTreeIntegrator(run.scene, run.tracer, run.styleset.tests_only(), run.cfg.exact)
         return PathTracer(run.scene, run.tracer)
     try:
         return PathTreeIntegrator(run.scene, run.tracer, run.styleset, run.cfg.exact)

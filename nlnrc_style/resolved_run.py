@@ -30,6 +30,8 @@ from .tracing import EmbreeTracer
 
 #: What a run does: ``plain`` (a bare scene, the plain path tracer), ``exact`` (a run config, the
 #: SRE path tree), ``cached`` (``render --mode cached``), ``train``, ``compare``.
+#: The style name of the run config's global line dictionary (``lines:``).
+LINES = "lines"
 MODES = ("plain", "exact", "cached", "train", "compare")
 
 
@@ -268,8 +270,15 @@ def resolve_run(config: str, opts: RenderOptions, command: str = "render") -> Re
                 raw["render"][o] = getattr(scene, o)
     try:
         styles = {name: make_style(sdict, f"styles.{name}", name) for name, sdict in cfg.styles.items()}
+        tests = []
+        if cfg.lines is not None:
+            if LINES in styles:
+                raise ConfigError(f"the style name {LINES!r} is the line dictionary's (the 'lines' section); "
+                                  "rename the style", f"styles.{LINES}")
+            styles[LINES] = make_style({"type": "feature_lines", **cfg.lines}, "lines", LINES)
+            tests.append(LINES)
         styleset = StyleSet(scene, styles, [BindingSpec(**b.model_dump()) for b in cfg.bindings],
-                            cfg.global_style, cfg.exact.stylize_emitters, source=path)
+                            cfg.global_style, cfg.exact.stylize_emitters, source=path, tests=tests)
     except ConfigError as e:
         raise e.with_source(path) from None
     seed = opts.seed if opts.seed is not None else r.seed

@@ -99,6 +99,9 @@ class RunConfig(_Model):
     bindings: list[BindingConfig] = Field(default_factory=list)
     #: Style applied to every vertex without a binding.
     global_style: str | None = None
+    #: The global feature-line dictionary: a ``feature_lines`` style's parameters (``types``,
+    #: ``order``, ``n_aux``, ``method``, ...) tested at every vertex; validated by that style.
+    lines: dict[str, Any] | None = None
     exact: ExactConfig = Field(default_factory=ExactConfig)
     render: RenderConfig = Field(default_factory=RenderConfig)
     #: Neural cache, training, cached-render and comparison settings: validated by ``training``.

@@ -58,7 +58,7 @@ def test_frame_kinds_agree_between_scene_and_kernels():
     assert (K.FRAME_MESH, K.FRAME_SPHERE, K.FRAME_DISK) == (scene.FRAME_MESH, scene.FRAME_SPHERE, scene.FRAME_DISK)
 
 
-@pytest.mark.parametrize("field, match", [("aux_frame", "is reserved and not built yet"),
+@pytest.mark.parametrize("field, match", [("aux_frame", "is read by vertex tests"),
                                           ("lifted_s", "is reserved and not built yet"),
                                           ("curvature", "does not exist")])
 def test_a_style_reading_an_unbuilt_or_unknown_theta_field_is_refused(field, match, monkeypatch):
@@ -85,7 +85,9 @@ def test_theta_raises_on_a_field_it_does_not_build():
     # Records built without columns still know how many vertices they hold (theta.n).
     assert VertexRecords(n=3).theta([]).n == 3 and len(VertexRecords(n=3).take(np.array([0, 2]))) == 2
     assert rec.theta(["position", "first_hit"]).first_hit.tolist() == [True]
-    with pytest.raises(ValueError, match="aux_frame.*reserved"):
+    with pytest.raises(ValueError, match="lifted_s.*reserved"):
+        rec.theta(["lifted_s"])
+    with pytest.raises(ValueError, match="'aux_frame' was not built"):
         rec.theta(["aux_frame"])
     with pytest.raises(ValueError, match="unknown"):
         rec.theta(["nonsense"])

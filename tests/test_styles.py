@@ -15,12 +15,17 @@ def test_every_style_cites_its_source_and_returns_rgb():
     I = np.random.default_rng(0).random((7, 3)) * 1.5
     t = th(7, position=np.random.default_rng(1).random((7, 3)), depth=np.zeros(7, int))
     # The library's styles: test modules register probes of their own.
-    made = {n: make_style({"type": n}, "styles.x") for n in style_types()}
+    # Feature lines need at least one line type; the rest build from their defaults.
+    minimal = {"feature_lines": {"types": [{}]}}
+    made = {n: make_style({"type": n, **minimal.get(n, {})}, "styles.x") for n in style_types()}
     library = [n for n, s in made.items() if type(s).__module__.startswith("nlnrc_style.")]
-    assert len(library) >= 12
+    assert len(library) >= 13
     for name in library:
         s = made[name]
         assert s.citation, name
+        assert set(s.required_fields()) <= set(THETA_FIELDS)
+        if s.vertex_test:
+            continue  # a test decides at a vertex (tests/test_lines.py), it maps no radiance
         out = s(I, t)
         assert out.shape == (7, 3) and np.all(np.isfinite(out)), name
         assert set(s.required_fields()) <= set(THETA_FIELDS)

@@ -102,7 +102,9 @@ def test_a_path_ended_at_the_camera_vertex_shows_the_tests_colour(mode):
     assert np.all(np.abs(img["rgb"][~on & (img["shape_id"] >= 0)] - col).max(axis=1) > 1e-3)
 
 
-def test_tests_compose_by_priority_and_bindings_restrict_them():
+def test_tests_compose_bound_first_then_by_priority_and_bindings_restrict_them():
+    """Material-bound tests run before the global ones (issue 12: material-bound line styles,
+    then the line dictionary), each group in decreasing priority."""
     run = _prepare("cornell-box")
     sc = run.scene
     box = shape_index(sc, "small-box")
@@ -111,7 +113,7 @@ def test_tests_compose_by_priority_and_bindings_restrict_them():
              "high": {"type": "test_end_on_shape", "shape": box, "colour": [0, 1, 0], "priority": 5},
              "wall": {"type": "test_end_on_shape", "shape": wall, "colour": [0, 0, 1]}}
     ss = styleset(run, extra, bindings=[{"bsdf": "white", "style": "wall"}], tests=["low", "high"])
-    assert [ss.names[k] for k, _, _ in ss.tests] == ["high", "low", "wall"]
+    assert [ss.names[k] for k, _, _ in ss.tests] == ["wall", "high", "low"]
     img = PathTreeIntegrator(sc, run.tracer, ss, ExactConfig()).render(1, 0).images()
     assert np.allclose(img["rgb"][img["shape_id"] == box], [0, 1, 0], atol=1e-6)
     # The red wall's BSDF is 'red', not 'white': the bound test does not run there.

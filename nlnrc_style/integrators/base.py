@@ -164,3 +164,13 @@ def camera_rays(sc, flat: np.ndarray, spp: int, seed: int, stats: RenderStats, o
     with Timer(stats, "camera"):
         return K.camera_rays(flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R,
                              cam.origin, cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance, off)
+
+
+def offset_camera(sc, flat: np.ndarray, spp: int, seed: int, stats: RenderStats):
+    """``camera(rows (m,), offset (m * k, 2))``: camera rays of the samples ``flat[rows]``, each
+    repeated k times and moved by ``offset`` pixels with its own lens sample (the camera of the
+    auxiliary frames of feature lines, :meth:`~.batch.BlockSpec.set_camera`)."""
+    def camera(rows, offset):
+        return camera_rays(sc, flat[np.repeat(rows, len(offset) // max(len(rows), 1))], spp, seed, stats, offset)
+
+    return camera

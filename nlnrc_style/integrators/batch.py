@@ -106,6 +106,13 @@ class BlockPool:
 
     def extend(self, parent_refs: np.ndarray, data: np.ndarray, depth) -> np.ndarray:
         """Append one node per row (parent ``parent_refs`` (m,), data (m, width)); returns their refs."""
+        refs = self.reserve(parent_refs, depth)
+        self.data[self.size - len(refs):self.size] = data
+        return refs
+
+    def reserve(self, parent_refs: np.ndarray, depth) -> np.ndarray:
+        """Append one node per row of ``parent_refs`` (m,), data left to the caller: the new nodes
+        are the contiguous rows ``data[size - m:size]``. Returns their refs."""
         m = len(parent_refs)
         need = self.size + m
         if need > len(self.parent):
@@ -114,7 +121,6 @@ class BlockPool:
             self.parent = np.concatenate([self.parent, np.full(cap - len(self.parent), NO_BLOCK, np.int64)])
             self.depth = np.concatenate([self.depth, np.zeros(cap - len(self.depth), np.int64)])
         refs = np.arange(self.size, need, dtype=np.int64)
-        self.data[refs] = data
         self.parent[refs] = parent_refs
         self.depth[refs] = depth
         self.size = need
@@ -141,14 +147,28 @@ class Blocks:
         self.spec = spec
         self.pool = BlockPool(spec.width)
 
-    def start(self, batch: PathBatch) -> None:
-        batch.ref = self.pool.extend(np.full(len(batch), NO_BLOCK, np.int64), self.spec.initial(batch), batch.depth)
+    def start(self, batch: PathBatch, camera=None, fresh: bool = True) -> None:
+        """First nodes of a wavefront's camera paths; with ``fresh`` the pool starts empty (it
+        holds one wavefront; the plain tracer's parts share it and pass False). ``camera(rows,
+        offset)`` makes camera rays of the paths ``rows`` with an image offset
+        (:meth:`BlockSpec.set_camera`)."""
+        if fresh:
+            self.pool.size = 0
+        self.spec.set_camera(camera)
+        refs = self.pool.reserve(np.full(len(batch), NO_BLOCK, np.int64), batch.depth)
+        self.spec.write_initial(batch, self.pool.data[self.pool.size - len(refs):self.pool.size])
+        batch.ref = refs
 
     def at_vertices(self, batch: PathBatch, rows: np.ndarray, vertices) -> None:
-        """Append a node for the rows ``rows`` of ``batch`` that reached stored ``vertices``."""
+        """Append a node for the rows of ``batch`` that reached stored ``vertices``: the hit rows
+        ``rows``, or the rows the spec asks for (:meth:`BlockSpec.rows`)."""
+        rows = self.spec.rows(batch, rows)
         if len(rows):
-            batch.ref[rows] = self.pool.extend(batch.ref[rows], self.spec.at_vertex(batch, rows, vertices),
-                                               batch.depth)
+            parents = batch.ref[rows]
+            refs = self.pool.reserve(parents, batch.depth)
+            self.spec.write_vertex(batch, rows, vertices, parents,
+                                   self.pool.data[self.pool.size - len(refs):self.pool.size])
+            batch.ref[rows] = refs
 
     def observe(self, route: str, ref: np.ndarray, root: np.ndarray, depth: int) -> None:
         self.spec.observe(self.pool, route, ref, root, depth)
@@ -159,9 +179,29 @@ class BlockSpec:
 
     width: int = 1
 
+    def rows(self, batch: PathBatch, hit_rows: np.ndarray) -> np.ndarray:
+        """The rows of ``batch`` that get a node at this vertex (default: the hits ``hit_rows``)."""
+        return hit_rows
+
+    def set_camera(self, camera) -> None:
+        """``camera(rows (m,), offset (m, 2) pixels) -> (o, d, o32, d32, tmax32, key)``: camera rays
+        of the wavefront's camera samples ``rows``, moved by an image offset with their own lens
+        sample (None when the integrator has none to give)."""
+
     def initial(self, batch: PathBatch) -> np.ndarray:
         """(n, width) first node of each camera path."""
         return np.zeros((len(batch), self.width))
+
+    def write_initial(self, batch: PathBatch, out: np.ndarray) -> None:
+        """Write the first nodes into ``out`` (n, width), a view of the pool (default:
+        :meth:`initial`'s)."""
+        out[:] = self.initial(batch)
+
+    def write_vertex(self, batch: PathBatch, rows: np.ndarray, vertices, parents: np.ndarray,
+                     out: np.ndarray) -> None:
+        """Write the nodes of ``rows`` into ``out`` (len(rows), width), a view of the pool; their
+        parents are the nodes ``parents`` (default: :meth:`at_vertex`'s)."""
+        out[:] = self.at_vertex(batch, rows, vertices)
 
     def at_vertex(self, batch: PathBatch, rows: np.ndarray, vertices) -> np.ndarray:
         """(len(rows), width) node of the vertex each of ``rows`` reached."""

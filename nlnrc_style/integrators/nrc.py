@@ -32,10 +32,10 @@ import numpy as np
 from .. import rng
 from ..kernels.bundles import aovs
 from ..scene import UNBOUNDED_DEPTH
-from .base import Integrator, camera_rays
+from .base import Integrator, camera_rays, offset_camera
 from .batch import PathBatch
 from .stats import RenderStats, Timer
-from .styling import StyleEval, hold_style_parts
+from .styling import StyleEval, drop_rows, hold_style_parts
 from .vertex import CACHE_COLUMNS, VertexRecords, hit_records
 
 __all__ = ["ROUGH", "CachedIntegrator", "NRCSampler", "TrainingPaths", "VertexRecords"]
@@ -116,7 +116,7 @@ class NRCSampler:
         rays = camera_rays(sc, flat, slots, seed, st)
         batch = PathBatch.start(rays, styling.path_state(pix, rays[5]))
         if self.blocks is not None:
-            self.blocks.start(batch)
+            self.blocks.start(batch, offset_camera(sc, flat, slots, seed, st))
         # Row of each live path's previous vertex in the output, -1 at the camera.
         prev_row = np.full(n_paths, -1, np.int64)
         parts, les, wbs, dirs, styles = [], [], [], [], []
@@ -129,14 +129,11 @@ class NRCSampler:
             count_em = not (integ.hide_emitters and depth == 0)
             v = step.arrive(batch, count_em)
             hit = np.nonzero(v.mat >= 0)[0]
-            # Escaped rays: environment light for the previous vertex.
+            # Escaped rays: environment light for the previous vertex (unless a test ended them).
             esc = step.escaped(batch, v, count_em)
-            if esc is not None:
-                has_prev = prev_row[esc[0]] >= 0
-                esc_parts.append((prev_row[esc[0]][has_prev], esc[1][has_prev]))
             if self.blocks is not None:
                 self.blocks.at_vertices(batch, hit, v)
-            if ss.tests and len(hit):
+            if ss.tests:
                 ended = styling.run_tests(batch, v, hit, batch.state.flags)
                 if ended is not None:
                     # A vertex a test ended is no training sample: what it returns goes to its
@@ -145,8 +142,13 @@ class NRCSampler:
                     has_prev = prev_row[e] >= 0
                     fixed_parts.append((prev_row[e][has_prev], (batch.beta[e] * radiance)[has_prev]))
                     hit = hit[~np.isin(hit, e)]
+                    if esc is not None:
+                        esc = drop_rows(esc, e)
                     if scale is not None:
                         batch.beta = batch.beta * scale
+            if esc is not None:
+                has_prev = prev_row[esc[0]] >= 0
+                esc_parts.append((prev_row[esc[0]][has_prev], esc[1][has_prev]))
             rows = base + np.arange(len(hit))
             # Link the previous vertices to these.
             has_prev = prev_row[hit] >= 0
@@ -256,7 +258,7 @@ class CachedIntegrator(Integrator):
         rays = self.camera_rays(flat, spp, seed)
         batch = PathBatch.start(rays, self.styling.path_state(flat // spp, rays[5]))
         if self.blocks is not None:
-            self.blocks.start(batch)
+            self.blocks.start(batch, offset_camera(self.scene, flat, spp, seed, self.stats))
         aov = aovs(len(flat))
         L = self._chain(batch, aov)
         return (self.finish(L), *aov)
@@ -285,8 +287,6 @@ class CachedIntegrator(Integrator):
         esc = self.step.escaped(batch, v, count_em, weighted=False)
         if esc is not None:
             out[esc[0]] = esc[1]
-        if not len(hit):
-            return out
         if self.blocks is not None:
             self.blocks.at_vertices(batch, hit, v)
         state = batch.state
@@ -294,12 +294,13 @@ class CachedIntegrator(Integrator):
         if self.styleset.tests:
             ended = self.styling.run_tests(batch, v, hit, state.flags)
             if ended is not None:
-                # A path a vertex test ended returns its colour (the chain's throughput up to here
-                # is the caller's); a scale applies to all the vertex returns.
+                # A path a vertex test ended returns its colour, in place of the environment's at
+                # a miss (the chain's throughput up to here is the caller's); a scale applies to
+                # all the vertex returns.
                 e, out[ended[0]], scale = ended
                 hit = hit[~np.isin(hit, e)]
-                if not len(hit):
-                    return out
+        if not len(hit):
+            return out
         rec = cache_records(self.styling, v, hit, state)
         style = self.styling.resolve(v.mat[hit], v.shape[hit], depth, rec.flags)
         if state.flags is not None and self.styleset.any_flags:
@@ -375,16 +376,20 @@ class CachedIntegrator(Integrator):
             nd = nxt.depth
             v2 = self.step.arrive(nxt, True)
             esc = self.step.escaped(nxt, v2, True)
-            if esc is not None:
-                x[nxt.slot[esc[0]]] += esc[1]
             h = np.nonzero(v2.mat >= 0)[0]
+            if self.blocks is not None:
+                self.blocks.at_vertices(nxt, h, v2)
             scale = None
-            if self.styleset.tests and len(h):
+            if self.styleset.tests:
                 ended = self.styling.run_tests(nxt, v2, h, nxt.state.flags)
                 if ended is not None:
                     e, radiance, scale = ended
                     x[nxt.slot[e]] += nxt.beta[e] * radiance
                     h = h[~np.isin(h, e)]
+                    if esc is not None:
+                        esc = drop_rows(esc, e)
+            if esc is not None:
+                x[nxt.slot[esc[0]]] += esc[1]
             if len(h):
                 # The path state already holds what the gather vertex wrote.
                 rec = cache_records(self.styling, v2, h, nxt.state)

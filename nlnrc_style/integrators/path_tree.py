@@ -27,11 +27,11 @@ from ..kernels import path_kernels as K
 from ..kernels.bundles import aovs
 from ..scene import UNBOUNDED_DEPTH  # noqa: F401  (re-exported for the cache and training)
 from ..styles.estimators import inner_variance
-from .base import Integrator
+from .base import Integrator, offset_camera
 from .batch import PathBatch, PathState
 from .plain_paths import PlainPaths
 from .stats import Timer
-from .styling import hold_style_parts
+from .styling import drop_rows, hold_style_parts
 from .vertex import columns_for, hit_records
 
 SALT_CHILD = 0x7EE
@@ -117,7 +117,7 @@ class PathTreeIntegrator(Integrator):
             rays = self.camera_rays(flat[a:b], spp, seed)
             batch = PathBatch.start(rays, self.path_state(flat[a:b] // spp, rays[5]))
             if self.blocks is not None:
-                self.blocks.start(batch)
+                self.blocks.start(batch, offset_camera(self.scene, flat[a:b], spp, seed, self.stats))
             out = TreeOutputs(b - a, self.film_extras)
             res = self._subpaths(batch, out, top=True, defer=len(chunks) > 1)
             outs.append(out)
@@ -152,7 +152,7 @@ class PathTreeIntegrator(Integrator):
         nodes = out.extra["tree_nodes"]
         while len(batch) and batch.depth < max_depth:
             depth = batch.depth
-            if not styling.may_style(batch.state):
+            if not styling.may_style(batch.state, depth):
                 # Nothing on these paths can be styled: they are plain paths (branching 1).
                 self.plain.trace(batch, value, out.aov if top else None, nodes)
                 break
@@ -165,20 +165,23 @@ class PathTreeIntegrator(Integrator):
                 hi = np.nonzero(hit)[0]
                 K.count_into(nodes, batch.root[hit])
                 self.stats.vertices += len(hi)
-                esc = step.escaped(batch, v, count_em)
-                if esc is not None:
-                    value[batch.slot[esc[0]]] += esc[1]
                 if self.blocks is not None:
                     self.blocks.at_vertices(batch, hi, v)
                 ended = styling.run_tests(batch, v, hi, batch.state.flags) if ss.tests else None
+                esc = step.escaped(batch, v, count_em)
                 if ended is not None:
                     # Paths a vertex test ended return its colour; the vertex neither emits, nor
-                    # branches, nor goes on. A scale applies to all the vertex adds.
+                    # branches, nor goes on (nor, at a miss, brings the environment's light). A
+                    # scale applies to all the vertex adds.
                     e, radiance, scale = ended
                     value[batch.slot[e]] += batch.beta[e] * radiance
                     hit[e] = False
+                    if esc is not None:
+                        esc = drop_rows(esc, e)
                     if scale is not None:
                         batch.beta = batch.beta * scale
+                if esc is not None:
+                    value[batch.slot[esc[0]]] += esc[1]
                 sid = np.full(len(batch), -1, np.int64)
                 if styling.may_style(batch.state):
                     flags = batch.state.flags
@@ -272,7 +275,7 @@ class PathTreeIntegrator(Integrator):
         refs = batch.ref[rows]
         state = batch.state.take(rows)
         # Children whose sub-paths can have no styled vertex are plain paths from their first step.
-        plain = self.fuse_plain_children and not self.styling.may_style(state)
+        plain = self.fuse_plain_children and not self.styling.may_style(state, depth + 1)
         salt = SALT_CHILD + depth
         counts = out.extra["tree_nodes"]
 

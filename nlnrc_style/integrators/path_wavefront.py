@@ -98,7 +98,7 @@ class PathTracer(Integrator):
             # Per-path blocks start at the camera; the fused route carries their references.
             with self.plain.lock:
                 b = PathBatch.start(rays, PathState(), root=flat)
-                self.blocks.start(b)
+                self.blocks.start(b, fresh=False)
                 ref = b.ref
         # Tree root = the film sample.
         paths = PathArrays(d, o32, d32, np.ones((m, 3)), np.ones(m), np.ones(m), np.ones(m, bool), key, np.arange(m),

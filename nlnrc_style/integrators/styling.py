@@ -11,18 +11,24 @@ import numpy as np
 
 from .. import rng
 from ..errors import ConfigError
+from ..interaction import env_mis_weight
 from ..kernels import path_kernels as K
 from ..styles.estimators import Chebyshev, Direct, PowerSeries
 from .batch import PathState
 from .vertex import columns_for, emitter_records, hit_records
 
 SALT_TEST = 0x7E57
+# Samples per wavefront when vertex tests read auxiliary frames: a frame is (1 + n_aux) x 20
+# floats per vertex (n_aux = 16: 2.7 kB), so 2^13 samples keep a depth's frames near 22 MB (fresh
+# memory is slow to touch on these machines; small wavefronts reuse theirs).
+AUX_BATCH = 1 << 13
 
 
 def hold_style_parts(owner, scene, styles, exact) -> None:
     """Give integrator ``owner`` the parts every styled integrator holds: ``styling`` (a
     :class:`StyleEval`), ``styleset``, ``exact``, ``needs`` (theta fields its styles read),
-    ``step`` (its :class:`~.engine.VertexStep`) and ``blocks`` (per-path blocks, None)."""
+    ``step`` (its :class:`~.engine.VertexStep`) and ``blocks`` (per-path blocks: the auxiliary
+    frames of feature lines when a vertex test reads ``aux_frame``, else None)."""
     from .engine import VertexStep
 
     owner.styling = StyleEval(scene, styles, exact)
@@ -31,6 +37,21 @@ def hold_style_parts(owner, scene, styles, exact) -> None:
     owner.needs = owner.styling.needs
     owner.step = VertexStep(owner, owner.styling.stylize_light)
     owner.blocks = None
+    readers = [styles.styles[k] for k, _, _ in styles.tests if "aux_frame" in styles.styles[k].required_fields()]
+    if readers:
+        from ..lines.setup import aux_blocks
+
+        owner.blocks = aux_blocks(owner, readers)
+        if hasattr(owner, "batch_size"):
+            owner.batch_size = min(owner.batch_size, AUX_BATCH)
+    owner.styling.blocks = owner.blocks
+
+
+def drop_rows(esc, rows: np.ndarray):
+    """(rows, radiance) of escaped light (VertexStep.escaped) without the rows ``rows``; None when
+    none is left."""
+    keep = ~np.isin(esc[0], rows)
+    return (esc[0][keep], esc[1][keep]) if keep.any() else None
 
 
 class StyleEval:
@@ -46,6 +67,10 @@ class StyleEval:
         self.styleset = styles
         self.exact = exact
         self.needs = styles.needs()
+        #: The integrator's per-path blocks (set by hold_style_parts): auxiliary frames for tests.
+        self.blocks = None
+        self.test_depth = max((styles.styles[k].max_depth for k, _, _ in styles.tests), default=-1)
+        self.tests_at_misses = any(styles.styles[k].at_misses for k, _, _ in styles.tests)
         #: Theta fields built so far (field -> number of builds), for tests and reports.
         self.theta_computed: dict[str, int] = {}
         self._estimators: dict = {}
@@ -55,14 +80,15 @@ class StyleEval:
                                   f"{s.label!r} ({s.name}) works with 'direct' only", "exact.estimator")
 
     # -- which style, and theta --------------------------------------------------------------
-    def may_style(self, state: PathState) -> bool:
-        """False when no vertex of these paths can be styled: no vertex test, and no material
-        style or every path disabled with no binding that could enable it again (``then:
-        enable`` / ``then: switch``). This is the rule by which the fused routes (plain parts,
-        streamed children) are taken: they run no style and no test, so any vertex test in the
-        scene keeps every path on the general route, and a scene without one loses nothing."""
+    def may_style(self, state: PathState, depth: int = 0) -> bool:
+        """False when no vertex of these paths, from ``depth`` on, can be styled: no vertex test
+        that fires at ``depth`` or deeper (:attr:`Style.max_depth`), and no material style or every
+        path disabled with no binding that could enable it again (``then: enable`` / ``then:
+        switch``). This is the rule by which the fused routes (plain parts, streamed children) are
+        taken: they run no style and no test, so a vertex test keeps the paths on the general
+        route down to the deepest depth it can fire at, and a scene without one loses nothing."""
         ss = self.styleset
-        if ss.tests:
+        if ss.tests and depth <= self.test_depth:
             return True
         if not ss.active:
             return False
@@ -102,25 +128,34 @@ class StyleEval:
 
     # -- vertex tests ---------------------------------------------------------------------------
     def run_tests(self, batch, v, rows: np.ndarray, flags=None):
-        """The vertex tests at the hit rows ``rows`` of ``batch`` (interactions ``v``), in order of
-        priority (:attr:`StyleSet.tests`), before the vertices branch.
+        """The vertex tests at the hit rows ``rows`` of ``batch`` (interactions ``v``), in order
+        (:attr:`StyleSet.tests`: bound tests, then global ones, each by priority), before the
+        vertices branch. Global tests with :attr:`Style.at_misses` also run at the rows whose ray
+        left the scene.
 
         Returns None when no test fired, else (ended rows (m,), the radiance (m, 3) each returns:
         its colour minus the emission its parent's light sampling covered, scale (n, 3) or None:
-        the factor on the throughput of the paths that go on, for the caller to apply).
-        ``flags`` : the path state before these vertices' own update (theta's ``flags``). Test k
-        reads its uniforms from child stream (depth, SALT_TEST + k) of the path key."""
+        the factor on the throughput of the paths that go on, for the caller to apply). An ended
+        row can be a miss: the caller adds no environment light there. ``flags`` : the path
+        state before these vertices' own update (theta's ``flags``). Test k reads its uniforms
+        from child stream (depth, SALT_TEST + k) of the path key."""
+        if batch.depth > self.test_depth:
+            return None
         ended = np.zeros(len(batch), bool)
         colour = np.zeros((len(batch), 3))
         scale = None
-        sc = self.scene
+        misses = np.nonzero(v.mat < 0)[0] if self.tests_at_misses else rows[:0]
         for k, mat_mask, shape_mask in self.styleset.tests:
             style = self.styleset.styles[k]
+            if batch.depth > style.max_depth:
+                continue
             r = rows[~ended[rows]]
             r = r[mat_mask[v.mat[r]] | shape_mask[v.shape[r]]]
+            if style.at_misses and mat_mask.all() and len(misses):
+                r = np.concatenate([r, misses[~ended[misses]]])
             if not len(r):
                 continue
-            rec = hit_records(sc, v, r, batch.state, columns_for(style.required_fields()), flags)
+            rec = self._test_records(style, batch, v, r, flags)
             keys = rng.child_key(batch.key[r], v.depth, salt=SALT_TEST + k)
             u = np.stack([rng.uniform(keys, j) for j in range(style.n_random)], axis=1) if style.n_random else \
                 np.zeros((len(r), 0))
@@ -136,11 +171,32 @@ class StyleEval:
             return None
         return e, colour[e] - self._ended_cv(batch, v, e, flags), scale
 
+    def _test_records(self, style, batch, v, r, flags):
+        """Records of the rows ``r`` (hits and, for tests at misses, misses) for test ``style``:
+        its columns, and the auxiliary frames when it reads them."""
+        cols = columns_for(style.required_fields())
+        hit = v.mat[r] >= 0
+        if hit.all():
+            rec = hit_records(self.scene, v, r, batch.state, cols, flags)
+        else:
+            # Misses have no surface: only the columns that exist there.
+            rec = hit_records(self.scene, v, r, batch.state, cols & {"depth", "flags", "pixel"}, flags)
+        if "aux" in cols:
+            rec.aux = self.blocks.spec.view(batch.ref[r])
+        return rec
+
     def _ended_cv(self, batch, v, e, flags) -> np.ndarray:
         """(1 - w_bsdf) c(Le) (m, 3) at ended vertices ``e`` that emit (0 elsewhere): light
         sampling at their parents covered it (the control-variate convention), so a path that a
-        test ends there returns its colour minus it, as a styled vertex returns L - w_light c(Le)."""
+        test ends there returns its colour minus it, as a styled vertex returns L - w_light c(Le).
+        An ended miss likewise returns its colour minus the environment light sampling covered."""
         out = np.zeros((len(e), 3))
+        sc = self.scene
+        miss = np.nonzero(v.mat[e] < 0)[0]
+        if len(miss) and sc.env is not None and not (sc.integrator.hide_emitters and batch.depth == 0):
+            r = e[miss]
+            w = env_mis_weight(batch.prev_pdf[r], batch.prev_delta[r], len(sc.emitters))
+            out[miss] = (1.0 - w)[:, None] * sc.env.radiance
         em = np.nonzero(v.emit[e] >= 0)[0]
         if len(em):
             r = e[em]

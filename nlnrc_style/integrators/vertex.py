@@ -18,7 +18,7 @@ from ..styles.base import RESERVED_THETA_FIELDS, Theta
 # Theta field -> the VertexRecords attribute that holds it (first_hit is derived from depth).
 THETA_COLUMN = {"position": "p", "normal": "normal", "wo": "wo", "uv": "uv", "shape_id": "shape",
                 "material_id": "material", "depth": "depth", "occurrence": "occurrence", "flags": "flags",
-                "pixel": "pixel"}
+                "pixel": "pixel", "aux_frame": "aux"}
 #: What a cache record always holds (the network's inputs and the style's bookkeeping).
 CACHE_COLUMNS = frozenset({"p", "normal", "wo", "roughness", "albedo", "depth", "material", "shape", "flags",
                            "pixel", "occurrence", "emission"})
@@ -77,6 +77,9 @@ class VertexRecords:
     occurrence: np.ndarray | None = None
     uv: np.ndarray | None = None
     emission: np.ndarray | None = None
+    #: Auxiliary-path frames of feature lines (lines.frames.AuxView), attached by the vertex
+    #: tests that read them.
+    aux: object | None = None
 
     #: Number of vertices (needed when no column is built); None: the length of a column.
     n: int | None = None

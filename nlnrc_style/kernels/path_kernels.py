@@ -592,6 +592,19 @@ def shading_normals(tri, b1, b2, d, geo):
     return out
 
 
+@nb.njit(parallel=True, **JIT)
+def spawn_rays(p, ng, d, extent):
+    """Origins (n, 3) of rays leaving points p along d, offset along the geometric normals ng to
+    the side d goes (the spawn of :func:`scatter`, so a ray spawned at the same vertex in the same
+    direction starts at the same point bit for bit)."""
+    n = p.shape[0]
+    o = np.empty((n, 3))
+    for i in nb.prange(n):
+        o[i, 0], o[i, 1], o[i, 2] = _spawn(p[i, 0], p[i, 1], p[i, 2], ng[i, 0], ng[i, 1], ng[i, 2], d[i, 0], d[i, 1],
+                                           d[i, 2], extent)
+    return o
+
+
 @nb.njit(**JIT)
 def child_key(k, child, salt):
     """Key of child stream ``child`` of key k (same hash as :func:`nlnrc_style.rng.child_key`)."""

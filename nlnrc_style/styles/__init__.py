@@ -1,5 +1,6 @@
 """Style functions (SRE) and their estimators."""
 
+from ..lines import style as _lines  # noqa: F401  (registers feature_lines)
 from . import library  # noqa: F401  (registers the library)
 from .base import THETA_FIELDS, Style, Theta, luminance, make_style, register, style_types
 

@@ -26,8 +26,8 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from ..errors import ConfigError, pydantic_error
 
-#: Every field a style may ask for. ``aux_frame`` (auxiliary paths of feature lines) and
-#: ``lifted_s`` (the lifted image coordinate of tone) are slots filled by later modules.
+#: Every field a style may ask for. ``lifted_s`` (the lifted image coordinate of tone) is a slot
+#: filled by a later module.
 THETA_FIELDS = {
     "position": "(n, 3) world position",
     "normal": "(n, 3) shading normal (facing the viewer for two-sided materials)",
@@ -40,12 +40,12 @@ THETA_FIELDS = {
     "first_hit": "(n,) bool depth == 0",
     "flags": "(n,) int path state written by earlier vertices (0 normal, -1 disabled, k+1 switched to style k)",
     "pixel": "(n, 2) image coordinate (x, y) in pixels of the camera sample",
-    "aux_frame": "auxiliary-path frame of feature lines (not available yet)",
+    "aux_frame": "auxiliary-path frames of feature lines (lines.frames.AuxView: base + n_aux paths per vertex)",
     "lifted_s": "(n, 2) lifted image coordinate of tone (not available yet)",
 }
 #: Declared in THETA_FIELDS but not built yet: a style that asks for one is refused when it is
 #: made, instead of reading None at render time.
-RESERVED_THETA_FIELDS = frozenset({"aux_frame", "lifted_s"})
+RESERVED_THETA_FIELDS = frozenset({"lifted_s"})
 
 
 def check_needs(needs, key: str) -> None:
@@ -165,6 +165,12 @@ class Style:
     vertex_test: ClassVar[bool] = False
     #: Uniform random numbers per vertex a vertex test reads (its own stream).
     n_random: ClassVar[int] = 0
+    #: A global vertex test that also runs where the path leaves the scene (theta there holds
+    #: depth, pixel, flags and aux_frame only); it may end the path there instead of the
+    #: environment's radiance.
+    at_misses: ClassVar[bool] = False
+    #: The deepest vertex depth a vertex test can fire at (paths deeper take the fused routes).
+    max_depth: ClassVar[int] = 1 << 30
     _prepass_result: Any = _NOT_RUN  # set per instance by bind_prepass
 
     def __init__(self, params: StyleParams, label: str = ""):
@@ -254,6 +260,9 @@ def make_style(d: dict, key: str, label: str = "") -> Style:
         raise pydantic_error(e, key, cls.Params) from None
     style = cls(params, label)
     check_needs(style.required_fields(), key)
+    if "aux_frame" in style.required_fields() and not style.vertex_test:
+        raise ConfigError("the style reads theta field 'aux_frame', which is read by vertex tests (feature lines) "
+                          "only: the frames exist where a test runs, before the vertex branches", key)
     return style
 
 

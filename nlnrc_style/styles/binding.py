@@ -9,6 +9,7 @@ the path-state flags that a binding writes for the *later* vertices of its branc
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Hashable
 from dataclasses import dataclass
 from typing import Any
@@ -129,10 +130,13 @@ class StyleSet:
         for k in global_tests:
             test_mat[k][:] = True
             test_shape[k][:] = True
-        #: Vertex tests in the order they run: (style index, material mask (M,), shape mask (S,)).
+        #: Vertex tests in the order they run: (style index, material mask (M,), shape mask (S,)):
+        #: the tests bound to BSDFs or shapes (material-bound line styles) first, then the global
+        #: ones (the line dictionary), each group in decreasing priority.
+        is_global = set(global_tests)
         self.tests = [(k, test_mat[k], test_shape[k]) for k in
                       sorted((k for k in test_mat if test_mat[k].any() or test_shape[k].any()),
-                             key=lambda k: (-self.styles[k].p.priority, k))]
+                             key=lambda k: (k in is_global, -self.styles[k].p.priority, k))]
         # A BSDF binding does not reach an emissive shape: a light often shares a wall's BSDF
         # (mitsuba.cornell_box() gives its light `white`), and a style with absolute levels (cel,
         # ramp, toon) applied to the light's own vertex collapses the radiance of the scene's only
@@ -146,6 +150,18 @@ class StyleSet:
         # path may be styled again further down.
         self.can_reenable = bool(np.any(np.isin(self.mat_act, (ACT_ENABLE, ACT_SWITCH)))
                                  or np.any(np.isin(self.shape_act, (ACT_ENABLE, ACT_SWITCH))))
+
+    def tests_only(self) -> "StyleSet":
+        """This style set with its vertex tests and no material style (the plain render of a run
+        with feature lines): no vertex is styled, no path state is written."""
+        out = copy.copy(self)
+        out.mat_style = np.full_like(self.mat_style, UNSTYLED)
+        out.shape_style = np.full_like(self.shape_style, NO_OVERRIDE)
+        out.mat_act = np.zeros_like(self.mat_act)
+        out.shape_act = np.zeros_like(self.shape_act)
+        out.global_style = UNSTYLED
+        out.any_flags = out.can_reenable = False
+        return out
 
     @property
     def active(self) -> bool:
@@ -171,11 +187,24 @@ class StyleSet:
             for k in idx:
                 self.styles[k].bind_prepass(results[key])
 
-    def needs(self) -> frozenset[str]:
+    def needs(self, tests: bool = True) -> frozenset[str]:
+        """Theta fields the styles read; without ``tests`` only the material styles' (vertex
+        tests such as feature lines run outside the network: the cache's inputs follow these)."""
         out: set[str] = set()
         for s in self.styles:
-            out |= s.required_fields()
+            if tests or not s.vertex_test:
+                out |= s.required_fields()
         return frozenset(out)
+
+    def line_note(self) -> str | None:
+        """What the cache learns of the vertex tests (feature lines), for ``train`` to print."""
+        if not self.tests:
+            return None
+        deepest = max(self.styles[k].max_depth for k, _, _ in self.tests)
+        return (f"vertex tests ({', '.join(self.names[k] for k, _, _ in self.tests)}): evaluated geometrically "
+                f"outside the cache, at depths <= {deepest}; no cache input (their theta, auxiliary frames, "
+                "is not an input; a line deeper than the vertex a cached render queries is in the training targets "
+                "as an average over prefixes)")
 
     def resolve(self, mat: np.ndarray, shape: np.ndarray, depth: int, flags: np.ndarray | None) -> np.ndarray:
         """Style index per vertex (UNSTYLED = -1). mat, shape : (n,) int ; flags : (n,) path state."""

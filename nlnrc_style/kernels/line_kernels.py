@@ -1,0 +1,163 @@
+"""Compiled kernels of feature lines: the pair metrics and the pair search over auxiliary frames.
+
+A frame block is field-major: ``data`` (m, WIDTH, 1 + n_aux) with the fields of
+:class:`nlnrc_style.lines.layout.Layout` (candidate 0 is the base path). The metric codes are
+:data:`METRIC_CODES`; the maths is described in :mod:`nlnrc_style.lines.metrics`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from ..lines.layout import Layout
+from . import JIT
+from .path_kernels import shading_basis, surface
+
+VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S = (
+    Layout.VALID, Layout.HIT, Layout.OFF, Layout.P, Layout.N, Layout.D, Layout.SHAPE, Layout.MAT, Layout.DIST,
+    Layout.TRI, Layout.S)
+METRIC_CODES = {"depth": 0, "normal": 1, "shape": 2, "material": 3, "hit": 4, "albedo": 5, "radiance": 6}
+
+
+@nb.njit(inline="always", **JIT)
+def fires(f, ja, jb, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
+    """True where candidates ja, jb of frame ``f`` (WIDTH, 1 + n_aux) straddle a line."""
+    ha = f[HIT, ja] > 0.0
+    hb = f[HIT, jb] > 0.0
+    if ha != hb:
+        return True
+    if not ha or metric == 4:
+        return False
+    if metric == 2:
+        return f[SHAPE, ja] != f[SHAPE, jb]
+    if metric == 3:
+        return f[MAT, ja] != f[MAT, jb]
+    dx = f[OFF, ja] - f[OFF, jb]
+    dy = f[OFF + 1, ja] - f[OFF + 1, jb]
+    dpx = max(math.sqrt(dx * dx + dy * dy), 1e-9)
+    if metric == 0:
+        da, db = f[DIST, ja], f[DIST, jb]
+        ca = abs(f[N, ja] * f[D, ja] + f[N + 1, ja] * f[D + 1, ja] + f[N + 2, ja] * f[D + 2, ja])
+        cb = abs(f[N, jb] * f[D, jb] + f[N + 1, jb] * f[D + 1, jb] + f[N + 2, jb] * f[D + 2, jb])
+        cos = max(max(ca, cb), 0.05)
+        diff = abs(da - db)
+        return diff > threshold * max(da, db) * pixel_angle * dpx / cos and diff >= min_diff
+    if metric == 1:
+        c = f[N, ja] * f[N, jb] + f[N + 1, ja] * f[N + 1, jb] + f[N + 2, ja] * f[N + 2, jb]
+        ang = math.degrees(math.acos(min(max(c, -1.0), 1.0)))
+        return ang >= threshold * dpx and ang >= min_diff
+    if metric == 5:
+        diff = abs(albedo_lum[int(f[MAT, ja])] - albedo_lum[int(f[MAT, jb])])
+    else:
+        diff = abs(emit_lum[int(f[TRI, ja])] - emit_lum[int(f[TRI, jb])])
+    return diff > 0.0 and diff >= threshold * dpx and diff >= min_diff
+
+
+@nb.njit(parallel=True, **JIT)
+def pair_fires(store, refs, ja, jb, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
+    """(m, k) bool: does pair (ja[i, q], jb[i, q]) of frame store[refs[i]] straddle a line of
+    ``metric``."""
+    m, k = ja.shape
+    out = np.zeros((m, k), np.bool_)
+    for i in nb.prange(m):
+        f = store[refs[i]]
+        for q in range(k):
+            out[i, q] = fires(f, ja[i, q], jb[i, q], metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum)
+    return out
+
+
+@nb.njit(parallel=True, **JIT)
+def search(store, refs, inside, u, n_comp, west, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
+    """The pair search of one line type at m vertices (LLaT S1.4).
+
+    store[refs] (m, WIDTH, 1 + N) frames ; inside (m, 1 + N) bool: offsets inside the type's stencil ;
+    u (m, 1 + 2 n_max) uniforms: the rounding of ``n_comp`` comparisons, then (a, b) per
+    comparison ; ``west``: pairs (base, auxiliary) only (West 2021). Candidates: the base and the
+    valid auxiliary paths inside the stencil; the first pair that straddles a line ends the
+    search. Returns fired (m,) bool and the line's distance (m,): the path length to the nearer
+    vertex of that pair (inf where none fired)."""
+    m = refs.shape[0]
+    n1 = store.shape[2]
+    n_max = (u.shape[1] - 1) // 2
+    whole = math.floor(n_comp)
+    frac = n_comp - whole
+    fired = np.zeros(m, np.bool_)
+    dist = np.full(m, np.inf)
+    for i in nb.prange(m):
+        f = store[refs[i]]
+        idx = np.empty(n1, np.int64)
+        idx[0] = 0
+        c = 1
+        for j in range(1, n1):
+            if f[VALID, j] > 0.0 and inside[i, j]:
+                idx[c] = j
+                c += 1
+        if c < 2:
+            continue
+        n_i = int(whole) + (1 if u[i, 0] < frac else 0)
+        for q in range(min(n_i, n_max)):
+            ua, ub = u[i, 1 + q], u[i, 1 + n_max + q]
+            if west:
+                a = 0
+                b = 1 + min(int(ub * (c - 1)), c - 2)
+            else:
+                a = min(int(ua * c), c - 1)
+                b = min(int(ub * (c - 1)), c - 2)
+                if b >= a:
+                    b += 1
+            ja, jb = idx[a], idx[b]
+            if fires(f, ja, jb, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
+                fired[i] = True
+                dist[i] = min(f[DIST, ja], f[DIST, jb])
+                break
+    return fired, dist
+
+
+@nb.njit(parallel=True, **JIT)
+def write_aux_hits(out, rows, cols, tri, u, v, t, d, dist0, geo):
+    """Write the vertices the auxiliary rays reached into frames ``out`` (m, WIDTH, 1 + N):
+    ray q goes to frame rows[q], candidate cols[q] (>= 1); tri, u, v, t (k,) its hit (tri -1: a
+    miss), d (k, 3) its direction, dist0 (k,) the path length at its origin. The offsets stay as
+    they are; every other field is written (the point, the shading normal as the kernels'
+    ``surface`` and two-sided flip give it, its tangent as ``shading_basis`` gives it, ids, the
+    path length)."""
+    tri_p, tri_n, tri_shape, tri_sphere, tri_flat = geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat
+    shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
+    shape_material, tri_emitter, mat_twosided = geo.shape_material, geo.tri_emitter, geo.mat_twosided
+    tri_dpdu, shape_frame, shape_frame_origin = geo.tri_dpdu, geo.shape_frame, geo.shape_frame_origin
+    shape_frame_axis, mat_aniso = geo.shape_frame_axis, geo.mat_aniso
+    for q in nb.prange(tri.shape[0]):
+        i, j = rows[q], cols[q]
+        f = tri[q]
+        out[i, VALID, j] = 1.0
+        for c in range(3):
+            out[i, D + c, j] = d[q, c]
+        if f < 0:
+            out[i, HIT, j] = 0.0
+            for c in range(3):
+                out[i, P + c, j] = 0.0
+                out[i, N + c, j] = 0.0
+                out[i, S + c, j] = 0.0
+            out[i, SHAPE, j] = -1.0
+            out[i, MAT, j] = -1.0
+            out[i, TRI, j] = -1.0
+            out[i, DIST, j] = np.inf
+            continue
+        px, py, pz, nx, ny, nz, cos_o, sh, m, _ = surface(
+            tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
+            tri_emitter, f, u[q], v[q], d[q, 0], d[q, 1], d[q, 2])
+        if mat_twosided[m] and cos_o < 0.0:
+            nx, ny, nz = -nx, -ny, -nz
+        s, _ = shading_basis(nx, ny, nz, mat_aniso[m], f, sh, px, py, pz, tri_dpdu, shape_frame, shape_frame_origin,
+                             shape_frame_axis)
+        out[i, S, j], out[i, S + 1, j], out[i, S + 2, j] = s
+        out[i, HIT, j] = 1.0
+        out[i, P, j], out[i, P + 1, j], out[i, P + 2, j] = px, py, pz
+        out[i, N, j], out[i, N + 1, j], out[i, N + 2, j] = nx, ny, nz
+        out[i, SHAPE, j] = sh
+        out[i, MAT, j] = m
+        out[i, TRI, j] = f
+        out[i, DIST, j] = dist0[q] + t[q]

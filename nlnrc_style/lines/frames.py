@@ -1,0 +1,202 @@
+"""Auxiliary path frames of feature lines (supplemental S1.4), as per-path blocks.
+
+At the camera a base path draws ``n_aux`` stratified image-space offsets in the disk of the
+largest active stencil; each offset is a camera ray of its own that shares the base ray's lens
+sample. Every BSDF edge the base path takes extends each live auxiliary path by one edge that
+keeps the base event (:func:`~nlnrc_style.lines.transport.continue_directions`: half-vector
+transport for microfacet events, the same branch for delta events, the minimal rotation for
+diffuse ones; or West 2021's cone with ``method: west2021``). An auxiliary path is pruned when it
+hits another shape than the base, when its normal turns more than ``prune_normal_deg`` from the
+base's, and (for line types detected deeper) when it would have drawn a line against the base at
+an earlier vertex.
+
+A frame is one node of a :class:`~nlnrc_style.integrators.batch.BlockPool`: for the base (row 0)
+and each auxiliary path (rows 1..n_aux), the columns of :class:`Layout`. Children of a path-tree
+vertex reference their parent's node, so the frames of a path cost O(n_aux x depth), shared by all
+its descendants. Frames exist only up to the deepest depth a line type detects at.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..integrators.batch import NO_BLOCK, BlockSpec
+from ..kernels import line_kernels as LK
+from ..kernels import path_kernels as K
+from ..rng import child_key, uniform
+from .layout import AuxView, Layout
+from .stencil import stratified_disk
+from .transport import continue_directions
+
+SALT_AUX = 0xA0C5
+
+
+class AuxFrames(BlockSpec):
+    """The per-path block of feature lines for integrator ``owner`` (its scene, tracer, stats).
+
+    Parameters
+    ----------
+    n_aux : auxiliary paths per base path
+    radius : bounding-disk radius of the offsets, in pixels
+    max_depth : deepest vertex depth a line type detects at (frames stop there)
+    method : "pairs" (event-preserving transport) or "west2021" (cone sampling of edges)
+    prune_normal_deg : prune an auxiliary path whose shading normal is further than this from the
+        base's (degrees)
+    fired : ``fired(view, depth) -> (m, n_aux) bool`` the auxiliary paths that would draw a line
+        against the base at a vertex of ``depth`` of a line type that detects deeper (they are
+        dropped from later vertices), or None
+    """
+
+    def __init__(self, owner, n_aux: int, radius: float, max_depth: int, method: str = "pairs",
+                 prune_normal_deg: float = 60.0, fired=None):
+        self.owner = owner
+        self.n_aux = n_aux
+        self.radius = radius
+        self.max_depth = max_depth
+        self.method = method
+        self.cos_prune = math.cos(math.radians(prune_normal_deg))
+        self.fired = fired
+        self.width = (n_aux + 1) * Layout.WIDTH
+        sc = owner.scene
+        self.pixel_angle = 2.0 * sc.camera.tan_x / sc.width
+        self.albedo_lum = sc.mat_albedo @ _LUM
+        em = np.asarray(sc.lights.em_radiance).reshape(-1, 3) @ _LUM
+        tri_em = np.asarray(sc.geo.tri_emitter)
+        self.emit_lum = np.where(tri_em >= 0, em[np.maximum(tri_em, 0)] if len(em) else 0.0, 0.0)
+        self._camera = None
+
+    # -- the block contract ----------------------------------------------------------------------
+    def rows(self, batch, hit_rows: np.ndarray) -> np.ndarray:
+        """Frames are stored at every vertex up to ``max_depth``, misses included (a line between
+        a surface and the background is drawn on both sides)."""
+        if batch.depth > self.max_depth:
+            return hit_rows[:0]
+        return np.arange(len(batch))
+
+    def set_camera(self, camera) -> None:
+        """``camera(rows (m,), offset (m * n_aux, 2)) -> rays``: the camera rays of the auxiliary
+        paths of the camera samples ``rows`` of the wavefront (each repeated n_aux times), as
+        :func:`~nlnrc_style.integrators.base.camera_rays` returns them with an image offset."""
+        self._camera = camera
+
+    def write_initial(self, batch, out: np.ndarray) -> None:
+        """Camera nodes into ``out`` (n, width): the offsets and the auxiliary camera rays (in
+        the p and d fields)."""
+        n, N, L = len(batch), self.n_aux, Layout
+        f = out.reshape(n, L.WIDTH, N + 1)
+        keys = child_key(batch.key, 0, salt=SALT_AUX)
+        u1 = np.stack([uniform(keys, 2 * j) for j in range(N)], axis=1)
+        u2 = np.stack([uniform(keys, 2 * j + 1) for j in range(N)], axis=1)
+        off = stratified_disk(u1, u2, N, self.radius)
+        if self._camera is None:
+            raise RuntimeError("feature lines: the integrator gave the auxiliary frames no camera")
+        o, d = self._camera(np.arange(n), off.reshape(-1, 2))[:2]
+        f[:, L.VALID] = 1.0
+        f[:, L.HIT] = 0.0
+        f[:, L.OFF:L.OFF + 2, 0] = 0.0
+        f[:, L.OFF:L.OFF + 2, 1:] = off.transpose(0, 2, 1)
+        f[:, L.P:L.P + 3, 0] = batch.o
+        f[:, L.D:L.D + 3, 0] = batch.d
+        f[:, L.P:L.P + 3, 1:] = o.reshape(n, N, 3).transpose(0, 2, 1)
+        f[:, L.D:L.D + 3, 1:] = d.reshape(n, N, 3).transpose(0, 2, 1)
+        f[:, L.DIST] = 0.0
+
+    def write_vertex(self, batch, rows: np.ndarray, v, parents: np.ndarray, out: np.ndarray) -> None:
+        """Frames of the vertices ``rows`` of ``batch`` (interactions ``v``) into ``out`` (m,
+        width): the base vertex, and each auxiliary path extended by one edge from the parent
+        frame (nodes ``parents``)."""
+        L, N = Layout, self.n_aux
+        m = len(rows)
+        parent = self.owner.blocks.pool.data[parents].reshape(m, L.WIDTH, N + 1)
+        f = out.reshape(m, L.WIDTH, N + 1)
+        f[:, L.OFF:L.OFF + 2] = parent[:, L.OFF:L.OFF + 2]
+        # The base vertex.
+        hit = v.tri[rows] >= 0
+        h = hit[:, None]
+        f[:, L.VALID, 0] = 1.0
+        f[:, L.HIT, 0] = hit
+        f[:, L.P:L.P + 3, 0] = np.where(h, v.p[rows], 0.0)
+        f[:, L.N:L.N + 3, 0] = np.where(h, v.frame[rows, 2], 0.0)
+        f[:, L.S:L.S + 3, 0] = np.where(h, v.frame[rows, 0], 0.0)
+        f[:, L.D:L.D + 3, 0] = v.d[rows]
+        f[:, L.SHAPE, 0] = np.where(hit, v.shape[rows], -1)
+        f[:, L.MAT, 0] = np.where(hit, v.mat[rows], -1)
+        f[:, L.TRI, 0] = np.where(hit, v.tri[rows], -1)
+        f[:, L.DIST, 0] = parent[:, L.DIST, 0] + np.where(hit, v.t[rows], np.inf)
+        # The auxiliary paths: one more edge each; those that do not go on are not valid here.
+        if batch.depth == 0:
+            live = parent[:, L.VALID, 1:] > 0
+            o = parent[:, L.P:L.P + 3, 1:].transpose(0, 2, 1)
+            d = parent[:, L.D:L.D + 3, 1:].transpose(0, 2, 1)
+        else:
+            live, o, d = self._continue(batch, rows, parent)
+        f[:, L.VALID, 1:] = 0.0
+        f[:, L.HIT, 1:] = 0.0
+        ri, ci = np.nonzero(live)
+        if len(ri):
+            self._trace(f, ri, ci + 1, o[ri, ci], d[ri, ci], parent[ri, L.DIST, ci + 1])
+
+    def view(self, refs: np.ndarray) -> AuxView:
+        """The frames of block references ``refs`` (m,) (all >= 0)."""
+        if np.any(refs == NO_BLOCK):
+            raise ValueError("feature lines: a vertex without an auxiliary frame was tested")
+        pool = self.owner.blocks.pool
+        store = pool.data.reshape(len(pool.data), Layout.WIDTH, self.n_aux + 1)
+        return AuxView(store, refs, self.pixel_angle, self.albedo_lum, self.emit_lum)
+
+    # -- the edges ------------------------------------------------------------------------------
+    def _continue(self, batch, rows, parent):
+        """(live (m, N), origins (m, N, 3), directions (m, N, 3)) of the auxiliary edges that
+        follow the base edge the rows ``rows`` of ``batch`` took from the parent frame's vertex."""
+        L = Layout
+        sc = self.owner.scene
+        pview = AuxView(parent, None, self.pixel_angle, self.albedo_lum, self.emit_lum)
+        vec = pview.field
+        p, n, dd = vec(L.P, 3), vec(L.N, 3), vec(L.D, 3)
+        n_b, n_a = n[:, 0], n[:, 1:]
+        live = (parent[:, L.VALID, 1:] > 0) & (parent[:, L.HIT, 1:] > 0)
+        # Prune: another shape than the base, or a normal turned too far.
+        live &= parent[:, L.SHAPE, 1:] == parent[:, L.SHAPE, :1]
+        live &= np.einsum("mc,mkc->mk", n_b, n_a) >= self.cos_prune
+        if self.fired is not None:
+            live &= ~self.fired(pview, batch.depth - 1)
+        wo = batch.d[rows]
+        if self.method == "west2021":
+            # West 2021's cone: the apex lies the path length back to the camera behind the base
+            # vertex, along the new edge; auxiliary edges leave their own vertices away from it.
+            apex = p[:, 0] - parent[:, L.DIST, 0, None] * wo
+            d = p[:, 1:] - apex[:, None]
+            d = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-300)
+            same = np.all(p[:, 1:] == p[:, :1], axis=-1)
+            d = np.where(same[..., None], wo[:, None], d)
+            side_b = np.sign(np.einsum("mc,mc->m", wo, n_b))
+            ok = np.sign(np.einsum("mkc,mkc->mk", d, n_a)) == side_b[:, None]
+        else:
+            lobe, eta = batch.lobe[rows], batch.event_eta[rows]
+            d, ok = continue_directions(-dd[:, 0], wo, n_b, lobe, eta, -dd[:, 1:], n_a)
+            # Anisotropic microfacets: the half-vector keeps its angle to the transported tangent (S23).
+            an = np.nonzero(sc.mat_aniso[np.maximum(parent[:, L.MAT, 0], 0).astype(np.int64)])[0]
+            if len(an):
+                s = vec(L.S, 3)[an]
+                d[an], ok[an] = continue_directions(-dd[an, 0], wo[an], n_b[an], lobe[an], eta[an], -dd[an, 1:],
+                                                    n_a[an], s[:, 0], s[:, 1:])
+        live &= ok
+        tri = np.maximum(parent[:, L.TRI, 1:], 0).astype(np.int64).reshape(-1)
+        o = K.spawn_rays(np.ascontiguousarray(p[:, 1:].reshape(-1, 3)), sc.geo.tri_ng[tri],
+                         np.ascontiguousarray(d.reshape(-1, 3)), sc.extent)
+        return live, o.reshape(d.shape), d
+
+    def _trace(self, f: np.ndarray, ri: np.ndarray, ci: np.ndarray, o: np.ndarray, d: np.ndarray,
+               dist0: np.ndarray) -> None:
+        """Trace auxiliary rays (o, d) (k, 3) that start at path length ``dist0`` (k,) and write
+        their vertices to frames ``f`` (m, WIDTH, 1 + N), ray q at [ri[q], :, ci[q]]."""
+        owner = self.owner
+        hits = owner.tracer.intersect(o, d)
+        owner.stats.rays["aux"] += len(o)
+        LK.write_aux_hits(f, ri, ci, hits.tri, hits.u, hits.v, hits.t, np.ascontiguousarray(d), dist0,
+                          owner.scene.geo)
+
+
+_LUM = np.array([0.2126, 0.7152, 0.0722])
