@@ -59,13 +59,10 @@ def lines_cfg(scene, types, **kw):
 
 
 # -- auxiliary frames --------------------------------------------------------------------------
-def test_zero_offsets_reproduce_the_base_path_bit_for_bit(monkeypatch):
-    """With every offset 0 the auxiliary paths are the base path: the same camera ray, then
-    through a mirror (delta), a rough metal (half-vector transport) and a diffuse floor (minimal
-    rotation) the same points, normals and directions, bit for bit."""
-    import nlnrc_style.lines.frames as F
-
-    monkeypatch.setattr(F, "stratified_disk", lambda u1, u2, n, r: np.zeros(u1.shape + (2,)))
+def test_zero_offsets_reproduce_the_base_path_bit_for_bit():
+    """With every offset 0 (a disk of radius 0) the auxiliary paths are the base path: the same
+    camera ray, then through a mirror (delta), a rough metal (half-vector transport) and a diffuse
+    floor (minimal rotation) the same points, normals and directions, bit for bit."""
     scene = sphere_scene([0, 1.2, 5], [0, 0.6, 0], {
         "ball": {"type": "sphere", "center": [0, 1.0, 0], "radius": 0.6,
                  "bsdf": {"type": "roughconductor", "alpha": 0.3, "distribution": "ggx"}},
@@ -76,10 +73,13 @@ def test_zero_offsets_reproduce_the_base_path_bit_for_bit(monkeypatch):
         "sky": {"type": "constant", "radiance": 1.0}})
     run = resolve(lines_cfg(scene, [line_type(depths=[0, 1, 2, 3])]), 24, 24, 2)
     it = PathTreeIntegrator(run.scene, run.tracer, run.styleset, ExactConfig(inner_samples=[1]))
+    it.blocks.spec.radius = 0.0
     it.trace_samples(np.arange(24 * 24 * 2), 2, 0)
     pool = it.blocks.pool
     f = pool.data[:pool.size].reshape(pool.size, L.WIDTH, -1)
     at = pool.depth[:pool.size]
+    # Vertex nodes (a camera node holds offsets only).
+    f, at = f[pool.parent[:pool.size] >= 0], at[pool.parent[:pool.size] >= 0]
     valid = f[:, L.VALID, 1:] > 0
     deep = np.nonzero((at >= 1) & f[:, L.HIT, 0].astype(bool))[0]
     assert len(deep) > 100 and valid[deep].all(), "auxiliary paths were dropped at a zero offset"
@@ -111,6 +111,31 @@ def test_camera_offsets_keep_the_lens_sample():
     assert np.linalg.norm(l0 - cam.origin, axis=1).max() > 1e-2  # the aperture is used
     assert np.allclose(l0, l1, atol=1e-9)
     assert np.all(np.einsum("ij,ij->i", d0, d1) < 1.0 - 1e-9)
+
+
+def test_the_compiled_camera_frames_are_the_stratified_offsets():
+    """line_kernels.camera_frames draws lines.stencil.stratified_disk's offsets (same uniforms:
+    the child stream of the path key)."""
+    from nlnrc_style import rng
+    from nlnrc_style.integrators.stats import RenderStats
+    from nlnrc_style.lines.frames import SALT_AUX
+    from nlnrc_style.lines.stencil import stratified_disk
+
+    scene = sphere_scene([0, 1.5, 5], [0, 1.5, 0])
+    scene["sensor"].update({"type": "thinlens", "aperture_radius": 0.1, "focus_distance": 5.0})
+    run = resolve(lines_cfg(scene, [line_type()]), 16, 16, 2)
+    it = PathTreeIntegrator(run.scene, run.tracer, run.styleset, run.cfg.exact)
+    flat = np.arange(0, 512, 3)
+    rays = it.camera_rays(flat, 2, 0)
+    batch = PathBatch.start(rays, it.path_state(flat // 2, rays[5]))
+    it.blocks.start(batch, offset_camera(run.scene, flat, 2, 0, RenderStats()))
+    f = it.blocks.spec.store()[batch.ref]
+    keys = rng.child_key(batch.key, 0, salt=SALT_AUX)
+    u1 = np.stack([rng.uniform(keys, 2 * j) for j in range(16)], axis=1)
+    u2 = np.stack([rng.uniform(keys, 2 * j + 1) for j in range(16)], axis=1)
+    off = stratified_disk(u1, u2, 16, it.blocks.spec.radius)
+    assert np.allclose(f[:, L.OFF:L.OFF + 2, 1:].transpose(0, 2, 1), off, atol=1e-12, rtol=0)
+    assert np.all(f[:, L.OFF:L.OFF + 2, 0] == 0) and np.all(f[:, L.VALID] == 1)
 
 
 def test_children_share_the_frames_of_their_vertex():
@@ -161,7 +186,7 @@ def test_the_expected_line_weight_is_M_to_the_n(n):
     trials = 40000
     store = np.repeat(frame, trials, axis=0)
     u = rng.random((trials, 1 + 2 * n))
-    fired, _ = LK.search(store, np.arange(trials), np.ones((trials, 8), bool), u, float(n), False,
+    fired, _ = LK.search(store, np.arange(trials), *LK.EVERYWHERE, u, float(n), False,
                          LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
     w = 1.0 - fired.mean()
     se = math.sqrt(M ** n * (1 - M ** n) / trials)
@@ -176,7 +201,7 @@ def test_a_fractional_count_is_rounded_stochastically():
     M = np.mean([hit[a] == hit[b] for a in range(6) for b in range(6) if a != b])
     trials = 40000
     u = rng.random((trials, 1 + 2 * 3))
-    fired, _ = LK.search(np.repeat(frame, trials, axis=0), np.arange(trials), np.ones((trials, 6), bool), u, 2.25,
+    fired, _ = LK.search(np.repeat(frame, trials, axis=0), np.arange(trials), *LK.EVERYWHERE, u, 2.25,
                          False, LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
     want = 0.75 * M ** 2 + 0.25 * M ** 3
     assert abs((1 - fired.mean()) - want) < 0.012
@@ -262,7 +287,7 @@ def band_half_width(radius: float, n: int) -> float:
         data[:, L.VALID] = 1.0
         data[:, L.HIT] = side
         data[:, L.OFF:L.OFF + 2] = off.transpose(0, 2, 1)
-        fired, _ = LK.search(data, np.arange(trials), np.ones((trials, 17), bool), g.random((trials, 1 + 2 * n)),
+        fired, _ = LK.search(data, np.arange(trials), *LK.EVERYWHERE, g.random((trials, 1 + 2 * n)),
                              float(n), False, LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
         lo, hi = (mid, hi) if fired.mean() > 0.5 else (lo, mid)
     return 0.5 * (lo + hi)
@@ -426,3 +451,29 @@ def test_batches_carry_the_wavefronts_camera_into_the_frames():
     batch = PathBatch.start(rays, it.path_state(np.arange(4), rays[5]))
     with pytest.raises(RuntimeError, match="camera"):
         it.blocks.start(batch)
+
+
+@pytest.mark.parametrize("stencil", [{"type": "disk", "radius": 2.0}, {"type": "square", "half_width": 1.5},
+                                     {"type": "radial", "radius": 3.0,
+                                      "profile": [[0.0, 0.0], [0.3, 0.0], [0.35, 1.0], [0.8, 1.0], [1.0, 0.0]]}])
+def test_the_compiled_stencil_is_the_stencils_own_rule(stencil):
+    """kernels.line_kernels.inside (what the pair search uses) equals lines.stencil's contains."""
+    from nlnrc_style.lines.style import StencilConfig
+
+    st = StencilConfig(**stencil).build(1.0)
+    off = np.random.default_rng(4).uniform(-3.5, 3.5, (20000, 2))
+    kind, size, prof_r, prof_w = st.table()
+    got = LK.stencil_inside(off[:, 0], off[:, 1], kind, float(size), float(st.bounding_radius), prof_r, prof_w)
+    assert np.array_equal(got, st.contains(off))
+    assert 0.05 < got.mean() < 0.95
+
+
+def test_vertex_test_uniforms_are_the_keys_streams():
+    """The compiled uniform matrix a vertex test reads is rng.uniform of each dimension."""
+    from nlnrc_style import rng
+    from nlnrc_style.kernels.rng_kernels import uniform_matrix
+
+    keys = rng.path_keys(3, np.arange(500), np.zeros(500, np.int64))
+    u = uniform_matrix(keys, 7)
+    assert np.array_equal(u, np.stack([rng.uniform(keys, j) for j in range(7)], axis=1))
+    assert uniform_matrix(keys, 0).shape == (500, 0)

@@ -166,11 +166,20 @@ def camera_rays(sc, flat: np.ndarray, spp: int, seed: int, stats: RenderStats, o
                              cam.origin, cam.near_clip, cam.far_clip, cam.aperture_radius, cam.focus_distance, off)
 
 
-def offset_camera(sc, flat: np.ndarray, spp: int, seed: int, stats: RenderStats):
-    """``camera(rows (m,), offset (m * k, 2))``: camera rays of the samples ``flat[rows]``, each
-    repeated k times and moved by ``offset`` pixels with its own lens sample (the camera of the
-    auxiliary frames of feature lines, :meth:`~.batch.BlockSpec.set_camera`)."""
-    def camera(rows, offset):
-        return camera_rays(sc, flat[np.repeat(rows, len(offset) // max(len(rows), 1))], spp, seed, stats, offset)
+class OffsetCamera:
+    """The camera samples of a wavefront, flat indices ``flat`` (n,) at ``spp`` samples per pixel
+    and ``seed``, for the auxiliary frames of feature lines (:meth:`~.batch.BlockSpec.set_camera`):
+    ``camera(rows (m,), offset (m * k, 2))`` gives the camera rays of the samples ``flat[rows]``,
+    each repeated k times and moved by ``offset`` pixels with its own lens sample."""
 
-    return camera
+    def __init__(self, sc, flat: np.ndarray, spp: int, seed: int, stats: RenderStats):
+        self.scene, self.flat, self.spp, self.seed, self.stats = sc, np.asarray(flat, np.int64), spp, seed, stats
+
+    def __call__(self, rows: np.ndarray, offset: np.ndarray):
+        flat = self.flat[np.repeat(rows, len(offset) // max(len(rows), 1))]
+        return camera_rays(self.scene, flat, self.spp, self.seed, self.stats, offset)
+
+
+def offset_camera(sc, flat: np.ndarray, spp: int, seed: int, stats: RenderStats) -> OffsetCamera:
+    """The :class:`OffsetCamera` of a wavefront's camera samples."""
+    return OffsetCamera(sc, flat, spp, seed, stats)

@@ -13,6 +13,7 @@ from .. import rng
 from ..errors import ConfigError
 from ..interaction import env_mis_weight
 from ..kernels import path_kernels as K
+from ..kernels.rng_kernels import uniform_matrix
 from ..styles.estimators import Chebyshev, Direct, PowerSeries
 from .batch import PathState
 from .vertex import columns_for, emitter_records, hit_records
@@ -157,8 +158,7 @@ class StyleEval:
                 continue
             rec = self._test_records(style, batch, v, r, flags)
             keys = rng.child_key(batch.key[r], v.depth, salt=SALT_TEST + k)
-            u = np.stack([rng.uniform(keys, j) for j in range(style.n_random)], axis=1) if style.n_random else \
-                np.zeros((len(r), 0))
+            u = uniform_matrix(keys, style.n_random)
             res = style.test(self.theta(style, rec), u)
             end = np.asarray(res.end, bool)
             ended[r[end]] = True

@@ -14,11 +14,14 @@ import numpy as np
 
 from ..lines.layout import Layout
 from . import JIT
-from .path_kernels import shading_basis, surface
+from .path_kernels import child_key, shading_basis, surface
+from .rng_kernels import uniform
 
 VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S = (
     Layout.VALID, Layout.HIT, Layout.OFF, Layout.P, Layout.N, Layout.D, Layout.SHAPE, Layout.MAT, Layout.DIST,
     Layout.TRI, Layout.S)
+#: A stencil that holds every offset (``search``'s stencil arguments), for synthetic frames.
+EVERYWHERE = (0, math.inf, math.inf, np.zeros(1), np.zeros(1))
 METRIC_CODES = {"depth": 0, "normal": 1, "shape": 2, "material": 3, "hit": 4, "albedo": 5, "radiance": 6}
 
 
@@ -69,11 +72,36 @@ def pair_fires(store, refs, ja, jb, metric, pixel_angle, threshold, min_diff, al
     return out
 
 
+@nb.njit(inline="always", **JIT)
+def inside(kind, size, bound, prof_r, prof_w, x, y):
+    """Is offset (x, y) pixels inside a stencil (lines.stencil's ``table``): kind 0 the disk of
+    radius ``size``, 1 the square of half width ``size``, 2 the radial profile of radius ``size``
+    (weight >= 0.5 by linear interpolation of the knots, and no further than ``bound``)."""
+    if kind == 0:
+        return math.sqrt(x * x + y * y) <= size
+    if kind == 1:
+        return abs(x) <= size and abs(y) <= size
+    r = math.sqrt(x * x + y * y)
+    rho = r / size
+    return rho <= 1.0 and r <= bound and np.interp(rho, prof_r, prof_w) >= 0.5
+
+
 @nb.njit(parallel=True, **JIT)
-def search(store, refs, inside, u, n_comp, west, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
+def stencil_inside(x, y, kind, size, bound, prof_r, prof_w):
+    """:func:`inside` over arrays of offsets (n,) (tests and callers without frames)."""
+    out = np.empty(x.shape[0], np.bool_)
+    for i in nb.prange(x.shape[0]):
+        out[i] = inside(kind, size, bound, prof_r, prof_w, x[i], y[i])
+    return out
+
+
+@nb.njit(parallel=True, **JIT)
+def search(store, refs, kind, size, bound, prof_r, prof_w, u, n_comp, west, metric, pixel_angle, threshold, min_diff,
+           albedo_lum, emit_lum):
     """The pair search of one line type at m vertices (LLaT S1.4).
 
-    store[refs] (m, WIDTH, 1 + N) frames ; inside (m, 1 + N) bool: offsets inside the type's stencil ;
+    store[refs] (m, WIDTH, 1 + N) frames ; kind, size, bound, prof_r, prof_w: the type's stencil
+    (:func:`inside`) ;
     u (m, 1 + 2 n_max) uniforms: the rounding of ``n_comp`` comparisons, then (a, b) per
     comparison ; ``west``: pairs (base, auxiliary) only (West 2021). Candidates: the base and the
     valid auxiliary paths inside the stencil; the first pair that straddles a line ends the
@@ -92,7 +120,7 @@ def search(store, refs, inside, u, n_comp, west, metric, pixel_angle, threshold,
         idx[0] = 0
         c = 1
         for j in range(1, n1):
-            if f[VALID, j] > 0.0 and inside[i, j]:
+            if f[VALID, j] > 0.0 and inside(kind, size, bound, prof_r, prof_w, f[OFF, j], f[OFF + 1, j]):
                 idx[c] = j
                 c += 1
         if c < 2:
@@ -161,3 +189,92 @@ def write_aux_hits(out, rows, cols, tri, u, v, t, d, dist0, geo):
         out[i, MAT, j] = m
         out[i, TRI, j] = f
         out[i, DIST, j] = dist0[q] + t[q]
+
+
+@nb.njit(inline="always", **JIT)
+def _disk(x, y):
+    """The concentric (Shirley-Chiu) map of [0, 1)^2 onto the unit disk (as lines.stencil's)."""
+    a, b = 2.0 * x - 1.0, 2.0 * y - 1.0
+    if a == 0.0 and b == 0.0:
+        return 0.0, 0.0
+    if abs(a) > abs(b):
+        r, phi = a, (math.pi / 4.0) * (b / a)
+    else:
+        r, phi = b, math.pi / 2.0 - (math.pi / 4.0) * (a / b)
+    return r * math.cos(phi), r * math.sin(phi)
+
+
+@nb.njit(parallel=True, **JIT)
+def camera_frames(out, keys, salt, n_aux, radius, rows, cols):
+    """Camera nodes of m paths into ``out`` (m, WIDTH, 1 + n_aux): n_aux stratified offsets in
+    the disk of ``radius`` pixels in columns 1..n_aux (column 0, the base, at offset 0), all
+    valid, not hits, path length 0 (the other fields are not read at a camera node). Offset j:
+    cell (row, col) = divmod(j, cols) of a rows x cols grid,
+    jittered by uniforms 2j, 2j + 1 of the child stream (0, salt) of the path key, mapped by the
+    concentric disk map (lines.stencil.stratified_disk)."""
+    m = keys.shape[0]
+    for i in nb.prange(m):
+        ka = child_key(keys[i], 0, salt)
+        for j in range(n_aux + 1):
+            out[i, VALID, j] = 1.0
+            out[i, HIT, j] = 0.0
+            out[i, DIST, j] = 0.0
+        out[i, OFF, 0] = out[i, OFF + 1, 0] = 0.0
+        for j in range(n_aux):
+            row, col = j // cols, j % cols
+            dx, dy = _disk((col + uniform(ka, 2 * j)) / cols, (row + uniform(ka, 2 * j + 1)) / rows)
+            out[i, OFF, j + 1], out[i, OFF + 1, j + 1] = radius * dx, radius * dy
+
+
+@nb.njit(**JIT)
+def first_aux_offsets(store, refs):
+    """The offsets of the valid auxiliary paths of the camera nodes store[refs]: their frame
+    rows ri, candidate columns ci (>= 1) and offsets (k, 2)."""
+    m = refs.shape[0]
+    n1 = store.shape[2]
+    k = 0
+    for i in range(m):
+        for j in range(1, n1):
+            if store[refs[i], VALID, j] > 0.0:
+                k += 1
+    ri = np.empty(k, np.int64)
+    ci = np.empty(k, np.int64)
+    off = np.empty((k, 2))
+    q = 0
+    for i in range(m):
+        f = store[refs[i]]
+        for j in range(1, n1):
+            if f[VALID, j] > 0.0:
+                ri[q], ci[q] = i, j
+                off[q, 0], off[q, 1] = f[OFF, j], f[OFF + 1, j]
+                q += 1
+    return ri, ci, off
+
+
+@nb.njit(parallel=True, **JIT)
+def write_base(out, store, parents, rows, tri, t, p, frame, d, shape, mat):
+    """Frames of the vertices ``rows`` of a batch into ``out`` (m, WIDTH, 1 + N): the parent
+    nodes' offsets, the base vertex (interactions tri, t, p, frame, d, shape, mat of the batch) in
+    column 0, and the auxiliary columns marked not reached (the caller traces them)."""
+    m = rows.shape[0]
+    n1 = out.shape[2]
+    for i in nb.prange(m):
+        par = store[parents[i]]
+        r = rows[i]
+        for j in range(n1):
+            out[i, OFF, j] = par[OFF, j]
+            out[i, OFF + 1, j] = par[OFF + 1, j]
+            out[i, VALID, j] = 0.0
+            out[i, HIT, j] = 0.0
+        out[i, VALID, 0] = 1.0
+        h = tri[r] >= 0
+        out[i, HIT, 0] = 1.0 if h else 0.0
+        for c in range(3):
+            out[i, P + c, 0] = p[r, c] if h else 0.0
+            out[i, N + c, 0] = frame[r, 2, c] if h else 0.0
+            out[i, S + c, 0] = frame[r, 0, c] if h else 0.0
+            out[i, D + c, 0] = d[r, c]
+        out[i, SHAPE, 0] = shape[r] if h else -1.0
+        out[i, MAT, 0] = mat[r] if h else -1.0
+        out[i, TRI, 0] = tri[r] if h else -1.0
+        out[i, DIST, 0] = par[DIST, 0] + (t[r] if h else np.inf)

@@ -435,28 +435,8 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
         smp = flat[i] % spp
         k = mix64(mix64(seed_mix ^ (np.uint64(pix) * GOLDEN)) + np.uint64(smp))
         keys[i] = k
-        # The offset is added to the jittered film point (+ 0.0 without one: the same value).
-        fx = ((pix % width) + uniform(k, 0) + offset[i, 0]) / width
-        fy = ((pix // width) + uniform(k, 1) + offset[i, 1]) / height
-        x = (1.0 - 2.0 * fx) * tan_x
-        y = (1.0 - 2.0 * fy) * tan_y
-        z = 1.0
-        ox = oy = 0.0
-        if aperture > 0.0:
-            dx, dy = concentric_disk(uniform(k, 2), uniform(k, 3))
-            ox, oy = aperture * dx, aperture * dy
-            x, y, z = x * focus - ox, y * focus - oy, focus
-        ln = math.sqrt(x * x + y * y + z * z)
-        x, y, z = x / ln, y / ln, z / ln
-        near_t = near_clip / z
-        wx = R[0, 0] * x + R[0, 1] * y + R[0, 2] * z
-        wy = R[1, 0] * x + R[1, 1] * y + R[1, 2] * z
-        wz = R[2, 0] * x + R[2, 1] * y + R[2, 2] * z
-        ln = math.sqrt(wx * wx + wy * wy + wz * wz)
-        wx, wy, wz = wx / ln, wy / ln, wz / ln
-        px = R[0, 0] * ox + R[0, 1] * oy + origin[0] + wx * near_t
-        py = R[1, 0] * ox + R[1, 1] * oy + origin[1] + wy * near_t
-        pz = R[2, 0] * ox + R[2, 1] * oy + origin[2] + wz * near_t
+        px, py, pz, wx, wy, wz, z, near_t = camera_ray(k, pix, offset[i, 0], offset[i, 1], width, height, tan_x, tan_y,
+                                                       R, origin, near_clip, aperture, focus)
         o[i, 0], o[i, 1], o[i, 2] = px, py, pz
         d[i, 0], d[i, 1], d[i, 2] = wx, wy, wz
         for c in range(3):
@@ -464,6 +444,36 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
             d32[i, c] = d[i, c]
         t32[i] = far_clip / z - near_t
     return o, d, o32, d32, t32, keys
+
+
+@nb.njit(inline="always", **JIT)
+def camera_ray(k, pix, off_x, off_y, width, height, tan_x, tan_y, R, origin, near_clip, aperture, focus):
+    """The camera ray of key k through pixel ``pix``, its film point moved by (off_x, off_y)
+    pixels (the lens sample is the key's whatever the offset). Returns the origin (3), the unit
+    direction (3), the camera-space z of the direction and the near-clip distance."""
+    # The offset is added to the jittered film point (+ 0.0 without one: the same value).
+    fx = ((pix % width) + uniform(k, 0) + off_x) / width
+    fy = ((pix // width) + uniform(k, 1) + off_y) / height
+    x = (1.0 - 2.0 * fx) * tan_x
+    y = (1.0 - 2.0 * fy) * tan_y
+    z = 1.0
+    ox = oy = 0.0
+    if aperture > 0.0:
+        dx, dy = concentric_disk(uniform(k, 2), uniform(k, 3))
+        ox, oy = aperture * dx, aperture * dy
+        x, y, z = x * focus - ox, y * focus - oy, focus
+    ln = math.sqrt(x * x + y * y + z * z)
+    x, y, z = x / ln, y / ln, z / ln
+    near_t = near_clip / z
+    wx = R[0, 0] * x + R[0, 1] * y + R[0, 2] * z
+    wy = R[1, 0] * x + R[1, 1] * y + R[1, 2] * z
+    wz = R[2, 0] * x + R[2, 1] * y + R[2, 2] * z
+    ln = math.sqrt(wx * wx + wy * wy + wz * wz)
+    wx, wy, wz = wx / ln, wy / ln, wz / ln
+    px = R[0, 0] * ox + R[0, 1] * oy + origin[0] + wx * near_t
+    py = R[1, 0] * ox + R[1, 1] * oy + origin[1] + wy * near_t
+    pz = R[2, 0] * ox + R[2, 1] * oy + origin[2] + wz * near_t
+    return px, py, pz, wx, wy, wz, z, near_t
 
 
 # -- path-tree (SRE) stages: emission and light terms kept apart, so styles can see them --------

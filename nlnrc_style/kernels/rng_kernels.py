@@ -35,3 +35,14 @@ def uniform_batch(keys, dim):
     for i in nb.prange(keys.shape[0]):
         out[i] = uniform(keys[i], dim)
     return out
+
+
+@nb.njit(parallel=True, **JIT)
+def uniform_matrix(keys, n):
+    """(m, n) uniforms: row i holds dimensions 0..n-1 of key i (the values of rng.uniform)."""
+    m = keys.shape[0]
+    out = np.empty((m, n))
+    for i in nb.prange(m):
+        for j in range(n):
+            out[i, j] = uniform(keys[i], j)
+    return out

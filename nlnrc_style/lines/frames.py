@@ -23,11 +23,11 @@ import math
 import numpy as np
 
 from ..integrators.batch import NO_BLOCK, BlockSpec
+from ..integrators.stats import Timer
 from ..kernels import line_kernels as LK
 from ..kernels import path_kernels as K
-from ..rng import child_key, uniform
 from .layout import AuxView, Layout
-from .stencil import stratified_disk
+from .stencil import strata_grid
 from .transport import continue_directions
 
 SALT_AUX = 0xA0C5
@@ -59,6 +59,7 @@ class AuxFrames(BlockSpec):
         self.cos_prune = math.cos(math.radians(prune_normal_deg))
         self.fired = fired
         self.width = (n_aux + 1) * Layout.WIDTH
+        self.grid = strata_grid(n_aux)
         sc = owner.scene
         self.pixel_angle = 2.0 * sc.camera.tan_x / sc.width
         self.albedo_lum = sc.mat_albedo @ _LUM
@@ -82,26 +83,14 @@ class AuxFrames(BlockSpec):
         self._camera = camera
 
     def write_initial(self, batch, out: np.ndarray) -> None:
-        """Camera nodes into ``out`` (n, width): the offsets and the auxiliary camera rays (in
-        the p and d fields)."""
+        """Camera nodes into ``out`` (n, width): the auxiliary offsets (line_kernels.camera_frames);
+        their camera rays are made where they are traced, by the same kernel as the base rays."""
         n, N, L = len(batch), self.n_aux, Layout
-        f = out.reshape(n, L.WIDTH, N + 1)
-        keys = child_key(batch.key, 0, salt=SALT_AUX)
-        u1 = np.stack([uniform(keys, 2 * j) for j in range(N)], axis=1)
-        u2 = np.stack([uniform(keys, 2 * j + 1) for j in range(N)], axis=1)
-        off = stratified_disk(u1, u2, N, self.radius)
         if self._camera is None:
             raise RuntimeError("feature lines: the integrator gave the auxiliary frames no camera")
-        o, d = self._camera(np.arange(n), off.reshape(-1, 2))[:2]
-        f[:, L.VALID] = 1.0
-        f[:, L.HIT] = 0.0
-        f[:, L.OFF:L.OFF + 2, 0] = 0.0
-        f[:, L.OFF:L.OFF + 2, 1:] = off.transpose(0, 2, 1)
-        f[:, L.P:L.P + 3, 0] = batch.o
-        f[:, L.D:L.D + 3, 0] = batch.d
-        f[:, L.P:L.P + 3, 1:] = o.reshape(n, N, 3).transpose(0, 2, 1)
-        f[:, L.D:L.D + 3, 1:] = d.reshape(n, N, 3).transpose(0, 2, 1)
-        f[:, L.DIST] = 0.0
+        with Timer(self.owner.stats, "aux_frames"):
+            LK.camera_frames(out.reshape(n, L.WIDTH, N + 1), batch.key, SALT_AUX, N, self.radius, self.grid[0],
+                             self.grid[1])
 
     def write_vertex(self, batch, rows: np.ndarray, v, parents: np.ndarray, out: np.ndarray) -> None:
         """Frames of the vertices ``rows`` of ``batch`` (interactions ``v``) into ``out`` (m,
@@ -109,42 +98,36 @@ class AuxFrames(BlockSpec):
         frame (nodes ``parents``)."""
         L, N = Layout, self.n_aux
         m = len(rows)
-        parent = self.owner.blocks.pool.data[parents].reshape(m, L.WIDTH, N + 1)
+        store = self.store()
         f = out.reshape(m, L.WIDTH, N + 1)
-        f[:, L.OFF:L.OFF + 2] = parent[:, L.OFF:L.OFF + 2]
-        # The base vertex.
-        hit = v.tri[rows] >= 0
-        h = hit[:, None]
-        f[:, L.VALID, 0] = 1.0
-        f[:, L.HIT, 0] = hit
-        f[:, L.P:L.P + 3, 0] = np.where(h, v.p[rows], 0.0)
-        f[:, L.N:L.N + 3, 0] = np.where(h, v.frame[rows, 2], 0.0)
-        f[:, L.S:L.S + 3, 0] = np.where(h, v.frame[rows, 0], 0.0)
-        f[:, L.D:L.D + 3, 0] = v.d[rows]
-        f[:, L.SHAPE, 0] = np.where(hit, v.shape[rows], -1)
-        f[:, L.MAT, 0] = np.where(hit, v.mat[rows], -1)
-        f[:, L.TRI, 0] = np.where(hit, v.tri[rows], -1)
-        f[:, L.DIST, 0] = parent[:, L.DIST, 0] + np.where(hit, v.t[rows], np.inf)
-        # The auxiliary paths: one more edge each; those that do not go on are not valid here.
-        if batch.depth == 0:
-            live = parent[:, L.VALID, 1:] > 0
-            o = parent[:, L.P:L.P + 3, 1:].transpose(0, 2, 1)
-            d = parent[:, L.D:L.D + 3, 1:].transpose(0, 2, 1)
-        else:
-            live, o, d = self._continue(batch, rows, parent)
-        f[:, L.VALID, 1:] = 0.0
-        f[:, L.HIT, 1:] = 0.0
-        ri, ci = np.nonzero(live)
+        with Timer(self.owner.stats, "aux_frames"):
+            LK.write_base(f, store, parents, rows, v.tri, v.t, v.p, v.frame, v.d, v.shape, v.mat)
+            # The auxiliary paths: one more edge each; those that do not go on are not valid here.
+            if batch.depth == 0:
+                # Camera rays of the offsets: the base rays' kernel, key and lens sample.
+                ri, ci, off = LK.first_aux_offsets(store, parents)
+                o64, d64, o, d = self._camera(batch.root[rows][ri], off)[:4]
+                dist0 = np.zeros(len(ri))
+            else:
+                parent = store[parents]
+                live, o, d = self._continue(batch, rows, parent)
+                ri, ci = np.nonzero(live)
+                o, d = o[ri, ci], d[ri, ci]
+                ci = ci + 1
+                dist0, d64 = parent[ri, L.DIST, ci], None
         if len(ri):
-            self._trace(f, ri, ci + 1, o[ri, ci], d[ri, ci], parent[ri, L.DIST, ci + 1])
+            self._trace(f, ri, ci, o, d, dist0, d64)
+
+    def store(self) -> np.ndarray:
+        """The pool's nodes as frames (n_nodes, WIDTH, 1 + n_aux) (a view)."""
+        data = self.owner.blocks.pool.data
+        return data.reshape(len(data), Layout.WIDTH, self.n_aux + 1)
 
     def view(self, refs: np.ndarray) -> AuxView:
         """The frames of block references ``refs`` (m,) (all >= 0)."""
         if np.any(refs == NO_BLOCK):
             raise ValueError("feature lines: a vertex without an auxiliary frame was tested")
-        pool = self.owner.blocks.pool
-        store = pool.data.reshape(len(pool.data), Layout.WIDTH, self.n_aux + 1)
-        return AuxView(store, refs, self.pixel_angle, self.albedo_lum, self.emit_lum)
+        return AuxView(self.store(), refs, self.pixel_angle, self.albedo_lum, self.emit_lum)
 
     # -- the edges ------------------------------------------------------------------------------
     def _continue(self, batch, rows, parent):
@@ -189,14 +172,17 @@ class AuxFrames(BlockSpec):
         return live, o.reshape(d.shape), d
 
     def _trace(self, f: np.ndarray, ri: np.ndarray, ci: np.ndarray, o: np.ndarray, d: np.ndarray,
-               dist0: np.ndarray) -> None:
-        """Trace auxiliary rays (o, d) (k, 3) that start at path length ``dist0`` (k,) and write
-        their vertices to frames ``f`` (m, WIDTH, 1 + N), ray q at [ri[q], :, ci[q]]."""
+               dist0: np.ndarray, d64: np.ndarray | None = None) -> None:
+        """Trace auxiliary rays (o, d) (k, 3) (float32 ones are traced as they are; ``d64`` the
+        float64 directions then) that start at path length ``dist0`` (k,) and write their
+        vertices to frames ``f`` (m, WIDTH, 1 + N), ray q at [ri[q], :, ci[q]]."""
         owner = self.owner
-        hits = owner.tracer.intersect(o, d)
+        with Timer(owner.stats, "aux_intersect"):
+            hits = owner.tracer.intersect(o, d)
         owner.stats.rays["aux"] += len(o)
-        LK.write_aux_hits(f, ri, ci, hits.tri, hits.u, hits.v, hits.t, np.ascontiguousarray(d), dist0,
-                          owner.scene.geo)
+        with Timer(owner.stats, "aux_frames"):
+            LK.write_aux_hits(f, ri, ci, hits.tri, hits.u, hits.v, hits.t,
+                              np.ascontiguousarray(d if d64 is None else d64, np.float64), dist0, owner.scene.geo)
 
 
 _LUM = np.array([0.2126, 0.7152, 0.0722])

@@ -28,7 +28,7 @@ def _positive(owner: str, name: str, value) -> float:
     return x
 
 
-def _grid(n_aux: int) -> tuple[int, int]:
+def strata_grid(n_aux: int) -> tuple[int, int]:
     """``(rows, cols)`` with ``rows * cols == n_aux`` and ``rows <= cols`` as close as possible (prime: 1 x n)."""
     rows = max(r for r in range(1, math.isqrt(n_aux) + 1) if n_aux % r == 0)
     return rows, n_aux // rows
@@ -72,7 +72,7 @@ def stratified_disk(u1: np.ndarray, u2: np.ndarray, n_aux: int, radius: float) -
         raise ValueError(f"stratified_disk u1, u2 must have shape (m, {n_aux}), got {u1.shape} and {u2.shape}")
     if not (np.all((u1 >= 0.0) & (u1 < 1.0)) and np.all((u2 >= 0.0) & (u2 < 1.0))):
         raise ValueError("stratified_disk u1, u2 must lie in [0, 1), got values outside (or NaN)")
-    rows, cols = _grid(int(n_aux))
+    rows, cols = strata_grid(int(n_aux))
     row, col = np.divmod(np.arange(n_aux), cols)
     px, py = concentric_disk((col + u1) / cols, (row + u2) / rows)
     return radius * np.stack([px, py], axis=-1)
@@ -88,6 +88,12 @@ class Stencil:
     bounding_radius: float
 
     def contains(self, offsets: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def table(self) -> tuple[int, float, np.ndarray, np.ndarray]:
+        """The stencil for the compiled pair search: (kind 0 disk / 1 square / 2 radial, size
+        (radius, half width or radius), profile radii (k,), profile weights (k,)) (see
+        kernels.line_kernels.inside)."""
         raise NotImplementedError
 
     @staticmethod
@@ -110,6 +116,9 @@ class DiskStencil(Stencil):
         o = self._offsets(offsets)
         return np.hypot(o[..., 0], o[..., 1]) <= self.radius
 
+    def table(self):
+        return 0, self.radius, np.zeros(1), np.zeros(1)
+
     def __repr__(self) -> str:
         return f"DiskStencil(radius={self.radius!r})"
 
@@ -128,6 +137,9 @@ class SquareStencil(Stencil):
         """offsets (..., 2) pixels -> bool (...)."""
         o = self._offsets(offsets)
         return (np.abs(o[..., 0]) <= self.half_width) & (np.abs(o[..., 1]) <= self.half_width)
+
+    def table(self):
+        return 1, self.half_width, np.zeros(1), np.zeros(1)
 
     def __repr__(self) -> str:
         return f"SquareStencil(half_width={self.half_width!r})"
@@ -184,6 +196,9 @@ class RadialStencil(Stencil):
         """offsets (..., 2) pixels -> bool (...): weight >= 0.5 and norm <= bounding_radius."""
         o = self._offsets(offsets)
         return (self.weight(o) >= 0.5) & (np.hypot(o[..., 0], o[..., 1]) <= self.bounding_radius)
+
+    def table(self):
+        return 2, self.radius, np.asarray(self._r, np.float64), np.asarray(self._w, np.float64)
 
     def __repr__(self) -> str:
         return f"RadialStencil(radius={self.radius!r}, profile={self.profile!r})"

@@ -148,6 +148,9 @@ class _LineType:
     def __init__(self, cfg: LineTypeConfig, scale: float):
         self.cfg = cfg
         self.stencil = cfg.stencil.build(scale)
+        kind, size, prof_r, prof_w = self.stencil.table()
+        #: The stencil as the compiled search takes it (kernels.line_kernels.inside).
+        self.table = (kind, float(size), float(self.stencil.bounding_radius), prof_r, prof_w)
         self.threshold = DEFAULT_THRESHOLD[cfg.metric] if cfg.threshold is None else cfg.threshold
         self.n = cfg.comparisons  # set from blend_weight by FeatureLines.configure
         self.depths = frozenset(cfg.depths)
@@ -214,9 +217,8 @@ class FeatureLines(Style):
         data[:, L.VALID] = 1.0
         data[:, L.HIT] = side
         data[:, L.OFF:L.OFF + 2] = off.transpose(0, 2, 1)
-        inside = t.stencil.contains(off)
         u = g.random((trials, 3))
-        fired, _ = LK.search(data, np.arange(trials), inside, u, 1.0, self.p.method == "west2021",
+        fired, _ = LK.search(data, np.arange(trials), *t.table, u, 1.0, self.p.method == "west2021",
                              LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
         return float(np.clip(1.0 - fired.mean(), 1e-6, 1.0 - 1e-9))
 
@@ -224,8 +226,7 @@ class FeatureLines(Style):
     def detect(self, t: _LineType, view: AuxView, u: np.ndarray):
         """Type ``t`` at m vertices: u (m, 1 + 2 n_max). Returns (fired (m,) bool, line distance
         (m,): path length to the nearer vertex of the first line-producing pair)."""
-        inside = t.stencil.contains(view.offsets)
-        return LK.search(view.store, view.refs, inside, np.ascontiguousarray(u), float(t.n),
+        return LK.search(view.store, view.refs, *t.table, np.ascontiguousarray(u), float(t.n),
                          self.p.method == "west2021", LK.METRIC_CODES[t.cfg.metric], view.pixel_angle,
                          float(t.threshold), float(t.cfg.min_difference), view.albedo_lum, view.emit_lum)
 
