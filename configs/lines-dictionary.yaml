@@ -7,6 +7,7 @@ description: Four line types in one dictionary on the Cornell box, each with its
 scene: cornell-box
 lines:
   n_aux: 16
+  reference_width: 256
   order: front_to_back
   types:
     - name: outline

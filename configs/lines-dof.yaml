@@ -5,10 +5,11 @@ description: Outlines on three spheres with a thin-lens camera focused on the mi
 scene: dof.yaml
 lines:
   n_aux: 16
+  reference_width: 320
   types:
     - name: outline
       metric: shape
-      stencil: {type: disk, radius: 2.0}
+      stencil: {type: disk, radius: 3.0}
       comparisons: 16
       appearance: {type: constant, colour: [0.0, 0.0, 0.0]}
 render: {spp: 64, width: 320, height: 200}

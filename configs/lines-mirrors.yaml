@@ -9,7 +9,7 @@ scene:
   sensor:
     type: perspective
     fov: 40
-    to_world: {lookat: {origin: [0.6, 1.0, 4.2], target: [0, 0.1, 0], up: [0, 1, 0]}}
+    to_world: {lookat: {origin: [0.9, 1.4, 5.6], target: [0.1, 0.1, -0.2], up: [0, 1, 0]}}
     film: {type: hdrfilm, width: 320, height: 240}
   floor:
     type: rectangle

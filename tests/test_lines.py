@@ -477,3 +477,16 @@ def test_vertex_test_uniforms_are_the_keys_streams():
     u = uniform_matrix(keys, 7)
     assert np.array_equal(u, np.stack([rng.uniform(keys, j) for j in range(7)], axis=1))
     assert uniform_matrix(keys, 0).shape == (500, 0)
+
+
+def test_deeper_lines_follow_reflections_not_diffuse_bounces_by_default():
+    """Lines at depth 1 over a diffuse floor: none by default (``through: [glossy, delta]``), some
+    when diffuse events are allowed (the outline seen by the floor's interreflection)."""
+    scene = sphere_scene([0, 1.0, 6], [0, 0.0, 0], {
+        "floor": {"type": "rectangle", "to_world": [{"rotate": {"axis": [1, 0, 0], "angle": -90}}, {"scale": 6}],
+                  "bsdf": {"type": "diffuse", "reflectance": 0.8}}}, fov=40)
+    plain = integrator_of(resolve(lines_cfg(scene, [line_type(depths=[1])]), 32, 32, 8)).render(8, 1).images()
+    assert plain["rgb"].max() == 0.0
+    diffuse = line_type(depths=[1], through=["diffuse", "glossy", "delta"])
+    img = integrator_of(resolve(lines_cfg(scene, [diffuse]), 32, 32, 8)).render(8, 1).images()
+    assert img["rgb"].max() > 0.0

@@ -19,8 +19,8 @@ from .batch import PathState
 from .vertex import columns_for, emitter_records, hit_records
 
 SALT_TEST = 0x7E57
-# Samples per wavefront when vertex tests read auxiliary frames: a frame is (1 + n_aux) x 20
-# floats per vertex (n_aux = 16: 2.7 kB), so 2^13 samples keep a depth's frames near 22 MB (fresh
+# Samples per wavefront when vertex tests read auxiliary frames: a frame is (1 + n_aux) x 21
+# floats per vertex (n_aux = 16: 2.9 kB), so 2^13 samples keep a depth's frames near 24 MB (fresh
 # memory is slow to touch on these machines; small wavefronts reuse theirs).
 AUX_BATCH = 1 << 13
 

@@ -17,9 +17,9 @@ from . import JIT
 from .path_kernels import child_key, shading_basis, surface
 from .rng_kernels import uniform
 
-VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S = (
+VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S, EVENTS = (
     Layout.VALID, Layout.HIT, Layout.OFF, Layout.P, Layout.N, Layout.D, Layout.SHAPE, Layout.MAT, Layout.DIST,
-    Layout.TRI, Layout.S)
+    Layout.TRI, Layout.S, Layout.EVENTS)
 #: A stencil that holds every offset (``search``'s stencil arguments), for synthetic frames.
 EVERYWHERE = (0, math.inf, math.inf, np.zeros(1), np.zeros(1))
 METRIC_CODES = {"depth": 0, "normal": 1, "shape": 2, "material": 3, "hit": 4, "albedo": 5, "radiance": 6}
@@ -219,6 +219,7 @@ def camera_frames(out, keys, salt, n_aux, radius, rows, cols):
             out[i, VALID, j] = 1.0
             out[i, HIT, j] = 0.0
             out[i, DIST, j] = 0.0
+            out[i, EVENTS, j] = 0.0
         out[i, OFF, 0] = out[i, OFF + 1, 0] = 0.0
         for j in range(n_aux):
             row, col = j // cols, j % cols
@@ -252,10 +253,12 @@ def first_aux_offsets(store, refs):
 
 
 @nb.njit(parallel=True, **JIT)
-def write_base(out, store, parents, rows, tri, t, p, frame, d, shape, mat):
+def write_base(out, store, parents, rows, tri, t, p, frame, d, shape, mat, event):
     """Frames of the vertices ``rows`` of a batch into ``out`` (m, WIDTH, 1 + N): the parent
     nodes' offsets, the base vertex (interactions tri, t, p, frame, d, shape, mat of the batch) in
-    column 0, and the auxiliary columns marked not reached (the caller traces them)."""
+    column 0 with the parent's event mask or'ed with ``event[i]`` (the kind of the event that
+    made row i's ray, 0 at the camera), and the auxiliary columns marked not reached (the caller
+    traces them)."""
     m = rows.shape[0]
     n1 = out.shape[2]
     for i in nb.prange(m):
@@ -278,3 +281,4 @@ def write_base(out, store, parents, rows, tri, t, p, frame, d, shape, mat):
         out[i, MAT, 0] = mat[r] if h else -1.0
         out[i, TRI, 0] = tri[r] if h else -1.0
         out[i, DIST, 0] = par[DIST, 0] + (t[r] if h else np.inf)
+        out[i, EVENTS, 0] = float(int(par[EVENTS, 0]) | event[i])

@@ -31,6 +31,16 @@ from .stencil import strata_grid
 from .transport import continue_directions
 
 SALT_AUX = 0xA0C5
+# Event bits of the BSDF lobes (kernels.bsdf_kernels.LOBE_*: none, diffuse, glossy R / T, delta R / T).
+_LOBE_BITS = np.array([0, Layout.EVENT_DIFFUSE, Layout.EVENT_GLOSSY, Layout.EVENT_GLOSSY, Layout.EVENT_DELTA,
+                       Layout.EVENT_DELTA], np.int64)
+
+
+def event_bits(lobe: np.ndarray | None, m: int) -> np.ndarray:
+    """(m,) the Layout.EVENT_* bit of each lobe (LOBE_NONE and the camera, ``lobe`` None: 0)."""
+    if lobe is None:
+        return np.zeros(m, np.int64)
+    return _LOBE_BITS[np.asarray(lobe, np.int64) + 1]
 
 
 class AuxFrames(BlockSpec):
@@ -101,7 +111,8 @@ class AuxFrames(BlockSpec):
         store = self.store()
         f = out.reshape(m, L.WIDTH, N + 1)
         with Timer(self.owner.stats, "aux_frames"):
-            LK.write_base(f, store, parents, rows, v.tri, v.t, v.p, v.frame, v.d, v.shape, v.mat)
+            LK.write_base(f, store, parents, rows, v.tri, v.t, v.p, v.frame, v.d, v.shape, v.mat,
+                          event_bits(None if batch.depth == 0 else batch.lobe[rows], m))
             # The auxiliary paths: one more edge each; those that do not go on are not valid here.
             if batch.depth == 0:
                 # Camera rays of the offsets: the base rays' kernel, key and lens sample.

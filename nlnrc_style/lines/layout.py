@@ -16,11 +16,13 @@ class Layout:
     off : (2) image offset in pixels (0 for the base) ; p, n : (3) point, shading normal (facing
     the viewer for two-sided materials) ; d : (3) incoming unit direction ; shape, mat : ids (-1:
     miss) ; dist : path length from the camera (inf: miss) ; tri : the triangle hit (-1: miss) ;
-    s : (3) the shading tangent (anisotropic BSDFs orient their microfacets by it). At the camera
-    node p and d hold the auxiliary camera rays."""
+    s : (3) the shading tangent (anisotropic BSDFs orient their microfacets by it) ; events (the
+    base column only): the kinds of BSDF events the base path took to reach the vertex, a bit
+    mask of EVENT_DIFFUSE, EVENT_GLOSSY, EVENT_DELTA."""
 
-    VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S = 0, 1, 2, 4, 7, 10, 13, 14, 15, 16, 17
-    WIDTH = 20
+    VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S, EVENTS = 0, 1, 2, 4, 7, 10, 13, 14, 15, 16, 17, 20
+    WIDTH = 21
+    EVENT_DIFFUSE, EVENT_GLOSSY, EVENT_DELTA = 1, 2, 4
 
 
 class AuxView:

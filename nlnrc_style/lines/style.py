@@ -11,7 +11,8 @@ W = prod m(a_i, b_i) is 0 and the path ends there with the line's colour, throug
 
 Several types form a dictionary: front to back (``order: front_to_back``, the default), the
 type whose line point (the nearer vertex of its first line-producing pair) is closest to the
-camera along the path wins; ``order: listed`` takes the first type in list order that fires.
+camera along the path wins (by more than :data:`NEARER`, else the earlier type in the list);
+``order: listed`` takes the first type in list order that fires.
 Bound to a BSDF or a shape the style is a material-bound line style, run before the global
 dictionary (the run config's ``lines:``); either way the vertex's material style applies only
 where no line is drawn.
@@ -40,6 +41,9 @@ from .stencil import DiskStencil, RadialStencil, SquareStencil, n_theta_for, str
 
 #: Image width at which stencil sizes are given unless ``reference_width`` says otherwise.
 REFERENCE_WIDTH = 512
+#: Front to back, a line point must be nearer by this fraction of its distance to override an
+#: earlier type's (two types that fire on the same outline draw the first one's colour).
+NEARER = 0.02
 
 
 class _Model(BaseModel):
@@ -111,6 +115,9 @@ class LineTypeConfig(_Model):
     appearance: AppearanceConfig = Field(default_factory=AppearanceConfig)
     #: Vertex depths it detects at (0 = seen from the camera, 1 = in a mirror, ...).
     depths: list[int] = Field(default_factory=lambda: [0], min_length=1)
+    #: Below the camera vertex, detect only on paths whose every BSDF event so far is of these
+    #: kinds (the default: lines in reflections and behind glass, not in diffuse interreflection).
+    through: list[Literal["diffuse", "glossy", "delta"]] = Field(default_factory=lambda: ["glossy", "delta"])
 
     @field_validator("depths")
     @classmethod
@@ -154,6 +161,9 @@ class _LineType:
         self.threshold = DEFAULT_THRESHOLD[cfg.metric] if cfg.threshold is None else cfg.threshold
         self.n = cfg.comparisons  # set from blend_weight by FeatureLines.configure
         self.depths = frozenset(cfg.depths)
+        bits = {"diffuse": L.EVENT_DIFFUSE, "glossy": L.EVENT_GLOSSY, "delta": L.EVENT_DELTA}
+        #: Event kinds that may not occur on the path before a detection.
+        self.barred = sum(b for k, b in bits.items() if k not in cfg.through)
 
     @property
     def n_max(self) -> int:
@@ -245,10 +255,15 @@ class FeatureLines(Style):
             if d not in t.depths:
                 continue
             open_ = np.nonzero(winner < 0)[0] if self.p.order == "listed" else np.arange(m)
+            if d > 0 and t.barred:
+                events = view[open_].field(L.EVENTS)[:, 0].astype(np.int64)
+                open_ = open_[(events & t.barred) == 0]
             if not len(open_):
-                break
+                continue
             fired, dist = self.detect(t, view[open_], uu[open_])
-            better = fired & (dist < best[open_]) if self.p.order == "front_to_back" else fired
+            # Front to back: a later type wins only with a line point nearer by more than
+            # NEARER (relative): lines at the same place keep the list's order.
+            better = fired & (dist < best[open_] * (1.0 - NEARER)) if self.p.order == "front_to_back" else fired
             winner[open_[better]] = k
             best[open_[better]] = dist[better]
         end = np.zeros(m, bool)
