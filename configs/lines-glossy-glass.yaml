@@ -32,13 +32,14 @@ scene:
     type: cube
     to_world: [{translate: [0.8, -0.2, -0.6]}, {rotate: {axis: [0, 1, 0], angle: -20}}, {scale: 0.3}]
     bsdf: {type: diffuse, reflectance: [0.2, 0.5, 0.8]}
-  light:
-    type: rectangle
-    to_world: [{translate: [0, 2.5, 1.0]}, {rotate: {axis: [1, 0, 0], angle: 90}}, {scale: 0.8}]
-    emitter: {type: area, radiance: [9, 8.5, 8]}
+  # A point light and a sky: no caustic fireflies through the glass at 32 spp.
+  sun:
+    type: point
+    position: [1.5, 3.0, 3.0]
+    intensity: [18, 17, 16]
   sky:
     type: constant
-    radiance: [0.2, 0.22, 0.26]
+    radiance: [0.45, 0.48, 0.55]
 lines:
   n_aux: 16
   types:

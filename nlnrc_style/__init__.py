@@ -12,6 +12,28 @@ import os as _os
 # in the environment if needed.
 _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
+
+def _no_numpy_hugepages() -> None:
+    """Stop numpy asking for transparent huge pages on its large arrays (its default on Linux).
+
+    With the kernel's THP ``defrag`` on ``madvise`` (these machines), each first touch of such
+    an array may compact memory: writing 5 fresh 220 MB arrays took 2.47 s with the advice and
+    0.32 s without (``design/PLATFORM.md``-style measurement, in the closing note of issue 12).
+    Set ``NLNRC_NUMPY_HUGEPAGE=1`` to keep numpy's default."""
+    if _os.environ.get("NLNRC_NUMPY_HUGEPAGE") == "1":
+        return
+    try:
+        from numpy._core.multiarray import _set_madvise_hugepage
+    except ImportError:  # numpy < 2
+        try:
+            from numpy.core.multiarray import _set_madvise_hugepage
+        except ImportError:
+            return
+    _set_madvise_hugepage(False)
+
+
+_no_numpy_hugepages()
+
 __version__ = "0.1.0"
 
 

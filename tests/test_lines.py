@@ -113,29 +113,29 @@ def test_camera_offsets_keep_the_lens_sample():
     assert np.all(np.einsum("ij,ij->i", d0, d1) < 1.0 - 1e-9)
 
 
-def test_the_compiled_camera_frames_are_the_stratified_offsets():
-    """line_kernels.camera_frames draws lines.stencil.stratified_disk's offsets (same uniforms:
-    the child stream of the path key)."""
+def test_the_compiled_first_frames_hold_the_stratified_offsets():
+    """line_kernels.first_frames draws lines.stencil.stratified_disk's offsets (same uniforms: the
+    child stream of the path key) into the frames of the first vertices."""
     from nlnrc_style import rng
-    from nlnrc_style.integrators.stats import RenderStats
     from nlnrc_style.lines.frames import SALT_AUX
     from nlnrc_style.lines.stencil import stratified_disk
 
     scene = sphere_scene([0, 1.5, 5], [0, 1.5, 0])
-    scene["sensor"].update({"type": "thinlens", "aperture_radius": 0.1, "focus_distance": 5.0})
     run = resolve(lines_cfg(scene, [line_type()]), 16, 16, 2)
     it = PathTreeIntegrator(run.scene, run.tracer, run.styleset, run.cfg.exact)
     flat = np.arange(0, 512, 3)
-    rays = it.camera_rays(flat, 2, 0)
-    batch = PathBatch.start(rays, it.path_state(flat // 2, rays[5]))
-    it.blocks.start(batch, offset_camera(run.scene, flat, 2, 0, RenderStats()))
-    f = it.blocks.spec.store()[batch.ref]
-    keys = rng.child_key(batch.key, 0, salt=SALT_AUX)
+    it.trace_samples(flat, 2, 0)
+    pool = it.blocks.pool
+    first = np.nonzero((pool.parent[:pool.size] >= 0) & (pool.depth[:pool.size] == 0))[0]
+    assert len(first) == len(flat)
+    f = it.blocks.spec.store()[first]
+    keys = it.camera_rays(flat, 2, 0)[5][pool.parent[first]]  # camera node i is sample i
+    keys = rng.child_key(keys, 0, salt=SALT_AUX)
     u1 = np.stack([rng.uniform(keys, 2 * j) for j in range(16)], axis=1)
     u2 = np.stack([rng.uniform(keys, 2 * j + 1) for j in range(16)], axis=1)
     off = stratified_disk(u1, u2, 16, it.blocks.spec.radius)
     assert np.allclose(f[:, L.OFF:L.OFF + 2, 1:].transpose(0, 2, 1), off, atol=1e-12, rtol=0)
-    assert np.all(f[:, L.OFF:L.OFF + 2, 0] == 0) and np.all(f[:, L.VALID] == 1)
+    assert np.all(f[:, L.OFF:L.OFF + 2, 0] == 0)
 
 
 def test_children_share_the_frames_of_their_vertex():

@@ -20,9 +20,9 @@ from .vertex import columns_for, emitter_records, hit_records
 
 SALT_TEST = 0x7E57
 # Samples per wavefront when vertex tests read auxiliary frames: a frame is (1 + n_aux) x 21
-# floats per vertex (n_aux = 16: 2.9 kB), so 2^13 samples keep a depth's frames near 24 MB (fresh
-# memory is slow to touch on these machines; small wavefronts reuse theirs).
-AUX_BATCH = 1 << 13
+# floats per vertex (n_aux = 16: 2.9 kB), so 2^15 samples keep a depth's frames near 95 MB. The
+# Cornell box with two line types (256x256, 16 spp, a fresh process): 7.6 s at 2^13, 5.9 s at 2^15.
+AUX_BATCH = 1 << 15
 
 
 def hold_style_parts(owner, scene, styles, exact) -> None:

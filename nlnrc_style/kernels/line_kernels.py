@@ -205,68 +205,43 @@ def _disk(x, y):
 
 
 @nb.njit(parallel=True, **JIT)
-def camera_frames(out, keys, salt, n_aux, radius, rows, cols):
-    """Camera nodes of m paths into ``out`` (m, WIDTH, 1 + n_aux): n_aux stratified offsets in
-    the disk of ``radius`` pixels in columns 1..n_aux (column 0, the base, at offset 0), all
-    valid, not hits, path length 0 (the other fields are not read at a camera node). Offset j:
-    cell (row, col) = divmod(j, cols) of a rows x cols grid,
-    jittered by uniforms 2j, 2j + 1 of the child stream (0, salt) of the path key, mapped by the
-    concentric disk map (lines.stencil.stratified_disk)."""
+def first_frames(out, keys, salt, n_aux, radius, rows, cols):
+    """The auxiliary offsets of the frames of m camera paths' first vertices into ``out`` (m,
+    WIDTH, 1 + n_aux) and, flat, into the returned (m * n_aux, 2) array: n_aux stratified
+    offsets in the disk of ``radius`` pixels (column 0, the base, at offset 0). Offset j: cell
+    (row, col) = divmod(j, cols) of a rows x cols grid, jittered by uniforms 2j, 2j + 1 of the
+    child stream (0, salt) of the path key ``keys[i]``, mapped by the concentric disk map
+    (lines.stencil.stratified_disk). The camera node holds nothing: the offsets are a function
+    of the key."""
     m = keys.shape[0]
+    flat = np.empty((m * n_aux, 2))
     for i in nb.prange(m):
         ka = child_key(keys[i], 0, salt)
-        for j in range(n_aux + 1):
-            out[i, VALID, j] = 1.0
-            out[i, HIT, j] = 0.0
-            out[i, DIST, j] = 0.0
-            out[i, EVENTS, j] = 0.0
         out[i, OFF, 0] = out[i, OFF + 1, 0] = 0.0
         for j in range(n_aux):
             row, col = j // cols, j % cols
             dx, dy = _disk((col + uniform(ka, 2 * j)) / cols, (row + uniform(ka, 2 * j + 1)) / rows)
             out[i, OFF, j + 1], out[i, OFF + 1, j + 1] = radius * dx, radius * dy
-
-
-@nb.njit(**JIT)
-def first_aux_offsets(store, refs):
-    """The offsets of the valid auxiliary paths of the camera nodes store[refs]: their frame
-    rows ri, candidate columns ci (>= 1) and offsets (k, 2)."""
-    m = refs.shape[0]
-    n1 = store.shape[2]
-    k = 0
-    for i in range(m):
-        for j in range(1, n1):
-            if store[refs[i], VALID, j] > 0.0:
-                k += 1
-    ri = np.empty(k, np.int64)
-    ci = np.empty(k, np.int64)
-    off = np.empty((k, 2))
-    q = 0
-    for i in range(m):
-        f = store[refs[i]]
-        for j in range(1, n1):
-            if f[VALID, j] > 0.0:
-                ri[q], ci[q] = i, j
-                off[q, 0], off[q, 1] = f[OFF, j], f[OFF + 1, j]
-                q += 1
-    return ri, ci, off
+            flat[i * n_aux + j, 0], flat[i * n_aux + j, 1] = radius * dx, radius * dy
+    return flat
 
 
 @nb.njit(parallel=True, **JIT)
-def write_base(out, store, parents, rows, tri, t, p, frame, d, shape, mat, event):
+def write_base(out, store, parents, first, rows, tri, t, p, frame, d, shape, mat, event):
     """Frames of the vertices ``rows`` of a batch into ``out`` (m, WIDTH, 1 + N): the parent
-    nodes' offsets, the base vertex (interactions tri, t, p, frame, d, shape, mat of the batch) in
+    nodes' offsets (with ``first``, at the camera: the offsets already in ``out``, path length
+    and events 0), the base vertex (interactions tri, t, p, frame, d, shape, mat of the batch) in
     column 0 with the parent's event mask or'ed with ``event[i]`` (the kind of the event that
-    made row i's ray, 0 at the camera), and the auxiliary columns marked not reached (the caller
-    traces them)."""
+    made row i's ray), and the auxiliary columns marked not reached (the caller traces them)."""
     m = rows.shape[0]
     n1 = out.shape[2]
     for i in nb.prange(m):
         par = store[parents[i]]
         r = rows[i]
         for j in range(n1):
-            out[i, OFF, j] = par[OFF, j]
-            out[i, OFF + 1, j] = par[OFF + 1, j]
+            if not first:
+                out[i, OFF, j] = par[OFF, j]
+                out[i, OFF + 1, j] = par[OFF + 1, j]
             out[i, VALID, j] = 0.0
             out[i, HIT, j] = 0.0
         out[i, VALID, 0] = 1.0
@@ -280,5 +255,7 @@ def write_base(out, store, parents, rows, tri, t, p, frame, d, shape, mat, event
         out[i, SHAPE, 0] = shape[r] if h else -1.0
         out[i, MAT, 0] = mat[r] if h else -1.0
         out[i, TRI, 0] = tri[r] if h else -1.0
-        out[i, DIST, 0] = par[DIST, 0] + (t[r] if h else np.inf)
-        out[i, EVENTS, 0] = float(int(par[EVENTS, 0]) | event[i])
+        d0 = 0.0 if first else par[DIST, 0]
+        e0 = 0 if first else int(par[EVENTS, 0])
+        out[i, DIST, 0] = d0 + (t[r] if h else np.inf)
+        out[i, EVENTS, 0] = float(e0 | event[i])

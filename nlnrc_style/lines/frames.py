@@ -93,14 +93,10 @@ class AuxFrames(BlockSpec):
         self._camera = camera
 
     def write_initial(self, batch, out: np.ndarray) -> None:
-        """Camera nodes into ``out`` (n, width): the auxiliary offsets (line_kernels.camera_frames);
-        their camera rays are made where they are traced, by the same kernel as the base rays."""
-        n, N, L = len(batch), self.n_aux, Layout
+        """Camera nodes: nothing is written (the offsets are a function of the path key, drawn at
+        the first vertex; a camera node is a parent link only)."""
         if self._camera is None:
             raise RuntimeError("feature lines: the integrator gave the auxiliary frames no camera")
-        with Timer(self.owner.stats, "aux_frames"):
-            LK.camera_frames(out.reshape(n, L.WIDTH, N + 1), batch.key, SALT_AUX, N, self.radius, self.grid[0],
-                             self.grid[1])
 
     def write_vertex(self, batch, rows: np.ndarray, v, parents: np.ndarray, out: np.ndarray) -> None:
         """Frames of the vertices ``rows`` of ``batch`` (interactions ``v``) into ``out`` (m,
@@ -110,13 +106,16 @@ class AuxFrames(BlockSpec):
         m = len(rows)
         store = self.store()
         f = out.reshape(m, L.WIDTH, N + 1)
+        first = batch.depth == 0
         with Timer(self.owner.stats, "aux_frames"):
-            LK.write_base(f, store, parents, rows, v.tri, v.t, v.p, v.frame, v.d, v.shape, v.mat,
-                          event_bits(None if batch.depth == 0 else batch.lobe[rows], m))
+            if first:
+                off = LK.first_frames(f, batch.key[rows], SALT_AUX, N, self.radius, self.grid[0], self.grid[1])
+            LK.write_base(f, store, parents, first, rows, v.tri, v.t, v.p, v.frame, v.d, v.shape, v.mat,
+                          event_bits(None if first else batch.lobe[rows], m))
             # The auxiliary paths: one more edge each; those that do not go on are not valid here.
-            if batch.depth == 0:
+            if first:
                 # Camera rays of the offsets: the base rays' kernel, key and lens sample.
-                ri, ci, off = LK.first_aux_offsets(store, parents)
+                ri, ci = np.repeat(np.arange(m), N), np.tile(np.arange(1, N + 1), m)
                 o64, d64, o, d = self._camera(batch.root[rows][ri], off)[:4]
                 dist0 = np.zeros(len(ri))
             else:
