@@ -14,7 +14,7 @@ scene:
   floor:
     type: rectangle
     to_world: [{translate: [0, -0.5, 0]}, {rotate: {axis: [1, 0, 0], angle: -90}}, {scale: 5}]
-    bsdf: {type: roughconductor, material: Al, alpha: 0.08, distribution: ggx}
+    bsdf: {type: roughconductor, material: Al, alpha: 0.12, distribution: ggx}
   back:
     type: rectangle
     to_world: [{translate: [0, 1.0, -2.0]}, {scale: [5, 3, 1]}]
@@ -32,7 +32,7 @@ scene:
     type: cube
     to_world: [{translate: [0.8, -0.2, -0.6]}, {rotate: {axis: [0, 1, 0], angle: -20}}, {scale: 0.3}]
     bsdf: {type: diffuse, reflectance: [0.2, 0.5, 0.8]}
-  # A point light and a sky: no caustic fireflies through the glass at 32 spp.
+  # A point light and a sky (no area light: fewer caustic fireflies through the glass and the floor).
   sun:
     type: point
     position: [1.5, 3.0, 3.0]
@@ -49,4 +49,4 @@ lines:
       comparisons: 16
       depths: [0, 1, 2, 3]
       appearance: {type: constant, colour: [0.0, 0.0, 0.0]}
-render: {spp: 32}
+render: {spp: 64}
