@@ -14,7 +14,7 @@ import numpy as np
 
 from ..lines.layout import Layout
 from . import JIT
-from .path_kernels import child_key, shading_basis, surface
+from .path_kernels import camera_ray, child_key, shading_basis, surface
 from .rng_kernels import uniform
 
 VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S, EVENTS = (
@@ -205,25 +205,41 @@ def _disk(x, y):
 
 
 @nb.njit(parallel=True, **JIT)
-def first_frames(out, keys, salt, n_aux, radius, rows, cols):
+def first_frames(out, keys, pix, salt, n_aux, radius, rows, cols, width, height, tan_x, tan_y, R, origin, near_clip,
+                 aperture, focus):
     """The auxiliary offsets of the frames of m camera paths' first vertices into ``out`` (m,
-    WIDTH, 1 + n_aux) and, flat, into the returned (m * n_aux, 2) array: n_aux stratified
-    offsets in the disk of ``radius`` pixels (column 0, the base, at offset 0). Offset j: cell
-    (row, col) = divmod(j, cols) of a rows x cols grid, jittered by uniforms 2j, 2j + 1 of the
-    child stream (0, salt) of the path key ``keys[i]``, mapped by the concentric disk map
-    (lines.stencil.stratified_disk). The camera node holds nothing: the offsets are a function
-    of the key."""
+    WIDTH, 1 + n_aux), and their camera rays: n_aux stratified offsets in the disk of ``radius``
+    pixels (column 0, the base, at offset 0). Offset j: cell (row, col) = divmod(j, cols) of a
+    rows x cols grid, jittered by uniforms 2j, 2j + 1 of the child stream (0, salt) of the path
+    key ``keys[i]``, mapped by the concentric disk map (lines.stencil.stratified_disk). Ray j of
+    path i (row i * n_aux + j of the returned o, d (float64) and o32, d32) is the camera ray of
+    key ``keys[i]`` through pixel ``pix[i]`` moved by the offset (path_kernels.camera_ray, as the
+    base ray: the same lens sample). The camera node holds nothing: all of it follows from the
+    key."""
     m = keys.shape[0]
-    flat = np.empty((m * n_aux, 2))
+    k = m * n_aux
+    o = np.empty((k, 3))
+    d = np.empty((k, 3))
+    o32 = np.empty((k, 3), np.float32)
+    d32 = np.empty((k, 3), np.float32)
     for i in nb.prange(m):
-        ka = child_key(keys[i], 0, salt)
+        key = keys[i]
+        ka = child_key(key, 0, salt)
         out[i, OFF, 0] = out[i, OFF + 1, 0] = 0.0
         for j in range(n_aux):
             row, col = j // cols, j % cols
             dx, dy = _disk((col + uniform(ka, 2 * j)) / cols, (row + uniform(ka, 2 * j + 1)) / rows)
-            out[i, OFF, j + 1], out[i, OFF + 1, j + 1] = radius * dx, radius * dy
-            flat[i * n_aux + j, 0], flat[i * n_aux + j, 1] = radius * dx, radius * dy
-    return flat
+            ox, oy = radius * dx, radius * dy
+            out[i, OFF, j + 1], out[i, OFF + 1, j + 1] = ox, oy
+            q = i * n_aux + j
+            px, py, pz, wx, wy, wz, _, _ = camera_ray(key, pix[i], ox, oy, width, height, tan_x, tan_y, R, origin,
+                                                      near_clip, aperture, focus)
+            o[q, 0], o[q, 1], o[q, 2] = px, py, pz
+            d[q, 0], d[q, 1], d[q, 2] = wx, wy, wz
+            for c in range(3):
+                o32[q, c] = o[q, c]
+                d32[q, c] = d[q, c]
+    return o, d, o32, d32
 
 
 @nb.njit(parallel=True, **JIT)

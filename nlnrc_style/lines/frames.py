@@ -109,14 +109,17 @@ class AuxFrames(BlockSpec):
         first = batch.depth == 0
         with Timer(self.owner.stats, "aux_frames"):
             if first:
-                off = LK.first_frames(f, batch.key[rows], SALT_AUX, N, self.radius, self.grid[0], self.grid[1])
+                cam, sc = self._camera, self.owner.scene
+                c = sc.camera
+                o64, d64, o, d = LK.first_frames(
+                    f, batch.key[rows], cam.flat[batch.root[rows]] // cam.spp, SALT_AUX, N, self.radius, self.grid[0],
+                    self.grid[1], sc.width, sc.height, c.tan_x, c.tan_y, c.R, c.origin, c.near_clip, c.aperture_radius,
+                    c.focus_distance)
             LK.write_base(f, store, parents, first, rows, v.tri, v.t, v.p, v.frame, v.d, v.shape, v.mat,
                           event_bits(None if first else batch.lobe[rows], m))
             # The auxiliary paths: one more edge each; those that do not go on are not valid here.
             if first:
-                # Camera rays of the offsets: the base rays' kernel, key and lens sample.
                 ri, ci = np.repeat(np.arange(m), N), np.tile(np.arange(1, N + 1), m)
-                o64, d64, o, d = self._camera(batch.root[rows][ri], off)[:4]
                 dist0 = np.zeros(len(ri))
             else:
                 parent = store[parents]
