@@ -95,53 +95,97 @@ def stencil_inside(x, y, kind, size, bound, prof_r, prof_w):
     return out
 
 
+@nb.njit(inline="always", **JIT)
+def search_row(f, idx, u, i, c0, n_max, n_comp, west, metric, kind, size, bound, prof_r, prof_w, pixel_angle,
+               threshold, min_diff, albedo_lum, emit_lum):
+    """The pair search of one line type at one frame ``f`` (WIDTH, 1 + N), with the uniforms
+    u[i, c0:c0 + 1 + 2 n_max] (the rounding of ``n_comp``, then a and b of each comparison) and
+    ``idx`` (1 + N,) scratch: returns the line's distance (the path length to the nearer vertex of
+    the first pair that straddles a line), inf when no pair does."""
+    n1 = f.shape[1]
+    idx[0] = 0
+    c = 1
+    for j in range(1, n1):
+        if f[VALID, j] > 0.0 and inside(kind, size, bound, prof_r, prof_w, f[OFF, j], f[OFF + 1, j]):
+            idx[c] = j
+            c += 1
+    if c < 2:
+        return np.inf
+    whole = math.floor(n_comp)
+    n_i = int(whole) + (1 if u[i, c0] < n_comp - whole else 0)
+    for q in range(min(n_i, n_max)):
+        ua, ub = u[i, c0 + 1 + q], u[i, c0 + 1 + n_max + q]
+        if west:
+            a = 0
+            b = 1 + min(int(ub * (c - 1)), c - 2)
+        else:
+            a = min(int(ua * c), c - 1)
+            b = min(int(ub * (c - 1)), c - 2)
+            if b >= a:
+                b += 1
+        ja, jb = idx[a], idx[b]
+        if fires(f, ja, jb, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
+            return min(f[DIST, ja], f[DIST, jb])
+    return np.inf
+
+
 @nb.njit(parallel=True, **JIT)
 def search(store, refs, kind, size, bound, prof_r, prof_w, u, n_comp, west, metric, pixel_angle, threshold, min_diff,
            albedo_lum, emit_lum):
     """The pair search of one line type at m vertices (LLaT S1.4).
 
     store[refs] (m, WIDTH, 1 + N) frames ; kind, size, bound, prof_r, prof_w: the type's stencil
-    (:func:`inside`) ;
-    u (m, 1 + 2 n_max) uniforms: the rounding of ``n_comp`` comparisons, then (a, b) per
-    comparison ; ``west``: pairs (base, auxiliary) only (West 2021). Candidates: the base and the
-    valid auxiliary paths inside the stencil; the first pair that straddles a line ends the
-    search. Returns fired (m,) bool and the line's distance (m,): the path length to the nearer
-    vertex of that pair (inf where none fired)."""
+    (:func:`inside`) ; u (m, 1 + 2 n_max) uniforms: the rounding of ``n_comp`` comparisons, then
+    (a, b) per comparison ; ``west``: pairs (base, auxiliary) only (West 2021). Candidates: the
+    base and the valid auxiliary paths inside the stencil; the first pair that straddles a line
+    ends the search. Returns fired (m,) bool and the line's distance (m,): the path length to the
+    nearer vertex of that pair (inf where none fired)."""
     m = refs.shape[0]
-    n1 = store.shape[2]
     n_max = (u.shape[1] - 1) // 2
-    whole = math.floor(n_comp)
-    frac = n_comp - whole
     fired = np.zeros(m, np.bool_)
     dist = np.full(m, np.inf)
     for i in nb.prange(m):
-        f = store[refs[i]]
-        idx = np.empty(n1, np.int64)
-        idx[0] = 0
-        c = 1
-        for j in range(1, n1):
-            if f[VALID, j] > 0.0 and inside(kind, size, bound, prof_r, prof_w, f[OFF, j], f[OFF + 1, j]):
-                idx[c] = j
-                c += 1
-        if c < 2:
-            continue
-        n_i = int(whole) + (1 if u[i, 0] < frac else 0)
-        for q in range(min(n_i, n_max)):
-            ua, ub = u[i, 1 + q], u[i, 1 + n_max + q]
-            if west:
-                a = 0
-                b = 1 + min(int(ub * (c - 1)), c - 2)
-            else:
-                a = min(int(ua * c), c - 1)
-                b = min(int(ub * (c - 1)), c - 2)
-                if b >= a:
-                    b += 1
-            ja, jb = idx[a], idx[b]
-            if fires(f, ja, jb, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
-                fired[i] = True
-                dist[i] = min(f[DIST, ja], f[DIST, jb])
-                break
+        idx = np.empty(store.shape[2], np.int64)
+        dist[i] = search_row(store[refs[i]], idx, u, i, 0, n_max, n_comp, west, metric, kind, size, bound, prof_r,
+                             prof_w, pixel_angle, threshold, min_diff, albedo_lum, emit_lum)
+        fired[i] = dist[i] < np.inf
     return fired, dist
+
+
+@nb.njit(parallel=True, **JIT)
+def dictionary(store, refs, u, active, barred, cols, n_max, n_comp, metric, threshold, min_diff, kind, size, bound,
+               prof_r, prof_w, prof_n, west, front_to_back, nearer, pixel_angle, albedo_lum, emit_lum):
+    """A line dictionary of T types at m vertices in one pass over each frame: per type t (arrays
+    of length T) its uniforms u[:, cols[t]:cols[t] + 1 + 2 n_max[t]], count ``n_comp``, metric,
+    threshold, min difference and stencil (profile knots prof_r[t, :prof_n[t]], prof_w[t, ...]);
+    a type runs where ``active[t]`` (it detects at this depth) and the frame's base events share
+    no bit with ``barred[t]``. Front to back the type whose line point is nearest wins (nearer by
+    more than ``nearer``, relative, else the earlier type); otherwise the first type that fires.
+    Returns the winning type per vertex (m,) (-1: no line)."""
+    m = refs.shape[0]
+    n_types = active.shape[0]
+    winner = np.full(m, -1, np.int64)
+    for i in nb.prange(m):
+        f = store[refs[i]]
+        idx = np.empty(f.shape[1], np.int64)
+        events = int(f[EVENTS, 0])
+        best = np.inf
+        for t in range(n_types):
+            if not active[t] or (events & barred[t]) != 0:
+                continue
+            k = prof_n[t]
+            dist = search_row(f, idx, u, i, cols[t], n_max[t], n_comp[t], west, metric[t], kind[t], size[t], bound[t],
+                              prof_r[t, :k], prof_w[t, :k], pixel_angle, threshold[t], min_diff[t], albedo_lum,
+                              emit_lum)
+            if dist == np.inf:
+                continue
+            if not front_to_back:
+                winner[i] = t
+                break
+            if winner[i] < 0 or dist < best * (1.0 - nearer):
+                winner[i] = t
+                best = dist
+    return winner
 
 
 @nb.njit(parallel=True, **JIT)

@@ -201,6 +201,28 @@ class FeatureLines(Style):
                 t.n = n_theta_for(t.cfg.blend_weight, self.edge_pass_rate(t, n_aux, radius))
         self.n_random = sum(1 + 2 * t.n_max for t in self.types)
         self._width = width
+        # The types as arrays for the compiled dictionary (profiles padded to the longest).
+        ts = self.types
+        kmax = max(len(t.table[3]) for t in ts)
+
+        def pad(a):
+            return np.concatenate([a, np.full(kmax - len(a), a[-1])])
+
+        self._kernel = {
+            "barred": np.array([t.barred for t in ts], np.int64),
+            "cols": np.cumsum([0] + [1 + 2 * t.n_max for t in ts])[:-1].astype(np.int64),
+            "n_max": np.array([t.n_max for t in ts], np.int64),
+            "n_comp": np.array([t.n for t in ts], np.float64),
+            "metric": np.array([LK.METRIC_CODES[t.cfg.metric] for t in ts], np.int64),
+            "threshold": np.array([t.threshold for t in ts], np.float64),
+            "min_diff": np.array([t.cfg.min_difference for t in ts], np.float64),
+            "kind": np.array([t.table[0] for t in ts], np.int64),
+            "size": np.array([t.table[1] for t in ts], np.float64),
+            "bound": np.array([t.table[2] for t in ts], np.float64),
+            "prof_r": np.stack([pad(t.table[3]) for t in ts]),
+            "prof_w": np.stack([pad(t.table[4]) for t in ts]),
+            "prof_n": np.array([len(t.table[3]) for t in ts], np.int64),
+        }
 
     def stencil_radius(self, width: int) -> float:
         """The largest stencil's bounding radius at an image ``width`` pixels wide."""
@@ -233,39 +255,19 @@ class FeatureLines(Style):
         return float(np.clip(1.0 - fired.mean(), 1e-6, 1.0 - 1e-9))
 
     # -- the test --------------------------------------------------------------------------------
-    def detect(self, t: _LineType, view: AuxView, u: np.ndarray):
-        """Type ``t`` at m vertices: u (m, 1 + 2 n_max). Returns (fired (m,) bool, line distance
-        (m,): path length to the nearer vertex of the first line-producing pair)."""
-        return LK.search(view.store, view.refs, *t.table, np.ascontiguousarray(u), float(t.n),
-                         self.p.method == "west2021", LK.METRIC_CODES[t.cfg.metric], view.pixel_angle,
-                         float(t.threshold), float(t.cfg.min_difference), view.albedo_lum, view.emit_lum)
-
     def test(self, theta, u: np.ndarray) -> VertexTestResult:
+        """The dictionary at m vertices, compiled (line_kernels.dictionary): each type's pair
+        search where it detects, the winner by the dictionary's order, its appearance."""
         view = theta.aux_frame
         m = len(view)
-        depth = np.asarray(theta.depth)
-        d = int(depth[0]) if m else 0
-        winner = np.full(m, -1, np.int64)
-        best = np.full(m, np.inf)
-        col = 0
-        for k, t in enumerate(self.types):
-            width = 1 + 2 * t.n_max
-            uu = u[:, col:col + width]
-            col += width
-            if d not in t.depths:
-                continue
-            open_ = np.nonzero(winner < 0)[0] if self.p.order == "listed" else np.arange(m)
-            if d > 0 and t.barred:
-                events = view[open_].field(L.EVENTS)[:, 0].astype(np.int64)
-                open_ = open_[(events & t.barred) == 0]
-            if not len(open_):
-                continue
-            fired, dist = self.detect(t, view[open_], uu[open_])
-            # Front to back: a later type wins only with a line point nearer by more than
-            # NEARER (relative): lines at the same place keep the list's order.
-            better = fired & (dist < best[open_] * (1.0 - NEARER)) if self.p.order == "front_to_back" else fired
-            winner[open_[better]] = k
-            best[open_[better]] = dist[better]
+        d = int(np.asarray(theta.depth)[0]) if m else 0
+        a = self._kernel
+        active = np.array([d in t.depths for t in self.types])
+        winner = LK.dictionary(view.store, view.refs, np.ascontiguousarray(u), active, a["barred"], a["cols"],
+                               a["n_max"], a["n_comp"], a["metric"], a["threshold"], a["min_diff"], a["kind"],
+                               a["size"], a["bound"], a["prof_r"], a["prof_w"], a["prof_n"],
+                               self.p.method == "west2021", self.p.order == "front_to_back", NEARER,
+                               view.pixel_angle, view.albedo_lum, view.emit_lum)
         end = np.zeros(m, bool)
         colour = np.zeros((m, 3))
         scale = None
