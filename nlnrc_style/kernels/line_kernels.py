@@ -14,7 +14,7 @@ import numpy as np
 
 from ..lines.layout import Layout
 from . import JIT
-from .path_kernels import camera_ray, child_key, shading_basis, surface
+from .path_kernels import camera_ray_at, camera_sample, child_key, shading_basis, surface
 from .rng_kernels import uniform
 
 VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S, EVENTS = (
@@ -269,6 +269,7 @@ def first_frames(out, keys, pix, salt, n_aux, radius, rows, cols, width, height,
     for i in nb.prange(m):
         key = keys[i]
         ka = child_key(key, 0, salt)
+        jx, jy, lx, ly = camera_sample(key, aperture)  # shared by the base ray and its neighbours
         out[i, OFF, 0] = out[i, OFF + 1, 0] = 0.0
         for j in range(n_aux):
             row, col = j // cols, j % cols
@@ -276,8 +277,8 @@ def first_frames(out, keys, pix, salt, n_aux, radius, rows, cols, width, height,
             ox, oy = radius * dx, radius * dy
             out[i, OFF, j + 1], out[i, OFF + 1, j + 1] = ox, oy
             q = i * n_aux + j
-            px, py, pz, wx, wy, wz, _, _ = camera_ray(key, pix[i], ox, oy, width, height, tan_x, tan_y, R, origin,
-                                                      near_clip, aperture, focus)
+            px, py, pz, wx, wy, wz, _, _ = camera_ray_at(pix[i], jx, jy, lx, ly, ox, oy, width, height, tan_x, tan_y,
+                                                         R, origin, near_clip, aperture, focus)
             o[q, 0], o[q, 1], o[q, 2] = px, py, pz
             d[q, 0], d[q, 1], d[q, 2] = wx, wy, wz
             for c in range(3):

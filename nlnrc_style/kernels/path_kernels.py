@@ -451,16 +451,35 @@ def camera_ray(k, pix, off_x, off_y, width, height, tan_x, tan_y, R, origin, nea
     """The camera ray of key k through pixel ``pix``, its film point moved by (off_x, off_y)
     pixels (the lens sample is the key's whatever the offset). Returns the origin (3), the unit
     direction (3), the camera-space z of the direction and the near-clip distance."""
+    jx, jy, lx, ly = camera_sample(k, aperture)
+    return camera_ray_at(pix, jx, jy, lx, ly, off_x, off_y, width, height, tan_x, tan_y, R, origin, near_clip,
+                         aperture, focus)
+
+
+@nb.njit(inline="always", **JIT)
+def camera_sample(k, aperture):
+    """The film jitter (jx, jy) and the unit-disk lens point (lx, ly) of key k (0 without an
+    aperture)."""
+    lx = ly = 0.0
+    if aperture > 0.0:
+        lx, ly = concentric_disk(uniform(k, 2), uniform(k, 3))
+    return uniform(k, 0), uniform(k, 1), lx, ly
+
+
+@nb.njit(inline="always", **JIT)
+def camera_ray_at(pix, jx, jy, lx, ly, off_x, off_y, width, height, tan_x, tan_y, R, origin, near_clip, aperture,
+                  focus):
+    """:func:`camera_ray` from a camera sample (:func:`camera_sample`): image neighbours of one
+    camera path share it and differ only in (off_x, off_y)."""
     # The offset is added to the jittered film point (+ 0.0 without one: the same value).
-    fx = ((pix % width) + uniform(k, 0) + off_x) / width
-    fy = ((pix // width) + uniform(k, 1) + off_y) / height
+    fx = ((pix % width) + jx + off_x) / width
+    fy = ((pix // width) + jy + off_y) / height
     x = (1.0 - 2.0 * fx) * tan_x
     y = (1.0 - 2.0 * fy) * tan_y
     z = 1.0
     ox = oy = 0.0
     if aperture > 0.0:
-        dx, dy = concentric_disk(uniform(k, 2), uniform(k, 3))
-        ox, oy = aperture * dx, aperture * dy
+        ox, oy = aperture * lx, aperture * ly
         x, y, z = x * focus - ox, y * focus - oy, focus
     ln = math.sqrt(x * x + y * y + z * z)
     x, y, z = x / ln, y / ln, z / ln
