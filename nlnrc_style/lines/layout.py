@@ -58,8 +58,3 @@ class AuxView:
         if width == 1:
             return self.store[self.refs, c]
         return self.store[self.refs, c:c + width].transpose(0, 2, 1)
-
-    @property
-    def offsets(self) -> np.ndarray:
-        """(m, 1 + n_aux, 2) image offsets in pixels."""
-        return self.field(Layout.OFF, 2)
