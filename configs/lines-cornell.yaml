@@ -4,6 +4,7 @@ description: Cornell box with silhouette, outline and crease lines; plain render
 scene: cornell-box
 lines:
   n_aux: 16
+  reference_width: 256     # stencil sizes in pixels at 256 wide (scaled to the render's width)
   types:
     - name: silhouette
       metric: depth
