@@ -69,7 +69,10 @@ class FeatureSpec:
         bounded = md != UNBOUNDED_DEPTH
         if bounded or "depth" in needs:
             fields.append(("depth", min(md if bounded and md >= 1 else MAX_DEPTH_CAP, MAX_DEPTH_CAP)))
-        n_styles = len(styleset.styles) if styleset is not None else 0
+        # Styles a path can be switched to (vertex tests cannot: StyleSet refuses them as targets);
+        # the line dictionary is the last style of a run, so the flags keep their indices.
+        n_styles = 0 if styleset is None else 1 + max(
+            (k for k, st in enumerate(styleset.styles) if not st.vertex_test), default=-1)
         if styleset is not None and (styleset.any_flags or "flags" in needs):
             fields.append(("flags", 2 + n_styles))
         if "pixel" in needs:

@@ -490,3 +490,18 @@ def test_deeper_lines_follow_reflections_not_diffuse_bounces_by_default():
     diffuse = line_type(depths=[1], through=["diffuse", "glossy", "delta"])
     img = integrator_of(resolve(lines_cfg(scene, [diffuse]), 32, 32, 8)).render(8, 1).images()
     assert img["rgb"].max() > 0.0
+
+
+def test_the_cache_gets_no_input_for_the_line_dictionary():
+    """Lines are evaluated outside the network: a run with a line dictionary has the same cache
+    inputs as the run without it."""
+    from cache.features import FeatureSpec
+
+    scene = sphere_scene([0, 1.5, 5], [0, 1.5, 0])
+    cfg = {"scene": scene, "styles": {"cel": {"type": "cel", "thresholds": [0.5], "levels": [0.2, 0.8]}},
+           "bindings": [{"shape": "ball", "style": "cel", "then": "disable"}]}
+    plain = resolve(cfg, 16, 16, 1)
+    lined = resolve({**cfg, **lines_cfg(scene, [line_type(depths=[0, 1])])}, 16, 16, 1)
+    a = FeatureSpec.for_scene(plain.scene, plain.styleset)
+    b = FeatureSpec.for_scene(lined.scene, lined.styleset)
+    assert a.fields == b.fields and ("flags", 3) in a.fields
