@@ -256,13 +256,13 @@ def first_frames(out, keys, pix, salt, n_aux, radius, rows, cols, width, height,
     pixels (column 0, the base, at offset 0). Offset j: cell (row, col) = divmod(j, cols) of a
     rows x cols grid, jittered by uniforms 2j, 2j + 1 of the child stream (0, salt) of the path
     key ``keys[i]``, mapped by the concentric disk map (lines.stencil.stratified_disk). Ray j of
-    path i (row i * n_aux + j of the returned o, d (float64) and o32, d32) is the camera ray of
+    path i (row i * n_aux + j of the returned d, o32 and d32) is the camera ray of
     key ``keys[i]`` through pixel ``pix[i]`` moved by the offset (path_kernels.camera_ray, as the
-    base ray: the same lens sample). The camera node holds nothing: all of it follows from the
-    key."""
+    base ray: the same lens sample). Returns the directions d (float64, for the vertices) and
+    o32, d32 (for Embree); no float64 origin is needed. The camera node holds nothing: all of it
+    follows from the key."""
     m = keys.shape[0]
     k = m * n_aux
-    o = np.empty((k, 3))
     d = np.empty((k, 3))
     o32 = np.empty((k, 3), np.float32)
     d32 = np.empty((k, 3), np.float32)
@@ -279,12 +279,11 @@ def first_frames(out, keys, pix, salt, n_aux, radius, rows, cols, width, height,
             q = i * n_aux + j
             px, py, pz, wx, wy, wz, _, _ = camera_ray_at(pix[i], jx, jy, lx, ly, ox, oy, width, height, tan_x, tan_y,
                                                          R, origin, near_clip, aperture, focus)
-            o[q, 0], o[q, 1], o[q, 2] = px, py, pz
             d[q, 0], d[q, 1], d[q, 2] = wx, wy, wz
+            o32[q, 0], o32[q, 1], o32[q, 2] = px, py, pz
             for c in range(3):
-                o32[q, c] = o[q, c]
                 d32[q, c] = d[q, c]
-    return o, d, o32, d32
+    return d, o32, d32
 
 
 @nb.njit(parallel=True, **JIT)

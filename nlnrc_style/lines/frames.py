@@ -111,7 +111,7 @@ class AuxFrames(BlockSpec):
             if first:
                 cam, sc = self._camera, self.owner.scene
                 c = sc.camera
-                o64, d64, o, d = LK.first_frames(
+                d64, o, d = LK.first_frames(
                     f, batch.key[rows], cam.flat[batch.root[rows]] // cam.spp, SALT_AUX, N, self.radius, self.grid[0],
                     self.grid[1], sc.width, sc.height, c.tan_x, c.tan_y, c.R, c.origin, c.near_clip, c.aperture_radius,
                     c.focus_distance)

@@ -187,7 +187,6 @@ class FeatureLines(Style):
         super().__init__(params, label)
         self.types: list[_LineType] = []
         self.n_random = 0
-        self._width = None
 
     # -- set-up at the render's resolution -----------------------------------------------------
     def configure(self, width: int, n_aux: int, radius: float) -> None:
@@ -200,7 +199,6 @@ class FeatureLines(Style):
             if t.cfg.blend_weight is not None:
                 t.n = n_theta_for(t.cfg.blend_weight, self.edge_pass_rate(t, n_aux, radius))
         self.n_random = sum(1 + 2 * t.n_max for t in self.types)
-        self._width = width
         # The types as arrays for the compiled dictionary (profiles padded to the longest).
         ts = self.types
         kmax = max(len(t.table[3]) for t in ts)
