@@ -59,10 +59,14 @@ def test_frame_kinds_agree_between_scene_and_kernels():
 
 
 @pytest.mark.parametrize("field, match", [("aux_frame", "is read by vertex tests"),
-                                          ("lifted_s", "is reserved and not built yet"),
+                                          ("probe_reserved", "is reserved and not built yet"),
                                           ("curvature", "does not exist")])
 def test_a_style_reading_an_unbuilt_or_unknown_theta_field_is_refused(field, match, monkeypatch):
     from nlnrc_style.styles import base
+
+    # No field is reserved now (lifted_s is read by the tone styles): a probe field stands in.
+    monkeypatch.setitem(base.THETA_FIELDS, "probe_reserved", "a reserved field of this test")
+    monkeypatch.setattr(base, "RESERVED_THETA_FIELDS", frozenset({"probe_reserved"}))
 
     class Probe(base.Style):
         name = f"probe_{field}"
@@ -78,15 +82,19 @@ def test_a_style_reading_an_unbuilt_or_unknown_theta_field_is_refused(field, mat
         make_style({"type": f"probe_{field}"}, "styles.p")
 
 
-def test_theta_raises_on_a_field_it_does_not_build():
+def test_theta_raises_on_a_field_it_does_not_build(monkeypatch):
+    from nlnrc_style.integrators import vertex
     from nlnrc_style.integrators.vertex import VertexRecords
+
+    # No field is reserved now (lifted_s is read by the tone styles): a probe field stands in.
+    monkeypatch.setattr(vertex, "RESERVED_THETA_FIELDS", frozenset({"probe_reserved"}))
 
     rec = VertexRecords(p=np.zeros((1, 3)), depth=np.zeros(1, np.int64))
     # Records built without columns still know how many vertices they hold (theta.n).
     assert VertexRecords(n=3).theta([]).n == 3 and len(VertexRecords(n=3).take(np.array([0, 2]))) == 2
     assert rec.theta(["position", "first_hit"]).first_hit.tolist() == [True]
-    with pytest.raises(ValueError, match="lifted_s.*reserved"):
-        rec.theta(["lifted_s"])
+    with pytest.raises(ValueError, match="probe_reserved.*reserved"):
+        rec.theta(["probe_reserved"])
     with pytest.raises(ValueError, match="'aux_frame' was not built"):
         rec.theta(["aux_frame"])
     with pytest.raises(ValueError, match="unknown"):

@@ -41,11 +41,11 @@ THETA_FIELDS = {
     "flags": "(n,) int path state written by earlier vertices (0 normal, -1 disabled, k+1 switched to style k)",
     "pixel": "(n, 2) image coordinate (x, y) in pixels of the camera sample",
     "aux_frame": "auxiliary-path frames of feature lines (lines.frames.AuxView: base + n_aux paths per vertex)",
-    "lifted_s": "(n, 2) lifted image coordinate of tone (not available yet)",
+    "lifted_s": "(n, 2) lifted image coordinate in pixels (tone, S2)",
 }
 #: Declared in THETA_FIELDS but not built yet: a style that asks for one is refused when it is
 #: made, instead of reading None at render time.
-RESERVED_THETA_FIELDS = frozenset({"lifted_s"})
+RESERVED_THETA_FIELDS: frozenset[str] = frozenset()
 
 
 def check_needs(needs, key: str) -> None:
