@@ -13,7 +13,8 @@ def th(n, **f):
 
 def test_every_style_cites_its_source_and_returns_rgb():
     I = np.random.default_rng(0).random((7, 3)) * 1.5
-    t = th(7, position=np.random.default_rng(1).random((7, 3)), depth=np.zeros(7, int))
+    t = th(7, position=np.random.default_rng(1).random((7, 3)), depth=np.zeros(7, int),
+           lifted_s=np.random.default_rng(2).random((7, 2)) * 512)  # the image-space tone styles read it
     # The library's styles: test modules register probes of their own.
     # Feature lines need at least one line type; the rest build from their defaults.
     minimal = {"feature_lines": {"types": [{}]}}
