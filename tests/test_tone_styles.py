@@ -77,6 +77,7 @@ def test_a_hatching_layer_inks_where_the_formula_says():
     fixed = mk(type="image_hatching", grow=False,
                layers=[{"angle_deg": angle, "period": period, "threshold": 0.4, "width": width}])
     assert abs(fixed.mask(np.full(len(t), 0.45), s).mean() - width) < 2e-3
+    assert not fixed.mask(np.full(len(t), 0.4), s).any()  # at tau: no ink even at a fixed width
 
 
 def test_rotating_s_by_the_layer_angle_moves_the_pattern_with_it():
