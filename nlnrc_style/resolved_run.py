@@ -278,7 +278,7 @@ def resolve_run(config: str, opts: RenderOptions, command: str = "render") -> Re
             styles[LINES] = make_style({"type": "feature_lines", **cfg.lines}, "lines", LINES)
             tests.append(LINES)
         styleset = StyleSet(scene, styles, [BindingSpec(**b.model_dump()) for b in cfg.bindings],
-                            cfg.global_style, cfg.exact.stylize_emitters, source=path, tests=tests)
+                            cfg.global_style, cfg.exact.stylize_emitters, source=path, tests=tests, tone=cfg.tone)
     except ConfigError as e:
         raise e.with_source(path) from None
     seed = opts.seed if opts.seed is not None else r.seed

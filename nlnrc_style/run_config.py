@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from .config_paths import resolve_config_path
 from .errors import ConfigError, pydantic_error
 from .scene.loader import read_config_file
+from .tone.params import ToneConfig
 
 
 class _Model(BaseModel):
@@ -102,6 +103,8 @@ class RunConfig(_Model):
     #: The global feature-line dictionary: a ``feature_lines`` style's parameters (``types``,
     #: ``order``, ``n_aux``, ``method``, ...) tested at every vertex; validated by that style.
     lines: dict[str, Any] | None = None
+    #: Image-space tone (S2): the anchor prepass and the inversion behind theta's ``lifted_s``.
+    tone: ToneConfig = Field(default_factory=ToneConfig)
     exact: ExactConfig = Field(default_factory=ExactConfig)
     render: RenderConfig = Field(default_factory=RenderConfig)
     #: Neural cache, training, cached-render and comparison settings: validated by ``training``.

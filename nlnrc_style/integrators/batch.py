@@ -18,16 +18,17 @@ NO_BLOCK = -1
 
 class PathState:
     """Per-path state carried down a branch: path-state flags (n,) int64, material occurrence counts
-    (n, n_materials) int32, camera image coordinate (n, 2) in pixels. Each field is None unless a
+    (n, n_materials) int32, camera image coordinate (n, 2) in pixels, tone state (n, 2) int64
+    (prefix node and delta chain, :mod:`nlnrc_style.tone.lift`). Each field is None unless a
     style or binding needs it."""
 
-    __slots__ = ("flags", "occ", "pixel")
+    __slots__ = ("flags", "occ", "pixel", "tone")
 
-    def __init__(self, flags=None, occ=None, pixel=None):
-        self.flags, self.occ, self.pixel = flags, occ, pixel
+    def __init__(self, flags=None, occ=None, pixel=None, tone=None):
+        self.flags, self.occ, self.pixel, self.tone = flags, occ, pixel, tone
 
     def take(self, idx) -> "PathState":
-        return PathState(*(None if a is None else a[idx] for a in (self.flags, self.occ, self.pixel)))
+        return PathState(*(None if a is None else a[idx] for a in (self.flags, self.occ, self.pixel, self.tone)))
 
 
 class PathBatch:

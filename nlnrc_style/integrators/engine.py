@@ -29,9 +29,10 @@ from .vertex import Vertices
 class VertexStep:
     """The stages of a vertex for the integrator ``owner`` (its scene, tracer and stats).
 
-    ``stylize_light(batch, rows, le, ytri, y, sd, counts)`` (optional) returns the radiance light
-    samples bring from emitter points (c(Le) of the control-variate convention), counting its
-    style evaluations into ``counts`` (per tree root) when given."""
+    ``stylize_light(batch, rows, le, ytri, y, sd, counts, origin)`` (optional) returns the radiance
+    light samples bring from emitter points (c(Le) of the control-variate convention), counting
+    its style evaluations into ``counts`` (per tree root) when given; ``origin`` : the sampling
+    vertices' positions."""
 
     def __init__(self, owner, stylize_light=None):
         self.owner = owner
@@ -43,7 +44,8 @@ class VertexStep:
 
     def arrive(self, batch: PathBatch, count_em: bool, aov: Aovs | None = None) -> Vertices:
         """Intersect the batch's rays and build their interactions; occurrence counts of the
-        hit materials go up by one. With ``aov`` the first-hit AOVs go to its rows ``batch.root``."""
+        hit materials go up by one and the tone state walks the prefix tree. With ``aov`` the
+        first-hit AOVs go to its rows ``batch.root``."""
         sc, st = self.scene, self.owner.stats
         with Timer(st, "intersect"):
             hits = self.owner.tracer.intersect(batch.o32, batch.d32, batch.tmax32)
@@ -56,10 +58,13 @@ class VertexStep:
                 cam.origin, cam.forward)
             v = Vertices(hits.tri, hits.u, hits.v, hits.t, batch.d, p, ng, frame, wo_l, mat, shape, emit, le, w_b,
                          batch.depth)
-            occ = batch.state.occ
-            if occ is not None:
+            occ, tone = batch.state.occ, batch.state.tone
+            if occ is not None or tone is not None:
                 hi = np.nonzero(mat >= 0)[0]
-                occ[hi, mat[hi]] += 1
+                if occ is not None:
+                    occ[hi, mat[hi]] += 1
+                if tone is not None:
+                    self.owner.styling.lifter.walk(tone, hi, shape[hi], batch.prev_delta[hi])
         return v
 
     def escaped(self, batch: PathBatch, v: Vertices, count_em: bool, weighted: bool = True):
@@ -93,7 +98,7 @@ class VertexStep:
                 batch.key, v.depth, v.p, v.ng, v.frame, v.wo_l, mat, beta, sc.mats, sc.lights, sc.geo, sc.extent)
             live = K.compact_index(valid)
             if len(live) and stylize and self.stylize_light is not None:
-                le = self.stylize_light(batch, live, le, ytri, y, sd, counts)
+                le = self.stylize_light(batch, live, le, ytri, y, sd, counts, origin=v.p)
             so32, sd32, st32 = K.gather_rays(live, so, sd, stmax)
         occ = np.zeros(0, bool)
         with Timer(st, "shadow"):

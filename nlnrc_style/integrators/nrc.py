@@ -48,7 +48,7 @@ SALT_GATHER = 0xCAC4E
 def cache_records(styling: StyleEval, v, sel, state) -> VertexRecords:
     """Cache records of the rows ``sel`` of interactions ``v`` (path state ``state``): the cache's
     inputs and every theta column the scene's styles read."""
-    return hit_records(styling.scene, v, sel, state, CACHE_COLUMNS | styling.theta_columns)
+    return hit_records(styling.scene, v, sel, state, CACHE_COLUMNS | styling.theta_columns, lifter=styling.tone_lifter)
 
 
 @dataclass

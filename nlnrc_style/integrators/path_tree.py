@@ -227,7 +227,8 @@ class PathTreeIntegrator(Integrator):
             gi = np.nonzero(sid == k)[0]
             rows = sel[gi]
             style = self.styleset.styles[k]
-            rec = hit_records(self.scene, v, rows, batch.state, columns_for(style.required_fields()), flags_in)
+            rec = hit_records(self.scene, v, rows, batch.state, columns_for(style.required_fields()), flags_in,
+                              self.styling.tone_lifter)
             th = styling.theta(style, rec)
             r = batch.root[rows]
             if last:

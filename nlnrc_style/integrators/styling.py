@@ -15,6 +15,7 @@ from ..interaction import env_mis_weight
 from ..kernels import path_kernels as K
 from ..kernels.rng_kernels import uniform_matrix
 from ..styles.estimators import Chebyshev, Direct, PowerSeries
+from ..tone.lift import initial_state
 from .batch import PathState
 from .vertex import columns_for, emitter_records, hit_records
 
@@ -75,6 +76,7 @@ class StyleEval:
         #: Theta fields built so far (field -> number of builds), for tests and reports.
         self.theta_computed: dict[str, int] = {}
         self._estimators: dict = {}
+        self._lift = None
         for s in styles.styles:
             if exact.estimator != "direct" and not s.channelwise:
                 raise ConfigError(f"estimator {exact.estimator!r} needs a per-channel style; "
@@ -110,6 +112,18 @@ class StyleEval:
         return rec.theta(need)
 
     @property
+    def tone_lifter(self):
+        """The run's :class:`~nlnrc_style.tone.lift.Lifter` when a style reads ``lifted_s`` (None
+        otherwise; built on first use, after the anchor prepass has run)."""
+        return self.lifter if "lifted_s" in self.needs else None
+
+    @property
+    def lifter(self):
+        if self._lift is None:
+            self._lift = self.styleset.lifter()
+        return self._lift
+
+    @property
     def theta_columns(self) -> frozenset[str]:
         """Record columns the scene's styles read."""
         return columns_for(self.needs)
@@ -121,11 +135,13 @@ class StyleEval:
         ss = self.styleset
         flags = np.zeros(n, np.int64) if (ss.any_flags or "flags" in self.needs) else None
         occ = np.zeros((n, len(sc.materials.names)), np.int32) if "occurrence" in self.needs else None
-        film = None
-        if "pixel" in self.needs:
+        film = tone = None
+        if "lifted_s" in self.needs:
+            tone = initial_state(n)
+        if "pixel" in self.needs or tone is not None:
             film = np.stack([(pixel % sc.width) + rng.uniform(key, rng.DIM_FILM_X),
                              (pixel // sc.width) + rng.uniform(key, rng.DIM_FILM_Y)], axis=-1)
-        return PathState(flags, occ, film)
+        return PathState(flags, occ, film, tone)
 
     # -- vertex tests ---------------------------------------------------------------------------
     def run_tests(self, batch, v, rows: np.ndarray, flags=None):
@@ -177,7 +193,7 @@ class StyleEval:
         cols = columns_for(style.required_fields())
         hit = v.mat[r] >= 0
         if hit.all():
-            rec = hit_records(self.scene, v, r, batch.state, cols, flags)
+            rec = hit_records(self.scene, v, r, batch.state, cols, flags, self.tone_lifter)
         else:
             # Misses have no surface: only the columns that exist there.
             rec = hit_records(self.scene, v, r, batch.state, cols & {"depth", "flags", "pixel"}, flags)
@@ -200,7 +216,7 @@ class StyleEval:
         em = np.nonzero(v.emit[e] >= 0)[0]
         if len(em):
             r = e[em]
-            rec = hit_records(self.scene, v, r, batch.state, self.theta_columns, flags)
+            rec = hit_records(self.scene, v, r, batch.state, self.theta_columns, flags, self.tone_lifter)
             sid = self.resolve(v.mat[r], v.shape[r], v.depth, None if flags is None else flags[r])
             out[em] = (1.0 - v.w_b[r])[:, None] * self.cv_emission(sid, v.le[r], rec)
         return out
@@ -220,10 +236,11 @@ class StyleEval:
         with ``stylize_emitters`` (NL-NRC) and Le without (the path tree's rule)."""
         return self.apply(style, le, rec) if self.styleset.stylize_emitters else le
 
-    def stylize_light(self, batch, live, le, ytri, y, sd, counts=None) -> np.ndarray:
+    def stylize_light(self, batch, live, le, ytri, y, sd, counts=None, origin=None) -> np.ndarray:
         """g_y(Le(y)) for the light samples ``live`` of ``batch`` that reached styled area
         emitters (y's style with theta at y, a vertex one depth below the batch's); ``counts``
-        (per tree root) counts the evaluations."""
+        (per tree root) counts the evaluations; ``origin`` (n, 3) the batch's vertex positions
+        (for ``lifted_s``)."""
         if not (self.styleset.stylize_emitters and self.may_style(batch.state)):
             return le
         sc = self.scene
@@ -241,7 +258,8 @@ class StyleEval:
             i = area[g]
             style = self.styleset.styles[k]
             rec = emitter_records(sc, batch.depth + 1, t[g], y[i], sd[i], batch.state, i,
-                                  columns_for(style.required_fields()))
+                                  columns_for(style.required_fields()),
+                                  origin=None if origin is None else origin[i], lifter=self.tone_lifter)
             le[i] = style(le[i], self.theta(style, rec))
             if counts is not None:
                 K.count_into(counts, batch.root[i])

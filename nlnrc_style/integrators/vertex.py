@@ -18,7 +18,7 @@ from ..styles.base import RESERVED_THETA_FIELDS, Theta
 # Theta field -> the VertexRecords attribute that holds it (first_hit is derived from depth).
 THETA_COLUMN = {"position": "p", "normal": "normal", "wo": "wo", "uv": "uv", "shape_id": "shape",
                 "material_id": "material", "depth": "depth", "occurrence": "occurrence", "flags": "flags",
-                "pixel": "pixel", "aux_frame": "aux"}
+                "pixel": "pixel", "aux_frame": "aux", "lifted_s": "lifted_s"}
 #: What a cache record always holds (the network's inputs and the style's bookkeeping).
 CACHE_COLUMNS = frozenset({"p", "normal", "wo", "roughness", "albedo", "depth", "material", "shape", "flags",
                            "pixel", "occurrence", "emission"})
@@ -80,6 +80,11 @@ class VertexRecords:
     #: Auxiliary-path frames of feature lines (lines.frames.AuxView), attached by the vertex
     #: tests that read them.
     aux: object | None = None
+    #: Lifted image coordinate of tone (n, 2) pixels, the inversion method code (n,) int8
+    #: (kernels.tone_fit) and whether it extrapolated (n,) bool (tone.lift.Lifter).
+    lifted_s: np.ndarray | None = None
+    lift_method: np.ndarray | None = None
+    lift_extrapolated: np.ndarray | None = None
 
     #: Number of vertices (needed when no column is built); None: the length of a column.
     n: int | None = None
@@ -131,11 +136,12 @@ def columns_for(needs) -> frozenset[str]:
     return frozenset(THETA_COLUMN.get(f, "depth" if f == "first_hit" else f) for f in needs)
 
 
-def hit_records(sc, v: Vertices, sel: np.ndarray, state, columns, flags=None) -> VertexRecords:
+def hit_records(sc, v: Vertices, sel: np.ndarray, state, columns, flags=None, lifter=None) -> VertexRecords:
     """Records of the rows ``sel`` of BSDF hits ``v`` with the columns ``columns`` (a set of
-    attribute names). ``state`` is the rows' :class:`~.batch.PathState` (occurrence counts already
-    include these vertices); ``flags`` : (n,) the path state before these vertices' own update
-    (default ``state.flags``)."""
+    attribute names). ``state`` is the rows' :class:`~.batch.PathState` (occurrence counts and
+    the tone state already include these vertices); ``flags`` : (n,) the path state before these
+    vertices' own update (default ``state.flags``); ``lifter`` : the run's
+    :class:`~nlnrc_style.tone.lift.Lifter` (needed for ``lifted_s``)."""
     m = v.mat[sel]
     r = VertexRecords(n=len(sel))
     if "p" in columns:
@@ -165,14 +171,27 @@ def hit_records(sc, v: Vertices, sel: np.ndarray, state, columns, flags=None) ->
         r.uv = interpolate_uv(sc, v.tri[sel], v.u[sel], v.v[sel])
     if "emission" in columns:
         r.emission = v.le[sel]
+    if "lifted_s" in columns:
+        p, d = v.p[sel], v.d[sel]
+        prev = p - v.t[sel, None] * d
+        r.lifted_s, r.lift_method, r.lift_extrapolated = _need_lifter(lifter, state).lift(
+            p, -d, prev, v.frame[sel, 2], state.tone[sel], state.pixel[sel], v.depth)
     return r
 
 
-def emitter_records(sc, depth: int, tri, y, sd, state, rows, columns) -> VertexRecords:
+def _need_lifter(lifter, state):
+    if lifter is None or state.tone is None or state.pixel is None:
+        raise ValueError("theta field 'lifted_s' needs the run's anchor cache and the paths' tone state "
+                         "(StyleEval.lifter, PathState.tone and pixel)")
+    return lifter
+
+
+def emitter_records(sc, depth: int, tri, y, sd, state, rows, columns, origin=None, lifter=None) -> VertexRecords:
     """Records of light-sampled points ``y`` (m, 3) on emitter triangles ``tri`` (m,), reached along
-    unit directions ``sd`` (m, 3) from vertices whose path state is row ``rows`` (m,) of ``state``:
-    each point as a vertex of its own at ``depth`` (its normal is what a BSDF hit there would get,
-    its occurrence counts itself)."""
+    unit directions ``sd`` (m, 3) from vertices ``origin`` (m, 3) whose path state is row ``rows``
+    (m,) of ``state``: each point as a vertex of its own at ``depth`` (its normal is what a BSDF hit
+    there would get, its occurrence counts itself, its prefix adds its shape; a light connection is
+    not a delta event). ``origin`` and ``lifter`` are needed for ``lifted_s`` only."""
     shape = sc.tri_shape[tri].astype(np.int64)
     mat = sc.shape_material[shape]
     r = VertexRecords(n=len(tri))
@@ -199,6 +218,13 @@ def emitter_records(sc, depth: int, tri, y, sd, state, rows, columns) -> VertexR
         r.occurrence = state.occ[rows, mat] + 1
     if "uv" in columns:
         r.uv = interpolate_uv(sc, tri, b1, b2)
+    if "lifted_s" in columns:
+        lf = _need_lifter(lifter, state)
+        tone = state.tone[rows].copy()
+        lf.walk(tone, np.arange(len(tri)), shape, np.zeros(len(tri), bool))
+        nrm = r.normal if r.normal is not None else K.shading_normals(tri, *barycentrics(sc.tri_p, tri, y),
+                                                                       np.ascontiguousarray(sd), sc.geo)
+        r.lifted_s, r.lift_method, r.lift_extrapolated = lf.lift(y, -sd, origin, nrm, tone, state.pixel[rows], depth)
     return r
 
 

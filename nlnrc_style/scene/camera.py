@@ -70,6 +70,16 @@ class Camera:
         o = o + d * near_t[:, None]
         return o, d, self.far_clip * inv_z - near_t
 
+    def project(self, p: np.ndarray) -> np.ndarray:
+        """Film positions (n, 2) in pixels (x right, y down) of world points p (n, 3) seen through
+        the lens centre: the inverse of :meth:`generate_rays` without a lens sample (points
+        behind the camera get non-finite values)."""
+        c = (p - self.origin) @ np.linalg.inv(self.R).T
+        z = c[:, 2]
+        fx = 0.5 * (1.0 - c[:, 0] / (z * self.tan_x))
+        fy = 0.5 * (1.0 - c[:, 1] / (z * self.tan_y))
+        return np.stack([fx * self.width, fy * self.height], axis=-1)
+
     def depth(self, p: np.ndarray) -> np.ndarray:
         """Camera-space depth (distance along the view axis) of world points (n, 3)."""
         return (p - self.origin) @ self.forward

@@ -48,6 +48,8 @@ class StyleSet:
         named here is a test at every vertex instead)
     stylize_emitters : apply the emitter's style to radiance reached by light sampling (NL-NRC)
     tests : names of vertex-test styles that run at every vertex (the global line dictionary)
+    tone : the run config's ``tone`` section (:class:`~nlnrc_style.tone.params.ToneConfig`): how
+        the anchor prepass and the inversion behind theta's ``lifted_s`` work
 
     Vertex tests (:attr:`Style.vertex_test`) are kept apart from material styles: a binding to a
     test style runs the test at that BSDF's or shape's vertices, and :attr:`tests` lists them in
@@ -55,9 +57,19 @@ class StyleSet:
     """
 
     def __init__(self, scene, styles: dict[str, Style], bindings: list[BindingSpec], global_style: str | None,
-                 stylize_emitters: bool = True, source: str = "<config>", tests=()):
+                 stylize_emitters: bool = True, source: str = "<config>", tests=(), tone=None):
+        from ..tone.params import ToneConfig
+
         self.names = list(styles)
         self.styles = [styles[n] for n in self.names]
+        self.scene = scene
+        self.tone = tone if tone is not None else ToneConfig()
+        #: The anchor cache of image-space tone once the prepass has run (None before, or when no
+        #: style reads ``lifted_s``).
+        self.anchors = None
+        for s in self.styles:
+            if hasattr(s, "set_resolution"):
+                s.set_resolution(scene.width)
         nm, ns = len(scene.materials.names), len(scene.shapes)
         self.mat_style = np.full(nm, UNSTYLED, np.int64)
         self.shape_style = np.full(ns, NO_OVERRIDE, np.int64)
@@ -178,14 +190,36 @@ class StyleSet:
             pp = s.prepass()
             if pp is not None:
                 out.setdefault(pp.key, (pp, []))[1].append(k)
+        if "lifted_s" in self.needs():
+            # The anchor cache behind theta's lifted_s: the style set's own (no style binds it).
+            from ..tone.anchors import build_anchors
+
+            cfg, key = self.tone, self._anchor_key()
+            out[key] = (Prepass(key, lambda sc, tr, seed: build_anchors(sc, tr, cfg, seed)), [])
         return out
+
+    def _anchor_key(self):
+        return ("tone-anchors", self.tone)
 
     def bind_prepass(self, results: dict[Hashable, Any]) -> None:
         """Hand each style with a prepass its result (``results`` by prepass key); the style reads
-        it as :attr:`Style.prepass_result` when it is evaluated, so the integrators need nothing."""
+        it as :attr:`Style.prepass_result` when it is evaluated, so the integrators need nothing.
+        The anchor cache of ``lifted_s`` goes to :attr:`anchors`."""
         for key, (_, idx) in self.prepasses().items():
             for k in idx:
                 self.styles[k].bind_prepass(results[key])
+        if self._anchor_key() in results:
+            self.anchors = results[self._anchor_key()]
+
+    def lifter(self):
+        """A :class:`~nlnrc_style.tone.lift.Lifter` over the run's anchor cache (the prepass must
+        have run: :meth:`ResolvedRun.run_prepass`)."""
+        from ..tone.lift import Lifter
+
+        if self.anchors is None:
+            raise RuntimeError("theta field 'lifted_s' needs the anchor prepass, which has not run "
+                               "(ResolvedRun.run_prepass runs it before the first render)")
+        return Lifter(self.scene, self.anchors, self.tone)
 
     def needs(self, tests: bool = True) -> frozenset[str]:
         """Theta fields the styles read; without ``tests`` only the material styles' (vertex
