@@ -1,0 +1,184 @@
+"""Lifting vertices to image coordinates (nlnrc_style.tone, S2.2-S2.3): the anchor prefix tree,
+the candidate search and the inversion, against answers known in closed form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nlnrc_style.kernels import tone_fit as TF
+from nlnrc_style.scene.loader import load_scene_dict
+from nlnrc_style.tone.anchors import _mirror, build_anchors
+from nlnrc_style.tone.lift import Lifter, initial_state
+from nlnrc_style.tone.params import ToneConfig
+from nlnrc_style.tracing import EmbreeTracer, spawn_origin
+
+W, H = 160, 120
+
+
+def scene_with(mirror: dict) -> dict:
+    return {
+        "type": "scene",
+        "sensor": {"type": "perspective", "fov": 45,
+                   "to_world": {"lookat": {"origin": [0, 0.4, 4.0], "target": [0, 0.0, 0], "up": [0, 1, 0]}},
+                   "film": {"type": "hdrfilm", "width": W, "height": H}},
+        "mirror": {**mirror, "bsdf": {"type": "conductor"}},
+        # a wall behind the camera: what the mirror shows
+        "wall": {"type": "rectangle", "to_world": [{"translate": [0, 0, 6.0]}, {"rotate": {"axis": [0, 1, 0],
+                                                                                            "angle": 180}},
+                                                   {"scale": 8}],
+                 "bsdf": {"type": "diffuse"}},
+        "sky": {"type": "constant", "radiance": [1, 1, 1]},
+    }
+
+
+PLANE = {"type": "rectangle", "to_world": [{"scale": 3}]}
+SPHERE = {"type": "sphere", "center": [0, 0, 0], "radius": 1.2}
+
+
+def mirror_paths(sc, tr, s):
+    """Trace camera -> mirror -> wall from film positions s (n, 2) through the pinhole.
+    Returns (x, prev, wo, normal, shapes (n, 2), ok (n,))."""
+    cam = sc.camera
+    o, d, tmax = cam.generate_rays(s[:, 0] / W, s[:, 1] / H, None)
+    h1 = tr.intersect(o, d, tmax)
+    ok = h1.tri >= 0
+    p1 = o + h1.t[:, None] * d
+    t1 = np.where(ok, h1.tri, 0)
+    from nlnrc_style.kernels import path_kernels as K
+
+    n1 = K.shading_normals(t1, h1.u, h1.v, np.ascontiguousarray(d), sc.geo)
+    r = _mirror(d, n1)
+    o2 = spawn_origin(p1, sc.tri_ng[t1], r, sc.extent)
+    h2 = tr.intersect(o2, r)
+    ok &= h2.tri >= 0
+    t2 = np.where(h2.tri >= 0, h2.tri, 0)
+    x = o2 + h2.t[:, None] * r
+    shapes = np.stack([sc.tri_shape[t1], sc.tri_shape[t2]], axis=1).astype(np.int64)
+    ok &= shapes[:, 0] == 0
+    n2 = K.shading_normals(t2, h2.u, h2.v, np.ascontiguousarray(r), sc.geo)
+    return x, o2, -r, n2, shapes, ok
+
+
+def lift_at(lifter, sc, tr, s_true, s_query):
+    x, prev, wo, nrm, shapes, ok = mirror_paths(sc, tr, s_true)
+    x, prev, wo, nrm, shapes = x[ok], prev[ok], wo[ok], nrm[ok], shapes[ok]
+    tone = initial_state(len(x))
+    rows = np.arange(len(x))
+    lifter.walk(tone, rows, shapes[:, 0], np.ones(len(x), bool))
+    lifter.walk(tone, rows, shapes[:, 1], np.zeros(len(x), bool))
+    s, used, ext = lifter.lift(x, wo, prev, nrm, tone, s_query[ok], 1)
+    return s, used, ext, ok
+
+
+@pytest.fixture(scope="module")
+def plane():
+    sc = load_scene_dict(scene_with(PLANE))
+    tr = EmbreeTracer(sc)
+    return sc, tr, build_anchors(sc, tr, ToneConfig(closed_form=False, reference_width=W, search_radius=40.0))
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    sc = load_scene_dict(scene_with(SPHERE))
+    tr = EmbreeTracer(sc)
+    return sc, tr, build_anchors(sc, tr, ToneConfig(closed_form=False, reference_width=W, search_radius=40.0))
+
+
+def test_prefix_tree_separates_mirror_paths(plane):
+    sc, _, a = plane
+    # camera -> mirror, camera -> wall? (the wall is behind the camera: not seen), mirror -> wall
+    assert a.child[0, 0] > 0 and a.child[a.child[0, 0], 1] > 0
+    node = a.child[a.child[0, 0], 1]
+    sl = slice(a.node_start[node], a.node_start[node] + a.node_count[node])
+    assert np.all(a.depth[sl] == 1) and a.node_count[node] > 1000
+    # every anchor of that node lies on the wall (z = 6)
+    assert np.allclose(a.pos[sl, 2], 6.0, atol=1e-4)
+
+
+def test_planar_mirror_inverts_to_the_analytic_reflection(plane):
+    sc, tr, a = plane
+    lifter = Lifter(sc, a, ToneConfig(closed_form=False, reference_width=W, search_radius=40.0))
+    rng = np.random.default_rng(1)
+    s_true = np.stack([rng.uniform(30, W - 30, 400), rng.uniform(30, H - 30, 400)], axis=1)
+    # the query path's own pixel is off by up to 15 px (a rough reflection's spread)
+    s_query = s_true + rng.uniform(-15, 15, s_true.shape)
+    s, used, ext, ok = lift_at(lifter, sc, tr, s_true, s_query)
+    assert ok.mean() > 0.9
+    # the analytic answer: mirror the wall point across the plane z = 0 and project it
+    x, *_ = mirror_paths(sc, tr, s_true[ok])
+    x_img = x * np.array([1, 1, -1])
+    analytic = sc.camera.project(x_img)
+    assert np.allclose(analytic, s_true[ok], atol=1e-3)
+    assert np.all(used == TF.MLS_LINEAR)
+    err = np.linalg.norm(s - analytic, axis=1)
+    assert err.max() < 0.05, err.max()
+
+
+def test_spherical_mirror_error_under_half_a_pixel_where_interpolating(sphere):
+    sc, tr, a = sphere
+    lifter = Lifter(sc, a, ToneConfig(closed_form=False, reference_width=W, search_radius=40.0))
+    rng = np.random.default_rng(2)
+    s_true = np.stack([rng.uniform(50, 110, 600), rng.uniform(30, 90, 600)], axis=1)
+    s_query = s_true + rng.uniform(-8, 8, s_true.shape)
+    s, used, ext, ok = lift_at(lifter, sc, tr, s_true, s_query)
+    assert ok.sum() > 300
+    inter = ~ext & (used == TF.MLS_LINEAR)
+    assert inter.mean() > 0.8
+    err = np.linalg.norm(s - s_true[ok], axis=1)
+    assert np.all(np.isfinite(s))
+    assert err[inter].max() < 0.5, err[inter].max()
+
+
+def test_fit_method_and_distance_choices_all_invert_the_plane(plane):
+    sc, tr, a = plane
+    rng = np.random.default_rng(3)
+    s_true = np.stack([rng.uniform(40, W - 40, 100), rng.uniform(30, H - 30, 100)], axis=1)
+    for method, tol in (("mls_quadratic", 0.05), ("mls_mixed", 0.05), ("barycentric", 0.2), ("moebius", 0.5),
+                        ("mvc", 0.6), ("nearest", 1.0)):
+        for distance in ("angular", "minimum", "plane"):
+            cfg = ToneConfig(closed_form=False, reference_width=W, search_radius=40.0, method=method,
+                             distance=distance)
+            s, used, ext, ok = lift_at(Lifter(sc, a, cfg), sc, tr, s_true, s_true + 5.0)
+            err = np.linalg.norm(s - s_true[ok], axis=1)
+            assert np.median(err) < tol, (method, distance, np.median(err))
+
+
+def test_no_compatible_prefix_falls_back_to_the_first_edge(plane):
+    sc, tr, a = plane
+    lifter = Lifter(sc, a, ToneConfig(closed_form=False))
+    tone = initial_state(3)
+    tone[:, 0] = -1
+    pix = np.array([[10.0, 20.0], [30.5, 40.5], [1.0, 2.0]])
+    p = np.array([[0.0, 0.0, 6.0]] * 3)
+    s, used, _ = lifter.lift(p, np.array([[0, 0, -1.0]] * 3), np.zeros((3, 3)), np.array([[0, 0, -1.0]] * 3), tone,
+                             pix, 1)
+    assert np.array_equal(s, pix) and np.all(used == TF.FIRST_EDGE)
+
+
+def test_closed_form_for_seen_and_camera_specular_vertices(plane):
+    sc, tr, a = plane
+    lifter = Lifter(sc, a, ToneConfig())
+    rng = np.random.default_rng(4)
+    s_true = np.stack([rng.uniform(0, W, 50), rng.uniform(0, H, 50)], axis=1)
+    o, d, _ = sc.camera.generate_rays(s_true[:, 0] / W, s_true[:, 1] / H, None)
+    h = tr.intersect(o, d)
+    ok = h.tri >= 0
+    p = (o + h.t[:, None] * d)[ok]
+    tone = initial_state(len(p))
+    s, used, _ = lifter.lift(p, -d[ok], o[ok], -d[ok], tone, s_true[ok] + 3.0, 0)
+    assert np.all(used == TF.CLOSED_FORM)
+    assert np.allclose(s, s_true[ok], atol=1e-6)
+    # through the mirror by delta events only: the path's own film position
+    s2, used2, ext2, ok2 = lift_at(lifter, sc, tr, s_true, s_true)
+    assert np.all(used2 == TF.MLS_LINEAR)  # walked with a non-delta last edge
+    tone = initial_state(2)
+    s3, used3, _ = lifter.lift(np.zeros((2, 3)), np.ones((2, 3)), np.ones((2, 3)), np.ones((2, 3)), tone,
+                               np.array([[5.0, 6.0], [7.0, 8.0]]), 2)
+    assert np.array_equal(s3, [[5.0, 6.0], [7.0, 8.0]]) and np.all(used3 == TF.CLOSED_FORM)
+
+
+def test_anchor_region_limits_the_prepass(plane):
+    sc, tr, _ = plane
+    a = build_anchors(sc, tr, ToneConfig(anchor_region=(0.0, 0.0, 0.5, 1.0)))
+    assert len(a) and a.s[:, 0].max() < W / 2
