@@ -19,8 +19,8 @@ equations, non-finite result) falls back: asked method -> MLS_LINEAR (if not tri
 BARYCENTRIC -> NEAREST; NEAREST copies one anchor's ``s`` and never fails. Every fit is
 invariant under rotations of the chart in its plane, so ``t1`` only fixes a convention and is
 taken from a short power iteration. Internally the plane coordinates are recentred on the query
-and divided by a length scale (and the MLS fits are solved about their weighted centroid with
-Jacobi-equilibrated normal equations); these change the rounding, not the map.
+and divided by a length scale (and the MLS fits are solved in coordinates about their weighted
+centroid with unit weighted RMS radius); these change the rounding, not the map.
 
 All inputs and outputs are float64; positions in scene units, image coordinates in pixels.
 """
@@ -49,9 +49,10 @@ METHOD_NAMES = ("mls_linear", "mls_quadratic", "mls_mixed", "barycentric", "moeb
 # Query within COINCIDENT_REL * (diagonal of the candidates' bounding box in the plane) of a
 # candidate: that candidate's s is returned exactly.
 COINCIDENT_REL = 1e-9
-# MLS normal equations are solved only if the reciprocal 1-norm condition number of the
-# Jacobi-equilibrated matrix (basis about the weighted centroid, unit weighted RMS radius) is at
-# least RCOND_MIN. For the linear fit this is roughly (minor / major axis of the weighted
+# MLS normal equations are solved only if the reciprocal 1-norm condition number of the matrix
+# (basis in coordinates about the weighted centroid, unit weighted RMS radius) is at least
+# RCOND_MIN. (No Jacobi equilibration: it would blow the rounding noise of a collinear set up to
+# unit size and hide the degeneracy.) For the linear fit this is roughly (minor / major axis of the weighted
 # candidate cloud)^2, so 1e-10 rejects clouds flatter than ~1e-5; the solve then loses at most
 # ~eps / RCOND_MIN ~ 2e-6 relative precision.
 RCOND_MIN = 1e-10
@@ -71,7 +72,7 @@ MVC_SUM = 1e-12
 MVC_EDGE = 1e-12
 
 N_METHODS = 7  # codes 0..6 can be asked for
-WORK_MAT = 96  # scratch floats for the small normal equations (2 x 36 + 4 x 6)
+WORK_MAT = 96  # scratch floats for the small normal equations (2 x 36 + 3 x 6, rounded up)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -193,7 +194,8 @@ def chart_axes(P, k, n):
 def _outside_all(pu, pv, k):
     """True iff the origin lies outside the convex hull of the k points (pu, pv): some largest
     angular gap of their directions exceeds pi, i.e. some direction d_i has every other d_j
-    strictly counterclockwise within (0, pi) of it, or along it."""
+    strictly counterclockwise within (0, pi) of it, or along it. Directions within ~1e-15 rad of
+    parallel count as parallel (a contracted cross product of parallel vectors is not exactly 0)."""
     if k < 3:
         return True
     for i in range(k):
@@ -204,9 +206,10 @@ def _outside_all(pu, pv, k):
             if j == i:
                 continue
             c = ax * pv[j] - ay * pu[j]
-            if c > 0.0:
+            tol = 1e-15 * (abs(ax) + abs(ay)) * (abs(pu[j]) + abs(pv[j]))
+            if c > tol:
                 continue
-            if c == 0.0 and ax * pu[j] + ay * pv[j] > 0.0:
+            if c >= -tol and ax * pu[j] + ay * pv[j] > 0.0:
                 continue
             good = False
             break
@@ -491,7 +494,6 @@ def _mls_solve(pu, pv, S, k, w, cu, cv, ell, m, mat):
     phi = mat[72:78]
     bu = mat[78:84]
     bv = mat[84:90]
-    dg = mat[90:96]
     for i in range(m * m):
         A[i] = 0.0
     for i in range(m):
@@ -510,14 +512,8 @@ def _mls_solve(pu, pv, S, k, w, cu, cv, ell, m, mat):
             for c in range(r, m):
                 A[r * m + c] += wr * phi[c]
     for r in range(m):
-        if not (A[r * m + r] > 0.0):
-            return False, 0.0, 0.0
-        dg[r] = 1.0 / math.sqrt(A[r * m + r])
-    for r in range(m):
-        for c in range(r, m):
-            v = A[r * m + c] * dg[r] * dg[c]
-            A[r * m + c] = v
-            A[c * m + r] = v
+        for c in range(r + 1, m):
+            A[c * m + r] = A[r * m + c]
     rc = _spd_inverse(A, m, inv)
     if not (rc >= RCOND_MIN):
         return False, 0.0, 0.0
@@ -527,9 +523,9 @@ def _mls_solve(pu, pv, S, k, w, cu, cv, ell, m, mat):
     for r in range(m):
         g = 0.0
         for c in range(m):
-            g += inv[r * m + c] * dg[c] * phi[c]
-        su += g * dg[r] * bu[r]
-        sv += g * dg[r] * bv[r]
+            g += inv[r * m + c] * phi[c]
+        su += g * bu[r]
+        sv += g * bv[r]
     su += S[0, 0]
     sv += S[0, 1]
     if not (math.isfinite(su) and math.isfinite(sv)):
