@@ -199,6 +199,10 @@ def test_duplicated_candidates(method):
     assert used == tf.NEAREST and ext and np.array_equal(out, S[0])
     out, used, ext = fit(x, S, 5, x[0], n, method)  # at the point: coincident with all, the first wins
     assert used == method and not ext and np.array_equal(out, S[0])
+    # duplicates up to rounding (1e-15 relative): the differences are noise, not a shape to fit
+    xn = x * (1.0 + 1e-15 * rng.normal(size=x.shape))
+    out, used, ext = fit(xn, S, 5, x[0] + np.array([0.1, -0.2, 0.3]), n, method)
+    assert used == tf.NEAREST and ext
 
 
 @pytest.mark.parametrize("method", FITS)

@@ -18,7 +18,7 @@ A fit that cannot be made (too few candidates, degenerate geometry, ill-conditio
 equations, non-finite result) falls back: asked method -> MLS_LINEAR (if not tried) ->
 BARYCENTRIC -> NEAREST; NEAREST copies one anchor's ``s`` and never fails. Every fit is
 invariant under rotations of the chart in its plane, so ``t1`` only fixes a convention and is
-taken from a short power iteration. Internally the plane coordinates are recentred on the query
+taken from C^16 (four squarings). Internally the plane coordinates are recentred on the query
 and divided by a length scale (and the MLS fits are solved in coordinates about their weighted
 centroid with unit weighted RMS radius); these change the rounding, not the map.
 
@@ -71,6 +71,11 @@ MOEBIUS_POLE = 1e-10
 MVC_SUM = 1e-12
 MVC_EDGE = 1e-12
 
+# Candidates whose projected bounding box diagonal is below SPREAD_MIN times the largest
+# candidate offset from the query are one point to the fits (their differences are mostly
+# rounding of the offsets, which a scale-free conditioning test would not see): NEAREST.
+SPREAD_MIN = 1e-8
+
 N_METHODS = 7  # codes 0..6 can be asked for
 WORK_MAT = 96  # scratch floats for the small normal equations (2 x 36 + 3 x 6, rounded up)
 
@@ -122,7 +127,22 @@ def _principal_direction(P, k):
         cyy += dy * dy
         cyz += dy * dz
         czz += dz * dz
-    # start from the column of the largest diagonal entry (never orthogonal to t1 unless C = 0)
+    # C^16 by four squarings, each rescaled to unit trace (C is positive semidefinite, so the
+    # trace bounds every entry and is >= the largest eigenvalue): its columns are all along t1
+    # up to (lambda2 / lambda1)^16. Independent multiply-adds, unlike a normalised power iteration.
+    for _ in range(4):
+        tr = cxx + cyy + czz
+        if not (tr > 0.0 and tr < np.inf):
+            return False, 1.0, 0.0, 0.0
+        it = 1.0 / tr
+        cxx, cxy, cxz, cyy, cyz, czz = cxx * it, cxy * it, cxz * it, cyy * it, cyz * it, czz * it
+        cxx, cxy, cxz, cyy, cyz, czz = (cxx * cxx + cxy * cxy + cxz * cxz,
+                                        cxx * cxy + cxy * cyy + cxz * cyz,
+                                        cxx * cxz + cxy * cyz + cxz * czz,
+                                        cxy * cxy + cyy * cyy + cyz * cyz,
+                                        cxy * cxz + cyy * cyz + cyz * czz,
+                                        cxz * cxz + cyz * cyz + czz * czz)
+    # the column of the largest diagonal entry (never orthogonal to t1 unless C = 0)
     if cxx >= cyy and cxx >= czz:
         vx, vy, vz = cxx, cxy, cxz
     elif cyy >= czz:
@@ -130,21 +150,11 @@ def _principal_direction(P, k):
     else:
         vx, vy, vz = cxz, cyz, czz
     r = math.sqrt(vx * vx + vy * vy + vz * vz)
-    if not (r > 0.0):
+    if not (r > 0.0 and r < np.inf):
         return False, 1.0, 0.0, 0.0
     vx /= r
     vy /= r
     vz /= r
-    for _ in range(8):
-        wx = cxx * vx + cxy * vy + cxz * vz
-        wy = cxy * vx + cyy * vy + cyz * vz
-        wz = cxz * vx + cyz * vy + czz * vz
-        r = math.sqrt(wx * wx + wy * wy + wz * wz)
-        if not (r > 0.0):
-            break
-        vx = wx / r
-        vy = wy / r
-        vz = wz / r
     return True, vx, vy, vz
 
 
@@ -486,6 +496,60 @@ def _spd_inverse(A, m, inv):
 
 
 @nb.njit(**JIT)
+def _mls_linear(pu, pv, S, k, w, cu, cv, ell):
+    """The linear (m = 3) case of _mls_solve with scalar accumulators and the 3 x 3 inverse from
+    cofactors (the same map and the same conditioning test, about 3x faster)."""
+    il = 1.0 / ell
+    s0u = S[0, 0]
+    s0v = S[0, 1]
+    sw = sx = sy = sxx = sxy = syy = 0.0
+    bu0 = bu1 = bu2 = bv0 = bv1 = bv2 = 0.0
+    for i in range(k):
+        x = (pu[i] - cu) * il
+        y = (pv[i] - cv) * il
+        wi = w[i]
+        wx = wi * x
+        wy = wi * y
+        tu = S[i, 0] - s0u
+        tv = S[i, 1] - s0v
+        sw += wi
+        sx += wx
+        sy += wy
+        sxx += wx * x
+        sxy += wx * y
+        syy += wy * y
+        bu0 += wi * tu
+        bu1 += wx * tu
+        bu2 += wy * tu
+        bv0 += wi * tv
+        bv1 += wx * tv
+        bv2 += wy * tv
+    c00 = sxx * syy - sxy * sxy
+    c01 = sy * sxy - sx * syy
+    c02 = sx * sxy - sy * sxx
+    c11 = sw * syy - sy * sy
+    c12 = sx * sy - sw * sxy
+    c22 = sw * sxx - sx * sx
+    det = sw * c00 + sx * c01 + sy * c02
+    if not (det > 0.0 and det < np.inf):
+        return False, 0.0, 0.0
+    na = max(abs(sw) + abs(sx) + abs(sy), abs(sx) + abs(sxx) + abs(sxy), abs(sy) + abs(sxy) + abs(syy))
+    ni = max(abs(c00) + abs(c01) + abs(c02), abs(c01) + abs(c11) + abs(c12), abs(c02) + abs(c12) + abs(c22))
+    if not (det >= RCOND_MIN * na * ni):  # 1 / (|M|_1 |M^-1|_1) with M^-1 = cofactors / det
+        return False, 0.0, 0.0
+    qx = -cu * il
+    qy = -cv * il
+    g0 = (c00 + c01 * qx + c02 * qy) / det
+    g1 = (c01 + c11 * qx + c12 * qy) / det
+    g2 = (c02 + c12 * qx + c22 * qy) / det
+    su = s0u + g0 * bu0 + g1 * bu1 + g2 * bu2
+    sv = s0v + g0 * bv0 + g1 * bv1 + g2 * bv2
+    if not (math.isfinite(su) and math.isfinite(sv)):
+        return False, 0.0, 0.0
+    return True, su, sv
+
+
+@nb.njit(**JIT)
 def _mls_solve(pu, pv, S, k, w, cu, cv, ell, m, mat):
     """Weighted least squares fit of s with the basis of size m (3 linear, 6 quadratic) in the
     coordinates ((p - c) / ell) about the weighted centroid c, evaluated at the query (origin)."""
@@ -578,7 +642,7 @@ def _fit_point(P, S, k, y, n, method, out, pu, pv, wt, order, mat):
         out[0] = S[near, 0]
         out[1] = S[near, 1]
         return method, False
-    if not (L < np.inf):
+    if not (L < np.inf and spread2 >= SPREAD_MIN * SPREAD_MIN):
         out[0] = S[near, 0]
         out[1] = S[near, 1]
         return NEAREST, True
@@ -596,13 +660,13 @@ def _fit_point(P, S, k, y, n, method, out, pu, pv, wt, order, mat):
             okw, sg, cu, cv, ell = _mls_weights(pu, pv, k, wt)
             if okw:
                 if method == MLS_LINEAR:
-                    ok, su, sv = _mls_solve(pu, pv, S, k, wt, cu, cv, ell, 3, mat)
+                    ok, su, sv = _mls_linear(pu, pv, S, k, wt, cu, cv, ell)
                     tried_linear = True
                 elif method == MLS_QUADRATIC:
                     if k >= 6:
                         ok, su, sv = _mls_solve(pu, pv, S, k, wt, cu, cv, ell, 6, mat)
                 else:
-                    okl, lu, lv = _mls_solve(pu, pv, S, k, wt, cu, cv, ell, 3, mat)
+                    okl, lu, lv = _mls_linear(pu, pv, S, k, wt, cu, cv, ell)
                     tried_linear = True
                     if okl:
                         ok = True
@@ -638,7 +702,7 @@ def _fit_point(P, S, k, y, n, method, out, pu, pv, wt, order, mat):
         used = MLS_LINEAR
         okw, sg, cu, cv, ell = _mls_weights(pu, pv, k, wt)
         if okw:
-            ok, su, sv = _mls_solve(pu, pv, S, k, wt, cu, cv, ell, 3, mat)
+            ok, su, sv = _mls_linear(pu, pv, S, k, wt, cu, cv, ell)
     if not ok and k >= 3:
         used = BARYCENTRIC
         if not tried_tri:
