@@ -326,3 +326,23 @@ def test_method_table_and_bad_method():
     assert len(tf.METHOD_NAMES) == 9
     with pytest.raises(ValueError):
         tf.fit_point(np.zeros((3, 3)), np.zeros((3, 2)), 3, np.zeros(3), np.ones(3), 7, np.zeros(2))
+
+
+def test_linear_fast_path_matches_generic_solve():
+    """The scalar 3 x 3 linear MLS equals the generic normal-equation solve with m = 3, and both
+    reject the same collinear set."""
+    rng = np.random.default_rng(11)
+    mat = np.empty(tf.WORK_MAT)
+    for trial in range(50):
+        k = int(rng.integers(3, 17))
+        pu, pv = rng.normal(size=k), rng.normal(size=k)
+        if trial % 10 == 0:
+            pv = 0.3 * pu + 0.1  # collinear
+        S = rng.uniform(0, 1000, size=(k, 2))
+        w = np.empty(k)
+        ok, _, cu, cv, ell = tf._mls_weights(pu, pv, k, w)
+        assert ok
+        a = tf._mls_linear(pu, pv, S, k, w, cu, cv, ell)
+        b = tf._mls_solve(pu, pv, S, k, w, cu, cv, ell, 3, mat)
+        assert a[0] == b[0] == (trial % 10 != 0)
+        np.testing.assert_allclose(a[1:], b[1:], rtol=1e-10, atol=1e-9)
