@@ -13,6 +13,8 @@ flags          S      one-hot path state (disabled, normal, switched to style k)
 pixel          2      camera image coordinate / resolution, if a style reads ``pixel``
 occurrence     1      min(occurrence, 8) / 8, if a style reads it
 uv             2      texture coordinates, if a style reads them
+lifted_s       2      lifted image coordinate of tone / resolution, if a style reads ``lifted_s``
+                      (the styled I of deeper vertices depends on it through the training targets)
 =============  =====  ===========================================================
 """
 
@@ -81,6 +83,8 @@ class FeatureSpec:
             fields.append(("occurrence", 1))
         if "uv" in needs:
             fields.append(("uv", 2))
+        if "lifted_s" in needs:
+            fields.append(("lifted_s", 2))
         lo, hi = scene.bounds
         pad = 1e-3 * max(scene.extent, 1e-12)
         return cls(fields, [list(lo - pad), list(hi + pad)], scene.width, scene.height, n_styles)
@@ -115,6 +119,9 @@ class FeatureSpec:
                 out[:, c] = np.minimum(rec.occurrence, 8) / 8.0
             elif name == "uv":
                 out[:, c:c + 2] = rec.uv
+            elif name == "lifted_s":
+                out[:, c] = rec.lifted_s[:, 0] / self.width_px
+                out[:, c + 1] = rec.lifted_s[:, 1] / self.height_px
             c += w
         return out
 
