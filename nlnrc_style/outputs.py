@@ -12,6 +12,9 @@ EXR channel names (readable by tev, Blender, OIIO):
 ``style_evals`` path tree only: style-function evaluations per camera sample
 ``inner_variance`` path tree only: sample variance of the inner samples at the
                 camera vertex (mean over channels), 0 where it is not styled
+``tone_*``      path tree with image-space tone: fractions of the samples whose first
+                lifted vertex was inverted in closed form / by MLS / by a fallback,
+                ``tone_extrapolated`` (fraction), ``tone_s_x/y`` (mean coordinate, px)
 ==============  ============================================================
 
 Header attributes: ``seed``, ``spp`` (requested), ``spp_done`` (samples per pixel in the image, less

@@ -305,6 +305,7 @@ def render_config(run: str | ResolvedRun, opts: RenderOptions, log=print, integr
                           "inner_samples": pt.exact.inner_samples, "estimator": pt.exact.estimator,
                           "styles": {n: s.name for n, s in zip(pt.styleset.names, pt.styleset.styles, strict=True)},
                           "theta_fields": sorted(pt.needs)}} if mode == "exact" else {}),
+        **({"tone": pt.styling.lifter.report()} if "lifted_s" in getattr(pt, "needs", ()) else {}),
         **extra_report,
         "outputs": {"exr": out, "png": png_path, "report": report_path},
     }

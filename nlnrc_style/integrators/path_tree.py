@@ -54,6 +54,29 @@ class TreeOutputs:
         self.extra = {k: np.zeros(n) for k in extras}
 
 
+#: Film channels of image-space tone: how each sample's first styled vertex with a lifted
+#: coordinate was inverted (closed form, MLS, a fallback: fractions of the pixel's samples),
+#: whether the fit extrapolated, and the coordinate (pixels; 0 where no vertex was lifted).
+TONE_AOVS = ("tone_closed_form", "tone_mls", "tone_fallback", "tone_extrapolated", "tone_s_x", "tone_s_y")
+
+
+def tone_aovs(extra: dict, roots: np.ndarray, rec) -> None:
+    """Write :data:`TONE_AOVS` for the samples ``roots`` (m,) whose first lifted vertex are the
+    records ``rec`` (rows whose sample already has one are skipped)."""
+    from ..kernels.tone_fit import CLOSED_FORM, MLS_MIXED
+
+    first = (extra["tone_closed_form"][roots] + extra["tone_mls"][roots] + extra["tone_fallback"][roots]) == 0
+    r, m = roots[first], rec.lift_method[first]
+    r, keep = np.unique(r, return_index=True)
+    m = m[keep]
+    extra["tone_closed_form"][r] = m == CLOSED_FORM
+    extra["tone_mls"][r] = m <= MLS_MIXED
+    extra["tone_fallback"][r] = (m > MLS_MIXED) & (m != CLOSED_FORM)
+    extra["tone_extrapolated"][r] = rec.lift_extrapolated[first][keep]
+    extra["tone_s_x"][r] = rec.lifted_s[first][keep, 0]
+    extra["tone_s_y"][r] = rec.lifted_s[first][keep, 1]
+
+
 class PathTreeIntegrator(Integrator):
     """Exact SRE renderer.
 
@@ -79,6 +102,8 @@ class PathTreeIntegrator(Integrator):
         super().__init__(scene, tracer, batch_size)
         hold_style_parts(self, scene, styles, exact)
         self.plain = PlainPaths(self)
+        if "lifted_s" in self.needs:
+            self.film_extras = self.film_extras + TONE_AOVS
 
     @property
     def theta_computed(self) -> dict[str, int]:
@@ -231,6 +256,8 @@ class PathTreeIntegrator(Integrator):
                               self.styling.tone_lifter)
             th = styling.theta(style, rec)
             r = batch.root[rows]
+            if rec.lifted_s is not None and "tone_mls" in extra:
+                tone_aovs(extra, r, rec)
             if last:
                 # No further bounce: I = Le exactly, one evaluation.
                 Lv = style(v.le[rows], th)

@@ -600,6 +600,50 @@ def _mls_solve(pu, pv, S, k, w, cu, cv, ell, m, mat):
 # ---------------------------------------------------------------------------------------------
 # one query
 
+#: A fit is refused (NEAREST instead) when the query lies more than this many standard deviations
+#: of the candidates' spread along their minor axis away from their centroid, along that axis: a
+#: nearly collinear candidate set (the edge of an anchor region, seen from far beyond it) then
+#: amplifies the map's curvature into errors of thousands of pixels. benchmarks/bench_tone_studies.py,
+#: linear MLS median error 20-40 px past the edge: 2069 px without the rule, 25 px with it (the
+#: nearest anchor's); 10-20 px past it 2.5 px without, 2.9 px at 60 and 15.8 px at 20.
+MAX_OFF_AXIS = 60.0
+
+
+@nb.njit(**JIT)
+def _far_off_axis(pu, pv, k):
+    """True when the query (the chart origin) is more than MAX_OFF_AXIS minor-axis standard
+    deviations of the candidates (pu, pv) from their centroid along the minor axis."""
+    cu = cv = 0.0
+    for i in range(k):
+        cu += pu[i]
+        cv += pv[i]
+    cu /= k
+    cv /= k
+    a = b = c = 0.0
+    for i in range(k):
+        du, dv = pu[i] - cu, pv[i] - cv
+        a += du * du
+        b += du * dv
+        c += dv * dv
+    a /= k
+    b /= k
+    c /= k
+    # smaller eigenvalue of [[a, b], [b, c]] and its eigenvector
+    tr, det = a + c, a * c - b * b
+    lam = 0.5 * tr - math.sqrt(max(0.0, 0.25 * tr * tr - det))
+    if abs(b) > 1e-300:
+        ex, ey = lam - c, b
+    elif a <= c:
+        ex, ey = 1.0, 0.0
+    else:
+        ex, ey = 0.0, 1.0
+    ln = math.sqrt(ex * ex + ey * ey)
+    if ln == 0.0:
+        return False
+    d = abs(cu * ex + cv * ey) / ln
+    return d > MAX_OFF_AXIS * math.sqrt(max(lam, 0.0))
+
+
 @nb.njit(**JIT)
 def _fit_point(P, S, k, y, n, method, out, pu, pv, wt, order, mat):
     """fit_point with caller-provided scratch: pu, pv, wt (>= k floats), order (>= k ints), mat
@@ -643,6 +687,10 @@ def _fit_point(P, S, k, y, n, method, out, pu, pv, wt, order, mat):
         out[1] = S[near, 1]
         return method, False
     if not (L < np.inf and spread2 >= SPREAD_MIN * SPREAD_MIN):
+        out[0] = S[near, 0]
+        out[1] = S[near, 1]
+        return NEAREST, True
+    if method != NEAREST and _far_off_axis(pu, pv, k):
         out[0] = S[near, 0]
         out[1] = S[near, 1]
         return NEAREST, True
