@@ -1,0 +1,87 @@
+"""Image-space tone in the renderer: lifted_s through the path tree and the cache, the anchor
+prepass once per run, AOVs, config errors."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from nlnrc_style.errors import ConfigError
+from nlnrc_style.integrators import RenderStats
+from nlnrc_style.render import RenderOptions, integrator_of, resolve_run
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+CONFIGS = os.path.join(HERE, "..", "configs")
+
+
+def run_of(name, width=64, height=48, spp=2, **over):
+    return resolve_run(os.path.join(CONFIGS, name), RenderOptions(spp=spp, width=width, height=height, seed=1,
+                                                                  overrides=over or None, progress=False))
+
+
+def render(run, spp=2):
+    run.run_prepass()
+    it = integrator_of(run)
+    return it, it.render(spp, run.seed, stats=RenderStats()).images()
+
+
+def test_halftone_through_mirror_and_glass_uses_every_inversion_route():
+    run = run_of("tone-halftone-mirror-glass.yaml")
+    it, img = render(run)
+    assert np.all(np.isfinite(img["rgb"]))
+    # directly seen and camera-specular vertices in closed form, glossy ones by MLS
+    assert img["tone_closed_form"].mean() > 0.05
+    rep = it.styling.lifter.report()
+    assert rep["methods"].get("closed_form", 0) > 0 and rep["methods"].get("mls_linear", 0) > 0
+    # the coordinate of a directly seen styled vertex is its own film position (pinhole): the
+    # mean lifted x over pixels fully inverted in closed form lies inside that pixel
+    full = img["tone_closed_form"] == 1.0
+    xs = np.broadcast_to(np.arange(img["rgb"].shape[1]) + 0.5, full.shape)
+    assert full.sum() > 50
+    assert np.abs(img["tone_s_x"][full] - xs[full]).max() < 0.5
+
+
+def test_tone_changes_the_styled_objects_and_not_the_sky():
+    run = run_of("tone-halftone-mirror-glass.yaml", spp=2)
+    _, img = render(run)
+    plain = run_of("tone-halftone-mirror-glass.yaml", spp=2, **{"bindings": []})
+    _, ref = render(plain)
+    diff = np.abs(img["rgb"] - ref["rgb"]).sum(-1)
+    names = [s.name for s in run.scene.shapes]
+    ball = img["shape_id"] == names.index("ball")
+    sky = img["shape_id"] < 0
+    assert diff[ball].mean() > 0.05  # dots on the ball
+    # camera rays that leave the scene are the same rays with the same environment light
+    assert sky.sum() > 10 and diff[sky].max() == 0.0
+
+
+def test_prepass_runs_once_and_is_shared():
+    run = run_of("tone-halftone-mirror-glass.yaml")
+    res = run.run_prepass()
+    assert len(res) == 1 and run.styleset.anchors is next(iter(res.values()))
+    assert run.run_prepass() is res
+
+
+def test_cached_render_with_tone_has_lifted_s_as_a_cache_input():
+    from cache.features import FeatureSpec
+
+    run = run_of("tone-compare.yaml", width=24, height=18)
+    spec = FeatureSpec.for_scene(run.scene, run.styleset)
+    assert "lifted_s" in spec.names()
+    plain = run_of("cel-compare.yaml", width=24, height=18)
+    assert "lifted_s" not in FeatureSpec.for_scene(plain.scene, plain.styleset).names()
+
+
+@pytest.mark.parametrize("key,value,msg", [
+    ("tone.candidates", 0, "candidates"),
+    ("tone.method", "cubic", "method"),
+    ("tone.anchor_region", [0.5, 0, 0.4, 1], "anchor_region"),
+    ("tone.bogus", 1, "bogus"),
+])
+def test_bad_tone_settings_fail_in_one_line(key, value, msg):
+    with pytest.raises(ConfigError) as e:
+        run_of("tone-halftone-mirror-glass.yaml", **{key: value})
+    text = str(e.value)
+    assert msg in text and "\n" not in text.strip()
