@@ -56,7 +56,7 @@ bindings:
 tone:
   max_depth: 5
 exact:
-  inner_samples: [16, 1]
+  inner_samples: [4, 1]
 render: {spp: 4}
 cache:
   encodings:
@@ -71,12 +71,12 @@ cache:
       decay_interval: 50
       decay_base: 0.99
       nested: {otype: Adam, learning_rate: 0.005, beta1: 0.9, beta2: 0.99, epsilon: 1.0e-8}
-training: {iterations: 200, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
+training: {iterations: 100, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}
 compare:
-  reference_spp: 16
-  reference_inner_samples: [256]
-  exact_spp: [1, 4, 16]
-  exact_inner_samples: [[16], [64]]
-  train_iterations: [50, 100, 200]
+  reference_spp: 8
+  reference_inner_samples: [64]
+  exact_spp: [1, 4]
+  exact_inner_samples: [[4], [16]]
+  train_iterations: [50, 100]
   cached_spp: 8

@@ -34,11 +34,11 @@ scene:
   torus:
     type: obj
     filename: meshes/torus.obj
-    to_world: [{translate: [-0.95, -0.1, 0.9]}, {rotate: {axis: [1, 0, 0], angle: 60}}, {scale: 0.38}]
+    to_world: [{translate: [-0.75, -0.1, 0.55]}, {rotate: {axis: [1, 0, 0], angle: 60}}, {scale: 0.38}]
     bsdf: {type: diffuse, reflectance: [0.85, 0.5, 0.3]}
   ball:
     type: sphere
-    center: [1.0, -0.1, 0.9]
+    center: [0.8, -0.1, 0.5]
     radius: 0.4
     bsdf: {type: diffuse, reflectance: [0.35, 0.55, 0.85]}
   sun:
@@ -51,7 +51,7 @@ scene:
 styles:
   hatch:
     type: image_hatching
-    scale: 0.55
+    scale: 0.35
     layers:
       - {angle_deg: 45, period: 6, threshold: 0.25, width: 0.35}
       - {angle_deg: -45, period: 6, threshold: 0.55, width: 0.35}
