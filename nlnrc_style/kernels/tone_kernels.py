@@ -1,12 +1,15 @@
 """Anchor search of image-space tone (S2.3): the per-prefix-node hierarchy and candidate selection.
 
 The anchors of one prefix node (projection-path vertices that followed the same sequence of
-shapes) are sorted by the Morton code of their image coordinate, so each node is a 2D
-image-space hash made hierarchical: a balanced binary tree over the sorted anchors whose leaves
-hold ``leaf_size`` anchors and whose nodes carry the bounding sphere of their anchors' positions
-(3D) and the box of their image coordinates (2D). A query walks the tree best first: the image
-box prunes candidates farther than the search radius from the query path's own pixel, the
-sphere bounds the candidate distance from below.
+shapes) are put in kd order (:func:`kd_order`: recursive median splits of their positions
+along the longest axis), so that a balanced binary tree over the ordered anchors is a 3D
+kd-tree whose leaves hold ``leaf_size`` to 2 ``leaf_size`` anchors. Every tree node carries
+the bounding sphere of its anchors' positions (3D) and the box of their image coordinates (2D,
+the image-space part of the hash). A query walks the tree best first: the image box prunes
+candidates farther than the search radius from the query path's own pixel, the sphere bounds
+the candidate distance from below. The search is exact, so the order only changes its speed:
+on the captured GGX-sweep queries, ordering by the 2D Morton code of s visited 36 leaves per
+query (47k queries/s on one core), kd order far fewer (benchmarks/bench_tone_inversion.py).
 
 Tree nodes of prefix node ``n`` are rows ``tree_base[n] + h`` for heap indices h = 1 .. 2 L - 1
 (children 2h, 2h + 1; leaves h = L + j hold the anchors ``start + j cnt // L`` to
@@ -23,21 +26,60 @@ import numpy as np
 from . import JIT
 
 ANGULAR, MINIMUM, PLANE = 0, 1, 2
-_STACK = 128
+_CHUNK = 64
 
 
-def morton_order(s: np.ndarray, cell: float) -> np.ndarray:
-    """Morton (Z-order) key (n,) uint64 of image coordinates ``s`` (n, 2) pixels quantised to
-    ``cell`` pixels (16 bits per axis)."""
-    q = np.clip(np.floor(s / cell), 0, 65535).astype(np.uint64)
+@nb.njit(**JIT)
+def _select(perm, pos, axis, lo, hi, k):
+    """Quickselect: reorder ``perm[lo:hi]`` so that the anchors before row k lie no farther
+    along ``axis`` than ``perm[k]`` and those after it no nearer (Hoare partition)."""
+    left, right = lo, hi - 1
+    while left < right:
+        a, b, c = pos[perm[left], axis], pos[perm[(left + right) // 2], axis], pos[perm[right], axis]
+        pivot = max(min(a, b), min(max(a, b), c))  # median of three
+        i, j = left, right
+        while i <= j:
+            while pos[perm[i], axis] < pivot:
+                i += 1
+            while pos[perm[j], axis] > pivot:
+                j -= 1
+            if i <= j:
+                perm[i], perm[j] = perm[j], perm[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            right = j
+        elif k >= i:
+            left = i
+        else:
+            break
 
-    def spread(v):
-        v = (v | (v << np.uint64(8))) & np.uint64(0x00FF00FF)
-        v = (v | (v << np.uint64(4))) & np.uint64(0x0F0F0F0F)
-        v = (v | (v << np.uint64(2))) & np.uint64(0x33333333)
-        return (v | (v << np.uint64(1))) & np.uint64(0x55555555)
 
-    return spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1))
+@nb.njit(**JIT)
+def kd_order(pos, node_start, node_count, tree_leaves, perm):
+    """Reorder the rows ``perm`` (A,) int64 (anchors grouped by prefix node) so that the anchors
+    under every heap node of a node's tree (layout in the module docstring) are split at the
+    index boundary of its two children by their median along the longest axis of their
+    positions ``pos`` (A, 3) (indexed through perm)."""
+    for n in range(len(node_start)):
+        cnt, st, L = node_count[n], node_start[n], tree_leaves[n]
+        level = 1
+        while level < L:
+            span = L // level
+            for j in range(level):
+                lo, hi = st + (j * span) * cnt // L, st + ((j + 1) * span) * cnt // L
+                mid = st + (j * span + span // 2) * cnt // L
+                if hi - lo < 2 or mid <= lo or mid >= hi:
+                    continue
+                ext = np.zeros(3)
+                for a in range(3):
+                    mn, mx = np.inf, -np.inf
+                    for i in range(lo, hi):
+                        v = pos[perm[i], a]
+                        mn, mx = min(mn, v), max(mx, v)
+                    ext[a] = mx - mn
+                _select(perm, pos, int(np.argmax(ext)), lo, hi, mid)
+            level *= 2
 
 
 @nb.njit(**JIT)
@@ -100,17 +142,18 @@ def _bound(metric, center, radius, h, x, u, xp):
     else the Euclidean distance from x."""
     cx, cy, cz, r = center[h, 0], center[h, 1], center[h, 2], radius[h]
     if metric == ANGULAR:
+        # with v = centre - xp, w = u.v, beta the sphere's angular radius (sin beta = r / |v|):
+        # cos(theta_c - beta) = (w sqrt(|v|^2 - r^2) + r sqrt(|v|^2 - w^2)) / |v|^2
         vx, vy, vz = cx - xp[0], cy - xp[1], cz - xp[2]
-        dc = math.sqrt(vx * vx + vy * vy + vz * vz)
-        if dc <= r:
+        d2 = vx * vx + vy * vy + vz * vz
+        r2 = r * r
+        if d2 <= r2:
             return 0.0
-        c = min(1.0, max(-1.0, (u[0] * vx + u[1] * vy + u[2] * vz) / dc))
-        sb = r / dc  # sin of the sphere's angular radius
-        cb = math.sqrt(max(0.0, 1.0 - sb * sb))
-        if c >= cb:  # the direction u points into the sphere's cone
+        w = u[0] * vx + u[1] * vy + u[2] * vz
+        t = math.sqrt(d2 - r2)
+        if w >= t:  # the direction u points into the sphere's cone
             return 0.0
-        sc = math.sqrt(max(0.0, 1.0 - c * c))
-        return 1.0 - (c * cb + sc * sb)  # 1 - cos(theta_c - beta)
+        return 1.0 - (w * t + r * math.sqrt(max(0.0, d2 - w * w))) / d2
     d = math.sqrt((cx - x[0]) ** 2 + (cy - x[1]) ** 2 + (cz - x[2]) ** 2)
     return max(0.0, d - r)
 
@@ -143,49 +186,81 @@ def _insert(best_d, best_i, cnt, kmax, d, i):
 
 
 @nb.njit(**JIT)
+def _push(hk, hv, size, key, val):
+    """Push (key, val) on the binary min-heap hk/hv of ``size`` entries; returns the new size."""
+    i = size
+    while i > 0:
+        parent = (i - 1) // 2
+        if hk[parent] <= key:
+            break
+        hk[i], hv[i] = hk[parent], hv[parent]
+        i = parent
+    hk[i], hv[i] = key, val
+    return size + 1
+
+
+@nb.njit(**JIT)
+def _pop(hk, hv, size):
+    """Remove the root of the min-heap (read hk[0], hv[0] before); returns the new size."""
+    size -= 1
+    key, val = hk[size], hv[size]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and hk[c + 1] < hk[c]:
+            c += 1
+        if hk[c] >= key:
+            break
+        hk[i], hv[i] = hk[c], hv[c]
+        i = c
+    hk[i], hv[i] = key, val
+    return size
+
+
+@nb.njit(**JIT)
 def _nearest(metric, kmax, x, u, xp, sx, sy, r2, pos, s, st, cnt, b, L, center, radius, smin, smax,
-             best_d, best_i):
-    """Nearest-child-first walk of one prefix node's tree (exact: a subtree is skipped only when
-    its bound is no better than the k-th best); fills best_d/best_i ascending, returns the count.
+             best_d, best_i, hk, hv):
+    """Best-first walk of one prefix node's tree with a priority queue (hk, hv: scratch of at
+    least 2 L entries): tree nodes are opened in the order of their lower bound and the walk
+    stops when the next bound is no better than the k-th best, so it opens only the nodes an
+    exact search must (half of those a nearest-child-first depth-first walk opened on the
+    GGX-sweep queries). Fills best_d/best_i ascending, returns the count.
 
     A leaf budget (stopping after a few leaves) was measured and rejected: on the spherical
     mirror of tests/test_tone_lift.py, 16 leaves made 73 % of the fits extrapolate and the median
     error 0.65 px instead of 0.02 px."""
-    stack = np.empty(_STACK, np.int64)
-    sb = np.empty(_STACK)
-    top = 0
-    stack[0] = 1
-    sb[0] = 0.0
-    top = 1
+    size = _push(hk, hv, 0, 0.0, 1)
     found = 0
-    while top > 0:
-        top -= 1
-        hh = stack[top]
-        if found == kmax and sb[top] >= best_d[kmax - 1]:
-            continue
+    while size > 0:
+        bound, hh = hk[0], hv[0]
+        size = _pop(hk, hv, size)
+        if found == kmax and bound >= best_d[kmax - 1]:
+            break
         if hh >= L:
             j = hh - L
             lo, hi = st + j * cnt // L, st + (j + 1) * cnt // L
             for i in range(lo, hi):
+                if found == kmax and metric == ANGULAR:
+                    # reject without a square root: key < T  <=>  u.v > (1 - T) |v|
+                    vx, vy, vz = pos[i, 0] - xp[0], pos[i, 1] - xp[1], pos[i, 2] - xp[2]
+                    c, ct = u[0] * vx + u[1] * vy + u[2] * vz, 1.0 - best_d[kmax - 1]
+                    if ct >= 0.0 and (c <= 0.0 or c * c <= ct * ct * (vx * vx + vy * vy + vz * vz)):
+                        continue
                 dsx, dsy = s[i, 0] - sx, s[i, 1] - sy
                 if dsx * dsx + dsy * dsy > r2:
                     continue
                 found = _insert(best_d, best_i, found, kmax, _anchor_distance(metric, pos, i, x, u, xp), i)
             continue
-        c1, c2 = 2 * hh, 2 * hh + 1
-        b1 = np.inf if radius[b + c1] < 0.0 or _box_far(smin, smax, b + c1, sx, sy, r2) else \
-            _bound(metric, center, radius, b + c1, x, u, xp)
-        b2 = np.inf if radius[b + c2] < 0.0 or _box_far(smin, smax, b + c2, sx, sy, r2) else \
-            _bound(metric, center, radius, b + c2, x, u, xp)
-        # push the farther first so the nearer is popped next
-        if b1 > b2:
-            c1, c2, b1, b2 = c2, c1, b2, b1
-        if b2 < np.inf and top < _STACK:
-            stack[top], sb[top] = c2, b2
-            top += 1
-        if b1 < np.inf and top < _STACK:
-            stack[top], sb[top] = c1, b1
-            top += 1
+        for c in (2 * hh, 2 * hh + 1):
+            h = b + c
+            if radius[h] < 0.0 or _box_far(smin, smax, h, sx, sy, r2):
+                continue
+            bc = _bound(metric, center, radius, h, x, u, xp)
+            if found == kmax and bc >= best_d[kmax - 1]:
+                continue
+            size = _push(hk, hv, size, bc, c)
     return found
 
 
@@ -202,53 +277,60 @@ def select_candidates(q_node, x, xp, nrm, s0, r_px, kmax, metric, pos, prev, s, 
     last two rank the 4 kmax anchors nearest in 3D. out_idx : (n, kmax) anchor rows, nearest
     first ; out_count : (n,) how many were found."""
     r2 = r_px * r_px
-    for q in nb.prange(len(q_node)):
-        out_count[q] = 0
-        n = q_node[q]
-        if n < 0 or n >= len(node_start) or node_count[n] == 0:
-            continue
-        ux, uy, uz = x[q, 0] - xp[q, 0], x[q, 1] - xp[q, 1], x[q, 2] - xp[q, 2]
-        lu = math.sqrt(ux * ux + uy * uy + uz * uz)
-        u = np.empty(3)
-        if lu > 0.0:
-            u[0], u[1], u[2] = ux / lu, uy / lu, uz / lu
-        else:
-            u[0], u[1], u[2] = 0.0, 0.0, 1.0
-        k2 = kmax if metric == ANGULAR else min(4 * kmax, 256)
+    k2 = kmax if metric == ANGULAR else min(4 * kmax, 256)
+    cap = 2 * (int(tree_leaves.max()) + 1) if len(tree_leaves) else 2
+    n_chunks = (len(q_node) + _CHUNK - 1) // _CHUNK
+    for ch in nb.prange(n_chunks):
+        # scratch per chunk of queries: the top-k list, the priority queue, the direction
         best_d = np.empty(k2)
         best_i = np.empty(k2, np.int64)
-        found = _nearest(metric, k2, x[q], u, xp[q], s0[q, 0], s0[q, 1], r2, pos, s, node_start[n], node_count[n],
-                         tree_base[n], tree_leaves[n], center, radius, smin, smax, best_d, best_i)
-        if metric != ANGULAR and found > 0:
-            # re-rank the 3D-nearest by the asked distance
-            fd = np.empty(found)
-            for j in range(found):
-                i = best_i[j]
-                wx, wy, wz = pos[i, 0] - prev[i, 0], pos[i, 1] - prev[i, 1], pos[i, 2] - prev[i, 2]
-                ax, ay, az = x[q, 0] - prev[i, 0], x[q, 1] - prev[i, 1], x[q, 2] - prev[i, 2]
-                lw2 = wx * wx + wy * wy + wz * wz
-                if lw2 <= 0.0:
-                    fd[j] = np.inf
-                elif metric == MINIMUM:
-                    cx, cy, cz = ay * wz - az * wy, az * wx - ax * wz, ax * wy - ay * wx
-                    fd[j] = math.sqrt((cx * cx + cy * cy + cz * cz) / lw2)
-                else:
-                    den = nrm[q, 0] * wx + nrm[q, 1] * wy + nrm[q, 2] * wz
-                    if abs(den) < 1e-12 * math.sqrt(lw2):
+        hk = np.empty(cap)
+        hv = np.empty(cap, np.int64)
+        u = np.empty(3)
+        for q in range(ch * _CHUNK, min(len(q_node), (ch + 1) * _CHUNK)):
+            out_count[q] = 0
+            n = q_node[q]
+            if n < 0 or n >= len(node_start) or node_count[n] == 0:
+                continue
+            ux, uy, uz = x[q, 0] - xp[q, 0], x[q, 1] - xp[q, 1], x[q, 2] - xp[q, 2]
+            lu = math.sqrt(ux * ux + uy * uy + uz * uz)
+            if lu > 0.0:
+                u[0], u[1], u[2] = ux / lu, uy / lu, uz / lu
+            else:
+                u[0], u[1], u[2] = 0.0, 0.0, 1.0
+            found = _nearest(metric, k2, x[q], u, xp[q], s0[q, 0], s0[q, 1], r2, pos, s, node_start[n], node_count[n],
+                             tree_base[n], tree_leaves[n], center, radius, smin, smax, best_d, best_i, hk, hv)
+            if metric != ANGULAR and found > 0:
+                # re-rank the 3D-nearest by the asked distance
+                fd = np.empty(found)
+                for j in range(found):
+                    i = best_i[j]
+                    wx, wy, wz = pos[i, 0] - prev[i, 0], pos[i, 1] - prev[i, 1], pos[i, 2] - prev[i, 2]
+                    ax, ay, az = x[q, 0] - prev[i, 0], x[q, 1] - prev[i, 1], x[q, 2] - prev[i, 2]
+                    lw2 = wx * wx + wy * wy + wz * wz
+                    if lw2 <= 0.0:
                         fd[j] = np.inf
+                    elif metric == MINIMUM:
+                        cx, cy, cz = ay * wz - az * wy, az * wx - ax * wz, ax * wy - ay * wx
+                        fd[j] = math.sqrt((cx * cx + cy * cy + cz * cz) / lw2)
                     else:
-                        t = (nrm[q, 0] * ax + nrm[q, 1] * ay + nrm[q, 2] * az) / den
-                        fd[j] = math.sqrt((prev[i, 0] + t * wx - x[q, 0]) ** 2 + (prev[i, 1] + t * wy - x[q, 1]) ** 2
-                                          + (prev[i, 2] + t * wz - x[q, 2]) ** 2)
-            order = np.argsort(fd)
-            m = min(kmax, found)
-            for j in range(m):
-                out_idx[q, j] = best_i[order[j]]
-            out_count[q] = m
-        else:
-            for j in range(found):
-                out_idx[q, j] = best_i[j]
-            out_count[q] = found
+                        den = nrm[q, 0] * wx + nrm[q, 1] * wy + nrm[q, 2] * wz
+                        if abs(den) < 1e-12 * math.sqrt(lw2):
+                            fd[j] = np.inf
+                        else:
+                            t = (nrm[q, 0] * ax + nrm[q, 1] * ay + nrm[q, 2] * az) / den
+                            ex, ey = prev[i, 0] + t * wx - x[q, 0], prev[i, 1] + t * wy - x[q, 1]
+                            ez = prev[i, 2] + t * wz - x[q, 2]
+                            fd[j] = math.sqrt(ex * ex + ey * ey + ez * ez)
+                order = np.argsort(fd)
+                m = min(kmax, found)
+                for j in range(m):
+                    out_idx[q, j] = best_i[order[j]]
+                out_count[q] = m
+            else:
+                for j in range(found):
+                    out_idx[q, j] = best_i[j]
+                out_count[q] = found
 
 
 @nb.njit(**JIT)

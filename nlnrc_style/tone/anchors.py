@@ -26,7 +26,7 @@ ROOT = 0
 
 @dataclass
 class AnchorCache:
-    """Anchors sorted by prefix node, then by the Morton code of s.
+    """Anchors sorted by prefix node, then in kd order of their positions (kernels.tone_kernels).
 
     pos, prev : (A, 3) anchor position and the previous vertex of its projection path (the
     camera for depth 0) ; s : (A, 2) film position in pixels ; depth : (A,) int ;
@@ -170,16 +170,17 @@ def _assemble(recs, children, node_depth, n_shapes, cfg, W, H, seconds, rays) ->
         pos = prev = np.zeros((0, 3))
         s = np.zeros((0, 2))
         node = depth = np.zeros(0, np.int64)
-    order = np.lexsort((TK.morton_order(s, 0.25), node))
-    pos, prev, s, node, depth = (np.ascontiguousarray(a[order]) for a in (pos, prev, s, node, depth))
+    order = np.argsort(node, kind="stable")
     count = np.bincount(node, minlength=n_nodes).astype(np.int64)
     start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
-    child = np.full((n_nodes, n_shapes), -1, np.int64)
-    for k, c in children.items():
-        child[k // n_shapes, k % n_shapes] = c
     # L = the largest power of two <= count / leaf_size: leaves hold leaf_size to 2 leaf_size anchors.
     per = np.maximum(1, count // cfg.leaf_size)
     leaves = (1 << np.floor(np.log2(per)).astype(np.int64)).astype(np.int64)
+    TK.kd_order(pos, start, count, leaves, order)
+    pos, prev, s, node, depth = (np.ascontiguousarray(a[order]) for a in (pos, prev, s, node, depth))
+    child = np.full((n_nodes, n_shapes), -1, np.int64)
+    for k, c in children.items():
+        child[k // n_shapes, k % n_shapes] = c
     base = np.concatenate([[0], np.cumsum(2 * leaves)[:-1]]).astype(np.int64)
     T = int(2 * leaves.sum())
     center, radius = np.zeros((T, 3)), np.full(T, -1.0)

@@ -1,0 +1,128 @@
+"""The anchor search of image-space tone is exact: the kd-ordered trees and the best-first walk
+return the same candidates as a brute-force scan, for every distance and awkward anchor sets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nlnrc_style.kernels import tone_kernels as TK
+from nlnrc_style.tone.anchors import _assemble
+from nlnrc_style.tone.params import ToneConfig
+
+
+def _anchor_sets(rng):
+    """Four prefix nodes: a uniform patch, a thin curve (stretched), clustered duplicates, and
+    a node of three anchors (fewer than the candidates)."""
+    n1 = 3000
+    a = np.c_[rng.uniform(-1, 1, n1), rng.uniform(-1, 1, n1), rng.normal(0, 0.01, n1)]
+    t = rng.uniform(0, 6, 1500)
+    b = np.c_[np.cos(t) * 2, np.sin(t) * 2, 0.002 * rng.normal(size=1500)] + [0, 0, 3]
+    c = np.repeat(rng.normal(size=(40, 3)) * 0.3, 20, axis=0) + [3, 0, 0]
+    d = rng.normal(size=(3, 3)) + [0, 3, 0]
+    out, row = [], 0
+    for node, p in enumerate((a, b, c, d), start=1):
+        s = rng.uniform(0, 320, (len(p), 2))
+        prev = p + rng.normal(size=p.shape) + [0, 0, 4]
+        # the depth column carries a row id here, to follow each anchor through the reordering
+        out.append((p, prev, s, np.full(len(p), node), np.arange(row, row + len(p))))
+        row += len(p)
+    return out
+
+
+@pytest.fixture(scope="module")
+def cache():
+    rng = np.random.default_rng(7)
+    recs = _anchor_sets(rng)
+    return _assemble(recs, {}, [-1, 0, 0, 0, 0], 1, ToneConfig(leaf_size=8), 320, 240, 0.0, 0), recs
+
+
+def _brute(a, node, x, xp, nrm, s0, r_px, k, metric):
+    lo, hi = a.node_start[node], a.node_start[node] + a.node_count[node]
+    rows = np.arange(lo, hi)
+    rows = rows[np.sum((a.s[rows] - s0) ** 2, axis=1) <= r_px * r_px]
+    if metric == TK.ANGULAR:
+        u = (x - xp) / np.linalg.norm(x - xp)
+        v = a.pos[rows] - xp
+        key = 1.0 - np.clip(v @ u / np.linalg.norm(v, axis=1), -1, 1)
+        return np.sort(key)[:k], key, rows
+    k3 = min(4 * k, 256)
+    e = np.linalg.norm(a.pos[rows] - x, axis=1)
+    order = np.argsort(e, kind="stable")
+    if len(rows) > k3 and e[order[k3 - 1]] == e[order[k3]]:
+        return None  # duplicated anchors tie at the cut: which of them ranks is arbitrary
+    near = rows[order[:k3]]
+    w = a.pos[near] - a.prev[near]
+    if metric == TK.MINIMUM:
+        key = np.linalg.norm(np.cross(x - a.prev[near], w), axis=1) / np.linalg.norm(w, axis=1)
+    else:
+        tt = ((x - a.prev[near]) @ nrm) / (w @ nrm)
+        key = np.linalg.norm(a.prev[near] + tt[:, None] * w - x, axis=1)
+    return np.sort(key)[:k], key, near
+
+
+def test_kd_order_keeps_every_anchor_in_its_node_and_spheres_bound_their_anchors(cache):
+    a, recs = cache
+    for node, r in enumerate(recs, start=1):
+        lo, n = a.node_start[node], a.node_count[node]
+        got = a.pos[lo:lo + n]
+        assert n == len(r[0])
+        np.testing.assert_array_equal(np.sort(got, axis=0), np.sort(r[0], axis=0))
+        # every anchor keeps its own position, previous vertex and s
+        j = a.depth[lo:lo + n] - r[4][0]
+        np.testing.assert_array_equal(a.pos[lo:lo + n], r[0][j])
+        np.testing.assert_array_equal(a.prev[lo:lo + n], r[1][j])
+        np.testing.assert_array_equal(a.s[lo:lo + n], r[2][j])
+        L, b = a.tree_leaves[node], a.tree_base[node]
+        for j in range(L):
+            h = b + L + j
+            st, en = lo + j * n // L, lo + (j + 1) * n // L
+            d = np.linalg.norm(a.pos[st:en] - a.center[h], axis=1)
+            assert np.all(d <= a.radius[h] * (1 + 1e-12) + 1e-15)
+    # kd order: the two halves under the root of the uniform patch are split along x (its longest axis)
+    lo, n = a.node_start[1], a.node_count[1]
+    half = lo + (a.tree_leaves[1] // 2) * n // a.tree_leaves[1]
+    assert a.pos[lo:half, 0].max() <= a.pos[half:lo + n, 0].min()
+
+
+@pytest.mark.parametrize("metric", [TK.ANGULAR, TK.MINIMUM, TK.PLANE])
+def test_search_returns_the_brute_force_nearest(cache, metric):
+    a, _ = cache
+    rng = np.random.default_rng(metric)
+    m, k, r_px = 400, 12, 90.0
+    node = rng.integers(1, 5, m).astype(np.int64)
+    centre = np.array([[0, 0, 0], [0, 0, 3], [3, 0, 0], [0, 3, 0]], float)[node - 1]
+    x = centre + rng.normal(size=(m, 3)) * np.array([1.5, 1.5, 0.2])
+    xp = x + rng.normal(size=(m, 3)) + [0, 0, 4]
+    nrm = rng.normal(size=(m, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    s0 = rng.uniform(0, 320, (m, 2))
+    idx = np.zeros((m, k), np.int64)
+    cnt = np.zeros(m, np.int64)
+    TK.select_candidates(node, x, xp, nrm, s0, r_px, k, metric, a.pos, a.prev, a.s, a.node_start, a.node_count,
+                         a.tree_base, a.tree_leaves, a.center, a.radius, a.smin, a.smax, idx, cnt)
+    assert (cnt == k).mean() > 0.5 and ((cnt > 0) & (cnt < k)).any()
+    checked = 0
+    for q in range(m):
+        ref = _brute(a, node[q], x[q], xp[q], nrm[q], s0[q], r_px, k, metric)
+        if ref is None:
+            continue
+        want, key, rows = ref
+        checked += 1
+        assert cnt[q] == len(want)
+        got = idx[q, :cnt[q]]
+        lookup = dict(zip(rows.tolist(), key.tolist(), strict=True))
+        np.testing.assert_allclose([lookup[i] for i in got], want, rtol=1e-9, atol=1e-12)
+    assert checked > 0.6 * m
+
+
+def test_queries_with_no_node_or_an_empty_node_find_nothing(cache):
+    a, _ = cache
+    node = np.array([-1, 0, 99], np.int64)
+    x = np.zeros((3, 3))
+    xp = np.ones((3, 3))
+    idx = np.zeros((3, 4), np.int64)
+    cnt = np.full(3, 7, np.int64)
+    TK.select_candidates(node, x, xp, xp, np.zeros((3, 2)), 50.0, 4, TK.ANGULAR, a.pos, a.prev, a.s, a.node_start,
+                         a.node_count, a.tree_base, a.tree_leaves, a.center, a.radius, a.smin, a.smax, idx, cnt)
+    assert cnt.tolist() == [0, 0, 0]
