@@ -8,7 +8,7 @@ import pytest
 
 from nlnrc_style.kernels import tone_fit as TF
 from nlnrc_style.scene.loader import load_scene_dict
-from nlnrc_style.tone.anchors import _mirror, build_anchors
+from nlnrc_style.tone.anchors import build_anchors
 from nlnrc_style.tone.lift import Lifter, initial_state
 from nlnrc_style.tone.params import ToneConfig
 from nlnrc_style.tracing import EmbreeTracer, spawn_origin
@@ -48,7 +48,7 @@ def mirror_paths(sc, tr, s):
     from nlnrc_style.kernels import path_kernels as K
 
     n1 = K.shading_normals(t1, h1.u, h1.v, np.ascontiguousarray(d), sc.geo)
-    r = _mirror(d, n1)
+    r = d - 2.0 * np.einsum("ij,ij->i", d, n1)[:, None] * n1
     o2 = spawn_origin(p1, sc.tri_ng[t1], r, sc.extent)
     h2 = tr.intersect(o2, r)
     ok &= h2.tri >= 0

@@ -34,7 +34,11 @@ def _anchor_sets(rng):
 def cache():
     rng = np.random.default_rng(7)
     recs = _anchor_sets(rng)
-    return _assemble(recs, {}, [-1, 0, 0, 0, 0], 1, ToneConfig(leaf_size=8), 320, 240, 0.0, 0), recs
+    pos, prev, s, node, row = (np.concatenate(c) for c in zip(*recs, strict=True))
+    child = np.full((5, 1), -1, np.int64)
+    a = _assemble(pos, prev, s, node, row, child, np.array([-1, 0, 0, 0, 0]), ToneConfig(leaf_size=8), 320, 240,
+                  0.0, 0)
+    return a, recs
 
 
 def _brute(a, node, x, xp, nrm, s0, r_px, k, metric):

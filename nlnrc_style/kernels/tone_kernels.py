@@ -29,6 +29,14 @@ ANGULAR, MINIMUM, PLANE = 0, 1, 2
 _CHUNK = 64
 
 
+def balanced_nodes(count: np.ndarray) -> np.ndarray:
+    """Prefix nodes (N,) int64 ordered so that the equal contiguous blocks a parallel loop hands
+    the kernels' threads get similar work: largest first, dealt out in turn."""
+    threads = nb.get_num_threads()
+    order = np.argsort(-count, kind="stable")
+    return np.ascontiguousarray(np.concatenate([order[k::threads] for k in range(max(threads, 1))]), np.int64)
+
+
 @nb.njit(**JIT)
 def _select(perm, pos, axis, lo, hi, k):
     """Quickselect: reorder ``perm[lo:hi]`` so that the anchors before row k lie no farther
@@ -55,13 +63,15 @@ def _select(perm, pos, axis, lo, hi, k):
             break
 
 
-@nb.njit(**JIT)
-def kd_order(pos, node_start, node_count, tree_leaves, perm):
+@nb.njit(parallel=True, **JIT)
+def kd_order(pos, node_start, node_count, tree_leaves, perm, nodes):
     """Reorder the rows ``perm`` (A,) int64 (anchors grouped by prefix node) so that the anchors
     under every heap node of a node's tree (layout in the module docstring) are split at the
     index boundary of its two children by their median along the longest axis of their
-    positions ``pos`` (A, 3) (indexed through perm)."""
-    for n in range(len(node_start)):
+    positions ``pos`` (A, 3) (indexed through perm). ``nodes`` : the prefix nodes in the order
+    the threads share them out (:func:`balanced_nodes`)."""
+    for jn in nb.prange(len(nodes)):
+        n = nodes[jn]
         cnt, st, L = node_count[n], node_start[n], tree_leaves[n]
         level = 1
         while level < L:
@@ -71,14 +81,16 @@ def kd_order(pos, node_start, node_count, tree_leaves, perm):
                 mid = st + (j * span + span // 2) * cnt // L
                 if hi - lo < 2 or mid <= lo or mid >= hi:
                     continue
-                ext = np.zeros(3)
-                for a in range(3):
-                    mn, mx = np.inf, -np.inf
-                    for i in range(lo, hi):
-                        v = pos[perm[i], a]
-                        mn, mx = min(mn, v), max(mx, v)
-                    ext[a] = mx - mn
-                _select(perm, pos, int(np.argmax(ext)), lo, hi, mid)
+                x0 = y0 = z0 = np.inf
+                x1 = y1 = z1 = -np.inf
+                for i in range(lo, hi):
+                    r = perm[i]
+                    x0, x1 = min(x0, pos[r, 0]), max(x1, pos[r, 0])
+                    y0, y1 = min(y0, pos[r, 1]), max(y1, pos[r, 1])
+                    z0, z1 = min(z0, pos[r, 2]), max(z1, pos[r, 2])
+                ex, ey, ez = x1 - x0, y1 - y0, z1 - z0
+                axis = 0 if ex >= ey and ex >= ez else (1 if ey >= ez else 2)
+                _select(perm, pos, axis, lo, hi, mid)
             level *= 2
 
 
@@ -104,12 +116,14 @@ def _fit_sphere(pos, s, lo, hi, h, center, radius, smin, smax):
     radius[h] = math.sqrt(r)
 
 
-@nb.njit(**JIT)
-def build_trees(pos, s, node_start, node_count, tree_base, tree_leaves, center, radius, smin, smax):
+@nb.njit(parallel=True, **JIT)
+def build_trees(pos, s, node_start, node_count, tree_base, tree_leaves, center, radius, smin, smax, nodes):
     """Fill the bounding spheres (center (T, 3), radius (T,); -1 = empty) and image boxes
     (smin, smax (T, 2)) of every prefix node's tree (layout in the module docstring). Every tree
-    node's sphere is fitted to its own anchors (tighter than merging its children's)."""
-    for n in range(len(node_start)):
+    node's sphere is fitted to its own anchors (tighter than merging its children's). ``nodes``
+    as in :func:`kd_order`."""
+    for jn in nb.prange(len(nodes)):
+        n = nodes[jn]
         cnt, st, L, b = node_count[n], node_start[n], tree_leaves[n], tree_base[n]
         if cnt == 0:
             continue

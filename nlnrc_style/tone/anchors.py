@@ -15,10 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kernels import anchor_kernels as AK
 from ..kernels import bsdf_kernels as BK
-from ..kernels import path_kernels as K
 from ..kernels import tone_kernels as TK
-from ..tracing import spawn_origin
 from .params import ToneConfig
 
 ROOT = 0
@@ -82,27 +81,13 @@ def film_positions(width: int, height: int, per_pixel: int) -> np.ndarray:
     return (base[:, None, :] + off[None, :, :]).reshape(-1, 2)
 
 
-def _mirror(d: np.ndarray, n: np.ndarray) -> np.ndarray:
-    return d - 2.0 * np.einsum("ij,ij->i", d, n)[:, None] * n
-
-
-def _refract(d: np.ndarray, n: np.ndarray, eta: np.ndarray):
-    """Refracted unit directions (m, 3) through interfaces with normal n (either side) and
-    relative index eta = int/ext, and a mask of the rows without total internal reflection."""
-    c = -np.einsum("ij,ij->i", d, n)
-    entering = c > 0
-    ratio = np.where(entering, 1.0 / eta, eta)
-    nn = np.where(entering[:, None], n, -n)
-    c = np.abs(c)
-    k = 1.0 - ratio * ratio * (1.0 - c * c)
-    ok = k > 0
-    t = ratio[:, None] * d + (ratio * c - np.sqrt(np.maximum(k, 0.0)))[:, None] * nn
-    return t / np.linalg.norm(t, axis=1, keepdims=True), ok
-
-
 def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0) -> AnchorCache:
     """Trace the projection paths of every pixel and build the prefix tree (``seed`` unused:
-    the film positions are a fixed stratification, so every render of a run shares one cache)."""
+    the film positions are a fixed stratification, so every render of a run shares one cache).
+
+    Per depth: the tracer's closest hits, then two compiled stages (kernels.anchor_kernels):
+    the geometry of the hits (parallel) and their compaction into anchor records and
+    continuation rays, which numbers new prefix nodes as it meets them."""
     del seed
     t0 = time.perf_counter()
     sc, cam = scene, scene.camera
@@ -113,78 +98,99 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0) -> AnchorCache:
     o, d, tmax = cam.generate_rays(s[:, 0] / W, s[:, 1] / H, None)
     node = np.full(len(s), ROOT, np.int64)
     n_shapes = max(len(sc.shapes), 1)
-    children: dict[int, int] = {}
-    node_depth = [-1]
+    transmissive = np.isin(sc.mat_code, (BK.DIELECTRIC, BK.ROUGHDIELECTRIC))
+    mat_eta = np.ascontiguousarray(sc.mat_prm[:, 0], dtype=np.float64) if len(sc.mat_code) else np.ones(1)
+    if not len(transmissive):
+        transmissive = np.zeros(1, bool)
+    tree = _PrefixTable(1024)
     recs = []
     rays = 0
-    transmissive = np.isin(sc.mat_code, (BK.DIELECTRIC, BK.ROUGHDIELECTRIC)) if cfg.refraction else \
-        np.zeros(len(sc.mat_code), bool)
     for depth in range(cfg.max_depth):
         if not len(o):
             break
         hits = tracer.intersect(o, d, tmax)
         rays += len(o)
-        ok = np.nonzero(hits.tri >= 0)[0]
-        if not len(ok):
+        m = len(o)
+        p, ro, rd, to, td = (np.empty((m, 3)) for _ in range(5))
+        flag = np.empty(m, np.int8)
+        AK.project_hits(hits.tri, hits.u, hits.v, d, sc.geo, transmissive, mat_eta, cfg.refraction, sc.extent,
+                        p, ro, rd, to, td, flag)
+        nh = int(np.count_nonzero(flag))
+        if not nh:
             break
-        tri, b1, b2 = hits.tri[ok], hits.u[ok], hits.v[ok]
-        o, d, s, node = o[ok], d[ok], s[ok], node[ok]
-        tp = sc.tri_p[tri]
-        p = (1.0 - b1 - b2)[:, None] * tp[:, 0] + b1[:, None] * tp[:, 1] + b2[:, None] * tp[:, 2]
-        n = K.shading_normals(tri, b1, b2, np.ascontiguousarray(d), sc.geo)
-        shape = sc.tri_shape[tri].astype(np.int64)
-        key = node * n_shapes + shape
-        uk, inv = np.unique(key, return_inverse=True)
-        ids = np.empty(len(uk), np.int64)
-        for a, k in enumerate(uk.tolist()):
-            if k not in children:
-                children[k] = len(node_depth)
-                node_depth.append(depth)
-            ids[a] = children[k]
-        node = ids[inv]
-        recs.append((p, o, s, node, np.full(len(p), depth)))
-        if depth + 1 == cfg.max_depth:
-            break
-        ng = sc.tri_ng[tri]
-        r = _mirror(d, n)
-        nxt_o, nxt_d, nxt_s, nxt_node = [spawn_origin(p, ng, r, sc.extent)], [r], [s], [node]
-        mat = sc.shape_material[shape]
-        tr = np.nonzero((mat >= 0) & transmissive[np.maximum(mat, 0)])[0]
-        if len(tr):
-            t, no_tir = _refract(d[tr], n[tr], sc.mat_prm[mat[tr], 0])
-            tr, t = tr[no_tir], t[no_tir]
-            nxt_o.append(spawn_origin(p[tr], ng[tr], t, sc.extent))
-            nxt_d.append(t)
-            nxt_s.append(s[tr])
-            nxt_node.append(node[tr])
-        o, d, s, node = (np.concatenate(a) for a in (nxt_o, nxt_d, nxt_s, nxt_node))
+        more = depth + 1 < cfg.max_depth
+        tree.reserve(nh)
+        rec = (np.empty((nh, 3)), np.empty((nh, 3)), np.empty((nh, 2)), np.empty(nh, np.int64))
+        nr = 2 * nh if more else 0
+        nxt = (np.empty((nr, 3)), np.empty((nr, 3)), np.empty((nr, 2)), np.empty(nr, np.int64))
+        _, nn = AK.record_step(flag, hits.tri, sc.tri_shape, o, s, node, p, ro, rd, to, td, depth, n_shapes, more,
+                               tree.key, tree.val, tree.count, tree.parent, tree.shape, tree.depth, *rec, *nxt)
+        recs.append(rec + (np.full(nh, depth, np.int64),))
+        o, d, s, node = (a[:nn] for a in nxt)
         tmax = None
-    return _assemble(recs, children, node_depth, n_shapes, cfg, W, H, time.perf_counter() - t0, rays)
-
-
-def _assemble(recs, children, node_depth, n_shapes, cfg, W, H, seconds, rays) -> AnchorCache:
-    n_nodes = len(node_depth)
+    n_nodes = int(tree.count[0])
+    child = np.full((n_nodes, n_shapes), -1, np.int64)
+    kids = np.arange(1, n_nodes)
+    child[tree.parent[kids], tree.shape[kids]] = kids
     if recs:
-        pos, prev, s, node, depth = (np.concatenate(c) for c in zip(*recs, strict=True))
+        pos, prev, s, rec_node, depth = (np.concatenate(c) for c in zip(*recs, strict=True))
     else:
         pos = prev = np.zeros((0, 3))
         s = np.zeros((0, 2))
-        node = depth = np.zeros(0, np.int64)
-    order = np.argsort(node, kind="stable")
-    count = np.bincount(node, minlength=n_nodes).astype(np.int64)
-    start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
+        rec_node = depth = np.zeros(0, np.int64)
+    return _assemble(pos, prev, s, rec_node, depth, child, tree.depth[:n_nodes].copy(), cfg, W, H,
+                     time.perf_counter() - t0, rays)
+
+
+class _PrefixTable:
+    """The prefix tree while the prepass grows it: a hash table (parent, shape) -> node and the
+    nodes' parent, shape and depth; node 0 (the camera) exists from the start."""
+
+    def __init__(self, cap: int):
+        self.count = np.ones(1, np.int64)
+        self.key = np.full(cap, -1, np.int64)
+        self.val = np.zeros(cap, np.int64)
+        self.parent = np.full(cap, -1, np.int64)
+        self.shape = np.full(cap, -1, np.int64)
+        self.depth = np.full(cap, -1, np.int64)
+
+    def reserve(self, more: int) -> None:
+        """Room for ``more`` new nodes with the table at most half full."""
+        need = 2 * (int(self.count[0]) + more)
+        if need <= len(self.key):
+            return
+        cap = 1 << int(need - 1).bit_length()
+        key, val = np.full(cap, -1, np.int64), np.zeros(cap, np.int64)
+        AK.rehash(self.key, self.val, key, val)
+        self.key, self.val = key, val
+        for name in ("parent", "shape", "depth"):
+            old = getattr(self, name)
+            new = np.full(cap, -1, np.int64)
+            new[:len(old)] = old
+            setattr(self, name, new)
+
+
+def _assemble(pos, prev, s, node, depth, child, node_depth, cfg, W, H, seconds, rays) -> AnchorCache:
+    """Sort anchors (A, ...) of prefix nodes ``node`` (A,) into their nodes, kd order inside each,
+    and build the trees. child (N, n_shapes), node_depth (N,) describe the prefix tree."""
+    n_nodes = len(node_depth)
+    count = np.zeros(n_nodes, np.int64)
+    start = np.zeros(n_nodes, np.int64)
+    order = AK.group_by_node(np.ascontiguousarray(node, np.int64), count, start)
     # L = the largest power of two <= count / leaf_size: leaves hold leaf_size to 2 leaf_size anchors.
     per = np.maximum(1, count // cfg.leaf_size)
     leaves = (1 << np.floor(np.log2(per)).astype(np.int64)).astype(np.int64)
-    TK.kd_order(pos, start, count, leaves, order)
-    pos, prev, s, node, depth = (np.ascontiguousarray(a[order]) for a in (pos, prev, s, node, depth))
-    child = np.full((n_nodes, n_shapes), -1, np.int64)
-    for k, c in children.items():
-        child[k // n_shapes, k % n_shapes] = c
+    pos, prev, s = (np.ascontiguousarray(a, np.float64) for a in (pos, prev, s))
+    nodes = TK.balanced_nodes(count)
+    TK.kd_order(pos, start, count, leaves, order, nodes)
+    A = len(order)
+    out = (np.empty((A, 3)), np.empty((A, 3)), np.empty((A, 2)), np.empty(A, np.int64))
+    AK.gather_anchors(order, pos, prev, s, np.ascontiguousarray(depth, np.int64), *out)
+    pos, prev, s, depth = out
     base = np.concatenate([[0], np.cumsum(2 * leaves)[:-1]]).astype(np.int64)
     T = int(2 * leaves.sum())
     center, radius = np.zeros((T, 3)), np.full(T, -1.0)
     smin, smax = np.zeros((T, 2)), np.zeros((T, 2))
-    TK.build_trees(pos, s, start, count, base, leaves, center, radius, smin, smax)
+    TK.build_trees(pos, s, start, count, base, leaves, center, radius, smin, smax, nodes)
     return AnchorCache(pos, prev, s, depth, start, count, np.asarray(node_depth, np.int64), child, base, leaves,
                        center, radius, smin, smax, W, H, seconds, rays)
