@@ -6,7 +6,9 @@ renderer lifts (positions, directions, tone states, pixels), then replays those 
 ``Lifter.lift`` with numba on one thread: the queries are the ones a render makes (closed-form
 vertices included, counted separately). It prints queries/s over the vertices that needed a
 search, the mix of inversion methods, and the prepass time next to a 1 spp plain render of the
-same scene. Targets: >= 200k queries/s on one core; prepass <= one plain sample per pixel.
+same scene, and the rays each traced (the prepass's projection paths against the plain
+sample's camera, bounce and shadow rays). Targets: >= 200k queries/s on one core; prepass <= one
+plain sample per pixel.
 
     python benchmarks/bench_tone_inversion.py [configs ...] [--width 320]
 """
@@ -41,7 +43,7 @@ def main(argv=None):
                     help="override a run-config key, e.g. tone.candidates=8")
     args = ap.parse_args(argv)
     print(f"{'config':32s} {'res':>9s} {'queries':>9s} {'searched':>9s} {'kq/s 1 core':>11s} "
-          f"{'prepass s':>9s} {'1spp plain s':>12s} {'ratio':>6s}  methods")
+          f"{'prepass s':>9s} {'1spp plain s':>12s} {'ratio':>6s} {'rays pre/plain':>14s}  methods")
     for path in args.configs:
         over = dict(kv.split("=", 1) for kv in args.set)
         run = resolve_run(path, RenderOptions(width=args.width, progress=False, overrides=over or None), "render")
@@ -56,9 +58,11 @@ def main(argv=None):
         plain.warm_up()
         t_plain = np.inf
         for _ in range(args.repeat):
+            st = RenderStats()
             t0 = time.perf_counter()
-            plain.render(1, 0, stats=RenderStats())
+            plain.render(1, 0, stats=st)
             t_plain = min(t_plain, time.perf_counter() - t0)
+        plain_rays = sum(st.rays.values())
         run.styleset.bind_prepass({run.styleset._anchor_key(): anchors})
         calls = []
         orig = L.Lifter.lift
@@ -90,7 +94,7 @@ def main(argv=None):
         mix = ", ".join(f"{TF.METHOD_NAMES[i]} {c / max(n, 1):.0%}" for i, c in enumerate(lifter.counts) if c)
         name = os.path.basename(path)
         print(f"{name:32s} {sc.width:4d}x{sc.height:<4d} {n:9d} {searched:9d} {searched / best / 1e3:11.0f} "
-              f"{t_pre:9.3f} {t_plain:12.3f} {t_pre / t_plain:6.2f}  {mix}")
+              f"{t_pre:9.3f} {t_plain:12.3f} {t_pre / t_plain:6.2f} {anchors.rays / plain_rays:14.2f}  {mix}")
 
 
 if __name__ == "__main__":
