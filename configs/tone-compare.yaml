@@ -74,9 +74,11 @@ cache:
 training: {iterations: 100, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}
 compare:
-  reference_spp: 8
-  reference_inner_samples: [64]
-  exact_spp: [1, 4]
-  exact_inner_samples: [[4], [16]]
+  reference_spp: 256
+  # N_d per styled depth, the last repeating: [64] would branch 64 ways at every depth (64^3
+  # paths where the ball and the box see each other); [64, 16, 1] keeps the reference cheap.
+  reference_inner_samples: [64, 16, 1]
+  exact_spp: [1, 4, 16, 64]
+  exact_inner_samples: [[4, 1], [16, 4, 1]]
   train_iterations: [50, 100]
   cached_spp: 8

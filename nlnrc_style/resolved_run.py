@@ -47,6 +47,8 @@ class RenderOptions:
     progress: bool = True
     #: The ``--mode`` asked for (None: what the config implies).
     mode: str | None = None
+    #: ``-D name=value`` of a Mitsuba XML scene (its ``$name`` parameters).
+    defines: dict | None = None
 
 
 @dataclass(eq=False)
@@ -228,7 +230,7 @@ def resolve_run(config: str, opts: RenderOptions, command: str = "render") -> Re
     config, which a plain render refuses. The tracer is built on first use (:attr:`ResolvedRun.tracer`)."""
     t0 = time.perf_counter()
     path = resolve_config_path(config)
-    raw = read_config_file(path)
+    raw = read_config_file(path, opts.defines)
     warnings: list[str] = []  # --set values that lose to a higher precedence (see apply_cli_overrides)
     if not is_run_config(raw):
         sections = run_sections()
@@ -254,7 +256,7 @@ def resolve_run(config: str, opts: RenderOptions, command: str = "render") -> Re
         (scene_over if k.startswith("scene.") and not isinstance(raw.get("scene"), dict) else run_over)[k] = v
     apply_overrides(raw, run_over, path, create=True)
     cfg = parse_run_config(raw, path)
-    sd, scene_src, base_dir = resolve_scene_ref(cfg, path)
+    sd, scene_src, base_dir = resolve_scene_ref(cfg, path, opts.defines)
     r = cfg.render
     # render.spp/width/height are config values: --set on the scene beats them, flags beat both.
     sopts = RenderOptions(spp=opts.spp, width=opts.width, height=opts.height,

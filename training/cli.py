@@ -1,7 +1,8 @@
 """The ``nlnrc-style`` command line (a stable contract, see ARCHITECTURE.md).
 
 ``nlnrc-style render CONFIG [--mode exact|cached] [--checkpoint CKPT] [--spp N] [--seed S]
-[--width W --height H] [--out FILE.exr] [--set key=value ...]``
+[--width W --height H] [--out FILE.exr] [--set key=value ...] [-D name=value ...]`` (``-D``: the
+``$name`` parameters of a Mitsuba XML scene)
 
 Exit status 0 on success, 2 on bad input (one line naming file, key and problem; traceback only
 with ``--debug``), 130 when interrupted (the partial image is written).
@@ -10,6 +11,7 @@ with ``--debug``), 130 when interrupted (the partial image is written).
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 
 import yaml
@@ -32,6 +34,19 @@ def _parse_set(pairs: list[str]) -> dict:
     return out
 
 
+def _parse_defines(items: list[str]) -> dict[str, str]:
+    """``-D NAME=VALUE`` arguments as a dict (the values stay strings, as in Mitsuba)."""
+    out = {}
+    for p in items:
+        k, sep, v = p.partition("=")
+        if not sep or not k.strip():
+            raise ConfigError(f"expected NAME=VALUE, got {p!r}", "-D")
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", k.strip()):
+            raise ConfigError(f"{k.strip()!r} is not a parameter name (letters, digits, _)", "-D")
+        out[k.strip()] = v
+    return out
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="nlnrc-style", description="Stylized physically based rendering.")
     ap.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -51,6 +66,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--height", type=int, default=None)
     r.add_argument("--out", default=None, help="output EXR (default runs/<config>/<timestamp>/render.exr)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
+    r.add_argument("-D", action="append", default=[], dest="define", metavar="NAME=VALUE",
+                   help="a $NAME parameter of a Mitsuba XML scene (wins over its <default>)")
     r.add_argument("--threads", type=int, default=None, help="tracing threads (default 2)")
     r.add_argument("--no-progress", action="store_true")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
@@ -59,6 +76,8 @@ def _parser() -> argparse.ArgumentParser:
         c = sub.add_parser(name, help=hlp)
         c.add_argument("config", help="a run config (or a scene): a file, a name in configs/, or a built-in")
         c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
+        c.add_argument("-D", action="append", default=[], dest="define", metavar="NAME=VALUE",
+                       help="a $NAME parameter of a Mitsuba XML scene (wins over its <default>)")
         c.add_argument("--width", type=int, default=None)
         c.add_argument("--height", type=int, default=None)
         c.add_argument("--out", default=None, help="run directory (default runs/<config>/<timestamp>)")
@@ -74,7 +93,7 @@ def _render(args) -> int:
 
     opts = RenderOptions(spp=args.spp, seed=args.seed, width=args.width, height=args.height, out=args.out,
                          overrides=_parse_set(args.set), threads=args.threads, progress=not args.no_progress,
-                         mode=args.mode)
+                         mode=args.mode, defines=_parse_defines(args.define))
     if args.mode == "cached" and args.checkpoint is None:
         raise ConfigError("--mode cached needs --checkpoint CKPT (from nlnrc-style train)", "--checkpoint")
     if args.mode != "cached" and args.checkpoint is not None:
@@ -151,8 +170,8 @@ def _train(args) -> int:
 
     if args.resume and not args.out:
         raise ConfigError("needs --out RUN_DIR, the run to continue", "--resume")
-    s = open_session(args.config, RenderOptions(width=args.width, height=args.height,
-                                                overrides=_parse_set(args.set)), "train")
+    s = open_session(args.config, RenderOptions(width=args.width, height=args.height, overrides=_parse_set(args.set),
+                                                defines=_parse_defines(args.define)), "train")
     tr = Trainer(s, None)  # before the run folder is made: a bad setting found here leaves no folder
     _check_run_dir(args.config, args.out)
     if args.resume:
@@ -227,8 +246,8 @@ def _compare(args) -> int:
     from .compare import run_compare
     from .session import open_session
 
-    s = open_session(args.config, RenderOptions(width=args.width, height=args.height,
-                                                overrides=_parse_set(args.set)), "compare")
+    s = open_session(args.config, RenderOptions(width=args.width, height=args.height, overrides=_parse_set(args.set),
+                                                defines=_parse_defines(args.define)), "compare")
     _check_run_dir(args.config, args.out)
     s.run.run_prepass()  # before the run folder is made: a failing prepass leaves none
     run_dir = _run_dir(args.config, args.out)

@@ -1,4 +1,5 @@
-"""Load scenes written in Mitsuba 3's scene-dictionary vocabulary (YAML, JSON or a Python dict).
+"""Load scenes written in Mitsuba 3's scene-dictionary vocabulary (YAML, JSON or a Python dict),
+or Mitsuba 3 XML files (read into the same dict by :mod:`.mitsuba_xml`).
 
 Top-level entries of ``type: scene`` are objects keyed by id: shapes, BSDFs (referenced with
 ``{type: ref, id: ...}``), emitters, one sensor and one integrator. Unknown plugins or
@@ -21,6 +22,7 @@ from ..errors import ConfigError
 from . import shapes as shp
 from .camera import Camera
 from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
+from .mitsuba_xml import locate, read_xml_scene
 from .model import FRAME_DISK, FRAME_MESH, FRAME_SPHERE, IntegratorSettings, MaterialTable, Scene, ShapeInfo
 from .params import REQUIRED, ParamSpec, parse_params, parse_rgb, parse_vec3
 from .transforms import parse_transform, transform_points
@@ -92,11 +94,14 @@ def _unique_json_object(pairs):
     return out
 
 
-def read_config_file(path: str) -> dict:
+def read_config_file(path: str, defines: dict[str, str] | None = None) -> dict:
     """Read a YAML or JSON file into a dict; errors name the file. A key given twice in one
-    mapping is an error (with its line numbers), not silently the last one."""
+    mapping is an error (with its line numbers), not silently the last one. A ``.xml`` file is
+    a Mitsuba 3 scene (:mod:`.mitsuba_xml`; ``defines`` are its ``-D name=value``)."""
     if not os.path.isfile(path):
         raise ConfigError("file not found", source=path)
+    if path.lower().endswith(".xml"):
+        return read_xml_scene(path, defines)
     try:
         with open(path, encoding="utf-8") as f:
             text = f.read()
@@ -577,13 +582,15 @@ def load_scene_dict(d: dict, source: str = "<dict>", base_dir: str = ".") -> Sce
     try:
         scene = _Builder(d, base_dir).build(source)
     except ConfigError as e:
-        raise e.with_source(source) from None
+        raise locate(e.with_source(source)) from None
     return _finish(scene)
 
 
-def load_scene_file(path: str, overrides: dict[str, Any] | None = None) -> Scene:
-    """Load a YAML / JSON scene file, applying dotted ``overrides`` (``--set``) first."""
-    d = apply_overrides(read_config_file(path), overrides, path)
+def load_scene_file(path: str, overrides: dict[str, Any] | None = None,
+                    defines: dict[str, str] | None = None) -> Scene:
+    """Load a YAML / JSON / Mitsuba XML scene file, applying dotted ``overrides`` (``--set``)
+    first (``defines``: the XML file's ``-D name=value``)."""
+    d = apply_overrides(read_config_file(path, defines), overrides, path)
     return load_scene_dict(d, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
 
 

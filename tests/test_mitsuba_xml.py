@@ -1,0 +1,185 @@
+"""Mitsuba 3 XML scenes: the reader gives the scene Mitsuba itself loads from the same file (the
+same camera, world-space geometry and material parameters), ``-D`` and ``<default>`` work as
+in Mitsuba, and bad files fail in one line naming the file and the line."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from nlnrc_style.errors import ConfigError
+from nlnrc_style.scene.loader import load_scene_file
+from nlnrc_style.scene.mitsuba_xml import read_xml_scene
+from training.cli import main
+
+HERE = os.path.join(os.path.dirname(__file__), "data", "xml")
+ROOM, GLASS = os.path.join(HERE, "room.xml"), os.path.join(HERE, "glass.xml")
+
+
+@pytest.fixture(scope="module")
+def mi():
+    m = pytest.importorskip("mitsuba")
+    m.set_variant("scalar_rgb")
+    return m
+
+
+def _matrix(t) -> np.ndarray:
+    return np.array(t.matrix, dtype=np.float64)
+
+
+def _shape_vertices(sc, i) -> np.ndarray:
+    s = sc.shapes[i]
+    return sc.tri_p[s.tri_start:s.tri_start + s.tri_count].reshape(-1, 3)
+
+
+def _pairs(sc, ms):
+    """Our shapes with Mitsuba's (Mitsuba does not keep the file order): by id, then the
+    shapes without one in file order."""
+    theirs = list(ms.shapes())
+    by_id = {s.id(): s for s in theirs if s.id()}
+    unnamed = iter(s for s in theirs if not s.id())
+    assert len(theirs) == len(sc.shapes)
+    return [(i, ours, by_id[ours.name] if ours.name in by_id else next(unnamed)) for i, ours in enumerate(sc.shapes)]
+
+
+def _check_geometry(sc, ms, mi):
+    """Every shape: spheres by centre and radius, rectangles and disks by their vertices mapped
+    back through Mitsuba's to_world, meshes by their vertex sets."""
+    params = mi.traverse(ms)
+    for i, ours, theirs in _pairs(sc, ms):
+        key = theirs.id()
+        if ours.plugin == "sphere":
+            bb = theirs.bbox()
+            want_c = (np.array(bb.min) + np.array(bb.max)) / 2
+            np.testing.assert_allclose(sc.shape_center[i], want_c, atol=1e-5)
+            np.testing.assert_allclose(sc.shape_radius[i], (bb.max[0] - bb.min[0]) / 2, rtol=1e-5)
+        elif ours.plugin in ("rectangle", "disk"):
+            m = _matrix(params[f"{key}.to_world"])
+            v = _shape_vertices(sc, i)
+            local = (np.linalg.inv(m) @ np.c_[v, np.ones(len(v))].T).T[:, :3]
+            np.testing.assert_allclose(local[:, 2], 0.0, atol=1e-5)
+            if ours.plugin == "rectangle":
+                np.testing.assert_allclose(np.abs(local[:, :2]), 1.0, atol=1e-5)
+            else:
+                r = np.linalg.norm(local[:, :2], axis=1)
+                assert r.max() == pytest.approx(1.0, abs=1e-5) and np.all(r <= 1 + 1e-5)
+        else:
+            theirs_v = np.array(params[f"{key}.vertex_positions"], dtype=np.float64).reshape(-1, 3)
+            ours_v = np.unique(np.round(_shape_vertices(sc, i), 4), axis=0)
+            np.testing.assert_allclose(ours_v, np.unique(np.round(theirs_v, 4), axis=0), atol=2e-4)
+
+
+def _check_camera(sc, ms):
+    sensor = ms.sensors()[0]
+    np.testing.assert_allclose(sc.camera.to_world, _matrix(sensor.world_transform()), atol=1e-5)
+    assert (sc.width, sc.height) == tuple(sensor.film().size())
+    for u, v in ((0.0, 0.0), (1.0, 1.0), (0.3, 0.7)):
+        ray, _ = sensor.sample_ray(0.0, 0.5, [u, v], [0.5, 0.5])
+        o, d, _ = sc.camera.generate_rays(np.array([u]), np.array([v]), None)
+        np.testing.assert_allclose(d[0], np.array(ray.d), atol=1e-5)
+        np.testing.assert_allclose(o[0], np.array(ray.o), atol=1e-5)
+
+
+def test_room_matches_mitsubas_load_of_the_same_file(mi):
+    sc = load_scene_file(ROOM)
+    ms = mi.load_file(ROOM)
+    _check_camera(sc, ms)
+    _check_geometry(sc, ms, mi)
+    assert sc.spp == ms.sensors()[0].sampler().sample_count() == 4
+    p = mi.traverse(ms)
+    d = read_xml_scene(ROOM)
+    # parameters as Mitsuba parsed them: the $wall default, an <rgb> with spaces, a nested twosided
+    np.testing.assert_allclose(d["white"]["reflectance"], p["white.reflectance.value"], rtol=1e-6)
+    np.testing.assert_allclose(d["back"]["bsdf_1"]["bsdf_1"]["reflectance"], p["back.bsdf.brdf_0.reflectance.value"],
+                               rtol=1e-6)
+    np.testing.assert_allclose(d["box"]["bsdf_1"]["diffuse_reflectance"], p["box.bsdf.diffuse_reflectance.value"],
+                               rtol=1e-6)
+    assert d["metal"]["alpha"] == pytest.approx(p["metal.alpha.value"], rel=1e-6)
+    np.testing.assert_allclose(d["lamp"]["emitter_1"]["radiance"], p["lamp.emitter.radiance.value"], rtol=1e-6)
+    # and as the renderer resolved them (the diffuse albedo), names from ids and implicit keys
+    white = sc.materials.names.index("white")
+    kind = sc.materials.kinds[sc.materials.mat_kind[white]]
+    np.testing.assert_allclose(kind.albedo_table[sc.materials.mat_row[white]], 0.6)
+    assert [s.name for s in sc.shapes] == ["floor", "back", "ball", "box", "lamp"]
+    assert sc.materials.twosided[sc.materials.names.index("back.bsdf_1")]
+    assert sc.emitters[sc.shapes[4].emitter].radiance.tolist() == [12.0, 11.0, 9.0]
+
+
+def test_thinlens_glass_and_lights_match_mitsuba(mi):
+    sc = load_scene_file(GLASS)
+    ms = mi.load_file(GLASS)
+    assert sc.camera.aperture_radius == pytest.approx(0.05)
+    assert sc.camera.focus_distance == pytest.approx(4.0)
+    sensor = ms.sensors()[0]
+    np.testing.assert_allclose(sc.camera.to_world, _matrix(sensor.world_transform()), atol=1e-5)
+    _check_geometry(sc, ms, mi)
+    assert sc.env is not None and np.allclose(sc.env.radiance, [0.3, 0.35, 0.4])
+    assert [type(e).__name__ for e in sc.emitters].count("PointEmitter") == 1
+
+
+def test_defines_win_over_defaults_as_in_mitsuba(mi):
+    sc = load_scene_file(ROOM, defines={"res": "20", "wall": "0.25"})
+    ms = mi.load_file(ROOM, res=20, wall=0.25)
+    assert (sc.width, sc.height) == tuple(ms.sensors()[0].film().size()) == (20, 20)
+    d = read_xml_scene(ROOM, {"wall": "0.25"})
+    np.testing.assert_allclose(d["white"]["reflectance"], mi.traverse(ms)["white.reflectance.value"], rtol=1e-6)
+
+
+def test_the_command_line_renders_an_xml_scene_with_D(tmp_path, capsys):
+    out = tmp_path / "room.exr"
+    assert main(["render", ROOM, "--spp", "2", "-D", "res=12", "--out", str(out), "--no-progress"]) == 0
+    import OpenEXR
+
+    with OpenEXR.File(str(out)) as f:
+        rgb = f.parts[0].channels["RGB"].pixels
+    assert rgb.shape[:2] == (12, 12) and np.isfinite(rgb).all() and rgb.mean() > 0.01
+
+
+def _write(tmp_path, body: str, name: str = "s.xml") -> str:
+    p = tmp_path / name
+    p.write_text('<?xml version="1.0"?>\n<scene version="3.0.0">\n' + body + "\n</scene>\n")
+    return str(p)
+
+
+CAM = '<sensor type="perspective"><film type="hdrfilm"><integer name="width" value="8"/></film></sensor>'
+
+
+@pytest.mark.parametrize("body,match", [
+    ('<shape type="teapot"/>', r"line 4: shape_1.type: unknown plugin 'teapot'"),
+    ('<shape type="sphere">\n<float name="radius" value="$r"/>\n</shape>', r"line 5: \$r is not defined"),
+    ('<shape type="sphere" id="a"/>\n<shape type="sphere" id="a"/>', r"line 5: id 'a' is used twice"),
+    ('<shape type="sphere">\n<float name="radius" value="big"/>\n</shape>', r"line 5: value: expected numbers"),
+    ('<include filename="missing.xml"/>', r"line 4: <include> file not found"),
+    ('<shape type="sphere">\n<rgb value="1"/>\n</shape>', r"line 5: <rgb> needs the attribute 'name'"),
+    ('<shape type="sphere">\n<bsdf type="diffuse">\n<spectrum name="reflectance" value="400:0.1, 700:0.9"/>\n'
+     '</bsdf>\n</shape>', r"line 6: <spectrum> with wavelength:value pairs is not supported"),
+    ('<shape type="sphere">\n<transform name="to_world"><shear value="1"/></transform>\n</shape>',
+     r"line 5: unknown transform step <shear>"),
+    ('<shape type="sphere">\n<bsdf type="diffuse">\n<float name="roughness" value="1"/>\n</bsdf>\n</shape>',
+     r"line 6: .*roughness"),
+    ('<shape type="sphere"', r"cannot parse XML"),
+    ('<float name="x" value="1"/>', r"line 4: <float> directly in <scene>"),
+])
+def test_bad_files_fail_in_one_line_with_the_line_number(tmp_path, body, match):
+    path = _write(tmp_path, CAM + "\n" + body)
+    with pytest.raises(ConfigError, match=match) as e:
+        load_scene_file(path)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith(path)
+
+
+def test_an_include_cycle_stops_with_a_message(tmp_path):
+    _write(tmp_path, '<include filename="b.xml"/>', "a.xml")
+    _write(tmp_path, '<include filename="a.xml"/>', "b.xml")
+    with pytest.raises(ConfigError, match="includes nested deeper than"):
+        load_scene_file(str(tmp_path / "a.xml"))
+
+
+def test_errors_in_an_included_file_name_that_file(tmp_path):
+    _write(tmp_path, '<shape type="sphere">\n<float name="radius" value="-1"/>\n</shape>', "part.xml")
+    main_xml = _write(tmp_path, CAM + '\n<include filename="part.xml"/>', "main.xml")
+    with pytest.raises(ConfigError) as e:
+        load_scene_file(main_xml)
+    assert str(e.value).startswith(str(tmp_path / "part.xml") + ": line 4: shape_1.radius:")
