@@ -38,7 +38,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("configs", nargs="*", default=DEFAULT)
     ap.add_argument("--width", type=int, default=None, help="film width (height scaled); default: the config's")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5, help="runs of each timing (the best is kept)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a run-config key, e.g. tone.candidates=8")
     args = ap.parse_args(argv)
@@ -48,12 +48,12 @@ def main(argv=None):
         over = dict(kv.split("=", 1) for kv in args.set)
         run = resolve_run(path, RenderOptions(width=args.width, progress=False, overrides=over or None), "render")
         sc = run.scene
-        t0 = time.perf_counter()
-        anchors = build_anchors(sc, run.tracer, run.cfg.tone)
-        t_pre = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        anchors = build_anchors(sc, run.tracer, run.cfg.tone)  # second run: no compilation in the figure
-        t_pre = min(t_pre, time.perf_counter() - t0)
+        anchors = build_anchors(sc, run.tracer, run.cfg.tone)  # compiles the kernels
+        t_pre = np.inf
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            anchors = build_anchors(sc, run.tracer, run.cfg.tone)
+            t_pre = min(t_pre, time.perf_counter() - t0)
         plain = PathTracer(sc, run.tracer)
         plain.warm_up()
         t_plain = np.inf
