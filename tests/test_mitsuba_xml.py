@@ -147,7 +147,11 @@ CAM = '<sensor type="perspective"><film type="hdrfilm"><integer name="width" val
 
 
 @pytest.mark.parametrize("body,match", [
-    ('<shape type="teapot"/>', r"line 4: shape_1.type: unknown plugin 'teapot'"),
+    ('<shape type="teapot"/>', r"line 4: unsupported shape plugin 'teapot' \(allowed: rectangle, cube, disk, sphere"),
+    ('<shape type="diffuse"/>', r"line 4: unsupported shape plugin 'diffuse'"),
+    ('<shape type="sphere">\n<bsdf type="diffuse">\n<texture type="bitmap" name="reflectance"/>\n</bsdf>\n</shape>',
+     r"line 6: unsupported texture plugin 'bitmap' \(allowed: none: this renderer has no <texture> plugins\)"),
+    ('<shape type="sphere">\n<float name="radius" value="-1"/>\n</shape>', r"line 5: shape_1.radius: must be > 0"),
     ('<shape type="sphere">\n<float name="radius" value="$r"/>\n</shape>', r"line 5: \$r is not defined"),
     ('<shape type="sphere" id="a"/>\n<shape type="sphere" id="a"/>', r"line 5: id 'a' is used twice"),
     ('<shape type="sphere">\n<float name="radius" value="big"/>\n</shape>', r"line 5: value: expected numbers"),

@@ -174,6 +174,10 @@ class _Reader:
 
     def plugin(self, node: _Node, key: str) -> dict:
         out: dict = {"type": self.attr(node, "type")}
+        allowed = _plugins_of(node.tag)
+        if out["type"] not in allowed:
+            names = ", ".join(allowed) if allowed else f"none: this renderer has no <{node.tag}> plugins"
+            self.fail(node, f"unsupported {node.tag} plugin {out['type']!r} (allowed: {names})")
         self.lines[key] = (node.file, node.line)
         counters: dict[str, int] = {}
         for c in node.children:
@@ -278,6 +282,16 @@ class _Reader:
                 self.fail(s, f"unknown transform step <{s.tag}> (allowed: {', '.join(TRANSFORM_STEPS)})")
         # Our step lists compose like Mitsuba's Python chain: the last step acts first.
         return steps[::-1] if steps else [{"matrix": np.eye(4).tolist()}]
+
+
+def _plugins_of(tag: str) -> tuple[str, ...]:
+    """The plugin types the scene loader supports under an XML element ``tag``."""
+    from ..bsdfs import BSDF_PLUGINS
+    from . import loader as L
+
+    return {"shape": L.SHAPE_PLUGINS, "bsdf": tuple(BSDF_PLUGINS) + ("twosided",), "emitter": L.EMITTER_PLUGINS,
+            "sensor": L.SENSOR_PLUGINS, "integrator": L.INTEGRATOR_PLUGINS, "sampler": L.SAMPLER_PLUGINS,
+            "film": L.FILM_PLUGINS, "rfilter": L.RFILTER_PLUGINS}.get(tag, ())
 
 
 def _default_up(d: np.ndarray) -> list[float]:
