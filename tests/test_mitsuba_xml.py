@@ -15,7 +15,8 @@ from nlnrc_style.scene.mitsuba_xml import read_xml_scene
 from training.cli import main
 
 HERE = os.path.join(os.path.dirname(__file__), "data", "xml")
-ROOM, GLASS = os.path.join(HERE, "room.xml"), os.path.join(HERE, "glass.xml")
+ROOM = os.path.join(os.path.dirname(__file__), "..", "configs", "xml", "room.xml")
+GLASS = os.path.join(HERE, "glass.xml")
 
 
 @pytest.fixture(scope="module")
@@ -187,3 +188,18 @@ def test_errors_in_an_included_file_name_that_file(tmp_path):
     with pytest.raises(ConfigError) as e:
         load_scene_file(main_xml)
     assert str(e.value).startswith(str(tmp_path / "part.xml") + ": line 4: shape_1.radius:")
+
+
+def test_a_run_config_over_an_xml_scene_takes_D_and_scene_set(tmp_path):
+    import OpenEXR
+
+    def mean(*extra):
+        out = tmp_path / f"r{len(extra)}.exr"
+        assert main(["render", "configs/xml-room-halftone.yaml", "--spp", "2", "--width", "16", "--height", "16",
+                     "--out", str(out), "--no-progress", *extra]) == 0
+        with OpenEXR.File(str(out)) as f:
+            return float(np.mean(f.parts[0].channels["RGB"].pixels))
+
+    base = mean()
+    assert mean("-D", "wall=0.05") < 0.9 * base  # the $wall parameter of the XML (the floor)
+    assert mean("--set", "scene.lamp.emitter_1.radiance=1") < 0.3 * base  # a key of the XML's dict
