@@ -48,11 +48,12 @@ def main(argv=None):
         over = dict(kv.split("=", 1) for kv in args.set)
         run = resolve_run(path, RenderOptions(width=args.width, progress=False, overrides=over or None), "render")
         sc = run.scene
-        anchors = build_anchors(sc, run.tracer, run.cfg.tone)  # compiles the kernels
+        keep = run.styleset.lifted_shapes()  # as the renderer calls it: anchors on tone-styled shapes only
+        anchors = build_anchors(sc, run.tracer, run.cfg.tone, keep=keep)  # compiles the kernels
         t_pre = np.inf
         for _ in range(args.repeat):
             t0 = time.perf_counter()
-            anchors = build_anchors(sc, run.tracer, run.cfg.tone)
+            anchors = build_anchors(sc, run.tracer, run.cfg.tone, keep=keep)
             t_pre = min(t_pre, time.perf_counter() - t0)
         plain = PathTracer(sc, run.tracer)
         plain.warm_up()

@@ -85,3 +85,41 @@ def test_bad_tone_settings_fail_in_one_line(key, value, msg):
         run_of("tone-halftone-mirror-glass.yaml", **{key: value})
     text = str(e.value)
     assert msg in text and "\n" not in text.strip()
+
+
+def test_the_prepass_keeps_only_anchors_of_tone_styled_shapes_and_lifts_them_the_same():
+    from nlnrc_style.tone.anchors import build_anchors
+    from nlnrc_style.tone.lift import Lifter
+
+    run = run_of("tone-halftone-mirror-glass.yaml")
+    sc = run.scene
+    keep = run.styleset.lifted_shapes()
+    names = [s.name for s in sc.shapes]
+    assert sorted(n for n, k in zip(names, keep, strict=True) if k) == ["ball", "box"]
+    full = build_anchors(sc, run.tracer, run.cfg.tone)
+    part = build_anchors(sc, run.tracer, run.cfg.tone, keep=keep)
+    # the same prefix tree; only the anchors whose node ends on another shape are gone
+    np.testing.assert_array_equal(full.child, part.child)
+    last = np.full(full.n_nodes, -1)
+    for n in range(full.n_nodes):
+        for sh in np.nonzero(full.child[n] >= 0)[0]:
+            last[full.child[n, sh]] = sh
+    want = np.where(keep[np.maximum(last, 0)] & (last >= 0), full.node_count, 0)
+    np.testing.assert_array_equal(part.node_count, want)
+    assert 0 < len(part) < 0.7 * len(full)
+    # vertices on the kept shapes lift to the same coordinates with either cache
+    m = full.node_count > 0
+    rows = np.nonzero(np.repeat(m & keep[np.maximum(last, 0)] & (full.node_depth >= 1), full.node_count))[0][::10]
+    node = np.repeat(np.arange(full.n_nodes), full.node_count)[rows]
+    x, xp = full.pos[rows] + 1e-3, full.prev[rows]
+    wo = (xp - x) / np.linalg.norm(xp - x, axis=1, keepdims=True)
+    tone = np.c_[node, np.zeros(len(rows), np.int64)]
+    got = [Lifter(sc, a, run.cfg.tone).lift(x, wo, xp, wo, tone, full.s[rows], 1) for a in (full, part)]
+    assert len(rows) > 20
+    np.testing.assert_array_equal(got[0][0], got[1][0])
+    np.testing.assert_array_equal(got[0][1], got[1][1])
+
+
+def test_any_shape_keeps_its_anchors_when_a_global_style_reads_lifted_s():
+    run = run_of("tone-halftone-mirror-glass.yaml", global_style="dots")
+    assert run.styleset.lifted_shapes() is None

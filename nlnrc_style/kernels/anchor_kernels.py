@@ -113,13 +113,14 @@ def rehash(tab_key, tab_val, new_key, new_val):
 
 
 @nb.njit(**JIT)
-def record_step(flag, tri, tri_shape, o, s, node, p, ro, rd, to, td, depth, n_shapes, more, tab_key, tab_val,
-                n_nodes, node_parent, node_shape, node_depth, rec_pos, rec_prev, rec_s, rec_node, nxt_o, nxt_d,
-                nxt_s, nxt_node):
-    """Compact one depth: the anchor records of the hit rows (rec_* (h, ...), h hits: position,
-    previous vertex ``o``, film position, prefix node) and, when ``more``, their continuation
-    rays (nxt_* (<= 2 h, ...)). Prefix nodes are found or added in the hash table (capacity at
-    least twice the nodes after this step). Returns (hits, continuation rays)."""
+def record_step(flag, tri, tri_shape, o, s, node, p, ro, rd, to, td, depth, n_shapes, more, keep, tab_key,
+                tab_val, n_nodes, node_parent, node_shape, node_depth, rec_pos, rec_prev, rec_s, rec_node, nxt_o,
+                nxt_d, nxt_s, nxt_node):
+    """Compact one depth: the anchor records of the hit rows on shapes with ``keep`` (S,) bool
+    (rec_* (<= h, ...), h hits: position, previous vertex ``o``, film position, prefix node) and,
+    when ``more``, the continuation rays of every hit (nxt_* (<= 2 h, ...)). Prefix nodes are
+    found or added in the hash table (capacity at least twice the nodes after this step).
+    Returns (anchors recorded, continuation rays)."""
     nh = 0
     nn = 0
     for i in range(len(flag)):
@@ -128,12 +129,13 @@ def record_step(flag, tri, tri_shape, o, s, node, p, ro, rd, to, td, depth, n_sh
         sh = tri_shape[tri[i]]
         c = _child(tab_key, tab_val, node[i] * n_shapes + sh, n_nodes, node_parent, node_shape, node_depth, node[i],
                    sh, depth)
-        for a in range(3):
-            rec_pos[nh, a] = p[i, a]
-            rec_prev[nh, a] = o[i, a]
-        rec_s[nh, 0], rec_s[nh, 1] = s[i, 0], s[i, 1]
-        rec_node[nh] = c
-        nh += 1
+        if keep[sh]:
+            for a in range(3):
+                rec_pos[nh, a] = p[i, a]
+                rec_prev[nh, a] = o[i, a]
+            rec_s[nh, 0], rec_s[nh, 1] = s[i, 0], s[i, 1]
+            rec_node[nh] = c
+            nh += 1
         if not more:
             continue
         for a in range(3):

@@ -194,12 +194,32 @@ class StyleSet:
             # The anchor cache behind theta's lifted_s: the style set's own (no style binds it).
             from ..tone.anchors import build_anchors
 
-            cfg, key = self.tone, self._anchor_key()
-            out[key] = (Prepass(key, lambda sc, tr, seed: build_anchors(sc, tr, cfg, seed)), [])
+            cfg, key, keep = self.tone, self._anchor_key(), self.lifted_shapes()
+            out[key] = (Prepass(key, lambda sc, tr, seed: build_anchors(sc, tr, cfg, seed, keep=keep)), [])
         return out
 
     def _anchor_key(self):
-        return ("tone-anchors", self.tone)
+        keep = self.lifted_shapes()
+        return ("tone-anchors", self.tone, None if keep is None else tuple(np.nonzero(keep)[0].tolist()))
+
+    def lifted_shapes(self) -> np.ndarray | None:
+        """Shapes (S,) bool whose vertices a style reading ``lifted_s`` may style (the anchor
+        prepass keeps only their anchors: no other vertex's coordinate is read), or None when
+        any shape may be (a global style, a vertex test or a style switched to by path state
+        reads it)."""
+        reads = np.array([("lifted_s" in s.required_fields()) for s in self.styles] + [False])  # [-1]: unstyled
+        if self.global_style >= 0 and reads[self.global_style]:
+            return None
+        if any(reads[k] for k, _, _ in self.tests):
+            return None
+        switched = np.concatenate([self.mat_switch[self.mat_act == ACT_SWITCH],
+                                   self.shape_switch[self.shape_act == ACT_SWITCH]])
+        if switched.size and reads[switched].any():
+            return None
+        mats = np.array([sh.material for sh in self.scene.shapes], np.int64)
+        sid = np.where(self.mat_style[mats] >= 0, self.mat_style[mats], self.global_style) if len(mats) else mats
+        sid = np.where(self.shape_style != NO_OVERRIDE, self.shape_style, sid)
+        return reads[np.where(sid >= 0, sid, -1)]
 
     def bind_prepass(self, results: dict[Hashable, Any]) -> None:
         """Hand each style with a prepass its result (``results`` by prepass key); the style reads

@@ -81,9 +81,11 @@ def film_positions(width: int, height: int, per_pixel: int) -> np.ndarray:
     return (base[:, None, :] + off[None, :, :]).reshape(-1, 2)
 
 
-def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0) -> AnchorCache:
+def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarray | None = None) -> AnchorCache:
     """Trace the projection paths of every pixel and build the prefix tree (``seed`` unused:
     the film positions are a fixed stratification, so every render of a run shares one cache).
+    ``keep`` (S,) bool: store only the anchors on these shapes (None: all); the paths still go
+    through every shape, so the prefix tree is the same.
 
     Per depth: the tracer's closest hits, then two compiled stages (kernels.anchor_kernels):
     the geometry of the hits (parallel) and their compaction into anchor records and
@@ -102,6 +104,9 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0) -> AnchorCache:
     mat_eta = np.ascontiguousarray(sc.mat_prm[:, 0], dtype=np.float64) if len(sc.mat_code) else np.ones(1)
     if not len(transmissive):
         transmissive = np.zeros(1, bool)
+    keep_shape = np.ones(n_shapes, bool) if keep is None else np.ascontiguousarray(keep, bool)
+    if len(keep_shape) != n_shapes:
+        raise ValueError(f"keep has {len(keep_shape)} entries, the scene {n_shapes} shapes")
     tree = _PrefixTable(1024)
     recs = []
     rays = 0
@@ -123,9 +128,10 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0) -> AnchorCache:
         rec = (np.empty((nh, 3)), np.empty((nh, 3)), np.empty((nh, 2)), np.empty(nh, np.int64))
         nr = 2 * nh if more else 0
         nxt = (np.empty((nr, 3)), np.empty((nr, 3)), np.empty((nr, 2)), np.empty(nr, np.int64))
-        _, nn = AK.record_step(flag, hits.tri, sc.tri_shape, o, s, node, p, ro, rd, to, td, depth, n_shapes, more,
-                               tree.key, tree.val, tree.count, tree.parent, tree.shape, tree.depth, *rec, *nxt)
-        recs.append(rec + (np.full(nh, depth, np.int64),))
+        nk, nn = AK.record_step(flag, hits.tri, sc.tri_shape, o, s, node, p, ro, rd, to, td, depth, n_shapes, more,
+                                keep_shape, tree.key, tree.val, tree.count, tree.parent, tree.shape, tree.depth,
+                                *rec, *nxt)
+        recs.append(tuple(a[:nk] for a in rec) + (np.full(nk, depth, np.int64),))
         o, d, s, node = (a[:nn] for a in nxt)
         tmax = None
     n_nodes = int(tree.count[0])
