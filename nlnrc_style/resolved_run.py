@@ -49,6 +49,8 @@ class RenderOptions:
     mode: str | None = None
     #: ``-D name=value`` of a Mitsuba XML scene (its ``$name`` parameters).
     defines: dict | None = None
+    #: Read a Mitsuba XML scene permissively (unsupported plugins replaced, with warnings).
+    permissive: bool = False
 
 
 @dataclass(eq=False)
@@ -230,7 +232,7 @@ def resolve_run(config: str, opts: RenderOptions, command: str = "render") -> Re
     config, which a plain render refuses. The tracer is built on first use (:attr:`ResolvedRun.tracer`)."""
     t0 = time.perf_counter()
     path = resolve_config_path(config)
-    raw = read_config_file(path, opts.defines)
+    raw = read_config_file(path, opts.defines, opts.permissive)
     warnings: list[str] = []  # --set values that lose to a higher precedence (see apply_cli_overrides)
     if not is_run_config(raw):
         sections = run_sections()
@@ -256,7 +258,7 @@ def resolve_run(config: str, opts: RenderOptions, command: str = "render") -> Re
         (scene_over if k.startswith("scene.") and not isinstance(raw.get("scene"), dict) else run_over)[k] = v
     apply_overrides(raw, run_over, path, create=True)
     cfg = parse_run_config(raw, path)
-    sd, scene_src, base_dir = resolve_scene_ref(cfg, path, opts.defines)
+    sd, scene_src, base_dir = resolve_scene_ref(cfg, path, opts.defines, opts.permissive)
     r = cfg.render
     # render.spp/width/height are config values: --set on the scene beats them, flags beat both.
     sopts = RenderOptions(spp=opts.spp, width=opts.width, height=opts.height,

@@ -131,12 +131,13 @@ def parse_run_config(d: dict, source: str = "<dict>") -> RunConfig:
         raise ConfigError(str(e), source=source) from None
 
 
-def resolve_scene_ref(cfg: RunConfig, config_path: str, defines: dict | None = None) -> tuple[dict, str, str]:
-    """The scene dict, its source name and base directory for relative mesh paths (``defines``:
-    ``-D`` parameters of a Mitsuba XML scene)."""
+def resolve_scene_ref(cfg: RunConfig, config_path: str, defines: dict | None = None,
+                      permissive: bool = False) -> tuple[dict, str, str]:
+    """The scene dict, its source name and base directory for relative mesh paths (``defines``,
+    ``permissive``: how a Mitsuba XML scene is read)."""
 
     if isinstance(cfg.scene, dict):
         return cfg.scene, config_path, os.path.dirname(os.path.abspath(config_path))
     cand = os.path.join(os.path.dirname(os.path.abspath(config_path)), cfg.scene)
     path = cand if os.path.isfile(cand) else resolve_config_path(cfg.scene)
-    return read_config_file(path, defines), path, os.path.dirname(os.path.abspath(path))
+    return read_config_file(path, defines, permissive), path, os.path.dirname(os.path.abspath(path))

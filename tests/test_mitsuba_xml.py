@@ -203,3 +203,72 @@ def test_a_run_config_over_an_xml_scene_takes_D_and_scene_set(tmp_path):
     base = mean()
     assert mean("-D", "wall=0.05") < 0.9 * base  # the $wall parameter of the XML (the floor)
     assert mean("--set", "scene.lamp.emitter_1.radiance=1") < 0.3 * base  # a key of the XML's dict
+
+
+ARTIST = """<?xml version="1.0"?>
+<scene version="3.0.0">
+    <integrator type="volpath"><integer name="max_depth" value="4"/></integrator>
+    <sensor type="perspective">
+        <float name="fov" value="40"/>
+        <transform name="to_world"><lookat origin="0, 1, 4" target="0, 0.5, 0" up="0, 1, 0"/></transform>
+        <film type="hdrfilm"><integer name="width" value="16"/><integer name="height" value="12"/></film>
+    </sensor>
+    <emitter type="envmap"><string name="filename" value="sky.exr"/><float name="scale" value="2"/></emitter>
+    <emitter type="spot">
+        <transform name="to_world"><lookat origin="0, 3, 0" target="0, 0, 0" up="0, 0, 1"/></transform>
+        <rgb name="intensity" value="10"/><float name="cutoff_angle" value="30"/>
+    </emitter>
+    <emitter type="directional"><vector name="direction" value="0, -1, 0"/></emitter>
+    <shape type="sphere" id="ball">
+        <bsdf type="principled">
+            <texture type="bitmap" name="base_color"><string name="filename" value="paint.png"/></texture>
+            <float name="roughness" value="0.4"/><float name="metallic" value="0.3"/>
+        </bsdf>
+    </shape>
+    <shape type="rectangle" id="floor">
+        <transform name="to_world"><rotate x="1" angle="-90"/><scale value="3"/></transform>
+        <bsdf type="mask">
+            <float name="opacity" value="0.5"/>
+            <bsdf type="diffuse">
+                <texture type="checkerboard" name="reflectance">
+                    <rgb name="color0" value="0.8"/><rgb name="color1" value="0.2"/>
+                </texture>
+                <float name="sheen" value="1"/>
+            </bsdf>
+        </bsdf>
+    </shape>
+    <shape type="disk" id="pane"><bsdf type="thindielectric"><float name="int_ior" value="1.5"/></bsdf></shape>
+</scene>
+"""
+
+
+def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
+    import OpenEXR
+    from PIL import Image
+
+    Image.fromarray(np.full((4, 4, 3), [255, 128, 0], np.uint8)).save(tmp_path / "paint.png")
+    sky = np.ascontiguousarray(np.broadcast_to(np.array([0.25, 0.5, 1.0], np.float32), (2, 4, 3)))
+    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, {"RGB": sky}) as f:
+        f.write(str(tmp_path / "sky.exr"))
+    path = tmp_path / "artist.xml"
+    path.write_text(ARTIST)
+    with pytest.raises(ConfigError, match=r"line 3: unsupported integrator plugin 'volpath' \(allowed: path\)"):
+        load_scene_file(str(path))
+    sc = load_scene_file(str(path), permissive=True)
+    w = "\n".join(sc.warnings)
+    for what in ("integrator 'volpath' replaced by 'path'", "envmap' replaced by a constant emitter",
+                 "'spot' replaced by a point light", "directional' dropped", "texture 'bitmap' replaced by its mean",
+                 "principled' replaced by roughplastic", "bsdf 'mask' replaced by its nested BSDF",
+                 "texture 'checkerboard' replaced by its mean colour (0.5, 0.5, 0.5)",
+                 "floor.bsdf_1.sheen: dropped", "thindielectric' replaced by dielectric"):
+        assert what in w, what
+    assert all(": line " in x for x in sc.warnings if "dropped" in x or "replaced" in x)
+    # the stand-ins' values: sky mean x scale, the texture's sRGB-decoded mean, the point light's place
+    np.testing.assert_allclose(sc.env.radiance, [0.5, 1.0, 2.0], rtol=1e-6)
+    ball = sc.materials.names.index("ball.bsdf_1")
+    kind = sc.materials.kinds[sc.materials.mat_kind[ball]]
+    assert kind.name == "roughplastic"
+    np.testing.assert_allclose(kind.albedo_table[sc.materials.mat_row[ball]][[0, 2]], [1.0, 0.0], atol=1e-6)
+    point = next(e for e in sc.emitters if type(e).__name__ == "PointEmitter")
+    np.testing.assert_allclose(point.position, [0, 3, 0], atol=1e-9)
+    assert sc.integrator.max_depth == 4

@@ -68,6 +68,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     r.add_argument("-D", action="append", default=[], dest="define", metavar="NAME=VALUE",
                    help="a $NAME parameter of a Mitsuba XML scene (wins over its <default>)")
+    r.add_argument("--permissive", action="store_true",
+                   help="a Mitsuba XML scene: replace unsupported plugins by the nearest supported one and drop "
+                        "unknown parameters, each listed in the report's warnings")
     r.add_argument("--threads", type=int, default=None, help="tracing threads (default 2)")
     r.add_argument("--no-progress", action="store_true")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
@@ -78,6 +81,8 @@ def _parser() -> argparse.ArgumentParser:
         c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
         c.add_argument("-D", action="append", default=[], dest="define", metavar="NAME=VALUE",
                        help="a $NAME parameter of a Mitsuba XML scene (wins over its <default>)")
+        c.add_argument("--permissive", action="store_true",
+                       help="a Mitsuba XML scene: replace what cannot be loaded, with warnings")
         c.add_argument("--width", type=int, default=None)
         c.add_argument("--height", type=int, default=None)
         c.add_argument("--out", default=None, help="run directory (default runs/<config>/<timestamp>)")
@@ -93,7 +98,7 @@ def _render(args) -> int:
 
     opts = RenderOptions(spp=args.spp, seed=args.seed, width=args.width, height=args.height, out=args.out,
                          overrides=_parse_set(args.set), threads=args.threads, progress=not args.no_progress,
-                         mode=args.mode, defines=_parse_defines(args.define))
+                         mode=args.mode, defines=_parse_defines(args.define), permissive=args.permissive)
     if args.mode == "cached" and args.checkpoint is None:
         raise ConfigError("--mode cached needs --checkpoint CKPT (from nlnrc-style train)", "--checkpoint")
     if args.mode != "cached" and args.checkpoint is not None:
@@ -171,7 +176,8 @@ def _train(args) -> int:
     if args.resume and not args.out:
         raise ConfigError("needs --out RUN_DIR, the run to continue", "--resume")
     s = open_session(args.config, RenderOptions(width=args.width, height=args.height, overrides=_parse_set(args.set),
-                                                defines=_parse_defines(args.define)), "train")
+                                                defines=_parse_defines(args.define), permissive=args.permissive),
+                     "train")
     tr = Trainer(s, None)  # before the run folder is made: a bad setting found here leaves no folder
     _check_run_dir(args.config, args.out)
     if args.resume:
@@ -247,7 +253,8 @@ def _compare(args) -> int:
     from .session import open_session
 
     s = open_session(args.config, RenderOptions(width=args.width, height=args.height, overrides=_parse_set(args.set),
-                                                defines=_parse_defines(args.define)), "compare")
+                                                defines=_parse_defines(args.define), permissive=args.permissive),
+                     "compare")
     _check_run_dir(args.config, args.out)
     s.run.run_prepass()  # before the run folder is made: a failing prepass leaves none
     run_dir = _run_dir(args.config, args.out)

@@ -22,7 +22,7 @@ from ..errors import ConfigError
 from . import shapes as shp
 from .camera import Camera
 from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
-from .mitsuba_xml import locate, read_xml_scene
+from .mitsuba_xml import line_of, locate, read_xml_scene, warnings_of
 from .model import FRAME_DISK, FRAME_MESH, FRAME_SPHERE, IntegratorSettings, MaterialTable, Scene, ShapeInfo
 from .params import REQUIRED, ParamSpec, parse_params, parse_rgb, parse_vec3
 from .transforms import parse_transform, transform_points
@@ -94,14 +94,15 @@ def _unique_json_object(pairs):
     return out
 
 
-def read_config_file(path: str, defines: dict[str, str] | None = None) -> dict:
+def read_config_file(path: str, defines: dict[str, str] | None = None, permissive: bool = False) -> dict:
     """Read a YAML or JSON file into a dict; errors name the file. A key given twice in one
     mapping is an error (with its line numbers), not silently the last one. A ``.xml`` file is
-    a Mitsuba 3 scene (:mod:`.mitsuba_xml`; ``defines`` are its ``-D name=value``)."""
+    a Mitsuba 3 scene (:mod:`.mitsuba_xml`; ``defines`` are its ``-D name=value``, ``permissive``
+    replaces what it cannot load, with warnings)."""
     if not os.path.isfile(path):
         raise ConfigError("file not found", source=path)
     if path.lower().endswith(".xml"):
-        return read_xml_scene(path, defines)
+        return read_xml_scene(path, defines, permissive)
     try:
         with open(path, encoding="utf-8") as f:
             text = f.read()
@@ -579,18 +580,45 @@ def load_scene_dict(d: dict, source: str = "<dict>", base_dir: str = ".") -> Sce
     """Build a :class:`Scene` from a Mitsuba-style scene dict (not modified). Nested objects
     (film, sampler, rfilter, a shape's BSDF and emitter, twosided's BSDF) may have any key."""
     d = _plain(d)
-    try:
-        scene = _Builder(d, base_dir).build(source)
-    except ConfigError as e:
-        raise locate(e.with_source(source)) from None
+    permissive = warnings_of(source)
+    notes = list(permissive or ())
+    while True:
+        try:
+            scene = _Builder(d, base_dir).build(source)
+            break
+        except ConfigError as e:
+            # A Mitsuba XML scene read permissively: drop a parameter the loader does not know and retry.
+            if permissive is not None and e.problem.startswith("unknown parameter") and _drop_key(d, e.key):
+                where = line_of(source, e.key)
+                notes.append(f"{os.path.basename(where[0])}: line {where[1]}: {e.key}: dropped ({e.problem})"
+                             if where else f"{e.key}: dropped ({e.problem})")
+                continue
+            raise locate(e.with_source(source)) from None
+    scene.warnings[:0] = notes
     return _finish(scene)
 
 
+def _drop_key(d: dict, key: str | None) -> bool:
+    """Delete dotted ``key`` from ``d`` if it names an entry; True if one was deleted."""
+    if not key:
+        return False
+    parts = key.split(".")
+    node = d
+    for p in parts[:-1]:
+        if not isinstance(node, dict) or p not in node:
+            return False
+        node = node[p]
+    if isinstance(node, dict) and parts[-1] in node and parts[-1] != "type":
+        del node[parts[-1]]
+        return True
+    return False
+
+
 def load_scene_file(path: str, overrides: dict[str, Any] | None = None,
-                    defines: dict[str, str] | None = None) -> Scene:
+                    defines: dict[str, str] | None = None, permissive: bool = False) -> Scene:
     """Load a YAML / JSON / Mitsuba XML scene file, applying dotted ``overrides`` (``--set``)
-    first (``defines``: the XML file's ``-D name=value``)."""
-    d = apply_overrides(read_config_file(path, defines), overrides, path)
+    first (``defines``, ``permissive``: for an XML file, see :func:`read_config_file`)."""
+    d = apply_overrides(read_config_file(path, defines, permissive), overrides, path)
     return load_scene_dict(d, source=path, base_dir=os.path.dirname(os.path.abspath(path)))
 
 

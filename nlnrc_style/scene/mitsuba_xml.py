@@ -15,6 +15,7 @@ back to the file and line of the element.
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
 import re
@@ -33,6 +34,8 @@ MAX_INCLUDE_DEPTH = 16
 
 #: Where each dotted key of the dicts read came from: source path -> {key: (file, line)}.
 _LINES: dict[str, dict[str, tuple[str, int]]] = {}
+#: Warnings of the scenes read with ``permissive`` (source path -> list; None: strict).
+_PERMISSIVE: dict[str, list[str] | None] = {}
 
 
 @dataclass
@@ -70,11 +73,17 @@ def _parse(path: str) -> _Node:
 
 
 class _Reader:
-    def __init__(self, source: str, defines: dict[str, str]):
+    def __init__(self, source: str, defines: dict[str, str], permissive: bool = False):
         self.source = source
         self.defines = dict(defines)
         self.defaults: dict[str, str] = {}
         self.lines: dict[str, tuple[str, int]] = {}
+        self.permissive = permissive
+        #: What permissive reading replaced or dropped, one line each (the report's warnings).
+        self.warnings: list[str] = []
+
+    def warn(self, node: _Node, what: str) -> None:
+        self.warnings.append(f"{os.path.basename(node.file)}: line {node.line}: {what}")
 
     def fail(self, node: _Node, problem: str):
         raise ConfigError(f"line {node.line}: {problem}", source=node.file)
@@ -157,7 +166,9 @@ class _Reader:
                 key = self.subst(c, key) if key is not None else self._auto(c.tag, counters, d)
                 if key in d:
                     self.fail(c, f"id {key!r} is used twice")
-                d[key] = self.plugin(c, key)
+                v = self.plugin(c, key)
+                if v is not None:
+                    d[key] = v
             elif c.tag in PROPERTY_TAGS:
                 self.fail(c, f"<{c.tag}> directly in <scene>: properties belong to a plugin")
             else:
@@ -172,10 +183,14 @@ class _Reader:
             if key not in d:
                 return key
 
-    def plugin(self, node: _Node, key: str) -> dict:
+    def plugin(self, node: _Node, key: str):
+        """The dict of plugin element ``node`` (permissive: what replaces an unsupported one, a
+        property value for a texture, or None to drop it)."""
         out: dict = {"type": self.attr(node, "type")}
         allowed = _plugins_of(node.tag)
         if out["type"] not in allowed:
+            if self.permissive:
+                return self.substitute(node, key, out["type"], allowed)
             names = ", ".join(allowed) if allowed else f"none: this renderer has no <{node.tag}> plugins"
             self.fail(node, f"unsupported {node.tag} plugin {out['type']!r} (allowed: {names})")
         self.lines[key] = (node.file, node.line)
@@ -191,7 +206,9 @@ class _Reader:
                     out[k] = {"type": "ref", "id": self.attr(c, "id")}
                     self.lines[f"{key}.{k}"] = (c.file, c.line)
                 else:
-                    out[k] = self.plugin(c, f"{key}.{k}")
+                    v = self.plugin(c, f"{key}.{k}")
+                    if v is not None:
+                        out[k] = v
                 continue
             if c.tag not in PROPERTY_TAGS:
                 self.fail(c, f"unknown element <{c.tag}> in <{node.tag}> (allowed: {', '.join(PROPERTY_TAGS)}, "
@@ -203,6 +220,106 @@ class _Reader:
             out[name] = self.prop(c)
             self.lines[f"{key}.{name}"] = (c.file, c.line)
         return out
+
+    # ---- permissive reading ------------------------------------------------------------------------
+    def substitute(self, node: _Node, key: str, t: str, allowed: tuple[str, ...]):
+        """The nearest supported stand-in for an unsupported plugin, with a warning."""
+        kids = [c for c in node.children if c.tag == "bsdf"]
+        if node.tag == "texture":
+            return self.texture_mean(node, t)
+        if node.tag == "bsdf" and t in ("mask", "bumpmap", "normalmap", "blendbsdf") and kids:
+            self.warn(node, f"bsdf {t!r} replaced by its {'first ' if t == 'blendbsdf' else ''}nested BSDF")
+            return self.plugin(kids[0], key)
+        if node.tag == "bsdf" and t in ("principled", "principledthin"):
+            base = self._value_of(node, "base_color", 0.5)
+            rough = float(np.mean(self._value_of(node, "roughness", 0.5)))
+            self.warn(node, f"bsdf {t!r} replaced by roughplastic (diffuse_reflectance = base_color, "
+                            f"alpha = roughness^2); metallic, sheen, clearcoat and transmission are dropped")
+            return {"type": "roughplastic", "diffuse_reflectance": base, "alpha": max(rough * rough, 1e-3),
+                    "distribution": "ggx"}
+        if node.tag == "bsdf" and t == "thindielectric":
+            self.warn(node, "bsdf 'thindielectric' replaced by dielectric (a solid interface, not a thin sheet)")
+            return self._with_type(node, key, "dielectric", keep=("int_ior", "ext_ior"))
+        if node.tag == "emitter" and t == "envmap":
+            v = self._image_mean(node, self._string_of(node, "filename"), raw=True) * \
+                float(np.mean(self._value_of(node, "scale", 1.0)))
+            self.warn(node, f"emitter 'envmap' replaced by a constant emitter of its mean radiance {_fmt3(v)}")
+            return {"type": "constant", "radiance": v.tolist()}
+        if node.tag == "emitter" and t == "spot":
+            self.warn(node, "emitter 'spot' replaced by a point light (cutoff_angle and beam_width dropped)")
+            return self._with_type(node, key, "point", keep=("intensity", "to_world", "position"))
+        if node.tag in ("integrator", "sampler", "rfilter", "film") or (node.tag == "bsdf" and allowed):
+            default = {"integrator": "path", "sampler": "independent", "rfilter": "box", "film": "hdrfilm",
+                       "bsdf": "diffuse"}[node.tag]
+            close = difflib.get_close_matches(t, allowed, n=1, cutoff=0.75)
+            new = close[0] if close else default
+            self.warn(node, f"{node.tag} {t!r} replaced by {new!r}")
+            return self._with_type(node, key, new)
+        self.warn(node, f"{node.tag} {t!r} dropped (no supported stand-in)")
+        return None
+
+    def _with_type(self, node: _Node, key: str, new: str, keep: tuple[str, ...] | None = None) -> dict:
+        """The plugin read as type ``new`` (only the properties in ``keep`` when given; the
+        loader drops any other it does not know, with a warning)."""
+        n = _Node(node.tag, {**node.attrs, "type": new}, node.line, node.file,
+                  [c for c in node.children if keep is None or c.attrs.get("name") in keep or c.tag == "transform"
+                   and "to_world" in keep])
+        return self.plugin(n, key)
+
+    def _prop_node(self, node: _Node, name: str) -> _Node | None:
+        return next((c for c in node.children if c.attrs.get("name") == name), None)
+
+    def _value_of(self, node: _Node, name: str, default):
+        c = self._prop_node(node, name)
+        if c is None:
+            return default
+        if c.tag == "texture":
+            return self.texture_mean(c, self.attr(c, "type"))
+        if c.tag in PROPERTY_TAGS and c.tag not in ("transform", "ref", "string"):
+            return self.prop(c)
+        return default
+
+    def _string_of(self, node: _Node, name: str) -> str | None:
+        c = self._prop_node(node, name)
+        return None if c is None else self.attr(c, "value")
+
+    def texture_mean(self, node: _Node, t: str) -> list[float]:
+        """The mean colour of a texture (its stand-in in permissive reading), with a warning."""
+        if t == "bitmap":
+            raw = str(self._value_of(node, "raw", False)).lower() == "true"
+            v = self._image_mean(node, self._string_of(node, "filename"), raw=raw).tolist()
+        elif t == "checkerboard":
+            c0 = np.broadcast_to(np.asarray(self._value_of(node, "color0", 0.4), float), (3,))
+            c1 = np.broadcast_to(np.asarray(self._value_of(node, "color1", 0.2), float), (3,))
+            v = ((c0 + c1) / 2).tolist()
+        else:
+            v = [0.5, 0.5, 0.5]
+        self.warn(node, f"texture {t!r} replaced by its mean colour {_fmt3(v)} (no textures yet)")
+        return v
+
+    def _image_mean(self, node: _Node, filename: str | None, raw: bool) -> np.ndarray:
+        """Mean linear RGB (3,) of an image file (EXR as stored; 8-bit images sRGB-decoded
+        unless ``raw``); 0.5 grey with a warning when it cannot be read."""
+        if filename is None:
+            self.warn(node, "no filename: mean colour 0.5 used")
+            return np.full(3, 0.5)
+        path = os.path.join(os.path.dirname(os.path.abspath(node.file)), filename)
+        try:
+            if path.lower().endswith(".exr"):
+                from ..outputs import read_exr_rgb
+
+                img = read_exr_rgb(path)
+            else:
+                from PIL import Image
+
+                with Image.open(path) as im:
+                    img = np.asarray(im.convert("RGB"), np.float64) / 255.0
+                if not raw:
+                    img = np.where(img <= 0.04045, img / 12.92, ((img + 0.055) / 1.055) ** 2.4)
+        except Exception as e:  # noqa: BLE001 (any unreadable image is the same warning)
+            self.warn(node, f"cannot read {filename!r} ({type(e).__name__}): mean colour 0.5 used")
+            return np.full(3, 0.5)
+        return np.asarray(img, np.float64).reshape(-1, img.shape[-1])[:, :3].mean(axis=0)
 
     def prop(self, c: _Node):
         t = c.tag
@@ -304,13 +421,22 @@ def _default_up(d: np.ndarray) -> list[float]:
     return [1.0 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]]
 
 
-def read_xml_scene(path: str, defines: dict[str, str] | None = None) -> dict:
+def read_xml_scene(path: str, defines: dict[str, str] | None = None, permissive: bool = False) -> dict:
     """The scene dict of Mitsuba 3 XML file ``path`` (``defines``: -D name=value, which win
-    over the file's <default>s). Errors name the file and line."""
-    r = _Reader(path, defines or {})
+    over the file's <default>s). Errors name the file and line. ``permissive``: unsupported
+    plugins are replaced by the nearest supported one (or dropped) and parameters the loader
+    does not know are dropped, each listed in the scene's warnings (:func:`warnings_of`)."""
+    r = _Reader(path, defines or {}, permissive)
     d = r.scene(_parse(path))
     _LINES[os.path.abspath(path)] = r.lines
+    _PERMISSIVE[os.path.abspath(path)] = r.warnings if permissive else None
     return d
+
+
+def warnings_of(source: str) -> list[str] | None:
+    """The permissive reading's warnings of the XML scene ``source`` (None: not read
+    permissively)."""
+    return _PERMISSIVE.get(os.path.abspath(source)) if source else None
 
 
 def line_of(source: str, key: str | None) -> tuple[str, int] | None:
@@ -334,3 +460,7 @@ def locate(e: ConfigError) -> ConfigError:
     if where is None:
         return e
     return ConfigError(e.problem, e.key, f"{where[0]}: line {where[1]}")
+
+
+def _fmt3(v) -> str:
+    return "(" + ", ".join(f"{float(x):.3g}" for x in np.broadcast_to(np.asarray(v, float), (3,))) + ")"
