@@ -572,6 +572,7 @@ ALL_CASES = [
     ("roughconductor", {"material": "Cu", "alpha_u": 0.1, "alpha_v": 0.4, **GGX}),
     ("roughconductor", {"material": "none", "alpha": 0.001, **GGX}),
     ("dielectric", {**DIEL}),
+    ("thindielectric", {**DIEL}),
     ("roughdielectric", {"alpha": 0.3, **DIEL, **GGX}),
     ("roughdielectric", {"alpha": 0.01, **DIEL, **GGX}),
     ("roughdielectric", {"alpha": 4.0, **DIEL, **GGX}),
@@ -663,3 +664,29 @@ def test_no_exception_for_tiny_cosines(name, params):
         except (ZeroDivisionError, SystemError) as e:
             failures.append(f"eval_pdf({label}.z ~ 1e-200) raised {_root_cause(e)}")
     assert not failures, f"{name}: " + "; ".join(failures)
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.7, 1.3, np.pi - 0.7])
+def test_thindielectric_reflects_both_faces_and_passes_straight_through(theta):
+    """A thin sheet reflects with R = r + t^2 r / (1 - r^2) (r: one interface's Fresnel
+    reflectance, t = 1 - r), from either side, and otherwise transmits along -wo, unrefracted;
+    at normal incidence R = 2 r0 / (1 + r0) with r0 = ((eta - 1) / (eta + 1))^2."""
+    kind = make("thindielectric", int_ior=1.5, ext_ior=1.0, specular_transmittance=[0.9, 0.7, 0.5])
+    n = 200_000
+    wo = np.tile(direction(theta), (n, 1))
+    rng = np.random.default_rng(5)
+    bs = kind.sample(rows(n), wo, rng.random(n), rng.random((n, 2)))
+    refl = bs.wi[:, 2] * wo[:, 2] > 0
+    assert np.all(bs.delta) and np.all(bs.eta == 1.0)
+    np.testing.assert_allclose(bs.wi[refl], wo[refl] * [-1, -1, 1], atol=1e-12)
+    np.testing.assert_allclose(bs.wi[~refl], -wo[~refl], atol=1e-12)
+    np.testing.assert_allclose(bs.weight[refl], 1.0)
+    np.testing.assert_allclose(bs.weight[~refl], np.tile([0.9, 0.7, 0.5], ((~refl).sum(), 1)))
+    r = float(K.fresnel_dielectric(abs(np.cos(theta)), 1.5)[0])
+    want = r + (1 - r) ** 2 * r / (1 - r * r)
+    assert refl.mean() == pytest.approx(want, abs=4 * np.sqrt(want * (1 - want) / n))
+    if theta == 0.0:
+        r0 = (0.5 / 2.5) ** 2
+        assert want == pytest.approx(2 * r0 / (1 + r0), rel=1e-9)
+    f, pdf = kind.eval_pdf(rows(8), wo[:8], -wo[:8])
+    assert np.all(f == 0.0) and np.all(pdf == 0.0)  # all delta: nothing for light sampling

@@ -73,6 +73,8 @@ BSDFS = {
     "roughconductor_aniso": {"type": "roughconductor", "material": "Al", "alpha_u": 0.04, "alpha_v": 0.4,
                              "distribution": "ggx"},
     "dielectric": {"type": "dielectric", "int_ior": 1.5, "ext_ior": 1.0},
+    "thindielectric": {"type": "thindielectric", "int_ior": 1.5, "ext_ior": 1.0,
+                       "specular_transmittance": [0.9, 0.7, 0.5]},
     "roughdielectric": {"type": "roughdielectric", "int_ior": "bk7", "ext_ior": "air", "alpha": 0.25,
                         "distribution": "ggx"},
     "plastic": {"type": "plastic", "diffuse_reflectance": [0.1, 0.3, 0.7], "int_ior": 1.5},

@@ -260,7 +260,7 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
                  "'spot' replaced by a point light", "directional' dropped", "texture 'bitmap' replaced by its mean",
                  "principled' replaced by roughplastic", "bsdf 'mask' replaced by its nested BSDF",
                  "texture 'checkerboard' replaced by its mean colour (0.5, 0.5, 0.5)",
-                 "floor.bsdf_1.sheen: dropped", "thindielectric' replaced by dielectric"):
+                 "floor.bsdf_1.sheen: dropped"):
         assert what in w, what
     assert all(": line " in x for x in sc.warnings if "dropped" in x or "replaced" in x)
     # the stand-ins' values: sky mean x scale, the texture's sRGB-decoded mean, the point light's place
@@ -272,3 +272,5 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     point = next(e for e in sc.emitters if type(e).__name__ == "PointEmitter")
     np.testing.assert_allclose(point.position, [0, 3, 0], atol=1e-9)
     assert sc.integrator.max_depth == 4
+    pane = sc.materials.names.index("pane.bsdf_1")
+    assert sc.materials.kinds[sc.materials.mat_kind[pane]].name == "thindielectric"  # supported: kept

@@ -2,13 +2,13 @@
 
 from .base import BSDFKind, BSDFSample
 from .conductor import Conductor, RoughConductor
-from .dielectric import Dielectric, RoughDielectric
+from .dielectric import Dielectric, RoughDielectric, ThinDielectric
 from .diffuse import Diffuse
 from .plastic import Plastic, RoughPlastic
 
 #: plugin name -> kind class. ``twosided`` and ``ref`` are handled by the scene loader.
 BSDF_PLUGINS: dict[str, type[BSDFKind]] = {
-    k.name: k for k in (Diffuse, Conductor, RoughConductor, Dielectric, RoughDielectric, Plastic,
+    k.name: k for k in (Diffuse, Conductor, RoughConductor, Dielectric, RoughDielectric, ThinDielectric, Plastic,
                        RoughPlastic)
 }
 

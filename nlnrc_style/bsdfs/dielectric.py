@@ -1,5 +1,5 @@
-"""``dielectric`` (smooth) and ``roughdielectric`` (Beckmann or GGX, Walter et al. 2007), Mitsuba's
-models.
+"""``dielectric`` (smooth), ``roughdielectric`` (Beckmann or GGX, Walter et al. 2007) and
+``thindielectric`` (a thin sheet, e.g. a window pane), Mitsuba's models.
 
 The relative index is ``eta = int_ior / ext_ior``; the interior is on the side opposite the
 shading normal. Radiance crossing the interface is scaled by ``1 / eta_it**2``.
@@ -73,3 +73,28 @@ class RoughDielectric(BSDFKind):
     @classmethod
     def roughness_of(cls, row):
         return min(float(np.sqrt(row["au"] * row["av"])), 1.0)
+
+
+class ThinDielectric(BSDFKind):
+    """A thin dielectric sheet: each path is reflected (with the Fresnel reflectance of both faces
+    and the internal reflections between them) or passes straight through, as Mitsuba's
+    ``thindielectric``; the path stays in the medium it came from."""
+
+    name = "thindielectric"
+    code = K.THINDIELECTRIC
+    params = dict(_IOR)
+    has_smooth = False
+
+    @classmethod
+    def resolve(cls, values, key):
+        return {"eta": _eta(values, key), "refl": np.asarray(values["specular_reflectance"]),
+                "trans": np.asarray(values["specular_transmittance"]),
+                "albedo_aov": np.asarray(values["specular_transmittance"])}
+
+    @classmethod
+    def pack(cls, row):
+        return _row(row["eta"], row["refl"], row["trans"])
+
+    @classmethod
+    def roughness_of(cls, row):
+        return 0.0

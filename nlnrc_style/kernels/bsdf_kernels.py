@@ -13,6 +13,8 @@ code plus a packed parameter row of ``NPARAM`` floats (row ``row`` of the table 
 * ROUGHPLASTIC: eta[0], diffuse/(1 - internal reflection)[1:4], specular[4:7], specular sampling
   weight[7], alpha[8], GGX flag[9], the coating's transmittance at cos theta = i / 63 for
   i = 0..63 [16:80] (linearly interpolated, as Mitsuba's table)
+* THINDIELECTRIC: eta[0], reflectance[1:4], transmittance[4:7] (a thin sheet: light leaves it
+  reflected or straight through, with the internal reflections summed as Mitsuba's)
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import numpy as np
 from . import JIT
 
 NPARAM = 80
-DIFFUSE, CONDUCTOR, ROUGHCONDUCTOR, DIELECTRIC, ROUGHDIELECTRIC, PLASTIC, ROUGHPLASTIC = range(7)
+DIFFUSE, CONDUCTOR, ROUGHCONDUCTOR, DIELECTRIC, ROUGHDIELECTRIC, PLASTIC, ROUGHPLASTIC, THINDIELECTRIC = range(8)
 BECKMANN, GGX = 0, 1
 # Lobes a BSDF sample reports (exported events): none (failed sample), diffuse, glossy reflection
 # or transmission (a microfacet normal), delta reflection or transmission.
@@ -681,6 +683,15 @@ def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
                 eta_it)
     if code == ROUGHDIELECTRIC:
         return roughdielectric_sample(prm, row, wox, woy, woz, u_lobe, u1, u2)
+    if code == THINDIELECTRIC:
+        if woz == 0.0:
+            return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, True, 1.0
+        r = fresnel_dielectric(abs(woz), prm[row, 0])[0]
+        if r < 1.0:  # r + t r t + t r r r t + ... with t = 1 - r
+            r += (1.0 - r) * (1.0 - r) * r / (1.0 - r * r)
+        if u_lobe <= r:
+            return -wox, -woy, woz, prm[row, 1], prm[row, 2], prm[row, 3], 1.0, True, 1.0
+        return -wox, -woy, -woz, prm[row, 4], prm[row, 5], prm[row, 6], 1.0, True, 1.0
     if code == PLASTIC:
         eta = prm[row, 0]
         if woz <= 0.0:
@@ -713,7 +724,7 @@ def bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
             return 0.0, 0.0, 0.0, 0.0
         c = wiz * INV_PI
         return prm[row, 0] * c, prm[row, 1] * c, prm[row, 2] * c, c
-    if code == CONDUCTOR or code == DIELECTRIC:
+    if code == CONDUCTOR or code == DIELECTRIC or code == THINDIELECTRIC:
         return 0.0, 0.0, 0.0, 0.0
     if code == ROUGHCONDUCTOR:
         return roughconductor_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)

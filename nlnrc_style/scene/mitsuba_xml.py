@@ -237,9 +237,6 @@ class _Reader:
                             f"alpha = roughness^2); metallic, sheen, clearcoat and transmission are dropped")
             return {"type": "roughplastic", "diffuse_reflectance": base, "alpha": max(rough * rough, 1e-3),
                     "distribution": "ggx"}
-        if node.tag == "bsdf" and t == "thindielectric":
-            self.warn(node, "bsdf 'thindielectric' replaced by dielectric (a solid interface, not a thin sheet)")
-            return self._with_type(node, key, "dielectric", keep=("int_ior", "ext_ior"))
         if node.tag == "emitter" and t == "envmap":
             v = self._image_mean(node, self._string_of(node, "filename"), raw=True) * \
                 float(np.mean(self._value_of(node, "scale", 1.0)))
