@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .frames import Frame
-from .scene.emitters import AreaEmitter, ConstantEmitter, PointEmitter, sample_area, sample_constant
+from .scene.emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, PointEmitter, sample_area, sample_constant
 from .scene.model import FRAME_DISK, FRAME_SPHERE
 from .tracing import HitBatch, offset_scale
 
@@ -156,6 +156,11 @@ def sample_lights(scene, p: np.ndarray, u_select: np.ndarray, u2: np.ndarray) ->
             dist[idx] = np.inf
             pdf[idx] = pd / ne
             le[idx] = em.radiance / (pd / ne)[:, None]
+        elif isinstance(em, DirectionalEmitter):
+            wi[idx] = -em.direction
+            dist[idx] = np.inf
+            le[idx] = em.irradiance * ne
+            delta[idx] = True
         elif isinstance(em, PointEmitter):
             dv = em.position - p[idx]
             d2 = np.einsum("ij,ij->i", dv, dv)

@@ -142,14 +142,15 @@ def to_mitsuba(d: dict, base_dir: str = ".") -> dict:
             film["component_format"] = "float32"
             v["film"] = film
             v["sampler"] = {"type": "independent", "sample_count": int(v.get("sampler", {}).get("sample_count", 4))}
-        elif t in ("constant", "point"):
-            for k in ("radiance", "intensity"):
+        elif t in ("constant", "point", "directional"):
+            for k in ("radiance", "intensity", "irradiance"):
                 if k in v:
                     v[k] = _spectrum(v[k])
             if "to_world" in v:
                 v["to_world"] = _to_transform(v["to_world"])
-            if "position" in v:
-                v["position"] = [float(x) for x in v["position"]]
+            for k in ("position", "direction"):
+                if k in v:
+                    v[k] = [float(x) for x in v[k]]
         out[key] = v
     return out
 

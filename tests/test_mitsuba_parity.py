@@ -175,6 +175,18 @@ def _emitter_cases():
         d["bulb"] = {"type": "point", "to_world": {"translate": [-0.3, 0.5, 0.3]}, "intensity": 3.0}
         return d
 
+    def directional():
+        d = _open_scene()
+        d["sun"] = {"type": "directional", "direction": [0.4, -1.0, -0.3], "irradiance": [3.0, 2.8, 2.5]}
+        d["sky"] = {"type": "constant", "radiance": 0.2}
+        return d
+
+    def directional_to_world():
+        d = _open_scene()
+        d["sun"] = {"type": "directional", "to_world": {"lookat": {"origin": [0, 0, 0], "target": [-0.5, -1, 0.2],
+                                                                  "up": [0, 0, 1]}}, "irradiance": 2.0}
+        return d
+
     def constant():
         d = _open_scene()
         d["sky"] = {"type": "constant", "radiance": {"type": "rgb", "value": [0.8, 0.9, 1.1]}}
@@ -226,7 +238,8 @@ def _emitter_cases():
     cases.update({"emitter-point": point, "emitter-point_to_world": point_to_world, "emitter-constant": constant,
                   "emitter-area_sphere": area_sphere, "emitters-cornell_plus_point": cornell_plus_point,
                   "emitters-glowing_ceiling_plus_point": glowing_ceiling_plus_point,
-                  "emitters-sky_point_area": several_open})
+                  "emitters-sky_point_area": several_open, "emitter-directional": directional,
+                  "emitter-directional_to_world": directional_to_world})
     return cases
 
 

@@ -257,7 +257,7 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     sc = load_scene_file(str(path), permissive=True)
     w = "\n".join(sc.warnings)
     for what in ("integrator 'volpath' replaced by 'path'", "envmap' replaced by a constant emitter",
-                 "'spot' replaced by a point light", "directional' dropped", "texture 'bitmap' replaced by its mean",
+                 "'spot' replaced by a point light", "texture 'bitmap' replaced by its mean",
                  "principled' replaced by roughplastic", "bsdf 'mask' replaced by its nested BSDF",
                  "texture 'checkerboard' replaced by its mean colour (0.5, 0.5, 0.5)",
                  "floor.bsdf_1.sheen: dropped"):
@@ -272,5 +272,7 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     point = next(e for e in sc.emitters if type(e).__name__ == "PointEmitter")
     np.testing.assert_allclose(point.position, [0, 3, 0], atol=1e-9)
     assert sc.integrator.max_depth == 4
+    sun = next(e for e in sc.emitters if type(e).__name__ == "DirectionalEmitter")  # supported: kept
+    np.testing.assert_allclose(sun.direction, [0, -1, 0])
     pane = sc.materials.names.index("pane.bsdf_1")
     assert sc.materials.kinds[sc.materials.mat_kind[pane]].name == "thindielectric"  # supported: kept

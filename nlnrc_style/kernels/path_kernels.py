@@ -23,7 +23,7 @@ from . import JIT
 from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample, concentric_disk, sampled_lobe
 from .rng_kernels import GOLDEN, mix64, uniform
 
-EM_AREA, EM_CONSTANT, EM_POINT = 0, 1, 2
+EM_AREA, EM_CONSTANT, EM_POINT, EM_DIRECTIONAL = 0, 1, 2, 3
 FRAME_MESH, FRAME_SPHERE, FRAME_DISK = 0, 1, 2  # must match nlnrc_style.scene.model
 # Must match nlnrc_style.rng.
 DIM_BOUNCE0, DIMS_PER_BOUNCE = 4, 8
@@ -221,6 +221,13 @@ def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_c
         g = ne / INV_FOUR_PI
         return (True, r * math.cos(phi), r * math.sin(phi), z, em_radiance[e, 0] * g,
                 em_radiance[e, 1] * g, em_radiance[e, 2] * g, g, np.inf, False, e, -1, 0.0, 0.0, 0.0)
+    if et == EM_DIRECTIONAL:
+        # em_pos holds the unit direction towards the light; the light point is reported outside
+        # the scene's bounds along it.
+        ux, uy, uz = em_pos[e, 0], em_pos[e, 1], em_pos[e, 2]
+        far = 4.0 * extent
+        return (True, ux, uy, uz, em_radiance[e, 0] * ne, em_radiance[e, 1] * ne, em_radiance[e, 2] * ne, 0.0,
+                np.inf, True, e, -1, px + far * ux, py + far * uy, pz + far * uz)
     dx, dy, dz = em_pos[e, 0] - px, em_pos[e, 1] - py, em_pos[e, 2] - pz
     d2 = dx * dx + dy * dy + dz * dz
     dd = math.sqrt(d2)

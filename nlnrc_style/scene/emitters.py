@@ -1,8 +1,9 @@
-"""Emitters: ``area`` (one-sided, on a shape), ``constant`` (environment), ``point``.
+"""Emitters: ``area`` (one-sided, on a shape), ``constant`` (environment), ``point``,
+``directional`` (a light at infinity: parallel rays of constant irradiance).
 
 Light sampling picks an emitter uniformly (as Mitsuba does), then a point / direction on it.
 Densities are returned per unit solid angle at the receiving point, including the 1/n_emitters
-selection probability; point lights are delta (MIS weight 1).
+selection probability; point and directional lights are delta (MIS weight 1).
 """
 
 from __future__ import annotations
@@ -37,6 +38,16 @@ class PointEmitter:
     position: np.ndarray  # (3,)
     intensity: np.ndarray  # (3,) W/sr
     kind: str = "point"
+
+
+@dataclass
+class DirectionalEmitter:
+    """Light arriving along the unit ``direction`` (the way it travels) with ``irradiance`` (3,)
+    W/m^2 on a surface facing it, as Mitsuba's ``directional``."""
+
+    direction: np.ndarray  # (3,) unit
+    irradiance: np.ndarray  # (3,)
+    kind: str = "directional"
 
 
 def sample_area(em: AreaEmitter, tri_p: np.ndarray, tri_ng: np.ndarray, u_tri: np.ndarray, u2: np.ndarray):

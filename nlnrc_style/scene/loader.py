@@ -21,14 +21,14 @@ from ..bsdfs import BSDF_PLUGINS
 from ..errors import ConfigError
 from . import shapes as shp
 from .camera import Camera
-from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
+from .emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, PointEmitter
 from .mitsuba_xml import line_of, locate, read_xml_scene, warnings_of
 from .model import FRAME_DISK, FRAME_MESH, FRAME_SPHERE, IntegratorSettings, MaterialTable, Scene, ShapeInfo
 from .params import REQUIRED, ParamSpec, parse_params, parse_rgb, parse_vec3
 from .transforms import parse_transform, transform_points
 
 SHAPE_PLUGINS = ("rectangle", "cube", "disk", "sphere") + shp.MESH_FILE_TYPES
-EMITTER_PLUGINS = ("area", "constant", "point")
+EMITTER_PLUGINS = ("area", "constant", "point", "directional")
 SENSOR_PLUGINS = ("perspective", "thinlens")
 INTEGRATOR_PLUGINS = ("path",)
 SAMPLER_PLUGINS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
@@ -211,7 +211,8 @@ def _nested_objects(d: dict, key: str, plugin: str, kinds: dict[str, tuple[str, 
 _TOP_LEVEL_KINDS = (
     (("sensor", "camera"), "sensor", SENSOR_PLUGINS),
     (("integrator",), "integrator", INTEGRATOR_PLUGINS),
-    (("light", "emitter", "sky", "env", "lamp"), "emitter", ("constant", "point", "area on a shape")),
+    (("light", "emitter", "sky", "env", "lamp", "sun"), "emitter", ("constant", "point", "directional",
+                                                                   "area on a shape")),
     (("bsdf", "material"), "BSDF", tuple(BSDF_PLUGINS) + ("twosided",)),
 )
 
@@ -226,8 +227,8 @@ def _unknown_top_level(key: str, t) -> str:
     for words, kind, plugins in _TOP_LEVEL_KINDS:
         if any(k.startswith(w) for k in words_of_key for w in words):
             return f"unknown {kind} plugin {t!r} ({kind} plugins: {', '.join(plugins)})"
-    known = SHAPE_PLUGINS + ("constant", "point") + SENSOR_PLUGINS + INTEGRATOR_PLUGINS + tuple(BSDF_PLUGINS) \
-        + ("twosided",)
+    known = SHAPE_PLUGINS + ("constant", "point", "directional") + SENSOR_PLUGINS + INTEGRATOR_PLUGINS \
+        + tuple(BSDF_PLUGINS) + ("twosided",)
     close = difflib.get_close_matches(str(t), known, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
     return (f"unknown plugin {t!r} (a top-level object is a shape, an emitter, the sensor, the integrator or a "
@@ -418,7 +419,7 @@ class _Builder:
                 integrator_key = k
             elif t in SHAPE_PLUGINS:
                 shapes_in.append(k)
-            elif t in ("constant", "point"):
+            elif t in ("constant", "point", "directional"):
                 emitters.append(k)
             else:
                 raise ConfigError(_unknown_top_level(k, t), k + ".type")
@@ -478,6 +479,20 @@ class _Builder:
                     raise ConfigError("only one constant environment emitter is supported", k)
                 env = ConstantEmitter(vals["radiance"])
                 emitter_objs.append(env)
+            elif t == "directional":
+                vals = parse_params({"irradiance": ParamSpec("rgb", np.ones(3), lo=0.0, hi=MAX_RADIANCE),
+                                     "direction": ParamSpec("vec3", None)}, {x: y for x, y in v.items()
+                                                                             if x != "to_world"}, k, t)
+                if "direction" in vals and "to_world" in v:
+                    raise ConfigError("give either 'direction' or 'to_world', not both", k)
+                dv = vals.get("direction")
+                if dv is None:  # Mitsuba: the to_world image of +z
+                    dv = parse_transform(v.get("to_world"), k + ".to_world")[:3, :3] @ np.array([0.0, 0.0, 1.0])
+                n = float(np.linalg.norm(dv))
+                if not n > 0.0:
+                    raise ConfigError("the direction must not be zero", k + (".direction" if "direction" in vals
+                                                                               else ".to_world"))
+                emitter_objs.append(DirectionalEmitter(np.asarray(dv, np.float64) / n, vals["irradiance"]))
             else:
                 vals = parse_params({"intensity": ParamSpec("rgb", np.ones(3), lo=0.0, hi=MAX_RADIANCE),
                                      "position": ParamSpec("vec3", None)}, {x: y for x, y in v.items()

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..kernels.bundles import Geo, Lights, Materials
 from .camera import Camera
-from .emitters import AreaEmitter, ConstantEmitter, PointEmitter
+from .emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, PointEmitter
 
 if TYPE_CHECKING:  # only an annotation; bsdfs imports scene.params, so a run-time import would be a cycle
     from ..bsdfs import BSDFKind
@@ -82,7 +82,7 @@ class Scene:
     tri_shape: np.ndarray  # (nf,) int32
     tri_sphere: np.ndarray  # (nf,) bool
     materials: MaterialTable
-    emitters: list[AreaEmitter | ConstantEmitter | PointEmitter]
+    emitters: list[AreaEmitter | ConstantEmitter | PointEmitter | DirectionalEmitter]
     env: ConstantEmitter | None
     camera: Camera
     integrator: IntegratorSettings
@@ -161,6 +161,10 @@ class Scene:
                 start += len(e.tris)
             elif isinstance(e, ConstantEmitter):
                 self.em_type[i] = 1
+            elif isinstance(e, DirectionalEmitter):
+                self.em_type[i] = 3
+                self.em_pos[i] = -e.direction  # towards the light
+                self.emitter_radiance[i] = e.irradiance
             else:
                 self.em_type[i] = 2
                 self.em_pos[i] = e.position
