@@ -11,7 +11,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from .frames import Frame
-from .scene.emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, PointEmitter, sample_area, sample_constant
+from .scene.emitters import (
+    AreaEmitter,
+    ConstantEmitter,
+    DirectionalEmitter,
+    PointEmitter,
+    SpotEmitter,
+    sample_area,
+    sample_constant,
+)
 from .scene.model import FRAME_DISK, FRAME_SPHERE
 from .tracing import HitBatch, offset_scale
 
@@ -161,13 +169,16 @@ def sample_lights(scene, p: np.ndarray, u_select: np.ndarray, u2: np.ndarray) ->
             dist[idx] = np.inf
             le[idx] = em.irradiance * ne
             delta[idx] = True
-        elif isinstance(em, PointEmitter):
+        elif isinstance(em, (PointEmitter, SpotEmitter)):
             dv = em.position - p[idx]
             d2 = np.einsum("ij,ij->i", dv, dv)
             dd = np.sqrt(d2)
             ok = dd > 0.0
             wi[idx] = dv / np.where(ok, dd, 1.0)[:, None]
             dist[idx] = dd
-            le[idx] = np.where(ok[:, None], em.intensity * (ne / np.where(ok, d2, 1.0))[:, None], 0.0)
+            s = ne / np.where(ok, d2, 1.0)
+            if isinstance(em, SpotEmitter):
+                s = s * em.falloff(-wi[idx] @ em.axis)
+            le[idx] = np.where(ok[:, None], em.intensity * s[:, None], 0.0)
             delta[idx] = True
     return LightSample(wi, dist, le, pdf, delta)

@@ -142,7 +142,7 @@ def to_mitsuba(d: dict, base_dir: str = ".") -> dict:
             film["component_format"] = "float32"
             v["film"] = film
             v["sampler"] = {"type": "independent", "sample_count": int(v.get("sampler", {}).get("sample_count", 4))}
-        elif t in ("constant", "point", "directional"):
+        elif t in ("constant", "point", "directional", "spot"):
             for k in ("radiance", "intensity", "irradiance"):
                 if k in v:
                     v[k] = _spectrum(v[k])

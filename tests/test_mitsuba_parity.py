@@ -187,6 +187,14 @@ def _emitter_cases():
                                                                   "up": [0, 0, 1]}}, "irradiance": 2.0}
         return d
 
+    def spot():
+        # The floor sees the full beam, the ramp to the cutoff and the dark outside of the cone.
+        d = _open_scene()
+        d["lamp"] = {"type": "spot", "cutoff_angle": 35.0, "beam_width": 15.0, "intensity": [6.0, 5.5, 5.0],
+                     "to_world": {"lookat": {"origin": [0.2, 2.0, 0.6], "target": [0, 0, 0], "up": [0, 0, 1]}}}
+        d["sky"] = {"type": "constant", "radiance": 0.05}
+        return d
+
     def constant():
         d = _open_scene()
         d["sky"] = {"type": "constant", "radiance": {"type": "rgb", "value": [0.8, 0.9, 1.1]}}
@@ -239,7 +247,7 @@ def _emitter_cases():
                   "emitter-area_sphere": area_sphere, "emitters-cornell_plus_point": cornell_plus_point,
                   "emitters-glowing_ceiling_plus_point": glowing_ceiling_plus_point,
                   "emitters-sky_point_area": several_open, "emitter-directional": directional,
-                  "emitter-directional_to_world": directional_to_world})
+                  "emitter-directional_to_world": directional_to_world, "emitter-spot": spot})
     return cases
 
 

@@ -257,7 +257,7 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     sc = load_scene_file(str(path), permissive=True)
     w = "\n".join(sc.warnings)
     for what in ("integrator 'volpath' replaced by 'path'", "envmap' replaced by a constant emitter",
-                 "'spot' replaced by a point light", "texture 'bitmap' replaced by its mean",
+                 "texture 'bitmap' replaced by its mean",
                  "principled' replaced by roughplastic", "bsdf 'mask' replaced by its nested BSDF",
                  "texture 'checkerboard' replaced by its mean colour (0.5, 0.5, 0.5)",
                  "floor.bsdf_1.sheen: dropped"):
@@ -269,8 +269,10 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     kind = sc.materials.kinds[sc.materials.mat_kind[ball]]
     assert kind.name == "roughplastic"
     np.testing.assert_allclose(kind.albedo_table[sc.materials.mat_row[ball]][[0, 2]], [1.0, 0.0], atol=1e-6)
-    point = next(e for e in sc.emitters if type(e).__name__ == "PointEmitter")
-    np.testing.assert_allclose(point.position, [0, 3, 0], atol=1e-9)
+    spot = next(e for e in sc.emitters if type(e).__name__ == "SpotEmitter")  # supported: kept
+    np.testing.assert_allclose(spot.position, [0, 3, 0], atol=1e-9)
+    np.testing.assert_allclose(spot.axis, [0, -1, 0], atol=1e-9)
+    assert spot.cutoff == pytest.approx(np.radians(30)) and spot.beam_width == pytest.approx(np.radians(22.5))
     assert sc.integrator.max_depth == 4
     sun = next(e for e in sc.emitters if type(e).__name__ == "DirectionalEmitter")  # supported: kept
     np.testing.assert_allclose(sun.direction, [0, -1, 0])

@@ -45,7 +45,9 @@ class Geo(NamedTuple):
 
 class Lights(NamedTuple):
     """Emitters for light sampling: em_type (E,) EM_* code ; em_radiance (E, 3) radiance or point
-    intensity ; em_pos (E, 3) point position ; em_area (E,) ; em_tri_start, em_tri_count (E,) range
+    intensity ; em_pos (E, 10): a point or spot light's position [0:3] (a directional light's unit
+    direction towards it), a spot's unit axis [3:6], cos cutoff [6], cos beam width [7], cutoff
+    [8] (radians) and 1 / (cutoff - beam width) [9] ; em_area (E,) ; em_tri_start, em_tri_count (E,) range
     of an area emitter's triangles in em_tris (all area emitters' triangles) with em_cdf their
     normalised area CDF."""
 

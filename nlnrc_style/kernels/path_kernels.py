@@ -23,7 +23,7 @@ from . import JIT
 from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample, concentric_disk, sampled_lobe
 from .rng_kernels import GOLDEN, mix64, uniform
 
-EM_AREA, EM_CONSTANT, EM_POINT, EM_DIRECTIONAL = 0, 1, 2, 3
+EM_AREA, EM_CONSTANT, EM_POINT, EM_DIRECTIONAL, EM_SPOT = 0, 1, 2, 3, 4
 FRAME_MESH, FRAME_SPHERE, FRAME_DISK = 0, 1, 2  # must match nlnrc_style.scene.model
 # Must match nlnrc_style.rng.
 DIM_BOUNCE0, DIMS_PER_BOUNCE = 4, 8
@@ -234,7 +234,15 @@ def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_c
     if dd <= 0.0:
         return False, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2]
     s = ne / d2
-    return (True, dx / dd, dy / dd, dz / dd, em_radiance[e, 0] * s, em_radiance[e, 1] * s, em_radiance[e, 2] * s,
+    dx, dy, dz = dx / dd, dy / dd, dz / dd
+    if et == EM_SPOT:
+        # Falloff with the angle between the axis and the direction from the light to p.
+        c = -(dx * em_pos[e, 3] + dy * em_pos[e, 4] + dz * em_pos[e, 5])
+        if c <= em_pos[e, 6]:
+            return False, dx, dy, dz, 0.0, 0.0, 0.0, 0.0, 0.0, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2]
+        if c < em_pos[e, 7]:
+            s *= (em_pos[e, 8] - math.acos(min(c, 1.0))) * em_pos[e, 9]
+    return (True, dx, dy, dz, em_radiance[e, 0] * s, em_radiance[e, 1] * s, em_radiance[e, 2] * s,
             0.0, dd, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2])
 
 

@@ -50,6 +50,26 @@ class DirectionalEmitter:
     kind: str = "directional"
 
 
+@dataclass
+class SpotEmitter:
+    """Point light at ``position`` shining along the unit ``axis``, as Mitsuba's ``spot``: the
+    intensity (3,) W/sr at the centre, full within ``beam_width``, falling linearly in angle to
+    zero at ``cutoff`` (radians)."""
+
+    position: np.ndarray  # (3,)
+    axis: np.ndarray  # (3,) unit
+    intensity: np.ndarray  # (3,)
+    cutoff: float
+    beam_width: float
+    kind: str = "spot"
+
+    def falloff(self, cos_theta: np.ndarray) -> np.ndarray:
+        """Intensity scale (n,) for directions at cos_theta (n,) to the axis."""
+        c = np.clip(cos_theta, -1.0, 1.0)
+        ramp = (self.cutoff - np.arccos(c)) / (self.cutoff - self.beam_width)
+        return np.where(c > np.cos(self.cutoff), np.where(c >= np.cos(self.beam_width), 1.0, ramp), 0.0)
+
+
 def sample_area(em: AreaEmitter, tri_p: np.ndarray, tri_ng: np.ndarray, u_tri: np.ndarray, u2: np.ndarray):
     """Uniform point on an area emitter.
 

@@ -21,14 +21,14 @@ from ..bsdfs import BSDF_PLUGINS
 from ..errors import ConfigError
 from . import shapes as shp
 from .camera import Camera
-from .emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, PointEmitter
+from .emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, PointEmitter, SpotEmitter
 from .mitsuba_xml import line_of, locate, read_xml_scene, warnings_of
 from .model import FRAME_DISK, FRAME_MESH, FRAME_SPHERE, IntegratorSettings, MaterialTable, Scene, ShapeInfo
 from .params import REQUIRED, ParamSpec, parse_params, parse_rgb, parse_vec3
 from .transforms import parse_transform, transform_points
 
 SHAPE_PLUGINS = ("rectangle", "cube", "disk", "sphere") + shp.MESH_FILE_TYPES
-EMITTER_PLUGINS = ("area", "constant", "point", "directional")
+EMITTER_PLUGINS = ("area", "constant", "point", "directional", "spot")
 SENSOR_PLUGINS = ("perspective", "thinlens")
 INTEGRATOR_PLUGINS = ("path",)
 SAMPLER_PLUGINS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
@@ -211,8 +211,8 @@ def _nested_objects(d: dict, key: str, plugin: str, kinds: dict[str, tuple[str, 
 _TOP_LEVEL_KINDS = (
     (("sensor", "camera"), "sensor", SENSOR_PLUGINS),
     (("integrator",), "integrator", INTEGRATOR_PLUGINS),
-    (("light", "emitter", "sky", "env", "lamp", "sun"), "emitter", ("constant", "point", "directional",
-                                                                   "area on a shape")),
+    (("light", "emitter", "sky", "env", "lamp", "sun", "spot"), "emitter", ("constant", "point", "directional",
+                                                                           "spot", "area on a shape")),
     (("bsdf", "material"), "BSDF", tuple(BSDF_PLUGINS) + ("twosided",)),
 )
 
@@ -227,7 +227,7 @@ def _unknown_top_level(key: str, t) -> str:
     for words, kind, plugins in _TOP_LEVEL_KINDS:
         if any(k.startswith(w) for k in words_of_key for w in words):
             return f"unknown {kind} plugin {t!r} ({kind} plugins: {', '.join(plugins)})"
-    known = SHAPE_PLUGINS + ("constant", "point", "directional") + SENSOR_PLUGINS + INTEGRATOR_PLUGINS \
+    known = SHAPE_PLUGINS + ("constant", "point", "directional", "spot") + SENSOR_PLUGINS + INTEGRATOR_PLUGINS \
         + tuple(BSDF_PLUGINS) + ("twosided",)
     close = difflib.get_close_matches(str(t), known, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -419,7 +419,7 @@ class _Builder:
                 integrator_key = k
             elif t in SHAPE_PLUGINS:
                 shapes_in.append(k)
-            elif t in ("constant", "point", "directional"):
+            elif t in ("constant", "point", "directional", "spot"):
                 emitters.append(k)
             else:
                 raise ConfigError(_unknown_top_level(k, t), k + ".type")
@@ -493,6 +493,23 @@ class _Builder:
                     raise ConfigError("the direction must not be zero", k + (".direction" if "direction" in vals
                                                                                else ".to_world"))
                 emitter_objs.append(DirectionalEmitter(np.asarray(dv, np.float64) / n, vals["irradiance"]))
+            elif t == "spot":
+                vals = parse_params({"intensity": ParamSpec("rgb", np.ones(3), lo=0.0, hi=MAX_RADIANCE),
+                                     "cutoff_angle": ParamSpec("float", 20.0, lo=0.0, hi=90.0, lo_open=True),
+                                     "beam_width": ParamSpec("float", None, lo=0.0)},
+                                    {x: y for x, y in v.items() if x != "to_world"}, k, t)
+                cutoff = vals["cutoff_angle"]
+                beam = vals.get("beam_width")
+                beam = cutoff * 0.75 if beam is None else beam
+                if not beam < cutoff:
+                    raise ConfigError(f"beam_width ({beam}) must be smaller than cutoff_angle ({cutoff})",
+                                      k + ".beam_width")
+                m4 = parse_transform(v.get("to_world"), k + ".to_world")
+                axis = m4[:3, :3] @ np.array([0.0, 0.0, 1.0])
+                if not np.linalg.norm(axis) > 0.0:
+                    raise ConfigError("to_world maps the spot's axis (+z) to zero", k + ".to_world")
+                emitter_objs.append(SpotEmitter(m4[:3, 3].copy(), axis / np.linalg.norm(axis), vals["intensity"],
+                                                np.radians(cutoff), np.radians(beam)))
             else:
                 vals = parse_params({"intensity": ParamSpec("rgb", np.ones(3), lo=0.0, hi=MAX_RADIANCE),
                                      "position": ParamSpec("vec3", None)}, {x: y for x, y in v.items()

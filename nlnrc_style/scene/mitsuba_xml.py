@@ -242,9 +242,6 @@ class _Reader:
                 float(np.mean(self._value_of(node, "scale", 1.0)))
             self.warn(node, f"emitter 'envmap' replaced by a constant emitter of its mean radiance {_fmt3(v)}")
             return {"type": "constant", "radiance": v.tolist()}
-        if node.tag == "emitter" and t == "spot":
-            self.warn(node, "emitter 'spot' replaced by a point light (cutoff_angle and beam_width dropped)")
-            return self._with_type(node, key, "point", keep=("intensity", "to_world", "position"))
         if node.tag in ("integrator", "sampler", "rfilter", "film") or (node.tag == "bsdf" and allowed):
             default = {"integrator": "path", "sampler": "independent", "rfilter": "box", "film": "hdrfilm",
                        "bsdf": "diffuse"}[node.tag]

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..kernels.bundles import Geo, Lights, Materials
 from .camera import Camera
-from .emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, PointEmitter
+from .emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, PointEmitter, SpotEmitter
 
 if TYPE_CHECKING:  # only an annotation; bsdfs imports scene.params, so a run-time import would be a cycle
     from ..bsdfs import BSDFKind
@@ -82,7 +82,7 @@ class Scene:
     tri_shape: np.ndarray  # (nf,) int32
     tri_sphere: np.ndarray  # (nf,) bool
     materials: MaterialTable
-    emitters: list[AreaEmitter | ConstantEmitter | PointEmitter | DirectionalEmitter]
+    emitters: list[AreaEmitter | ConstantEmitter | PointEmitter | DirectionalEmitter | SpotEmitter]
     env: ConstantEmitter | None
     camera: Camera
     integrator: IntegratorSettings
@@ -145,7 +145,7 @@ class Scene:
             self.mat_aniso[m] = kind.anisotropic_table[r]
         ne = len(self.emitters)
         self.em_type = np.zeros(ne, np.int64)
-        self.em_pos = np.zeros((ne, 3))
+        self.em_pos = np.zeros((ne, 10))
         self.em_area = np.ones(ne)
         self.em_tri_start = np.zeros(ne, np.int64)
         self.em_tri_count = np.zeros(ne, np.int64)
@@ -163,11 +163,16 @@ class Scene:
                 self.em_type[i] = 1
             elif isinstance(e, DirectionalEmitter):
                 self.em_type[i] = 3
-                self.em_pos[i] = -e.direction  # towards the light
+                self.em_pos[i, :3] = -e.direction  # towards the light
                 self.emitter_radiance[i] = e.irradiance
+            elif isinstance(e, SpotEmitter):
+                self.em_type[i] = 4
+                self.em_pos[i] = [*e.position, *e.axis, np.cos(e.cutoff), np.cos(e.beam_width), e.cutoff,
+                                  1.0 / (e.cutoff - e.beam_width)]
+                self.emitter_radiance[i] = e.intensity
             else:
                 self.em_type[i] = 2
-                self.em_pos[i] = e.position
+                self.em_pos[i, :3] = e.position
                 self.emitter_radiance[i] = e.intensity
         self.em_tris = np.concatenate(tris).astype(np.int64)
         self.em_cdf = np.concatenate(cdfs)
