@@ -15,6 +15,7 @@ from .scene.emitters import (
     AreaEmitter,
     ConstantEmitter,
     DirectionalEmitter,
+    EnvmapEmitter,
     PointEmitter,
     SpotEmitter,
     sample_area,
@@ -97,10 +98,14 @@ def power_heuristic(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(s > 0.0, a2 / np.where(s > 0.0, s, 1.0), 0.0)
 
 
-def env_mis_weight(prev_pdf: np.ndarray, prev_delta: np.ndarray, n_emitters: int) -> np.ndarray:
-    """MIS weight of constant-environment light reached by BSDF sampling, against light sampling
-    (uniform sphere, 1 / n_emitters selection); 1 after a delta lobe or at the camera. (n,)"""
-    return np.where(prev_delta, 1.0, power_heuristic(prev_pdf, np.full(len(prev_pdf), 0.25 / np.pi / n_emitters)))
+def env_mis_weight(prev_pdf: np.ndarray, prev_delta: np.ndarray, n_emitters: int, env=None,
+                   d: np.ndarray | None = None) -> np.ndarray:
+    """MIS weight of environment light reached by BSDF sampling along directions ``d`` (n, 3),
+    against light sampling (the environment's density ``env.pdf(d)``, uniform on the sphere when
+    no ``env`` is given, times the 1 / n_emitters selection); 1 after a delta lobe or at the
+    camera. (n,)"""
+    light = np.full(len(prev_pdf), 0.25 / np.pi) if env is None or d is None else env.pdf(d)
+    return np.where(prev_delta, 1.0, power_heuristic(prev_pdf, light / n_emitters))
 
 
 def emitter_pdf_area(scene, emitter: np.ndarray, t: np.ndarray, cos_l: np.ndarray) -> np.ndarray:
@@ -164,6 +169,13 @@ def sample_lights(scene, p: np.ndarray, u_select: np.ndarray, u2: np.ndarray) ->
             dist[idx] = np.inf
             pdf[idx] = pd / ne
             le[idx] = em.radiance / (pd / ne)[:, None]
+        elif isinstance(em, EnvmapEmitter):
+            w, pd = em.sample(u2[idx])
+            ok = pd > 0.0
+            wi[idx] = w
+            dist[idx] = np.inf
+            pdf[idx] = pd / ne
+            le[idx] = np.where(ok[:, None], em.eval(w) / np.where(ok, pd / ne, 1.0)[:, None], 0.0)
         elif isinstance(em, DirectionalEmitter):
             wi[idx] = -em.direction
             dist[idx] = np.inf

@@ -142,6 +142,11 @@ def to_mitsuba(d: dict, base_dir: str = ".") -> dict:
             film["component_format"] = "float32"
             v["film"] = film
             v["sampler"] = {"type": "independent", "sample_count": int(v.get("sampler", {}).get("sample_count", 4))}
+        elif t == "envmap":
+            if not os.path.isabs(v["filename"]):
+                v["filename"] = os.path.join(base_dir, v["filename"])
+            if "to_world" in v:
+                v["to_world"] = _to_transform(v["to_world"])
         elif t in ("constant", "point", "directional", "spot"):
             for k in ("radiance", "intensity", "irradiance"):
                 if k in v:

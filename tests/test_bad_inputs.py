@@ -62,8 +62,8 @@ CASES = [
     ("unknown-sensor-plugin", R + ["--set", "sensor.type=perspectiv"], 2,
      "sensor.type: unknown sensor plugin 'perspectiv' (sensor plugins: perspective, thinlens)", {}),
     ("unknown-emitter-plugin", R + ["--set", "sky.type=sunsky"], 2,
-     "sky.type: unknown emitter plugin 'sunsky' (emitter plugins: constant, point, directional, spot, area on a "
-     "shape)", {}),
+     "sky.type: unknown emitter plugin 'sunsky' (emitter plugins: constant, envmap, point, directional, spot, "
+     "area on a shape)", {}),
     ("unknown-bsdf-plugin", R + ["--set", "ball.bsdf.type=velvet"], 2, "unknown BSDF plugin 'velvet'", {}),
     ("negative-radius", R + ["--set", "ball.radius=-1"], 2, "ball.radius: must be > 0, got -1", {}),
     ("reflectance-wrong-length", R + ["--set", "ball.bsdf.reflectance=[1,2]"], 2,

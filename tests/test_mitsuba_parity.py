@@ -152,6 +152,24 @@ def _open_scene(width=24, height=24):
     }
 
 
+def _envmap_file() -> str:
+    """A small EXR environment map (written once per process to the temporary folder)."""
+    import tempfile
+
+    import OpenEXR
+
+    path = os.path.join(tempfile.gettempdir(), f"nlnrc-parity-envmap-{os.getpid()}.exr")
+    if not os.path.isfile(path):
+        h, w = 16, 32
+        y, x = np.mgrid[0:h, 0:w].astype(np.float32)
+        img = np.stack([0.2 + 0.6 * x / w, 0.3 + 0.4 * y / h, 0.9 - 0.5 * y / h], axis=-1).astype(np.float32)
+        img[3:5, 20:23] = [40.0, 36.0, 30.0]
+        header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+        with OpenEXR.File(header, {"RGB": np.ascontiguousarray(img)}) as f:
+            f.write(path)
+    return path
+
+
 def _sky_ball(bsdf):
     d = _open_scene()
     del d["ball"], d["metal"]
@@ -193,6 +211,15 @@ def _emitter_cases():
         d["lamp"] = {"type": "spot", "cutoff_angle": 35.0, "beam_width": 15.0, "intensity": [6.0, 5.5, 5.0],
                      "to_world": {"lookat": {"origin": [0.2, 2.0, 0.6], "target": [0, 0, 0], "up": [0, 0, 1]}}}
         d["sky"] = {"type": "constant", "radiance": 0.05}
+        return d
+
+    def envmap(rotate=False):
+        # A 16 x 32 map with a small bright patch (a sun) over a colour gradient: the camera sees
+        # the sky (the map's orientation and interpolation), the floor its light (sampling, MIS).
+        d = _open_scene()
+        d["sky"] = {"type": "envmap", "filename": _envmap_file(), "scale": 1.5}
+        if rotate:
+            d["sky"]["to_world"] = {"rotate": {"axis": [0, 1, 0], "angle": 70}}
         return d
 
     def constant():
@@ -247,7 +274,8 @@ def _emitter_cases():
                   "emitter-area_sphere": area_sphere, "emitters-cornell_plus_point": cornell_plus_point,
                   "emitters-glowing_ceiling_plus_point": glowing_ceiling_plus_point,
                   "emitters-sky_point_area": several_open, "emitter-directional": directional,
-                  "emitter-directional_to_world": directional_to_world, "emitter-spot": spot})
+                  "emitter-directional_to_world": directional_to_world, "emitter-spot": spot,
+                  "emitter-envmap": envmap, "emitter-envmap_rotated": lambda: envmap(True)})
     return cases
 
 

@@ -247,7 +247,7 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     from PIL import Image
 
     Image.fromarray(np.full((4, 4, 3), [255, 128, 0], np.uint8)).save(tmp_path / "paint.png")
-    sky = np.ascontiguousarray(np.broadcast_to(np.array([0.25, 0.5, 1.0], np.float32), (2, 4, 3)))
+    sky = np.ascontiguousarray(np.broadcast_to(np.array([0.25, 0.5, 1.0], np.float32), (4, 8, 3)))
     with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, {"RGB": sky}) as f:
         f.write(str(tmp_path / "sky.exr"))
     path = tmp_path / "artist.xml"
@@ -256,7 +256,7 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
         load_scene_file(str(path))
     sc = load_scene_file(str(path), permissive=True)
     w = "\n".join(sc.warnings)
-    for what in ("integrator 'volpath' replaced by 'path'", "envmap' replaced by a constant emitter",
+    for what in ("integrator 'volpath' replaced by 'path'",
                  "texture 'bitmap' replaced by its mean",
                  "principled' replaced by roughplastic", "bsdf 'mask' replaced by its nested BSDF",
                  "texture 'checkerboard' replaced by its mean colour (0.5, 0.5, 0.5)",
@@ -264,6 +264,7 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
         assert what in w, what
     assert all(": line " in x for x in sc.warnings if "dropped" in x or "replaced" in x)
     # the stand-ins' values: sky mean x scale, the texture's sRGB-decoded mean, the point light's place
+    assert type(sc.env).__name__ == "EnvmapEmitter"  # supported: kept (a uniform map: its mean x scale)
     np.testing.assert_allclose(sc.env.radiance, [0.5, 1.0, 2.0], rtol=1e-6)
     ball = sc.materials.names.index("ball.bsdf_1")
     kind = sc.materials.kinds[sc.materials.mat_kind[ball]]

@@ -76,10 +76,11 @@ class VertexStep:
         mi = np.nonzero(v.mat < 0)[0]
         if not len(mi):
             return None
-        w = env_mis_weight(batch.prev_pdf[mi], batch.prev_delta[mi], len(sc.emitters))
+        d = v.d[mi]
+        w = env_mis_weight(batch.prev_pdf[mi], batch.prev_delta[mi], len(sc.emitters), sc.env, d)
         if not weighted:
-            return mi, sc.env.radiance * w[:, None]
-        return mi, batch.beta[mi] * sc.env.radiance * w[:, None]
+            return mi, sc.env.eval(d) * w[:, None]
+        return mi, batch.beta[mi] * sc.env.eval(d) * w[:, None]
 
     def light(self, batch: PathBatch, v: Vertices, mat: np.ndarray, beta: np.ndarray, sink: np.ndarray,
               rows: np.ndarray, stylize: bool = True, counts: np.ndarray | None = None):

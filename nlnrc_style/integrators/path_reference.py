@@ -28,8 +28,9 @@ def _radiance(scene, tracer, o, d, tmax, key) -> np.ndarray:
         visible = not (integ.hide_emitters and depth == 0)
         if hits.tri[0] < 0:
             if scene.env is not None and visible:
-                w = env_mis_weight(np.array([prev_pdf]), np.array([prev_delta]), n_em)[0]
-                L += beta * scene.env.radiance * w
+                dd = np.asarray(d, np.float64).reshape(1, 3)
+                w = env_mis_weight(np.array([prev_pdf]), np.array([prev_delta]), n_em, scene.env, dd)[0]
+                L += beta * scene.env.eval(dd)[0] * w
             break
         si = surface_interaction(scene, hits, d)
         e = si.emitter[0]

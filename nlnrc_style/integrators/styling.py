@@ -211,8 +211,9 @@ class StyleEval:
         miss = np.nonzero(v.mat[e] < 0)[0]
         if len(miss) and sc.env is not None and not (sc.integrator.hide_emitters and batch.depth == 0):
             r = e[miss]
-            w = env_mis_weight(batch.prev_pdf[r], batch.prev_delta[r], len(sc.emitters))
-            out[miss] = (1.0 - w)[:, None] * sc.env.radiance
+            d = v.d[r]
+            w = env_mis_weight(batch.prev_pdf[r], batch.prev_delta[r], len(sc.emitters), sc.env, d)
+            out[miss] = (1.0 - w)[:, None] * sc.env.eval(d)
         em = np.nonzero(v.emit[e] >= 0)[0]
         if len(em):
             r = e[em]

@@ -59,6 +59,11 @@ class Lights(NamedTuple):
     em_tri_count: np.ndarray
     em_tris: np.ndarray
     em_cdf: np.ndarray
+    #: The environment map's texels, sampling CDFs and frame (kernels.env_kernels; dummies when
+    #: the scene has none).
+    env_img: np.ndarray
+    env_cdf: np.ndarray
+    env_meta: np.ndarray
 
 
 class Materials(NamedTuple):

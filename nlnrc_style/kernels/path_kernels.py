@@ -21,9 +21,10 @@ import numpy as np
 
 from . import JIT
 from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample, concentric_disk, sampled_lobe
+from .env_kernels import env_eval, env_pdf, env_sample
 from .rng_kernels import GOLDEN, mix64, uniform
 
-EM_AREA, EM_CONSTANT, EM_POINT, EM_DIRECTIONAL, EM_SPOT = 0, 1, 2, 3, 4
+EM_AREA, EM_CONSTANT, EM_POINT, EM_DIRECTIONAL, EM_SPOT, EM_ENVMAP = 0, 1, 2, 3, 4, 5
 FRAME_MESH, FRAME_SPHERE, FRAME_DISK = 0, 1, 2  # must match nlnrc_style.scene.model
 # Must match nlnrc_style.rng.
 DIM_BOUNCE0, DIMS_PER_BOUNCE = 4, 8
@@ -161,8 +162,8 @@ def _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent):
 
 
 @nb.njit(inline="always", **JIT)
-def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, k, base,
-                   px, py, pz, tri_p, tri_ng, extent):
+def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, env_img,
+                   env_cdf, env_meta, k, base, px, py, pz, tri_p, tri_ng, extent):
     """Pick an emitter uniformly and sample it from point p (arrays of the ``lights`` bundle).
 
     Returns (ok, dx, dy, dz, Le/pdf (3), 1/pdf, dist, delta, emitter, triangle, qx, qy, qz): direction
@@ -221,6 +222,13 @@ def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_c
         g = ne / INV_FOUR_PI
         return (True, r * math.cos(phi), r * math.sin(phi), z, em_radiance[e, 0] * g,
                 em_radiance[e, 1] * g, em_radiance[e, 2] * g, g, np.inf, False, e, -1, 0.0, 0.0, 0.0)
+    if et == EM_ENVMAP:
+        dx, dy, dz, pd = env_sample(env_img, env_cdf, env_meta, u1, u2)
+        if not pd > 0.0:
+            return False, dx, dy, dz, 0.0, 0.0, 0.0, 0.0, 0.0, False, e, -1, 0.0, 0.0, 0.0
+        g = ne / pd
+        lr, lg, lb = env_eval(env_img, env_meta, dx, dy, dz)
+        return True, dx, dy, dz, lr * g, lg * g, lb * g, g, np.inf, False, e, -1, 0.0, 0.0, 0.0
     if et == EM_DIRECTIONAL:
         # em_pos holds the unit direction towards the light; the light point is reported outside
         # the scene's bounds along it.
@@ -234,15 +242,17 @@ def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_c
     if dd <= 0.0:
         return False, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2]
     s = ne / d2
-    dx, dy, dz = dx / dd, dy / dd, dz / dd
     if et == EM_SPOT:
         # Falloff with the angle between the axis and the direction from the light to p.
-        c = -(dx * em_pos[e, 3] + dy * em_pos[e, 4] + dz * em_pos[e, 5])
+        ux, uy, uz = dx / dd, dy / dd, dz / dd
+        c = -(ux * em_pos[e, 3] + uy * em_pos[e, 4] + uz * em_pos[e, 5])
         if c <= em_pos[e, 6]:
-            return False, dx, dy, dz, 0.0, 0.0, 0.0, 0.0, 0.0, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2]
+            return False, ux, uy, uz, 0.0, 0.0, 0.0, 0.0, 0.0, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2]
         if c < em_pos[e, 7]:
             s *= (em_pos[e, 8] - math.acos(min(c, 1.0))) * em_pos[e, 9]
-    return (True, dx, dy, dz, em_radiance[e, 0] * s, em_radiance[e, 1] * s, em_radiance[e, 2] * s,
+        return (True, ux, uy, uz, em_radiance[e, 0] * s, em_radiance[e, 1] * s, em_radiance[e, 2] * s,
+                0.0, dd, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2])
+    return (True, dx / dd, dy / dd, dz / dd, em_radiance[e, 0] * s, em_radiance[e, 1] * s, em_radiance[e, 2] * s,
             0.0, dd, True, e, -1, em_pos[e, 0], em_pos[e, 1], em_pos[e, 2])
 
 
@@ -579,6 +589,7 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mats, lights, geo, ex
     em_type, em_radiance, em_pos, em_area = lights.em_type, lights.em_radiance, lights.em_pos, lights.em_area
     em_tri_start, em_tri_count = lights.em_tri_start, lights.em_tri_count
     em_tris, em_cdf = lights.em_tris, lights.em_cdf
+    env_img, env_cdf, env_meta = lights.env_img, lights.env_cdf, lights.env_meta
     mat_code, mat_prm, mat_smooth = mats.code, mats.prm, mats.smooth
     tri_p, tri_ng = geo.tri_p, geo.tri_ng
     ne = em_type.shape[0]
@@ -597,8 +608,8 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mats, lights, geo, ex
             continue
         px, py, pz = p[i, 0], p[i, 1], p[i, 2]
         ok, dx, dy, dz, lr, lg, lb, inv_pdf, dist, delta, e, f, qx, qy, qz = sample_emitter(
-            em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, key[i], base, px, py,
-            pz, tri_p, tri_ng, extent)
+            em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, env_img, env_cdf,
+            env_meta, key[i], base, px, py, pz, tri_p, tri_ng, extent)
         fr, fg, fb = nee_factor(i, ok, dx, dy, dz, inv_pdf, delta, frame, wo_l, mat_code[m], mat_prm, m)
         if not (fr > 0.0 or fg > 0.0 or fb > 0.0):
             continue
@@ -715,8 +726,8 @@ def add_unoccluded_product(value, slot, sel, occluded, fw, le):
 # and b the path throughput.
 @nb.njit(inline="always", **JIT)
 def light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count,
-                      em_tris, em_cdf, tri_p, tri_ng, mat_code, mat_prm, mat_smooth, extent, n_shadow, so32, sd32,
-                      st32, s_idx, contrib):
+                      em_tris, em_cdf, env_img, env_cdf, env_meta, tri_p, tri_ng, mat_code, mat_prm, mat_smooth,
+                      extent, n_shadow, so32, sd32, st32, s_idx, contrib):
     """Light sampling at vertex ``vtx`` (material m) of the path with key k that adds to row j.
 
     A sample that can contribute is appended as shadow ray ``n_shadow`` (so32, sd32, st32 float32,
@@ -725,8 +736,8 @@ def light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area,
         return n_shadow
     px, py, pz = vtx[0], vtx[1], vtx[2]
     ok, dx, dy, dz, lr, lg, lb, inv_pdf, dist, delta, ei, fi, qx, qy, qz = sample_emitter(
-        em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, k, base, px, py, pz,
-        tri_p, tri_ng, extent)
+        em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, env_img, env_cdf,
+        env_meta, k, base, px, py, pz, tri_p, tri_ng, extent)
     if not ok:
         return n_shadow
     fr, fg, fb = nee_weight(dx, dy, dz, (vtx[6], vtx[7], vtx[8]), (vtx[9], vtx[10], vtx[11]), (vtx[3], vtx[4], vtx[5]),
@@ -807,6 +818,7 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
     em_type, em_radiance, em_pos, em_area = lights.em_type, lights.em_radiance, lights.em_pos, lights.em_area
     em_tri_start, em_tri_count = lights.em_tri_start, lights.em_tri_count
     em_tris, em_cdf = lights.em_tris, lights.em_cdf
+    env_img, env_cdf, env_meta = lights.env_img, lights.env_cdf, lights.env_meta
     mat_code, mat_prm, mat_smooth, mat_albedo = mats.code, mats.prm, mats.smooth, mats.albedo
     d, o32, d32, beta, eta = paths.d, paths.o32, paths.d32, paths.beta, paths.eta
     prev_pdf, prev_delta, key, idx, root, refs = (paths.prev_pdf, paths.prev_delta, paths.key, paths.idx, paths.root,
@@ -830,10 +842,18 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
             b0, b1, b2 = beta[i, 0], beta[i, 1], beta[i, 2]
             if f < 0:
                 if has_env and count_emission:
-                    w = 1.0 if prev_delta[i] else power_heuristic(prev_pdf[i], INV_FOUR_PI / n_em)
-                    L[j, 0] += b0 * env_radiance[0] * w
-                    L[j, 1] += b1 * env_radiance[1] * w
-                    L[j, 2] += b2 * env_radiance[2] * w
+                    if env_meta[19] > 0.0:  # an environment map
+                        er, eg, eb = env_eval(env_img, env_meta, d[i, 0], d[i, 1], d[i, 2])
+                        lp = env_pdf(env_img, env_cdf, env_meta, d[i, 0], d[i, 1], d[i, 2])
+                        w = 1.0 if prev_delta[i] else power_heuristic(prev_pdf[i], lp / n_em)
+                        L[j, 0] += b0 * er * w
+                        L[j, 1] += b1 * eg * w
+                        L[j, 2] += b2 * eb * w
+                    else:
+                        w = 1.0 if prev_delta[i] else power_heuristic(prev_pdf[i], INV_FOUR_PI / n_em)
+                        L[j, 0] += b0 * env_radiance[0] * w
+                        L[j, 1] += b1 * env_radiance[1] * w
+                        L[j, 2] += b2 * env_radiance[2] * w
                 continue
             n_hit += 1
             if count_nodes:
@@ -868,8 +888,9 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
             vtx = (px, py, pz, nx, ny, nz, s[0], s[1], s[2], tt[0], tt[1], tt[2], wlx, wly, wlz, tri_ng[f, 0],
                    tri_ng[f, 1], tri_ng[f, 2], b0, b1, b2, eta[i])
             n_shadow = light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area, em_tri_start,
-                                         em_tri_count, em_tris, em_cdf, tri_p, tri_ng, mat_code, mat_prm, mat_smooth,
-                                         extent, n_shadow, so32, sd32, st32, s_idx, contrib)
+                                         em_tri_count, em_tris, em_cdf, env_img, env_cdf, env_meta, tri_p, tri_ng,
+                                         mat_code, mat_prm, mat_smooth, extent, n_shadow, so32, sd32, st32, s_idx,
+                                         contrib)
             n_alive = continue_into(k, base, m, vtx, j, root[i], refs[i], rr_active, mat_code, mat_prm, extent,
                                     n_alive, o32, d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root, refs)
         out[0], out[1], out[2] = n_alive, n_shadow, n_hit
@@ -893,6 +914,7 @@ def child_bounce(rows, child, salt, depth, rr_active, p, ng, frame, wo_l, mat, l
     em_type, em_radiance, em_pos, em_area = lights.em_type, lights.em_radiance, lights.em_pos, lights.em_area
     em_tri_start, em_tri_count = lights.em_tri_start, lights.em_tri_count
     em_tris, em_cdf = lights.em_tris, lights.em_cdf
+    env_img, env_cdf, env_meta = lights.env_img, lights.env_cdf, lights.env_meta
     mat_code, mat_prm, mat_smooth = mats.code, mats.prm, mats.smooth
     tri_p, tri_ng = geo.tri_p, geo.tri_ng
     d, o32, d32, beta, eta = paths.d, paths.o32, paths.d32, paths.beta, paths.eta
@@ -913,8 +935,9 @@ def child_bounce(rows, child, salt, depth, rr_active, p, ng, frame, wo_l, mat, l
                    frame[v, 0, 1], frame[v, 0, 2], frame[v, 1, 0], frame[v, 1, 1], frame[v, 1, 2], wo_l[v, 0],
                    wo_l[v, 1], wo_l[v, 2], ng[v, 0], ng[v, 1], ng[v, 2], 1.0, 1.0, 1.0, 1.0)
             n_shadow = light_sample_into(k, base, m, vtx, i, em_type, em_radiance, em_pos, em_area, em_tri_start,
-                                         em_tri_count, em_tris, em_cdf, tri_p, tri_ng, mat_code, mat_prm, mat_smooth,
-                                         extent, n_shadow, so32, sd32, st32, s_idx, contrib)
+                                         em_tri_count, em_tris, em_cdf, env_img, env_cdf, env_meta, tri_p, tri_ng,
+                                         mat_code, mat_prm, mat_smooth, extent, n_shadow, so32, sd32, st32, s_idx,
+                                         contrib)
             n_alive = continue_into(k, base, m, vtx, i, root_in[i], ref_in[i], rr_active, mat_code, mat_prm, extent,
                                     n_alive, o32, d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root, refs)
         out[0], out[1] = n_alive, n_shadow

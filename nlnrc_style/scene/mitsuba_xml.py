@@ -237,11 +237,6 @@ class _Reader:
                             f"alpha = roughness^2); metallic, sheen, clearcoat and transmission are dropped")
             return {"type": "roughplastic", "diffuse_reflectance": base, "alpha": max(rough * rough, 1e-3),
                     "distribution": "ggx"}
-        if node.tag == "emitter" and t == "envmap":
-            v = self._image_mean(node, self._string_of(node, "filename"), raw=True) * \
-                float(np.mean(self._value_of(node, "scale", 1.0)))
-            self.warn(node, f"emitter 'envmap' replaced by a constant emitter of its mean radiance {_fmt3(v)}")
-            return {"type": "constant", "radiance": v.tolist()}
         if node.tag in ("integrator", "sampler", "rfilter", "film") or (node.tag == "bsdf" and allowed):
             default = {"integrator": "path", "sampler": "independent", "rfilter": "box", "film": "hdrfilm",
                        "bsdf": "diffuse"}[node.tag]

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..kernels.bundles import Geo, Lights, Materials
 from .camera import Camera
-from .emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, PointEmitter, SpotEmitter
+from .emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, EnvmapEmitter, PointEmitter, SpotEmitter
 
 if TYPE_CHECKING:  # only an annotation; bsdfs imports scene.params, so a run-time import would be a cycle
     from ..bsdfs import BSDFKind
@@ -82,8 +82,8 @@ class Scene:
     tri_shape: np.ndarray  # (nf,) int32
     tri_sphere: np.ndarray  # (nf,) bool
     materials: MaterialTable
-    emitters: list[AreaEmitter | ConstantEmitter | PointEmitter | DirectionalEmitter | SpotEmitter]
-    env: ConstantEmitter | None
+    emitters: list[AreaEmitter | ConstantEmitter | EnvmapEmitter | PointEmitter | DirectionalEmitter | SpotEmitter]
+    env: ConstantEmitter | EnvmapEmitter | None
     camera: Camera
     integrator: IntegratorSettings
     spp: int
@@ -161,6 +161,9 @@ class Scene:
                 start += len(e.tris)
             elif isinstance(e, ConstantEmitter):
                 self.em_type[i] = 1
+            elif isinstance(e, EnvmapEmitter):
+                self.em_type[i] = 5
+                self.emitter_radiance[i] = e.radiance
             elif isinstance(e, DirectionalEmitter):
                 self.em_type[i] = 3
                 self.em_pos[i, :3] = -e.direction  # towards the light
@@ -186,7 +189,11 @@ class Scene:
                        tri_emitter=self.tri_emitter, tri_flat=self.tri_flat, tri_dpdu=self.tri_dpdu,
                        shape_frame=self.shape_frame, shape_frame_origin=self.shape_frame_origin,
                        shape_frame_axis=self.shape_frame_axis, mat_aniso=self.mat_aniso)
-        self.lights = Lights(em_type=self.em_type, em_radiance=self.emitter_radiance, em_pos=self.em_pos,
+        env = self.env if isinstance(self.env, EnvmapEmitter) else None
+        self.lights = Lights(env_img=np.zeros((3, 3, 3)) if env is None else env.img,
+                             env_cdf=np.zeros(1) if env is None else env.cdf,
+                             env_meta=np.zeros(20) if env is None else env.meta,
+                             em_type=self.em_type, em_radiance=self.emitter_radiance, em_pos=self.em_pos,
                              em_area=self.em_area, em_tri_start=self.em_tri_start, em_tri_count=self.em_tri_count,
                              em_tris=self.em_tris, em_cdf=self.em_cdf)
         self.mats = Materials(code=self.mat_code, prm=self.mat_prm, smooth=self.mat_smooth, albedo=self.mat_albedo)
