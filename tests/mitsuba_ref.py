@@ -100,6 +100,9 @@ def _bsdf(v, top):
     v.pop("id", None)
     if v["type"] == "twosided":
         return {"type": "twosided", "bsdf": _bsdf(v["bsdf"], top)}
+    if v["type"] == "mask":
+        inner = next(x for k, x in v.items() if isinstance(x, dict) and "type" in x)
+        return {"type": "mask", "opacity": float(v.get("opacity", 0.5)), "bsdf": _bsdf(inner, top)}
     for k in list(v):
         if k in _SPECTRUM_KEYS:
             v[k] = _spectrum(v[k])

@@ -690,3 +690,31 @@ def test_thindielectric_reflects_both_faces_and_passes_straight_through(theta):
         assert want == pytest.approx(2 * r0 / (1 + r0), rel=1e-9)
     f, pdf = kind.eval_pdf(rows(8), wo[:8], -wo[:8])
     assert np.all(f == 0.0) and np.all(pdf == 0.0)  # all delta: nothing for light sampling
+
+
+def test_a_mask_passes_paths_through_with_one_minus_its_opacity_and_scales_eval_and_pdf():
+    """A material with code MASKED + its BSDF's code (Mitsuba's mask of constant opacity a):
+    sample passes straight through (delta, weight 1) with probability 1 - a, else samples the BSDF
+    with its pdf times a; eval and pdf are the BSDF's times a."""
+    kind = make("roughconductor", material="Cu", alpha=0.3, distribution="ggx")
+    a = 0.3
+    prm = kind.packed.copy()
+    prm[0, K.MASK_SLOT] = a
+    n = 200_000
+    wo = np.tile(direction(0.6), (n, 1))
+    rng = np.random.default_rng(9)
+    ul, u2 = rng.random(n), rng.random((n, 2))
+    codes = np.full(n, K.MASKED + kind.code, np.int64)
+    wi, weight, pdf, delta, eta = K.sample_batch(codes, np.repeat(prm, n, axis=0), wo, ul, u2)
+    through = delta & (wi[:, 2] < 0)
+    assert through.mean() == pytest.approx(1 - a, abs=4 * np.sqrt(a * (1 - a) / n))
+    np.testing.assert_allclose(wi[through], -wo[through])
+    np.testing.assert_allclose(weight[through], 1.0)
+    plain = K.sample_batch(np.full(n, kind.code, np.int64), np.repeat(kind.packed, n, axis=0), wo, ul / a, u2)
+    kept = ~through
+    np.testing.assert_allclose(weight[kept], plain[1][kept])
+    np.testing.assert_allclose(pdf[kept], a * plain[2][kept])
+    f, p = kind.eval_pdf(rows(8), wo[:8], wi[kept][:8])
+    fm, pm = K.eval_pdf_batch(codes[:8], np.repeat(prm, 8, axis=0), wo[:8], wi[kept][:8])
+    np.testing.assert_allclose(fm, a * f)
+    np.testing.assert_allclose(pm, a * p)

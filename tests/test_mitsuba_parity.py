@@ -126,6 +126,12 @@ def _bsdf_cases():
                      "to_world": [{"translate": [0, -0.1, -0.5]}, {"rotate": {"axis": [0, 0, 1], "angle": turn}},
                                   {"scale": 0.6}]}
             cases[f"roughconductor_aniso_{dist}-panel_turned_{turn}"] = lambda panel=panel: _cornell_with(panel)
+    # mask: a constant-opacity cut-out around a glossy and around a diffuse BSDF (the null
+    # interaction lets light and paths through; MIS sees the opacity-scaled pdf).
+    for name, inner in (("roughconductor", BSDFS["roughconductor"]), ("twosided_diffuse", two)):
+        m = {"type": "mask", "opacity": 0.35, "bsdf": inner}
+        cases[f"mask_{name}-sphere"] = lambda m=m: _cornell_with(_sphere(m))
+        cases[f"mask_{name}-sky"] = lambda m=m: _sky_ball(m)
     two_rc = {"type": "twosided", "bsdf": BSDFS["roughconductor"]}
     cases["twosided_roughconductor-mesh"] = lambda: _cornell_with(dict(_mesh(two_rc), flip_normals=True))
     return cases

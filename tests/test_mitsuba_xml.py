@@ -258,9 +258,9 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     w = "\n".join(sc.warnings)
     for what in ("integrator 'volpath' replaced by 'path'",
                  "texture 'bitmap' replaced by its mean",
-                 "principled' replaced by roughplastic", "bsdf 'mask' replaced by its nested BSDF",
+                 "principled' replaced by roughplastic",
                  "texture 'checkerboard' replaced by its mean colour (0.5, 0.5, 0.5)",
-                 "floor.bsdf_1.sheen: dropped"):
+                 "floor.bsdf_1.bsdf_1.sheen: dropped"):
         assert what in w, what
     assert all(": line " in x for x in sc.warnings if "dropped" in x or "replaced" in x)
     # the stand-ins' values: sky mean x scale, the texture's sRGB-decoded mean, the point light's place
@@ -277,5 +277,7 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     assert sc.integrator.max_depth == 4
     sun = next(e for e in sc.emitters if type(e).__name__ == "DirectionalEmitter")  # supported: kept
     np.testing.assert_allclose(sun.direction, [0, -1, 0])
+    floor = sc.materials.names.index("floor.bsdf_1")
+    assert sc.materials.opacity[floor] == 0.5  # mask: supported, kept
     pane = sc.materials.names.index("pane.bsdf_1")
     assert sc.materials.kinds[sc.materials.mat_kind[pane]].name == "thindielectric"  # supported: kept

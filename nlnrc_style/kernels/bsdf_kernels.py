@@ -15,6 +15,8 @@ code plus a packed parameter row of ``NPARAM`` floats (row ``row`` of the table 
   i = 0..63 [16:80] (linearly interpolated, as Mitsuba's table)
 * THINDIELECTRIC: eta[0], reflectance[1:4], transmittance[4:7] (a thin sheet: light leaves it
   reflected or straight through, with the internal reflections summed as Mitsuba's)
+* any code + MASKED: the same, inside a ``mask`` of opacity [80] (Mitsuba's: eval and pdf times
+  the opacity, a null interaction otherwise)
 """
 
 from __future__ import annotations
@@ -26,8 +28,11 @@ import numpy as np
 
 from . import JIT
 
-NPARAM = 80
+NPARAM = 81
 DIFFUSE, CONDUCTOR, ROUGHCONDUCTOR, DIELECTRIC, ROUGHDIELECTRIC, PLASTIC, ROUGHPLASTIC, THINDIELECTRIC = range(8)
+#: A material's code is MASKED + its BSDF's code when a ``mask`` of constant opacity (row slot
+#: MASK_SLOT) wraps it: the opacity picks the BSDF, else the path passes straight through.
+MASKED, MASK_SLOT = 16, 80
 BECKMANN, GGX = 0, 1
 # Lobes a BSDF sample reports (exported events): none (failed sample), diffuse, glossy reflection
 # or transmission (a microfacet normal), delta reflection or transmission.
@@ -657,7 +662,21 @@ def rough_coating_tables(ggx, alpha, eta, nodes_t, weights_t, nodes_r, weights_r
 # cache line both worker threads share) on every ray.
 @nb.njit(inline="always", **JIT)
 def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
-    """Returns (wix, wiy, wiz, wr, wg, wb, pdf, delta, eta); weight 0 marks a failed sample."""
+    """Returns (wix, wiy, wiz, wr, wg, wb, pdf, delta, eta); weight 0 marks a failed sample. A
+    masked material (code >= MASKED) passes the path straight through (a delta event of weight
+    1) with probability 1 - opacity, else samples its BSDF with the pdf times the opacity."""
+    if code >= MASKED:
+        a = prm[row, MASK_SLOT]
+        if u_lobe >= a:
+            return -wox, -woy, -woz, 1.0, 1.0, 1.0, 1.0, True, 1.0
+        r = _bsdf_sample(code - MASKED, prm, row, wox, woy, woz, u_lobe / a, u1, u2)
+        return r[0], r[1], r[2], r[3], r[4], r[5], r[6] if r[7] else r[6] * a, r[7], r[8]
+    return _bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2)
+
+
+@nb.njit(inline="always", **JIT)
+def _bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
+    """:func:`bsdf_sample` of an unmasked BSDF."""
     if code == DIFFUSE:
         x, y, z = square_to_cosine_hemisphere(u1, u2)
         if woz <= 0.0 or z <= 0.0:
@@ -718,7 +737,18 @@ def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
 # -- eval + pdf -------------------------------------------------------------------------------
 @nb.njit(inline="always", **JIT)
 def bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
-    """Non-delta part: returns (fr, fg, fb, pdf) with f including |cos theta_i|."""
+    """Non-delta part: returns (fr, fg, fb, pdf) with f including |cos theta_i| (a masked
+    material's, times its opacity)."""
+    if code >= MASKED:
+        a = prm[row, MASK_SLOT]
+        fr, fg, fb, pdf = _bsdf_eval_pdf(code - MASKED, prm, row, wox, woy, woz, wix, wiy, wiz)
+        return fr * a, fg * a, fb * a, pdf * a
+    return _bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz)
+
+
+@nb.njit(inline="always", **JIT)
+def _bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
+    """:func:`bsdf_eval_pdf` of an unmasked BSDF."""
     if code == DIFFUSE:
         if woz <= 0.0 or wiz <= 0.0:
             return 0.0, 0.0, 0.0, 0.0
@@ -755,8 +785,11 @@ def sampled_lobe(code, prm, row, woz, wiz, u_lobe, delta, ok):
     if not ok:
         return LOBE_NONE
     refl = wiz * woz > 0.0
-    if delta:
+    if delta:  # a mask's null interaction included
         return LOBE_DELTA_R if refl else LOBE_DELTA_T
+    if code >= MASKED:
+        code -= MASKED
+        u_lobe = u_lobe / prm[row, MASK_SLOT]
     if code == ROUGHCONDUCTOR:
         return LOBE_GLOSSY_R
     if code == ROUGHDIELECTRIC:

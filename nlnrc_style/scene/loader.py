@@ -35,7 +35,7 @@ SAMPLER_PLUGINS = ("independent", "stratified", "multijitter", "orthogonal", "ld
 FILM_PLUGINS = ("hdrfilm",)
 RFILTER_PLUGINS = ("box", "gaussian", "tent", "mitchell", "catmullrom", "lanczos")
 SHAPE_EMITTER_PLUGINS = ("area",)
-BSDF_META = ("twosided", "ref")
+BSDF_META = ("twosided", "mask", "ref")
 # Largest emitted radiance / intensity accepted: path throughputs and 1/pdf factors multiply it,
 # and the film is float32 (max 3.4e38), so larger values end as Inf pixels.
 MAX_RADIANCE = 1e30
@@ -213,7 +213,7 @@ _TOP_LEVEL_KINDS = (
     (("integrator",), "integrator", INTEGRATOR_PLUGINS),
     (("light", "emitter", "sky", "env", "lamp", "sun", "spot"), "emitter", ("constant", "envmap", "point",
                                                                            "directional", "spot", "area on a shape")),
-    (("bsdf", "material"), "BSDF", tuple(BSDF_PLUGINS) + ("twosided",)),
+    (("bsdf", "material"), "BSDF", tuple(BSDF_PLUGINS) + ("twosided", "mask")),
 )
 
 
@@ -228,7 +228,7 @@ def _unknown_top_level(key: str, t) -> str:
         if any(k.startswith(w) for k in words_of_key for w in words):
             return f"unknown {kind} plugin {t!r} ({kind} plugins: {', '.join(plugins)})"
     known = SHAPE_PLUGINS + ("constant", "envmap", "point", "directional", "spot") + SENSOR_PLUGINS \
-        + INTEGRATOR_PLUGINS + tuple(BSDF_PLUGINS) + ("twosided",)
+        + INTEGRATOR_PLUGINS + tuple(BSDF_PLUGINS) + ("twosided", "mask")
     close = difflib.get_close_matches(str(t), known, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
     return (f"unknown plugin {t!r} (a top-level object is a shape, an emitter, the sensor, the integrator or a "
@@ -262,6 +262,7 @@ class _Builder:
         self.base_dir = base_dir
         self.material_ids: dict[str, int] = {}
         self.material_defs: list[tuple[str, dict, bool]] = []  # (plugin, resolved row, twosided)
+        self.material_opacity: list[float] = []  # a mask's opacity (1: no mask)
         self.material_names: list[str] = []
         self.warnings: list[str] = []
 
@@ -275,7 +276,7 @@ class _Builder:
             ref = d.get("id")
             if ref not in self.material_ids:
                 top = self.d.get(ref) if isinstance(ref, str) else None
-                if isinstance(top, dict) and top.get("type") in tuple(BSDF_PLUGINS) + ("twosided",):
+                if isinstance(top, dict) and top.get("type") in tuple(BSDF_PLUGINS) + ("twosided", "mask"):
                     return self.bsdf(top, ref, ref)
                 known = ", ".join(sorted(self.material_ids)) or "none"
                 raise ConfigError(f"reference to unknown BSDF id {ref!r} (known: {known})", key)
@@ -284,6 +285,8 @@ class _Builder:
             name = d.get("id", key)
         if name in self.material_ids:
             return self.material_ids[name]
+        if t == "mask":
+            return self._mask(d, key, name)
         twosided = False
         inner, inner_key = d, key
         if t == "twosided":
@@ -312,9 +315,30 @@ class _Builder:
         row = kind.resolve(values, inner_key)
         return self._add_material(name, t, row, twosided)
 
-    def _add_material(self, name, plugin, row, twosided) -> int:
+    def _mask(self, d: dict, key: str, name: str) -> int:
+        """A ``mask`` of constant opacity around one nested BSDF (Mitsuba's): a material of its
+        own, the nested BSDF's with the opacity."""
+        objs, props = _nested_objects(d, key, "mask", {"BSDF": tuple(BSDF_PLUGINS) + BSDF_META},
+                                      usual={"bsdf": "BSDF"})
+        extra = set(props) - {"type", "id", "opacity"}
+        if extra:
+            raise ConfigError(f"unknown parameter {sorted(extra)[0]!r} of 'mask' (allowed: opacity, a nested BSDF)",
+                              key)
+        if len(objs["BSDF"]) != 1:
+            raise ConfigError("mask needs exactly one nested BSDF", key)
+        vals = parse_params({"opacity": ParamSpec("float", 0.5, lo=0.0, hi=1.0)},
+                            {k: v for k, v in props.items() if k != "id"}, key, "mask")
+        ik, inner = objs["BSDF"][0]
+        idx = self.bsdf(inner, f"{key}.{ik}")
+        if self.material_opacity[idx] < 1.0:
+            raise ConfigError("a mask inside a mask is not supported", f"{key}.{ik}")
+        plugin, row, twosided = self.material_defs[idx]
+        return self._add_material(name, plugin, row, twosided, vals["opacity"])
+
+    def _add_material(self, name, plugin, row, twosided, opacity: float = 1.0) -> int:
         idx = len(self.material_defs)
         self.material_defs.append((plugin, row, twosided))
+        self.material_opacity.append(float(opacity))
         self.material_names.append(name)
         self.material_ids[name] = idx
         return idx
@@ -335,7 +359,7 @@ class _Builder:
         kinds = [BSDF_PLUGINS[p](rows[p]) for p in order]
         return MaterialTable(kinds, np.array(mat_kind, dtype=np.int64), np.array(mat_row, dtype=np.int64),
                              np.array([ts for _, _, ts in self.material_defs], dtype=bool),
-                             list(self.material_names))
+                             list(self.material_names), np.array(self.material_opacity, dtype=np.float64))
 
     # -- shapes -----------------------------------------------------------------------------
     def shape_mesh(self, d: dict, key: str, t: str) -> tuple[shp.TriMesh, bool, tuple]:
@@ -397,7 +421,7 @@ class _Builder:
             raise ConfigError(f"top-level 'type' must be 'scene', got {d.get('type')!r}", "type")
         # Top-level BSDFs first, so references resolve in any order.
         for k, v in d.items():
-            if isinstance(v, dict) and v.get("type") in tuple(BSDF_PLUGINS) + ("twosided",):
+            if isinstance(v, dict) and v.get("type") in tuple(BSDF_PLUGINS) + ("twosided", "mask"):
                 self.bsdf(v, k, v.get("id", k))
         sensor_key = integrator_key = None
         shapes_in, emitters, env = [], [], None
@@ -407,7 +431,7 @@ class _Builder:
             if not isinstance(v, dict) or "type" not in v:
                 raise ConfigError("expected a plugin object with a 'type'", k)
             t = v["type"]
-            if t in tuple(BSDF_PLUGINS) + ("twosided",):
+            if t in tuple(BSDF_PLUGINS) + ("twosided", "mask"):
                 continue
             if t in SENSOR_PLUGINS:
                 if sensor_key is not None:

@@ -227,7 +227,7 @@ class _Reader:
         kids = [c for c in node.children if c.tag == "bsdf"]
         if node.tag == "texture":
             return self.texture_mean(node, t)
-        if node.tag == "bsdf" and t in ("mask", "bumpmap", "normalmap", "blendbsdf") and kids:
+        if node.tag == "bsdf" and t in ("bumpmap", "normalmap", "blendbsdf") and kids:
             self.warn(node, f"bsdf {t!r} replaced by its {'first ' if t == 'blendbsdf' else ''}nested BSDF")
             return self.plugin(kids[0], key)
         if node.tag == "bsdf" and t in ("principled", "principledthin"):
@@ -395,7 +395,7 @@ def _plugins_of(tag: str) -> tuple[str, ...]:
     from ..bsdfs import BSDF_PLUGINS
     from . import loader as L
 
-    return {"shape": L.SHAPE_PLUGINS, "bsdf": tuple(BSDF_PLUGINS) + ("twosided",), "emitter": L.EMITTER_PLUGINS,
+    return {"shape": L.SHAPE_PLUGINS, "bsdf": tuple(BSDF_PLUGINS) + ("twosided", "mask"), "emitter": L.EMITTER_PLUGINS,
             "sensor": L.SENSOR_PLUGINS, "integrator": L.INTEGRATOR_PLUGINS, "sampler": L.SAMPLER_PLUGINS,
             "film": L.FILM_PLUGINS, "rfilter": L.RFILTER_PLUGINS}.get(tag, ())
 

@@ -32,6 +32,8 @@ class MaterialTable:
     mat_row: np.ndarray
     twosided: np.ndarray
     names: list[str]
+    #: (nm,) a ``mask``'s opacity per material (1: not masked).
+    opacity: np.ndarray | None = None
 
 
 #: ``max_depth: -1`` (unbounded) as a number of segments; paths end by Russian roulette long before.
@@ -126,7 +128,7 @@ class Scene:
         """Flat per-material and per-emitter tables for the compiled kernels."""
         mt = self.materials
         nm = len(mt.names)
-        from ..kernels.bsdf_kernels import NPARAM
+        from ..kernels.bsdf_kernels import MASK_SLOT, MASKED, NPARAM
 
         self.mat_code = np.zeros(nm, np.int64)
         self.mat_prm = np.zeros((nm, NPARAM))
@@ -139,6 +141,9 @@ class Scene:
             r = mt.mat_row[m]
             self.mat_code[m] = kind.code
             self.mat_prm[m] = kind.packed[r]
+            if mt.opacity is not None and mt.opacity[m] < 1.0:
+                self.mat_code[m] += MASKED
+                self.mat_prm[m, MASK_SLOT] = mt.opacity[m]
             self.mat_albedo[m] = kind.albedo_table[r]
             self.mat_roughness[m] = kind.roughness_table[r]
             self.mat_smooth[m] = kind.has_smooth

@@ -100,10 +100,12 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
     o, d, tmax = cam.generate_rays(s[:, 0] / W, s[:, 1] / H, None)
     node = np.full(len(s), ROOT, np.int64)
     n_shapes = max(len(sc.shapes), 1)
-    transmissive = np.isin(sc.mat_code, (BK.DIELECTRIC, BK.ROUGHDIELECTRIC, BK.THINDIELECTRIC))
-    mat_eta = np.array(sc.mat_prm[:, 0], dtype=np.float64) if len(sc.mat_code) else np.ones(1)
-    if len(sc.mat_code):
-        mat_eta[np.asarray(sc.mat_code) == BK.THINDIELECTRIC] = 1.0  # a thin sheet: straight through
+    code = np.asarray(sc.mat_code)
+    transmissive = np.isin(code, (BK.DIELECTRIC, BK.ROUGHDIELECTRIC, BK.THINDIELECTRIC)) | (code >= BK.MASKED)
+    mat_eta = np.array(sc.mat_prm[:, 0], dtype=np.float64) if len(code) else np.ones(1)
+    if len(code):
+        # a thin sheet and a mask's null interaction: straight through
+        mat_eta[(code == BK.THINDIELECTRIC) | (code >= BK.MASKED)] = 1.0
     if not len(transmissive):
         transmissive = np.zeros(1, bool)
     keep_shape = np.ones(n_shapes, bool) if keep is None else np.ascontiguousarray(keep, bool)
