@@ -22,6 +22,7 @@ from ..errors import ConfigError
 from . import shapes as shp
 from .camera import Camera
 from .emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, EnvmapEmitter, PointEmitter, SpotEmitter
+from .images import read_image_linear, read_rgbe  # noqa: F401  (read_rgbe re-exported)
 from .mitsuba_xml import line_of, locate, read_xml_scene, warnings_of
 from .model import FRAME_DISK, FRAME_MESH, FRAME_SPHERE, IntegratorSettings, MaterialTable, Scene, ShapeInfo
 from .params import REQUIRED, ParamSpec, parse_params, parse_rgb, parse_vec3
@@ -620,26 +621,12 @@ class _Builder:
 
 
 def read_environment(path: str, key: str) -> np.ndarray:
-    """Linear RGB (H, W, 3) of an environment map: EXR as stored, Radiance HDR (RGBE), or an
-    8-bit image (PNG, JPEG) decoded from sRGB; at least 3 x 2 texels."""
+    """Linear RGB (H, W, 3) of an environment map (:func:`.images.read_image_linear`: EXR,
+    Radiance HDR, or an 8-bit image decoded from sRGB); at least 3 x 2 texels."""
     if not os.path.isfile(path):
         raise ConfigError(f"file not found: {path}", key)
-    low = path.lower()
     try:
-        if low.endswith(".exr"):
-            from ..outputs import read_exr_rgb
-
-            img = read_exr_rgb(path).astype(np.float64)
-        elif low.endswith(".hdr") or low.endswith(".pic"):
-            img = read_rgbe(path)
-        else:
-            from PIL import Image
-
-            with Image.open(path) as im:
-                img = np.asarray(im.convert("RGB"), np.float64) / 255.0
-            img = np.where(img <= 0.04045, img / 12.92, ((img + 0.055) / 1.055) ** 2.4)
-    except ConfigError:
-        raise
+        img = read_image_linear(path)
     except Exception as e:  # noqa: BLE001 (any unreadable file is the same one-line error)
         raise ConfigError(f"cannot read the environment map {path}: {type(e).__name__}: {e}", key) from None
     if img.ndim != 3 or img.shape[0] < 3 or img.shape[1] < 2:
@@ -647,57 +634,6 @@ def read_environment(path: str, key: str) -> np.ndarray:
     if not np.all(np.isfinite(img)) or img.min() < 0.0:
         raise ConfigError("the environment map has negative or non-finite texels", key)
     return img
-
-
-def read_rgbe(path: str) -> np.ndarray:
-    """A Radiance HDR (RGBE) image as linear RGB (H, W, 3) float64: the header, a '-Y H +X W'
-    resolution line, then flat or run-length-encoded scanlines."""
-    with open(path, "rb") as f:
-        data = f.read()
-    pos = 0
-    header = []
-    while True:
-        end = data.index(b"\n", pos)
-        line = data[pos:end].decode("ascii", "replace").strip()
-        pos = end + 1
-        if not line:
-            break
-        header.append(line)
-    if not header or not header[0].startswith("#?"):
-        raise ValueError("not a Radiance HDR file")
-    if any(h.startswith("FORMAT=") and h != "FORMAT=32-bit_rle_rgbe" for h in header):
-        raise ValueError("only the 32-bit_rle_rgbe format is read")
-    end = data.index(b"\n", pos)
-    res = data[pos:end].decode("ascii").split()
-    pos = end + 1
-    if len(res) != 4 or res[0] != "-Y" or res[2] != "+X":
-        raise ValueError(f"unsupported orientation {' '.join(res)!r} (only -Y H +X W)")
-    h, w = int(res[1]), int(res[3])
-    buf = np.frombuffer(data, np.uint8, offset=pos)
-    out = np.empty((h, w, 4), np.uint8)
-    i = 0
-    for y in range(h):
-        if 8 <= w < 32768 and buf[i] == 2 and buf[i + 1] == 2 and (int(buf[i + 2]) << 8 | int(buf[i + 3])) == w:
-            i += 4
-            for c in range(4):
-                x = 0
-                while x < w:
-                    n = int(buf[i])
-                    i += 1
-                    if n > 128:
-                        out[y, x:x + n - 128, c] = buf[i]
-                        i += 1
-                        x += n - 128
-                    else:
-                        out[y, x:x + n, c] = buf[i:i + n]
-                        i += n
-                        x += n
-        else:
-            out[y] = buf[i:i + 4 * w].reshape(w, 4)
-            i += 4 * w
-    e = out[..., 3].astype(np.int32)
-    scale = np.where(e > 0, np.ldexp(1.0, e - 136), 0.0)
-    return out[..., :3].astype(np.float64) * scale[..., None]
 
 
 def _finish(scene: Scene) -> Scene:

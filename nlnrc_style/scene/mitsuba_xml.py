@@ -25,6 +25,7 @@ from xml.parsers import expat
 import numpy as np
 
 from ..errors import ConfigError
+from .images import read_image_linear
 
 PLUGIN_TAGS = ("bsdf", "shape", "emitter", "sensor", "integrator", "sampler", "film", "rfilter", "texture",
                "medium", "phase", "volume")
@@ -294,17 +295,7 @@ class _Reader:
             return np.full(3, 0.5)
         path = os.path.join(os.path.dirname(os.path.abspath(node.file)), filename)
         try:
-            if path.lower().endswith(".exr"):
-                from ..outputs import read_exr_rgb
-
-                img = read_exr_rgb(path)
-            else:
-                from PIL import Image
-
-                with Image.open(path) as im:
-                    img = np.asarray(im.convert("RGB"), np.float64) / 255.0
-                if not raw:
-                    img = np.where(img <= 0.04045, img / 12.92, ((img + 0.055) / 1.055) ** 2.4)
+            img = read_image_linear(path, raw=raw)
         except Exception as e:  # noqa: BLE001 (any unreadable image is the same warning)
             self.warn(node, f"cannot read {filename!r} ({type(e).__name__}): mean colour 0.5 used")
             return np.full(3, 0.5)
