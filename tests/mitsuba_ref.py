@@ -136,7 +136,7 @@ def to_mitsuba(d: dict, base_dir: str = ".") -> dict:
                 v["emitter"] = {"type": "area", "radiance": _spectrum(v["emitter"]["radiance"])}
             if "center" in v:
                 v["center"] = [float(x) for x in v["center"]]
-        elif t in ("perspective", "thinlens"):
+        elif t in ("perspective", "thinlens", "orthographic"):
             if "to_world" in v:
                 v["to_world"] = _to_transform(v["to_world"])
             film = dict(v.get("film", {"type": "hdrfilm"}))

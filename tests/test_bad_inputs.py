@@ -60,7 +60,7 @@ CASES = [
      "ball.type: unknown plugin 'spher' (a top-level object is a shape, an emitter, the sensor, the integrator or a "
      "BSDF; did you mean 'sphere'?)", {}),
     ("unknown-sensor-plugin", R + ["--set", "sensor.type=perspectiv"], 2,
-     "sensor.type: unknown sensor plugin 'perspectiv' (sensor plugins: perspective, thinlens)", {}),
+     "sensor.type: unknown sensor plugin 'perspectiv' (sensor plugins: perspective, thinlens, orthographic)", {}),
     ("unknown-emitter-plugin", R + ["--set", "sky.type=sunsky"], 2,
      "sky.type: unknown emitter plugin 'sunsky' (emitter plugins: constant, envmap, point, directional, spot, "
      "area on a shape)", {}),

@@ -90,3 +90,26 @@ def test_rays_match_mitsubas_sensor(film, axis):
     ray, _ = mi.load_dict(_sensor(film, axis)).sample_ray(0.0, 0.5, mi.ScalarPoint2f(0, 0), mi.ScalarPoint2f(0.5, 0.5))
     rd = np.array(ray.d)
     assert np.allclose(MITSUBA[(film, axis)], rd[:2] / rd[2], atol=2e-6)  # the recorded values are Mitsuba's
+
+
+def test_orthographic_rays_are_parallel_from_the_scaled_near_plane_and_project_back():
+    """Mitsuba's orthographic camera: rays along to_world's +z from camera (x, y) in [-1, 1] x
+    [-1/aspect, 1/aspect] (scaled by to_world) on the near plane; project() inverts it."""
+    tw = look_at(np.array([0.0, 1.0, 5.0]), np.array([0.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])) @ np.diag(
+        [2.0, 2.0, 1.0, 1.0])
+    s = load_scene_dict({"type": "scene", "cam": {"type": "orthographic", "near_clip": 0.5, "to_world": tw.tolist(),
+                                                  "film": {"type": "hdrfilm", "width": 40, "height": 20}},
+                         "ball": {"type": "sphere"}})
+    cam = s.camera
+    fx, fy = np.array([0.0, 1.0, 0.5, 0.25]), np.array([0.0, 1.0, 0.5, 0.8])
+    o, d, tmax = cam.generate_rays(fx, fy, None)
+    fwd = tw[:3, 2] / np.linalg.norm(tw[:3, 2])
+    np.testing.assert_allclose(d, np.tile(fwd, (4, 1)), atol=1e-12)
+    local = (np.linalg.inv(tw) @ np.c_[o, np.ones(4)].T).T[:, :3]
+    np.testing.assert_allclose(local[:, 0], 1.0 - 2.0 * fx, atol=1e-12)
+    np.testing.assert_allclose(local[:, 1], (1.0 - 2.0 * fy) / 2.0, atol=1e-12)
+    np.testing.assert_allclose(local[:, 2], 0.5, atol=1e-12)
+    np.testing.assert_allclose(tmax, 10000.0 - 0.5)
+    np.testing.assert_allclose(cam.project(o + 3.0 * d), np.c_[fx * 40, fy * 20], atol=1e-9)
+    with pytest.raises(Exception, match="unknown parameter 'fov' of plugin 'orthographic'"):
+        load_scene_dict({"type": "scene", "cam": {"type": "orthographic", "fov": 30}, "ball": {"type": "sphere"}})

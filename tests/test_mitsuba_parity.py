@@ -306,6 +306,17 @@ def _sensor_cases():
         return d
 
     cases["sensor-thinlens"] = thinlens
+
+    def orthographic(w=28, h=20):
+        # The view is to_world's [-1, 1] x [-1/aspect, 1/aspect], scaled to the box's width.
+        d = _cornell_with(_sphere(BSDFS["roughconductor"]), boxes=True, width=w, height=h)
+        d["sensor"] = {"type": "orthographic", "film": d["sensor"]["film"],
+                       "to_world": [{"lookat": {"origin": [0.3, 0.4, 4.0], "target": [0, 0, 0], "up": [0, 1, 0]}},
+                                    {"scale": [1.1, 1.1, 1.0]}]}
+        return d
+
+    cases["sensor-orthographic"] = orthographic
+    cases["sensor-orthographic_portrait"] = lambda: orthographic(20, 28)
     return cases
 
 

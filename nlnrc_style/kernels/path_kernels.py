@@ -495,12 +495,20 @@ def camera_sample(k, aperture):
 def camera_ray_at(pix, jx, jy, lx, ly, off_x, off_y, width, height, tan_x, tan_y, R, origin, near_clip, aperture,
                   focus):
     """:func:`camera_ray` from a camera sample (:func:`camera_sample`): image neighbours of one
-    camera path share it and differ only in (off_x, off_y)."""
+    camera path share it and differ only in (off_x, off_y). ``aperture`` < 0: orthographic
+    (parallel rays from the near plane; tan_x, tan_y are the view's half extents)."""
     # The offset is added to the jittered film point (+ 0.0 without one: the same value).
     fx = ((pix % width) + jx + off_x) / width
     fy = ((pix // width) + jy + off_y) / height
     x = (1.0 - 2.0 * fx) * tan_x
     y = (1.0 - 2.0 * fy) * tan_y
+    if aperture < 0.0:
+        wx, wy, wz = R[0, 2], R[1, 2], R[2, 2]
+        ln = math.sqrt(wx * wx + wy * wy + wz * wz)
+        px = R[0, 0] * x + R[0, 1] * y + R[0, 2] * near_clip + origin[0]
+        py = R[1, 0] * x + R[1, 1] * y + R[1, 2] * near_clip + origin[1]
+        pz = R[2, 0] * x + R[2, 1] * y + R[2, 2] * near_clip + origin[2]
+        return px, py, pz, wx / ln, wy / ln, wz / ln, 1.0, near_clip  # tmax = far - near
     z = 1.0
     ox = oy = 0.0
     if aperture > 0.0:

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..integrators.batch import NO_BLOCK, BlockSpec
 from ..integrators.stats import Timer
 from ..kernels import line_kernels as LK
@@ -71,6 +72,9 @@ class AuxFrames(BlockSpec):
         self.width = (n_aux + 1) * Layout.WIDTH
         self.grid = strata_grid(n_aux)
         sc = owner.scene
+        if sc.camera.ortho:
+            raise ConfigError("feature lines need a perspective or thinlens camera (their depth threshold is "
+                              "scaled by the pixel angle; orthographic is not supported yet)", "sensor.type")
         self.pixel_angle = 2.0 * sc.camera.tan_x / sc.width
         self.albedo_lum = sc.mat_albedo @ _LUM
         em = np.asarray(sc.lights.em_radiance).reshape(-1, 3) @ _LUM
@@ -113,7 +117,7 @@ class AuxFrames(BlockSpec):
                 c = sc.camera
                 d64, o, d = LK.first_frames(
                     f, batch.key[rows], cam.flat[batch.root[rows]] // cam.spp, SALT_AUX, N, self.radius, self.grid[0],
-                    self.grid[1], sc.width, sc.height, c.tan_x, c.tan_y, c.R, c.origin, c.near_clip, c.aperture_radius,
+                    self.grid[1], sc.width, sc.height, c.tan_x, c.tan_y, c.R, c.origin, c.near_clip, c.kernel_aperture,
                     c.focus_distance)
             LK.write_base(f, store, parents, first, rows, v.tri, v.t, v.p, v.frame, v.d, v.shape, v.mat,
                           event_bits(None if first else batch.lobe[rows], m))

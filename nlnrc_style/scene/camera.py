@@ -1,8 +1,10 @@
-"""Sensors: ``perspective`` (pinhole) and ``thinlens`` with Mitsuba's conventions.
+"""Sensors: ``perspective`` (pinhole), ``thinlens`` and ``orthographic`` with Mitsuba's conventions.
 
 Camera space: +z looks at the target, +y is up, +x = up x z, so the image is not mirrored; pixel
 (0, 0) is the top-left. ``fov`` is the full angle (degrees) along ``fov_axis``. Rays start at
 ``near_clip`` along their direction and end at ``far_clip`` (both measured along camera z).
+An orthographic camera's rays are parallel to camera z and start on the near plane at camera
+(x, y) in [-1, 1] x [-1/aspect, 1/aspect] (Mitsuba's; ``to_world`` scales the view).
 """
 
 from __future__ import annotations
@@ -25,9 +27,16 @@ class Camera:
     far_clip: float = 10000.0
     aperture_radius: float = 0.0
     focus_distance: float = 1.0
+    ortho: bool = False
 
     def __post_init__(self):
         aspect = self.width / self.height
+        if self.ortho:  # half extents of the view in camera units
+            self.tan_x, self.tan_y = 1.0, 1.0 / aspect
+            self.R = self.to_world[:3, :3]
+            self.origin = self.to_world[:3, 3].copy()
+            self.forward = self.R[:, 2] / np.linalg.norm(self.R[:, 2])
+            return
         axis = self.fov_axis
         if axis == "smaller":
             axis = "y" if aspect > 1.0 else "x"
@@ -54,6 +63,9 @@ class Camera:
         n = len(fx)
         x = (1.0 - 2.0 * fx) * self.tan_x
         y = (1.0 - 2.0 * fy) * self.tan_y
+        if self.ortho:
+            o = np.stack([x, y, np.full(n, self.near_clip)], axis=-1) @ self.R.T + self.origin
+            return o, np.broadcast_to(self.forward, (n, 3)).copy(), np.full(n, self.far_clip - self.near_clip)
         d_cam = np.stack([x, y, np.ones(n)], axis=-1)
         o_cam = np.zeros((n, 3))
         if self.aperture_radius > 0.0 and lens is not None:
@@ -75,10 +87,15 @@ class Camera:
         the lens centre: the inverse of :meth:`generate_rays` without a lens sample (points
         behind the camera get non-finite values)."""
         c = (p - self.origin) @ np.linalg.inv(self.R).T
-        z = c[:, 2]
+        z = c[:, 2] if not self.ortho else np.ones(len(c))
         fx = 0.5 * (1.0 - c[:, 0] / (z * self.tan_x))
         fy = 0.5 * (1.0 - c[:, 1] / (z * self.tan_y))
         return np.stack([fx * self.width, fy * self.height], axis=-1)
+
+    @property
+    def kernel_aperture(self) -> float:
+        """The ``aperture`` the camera kernels take: the lens radius, or -1 for orthographic."""
+        return -1.0 if self.ortho else self.aperture_radius
 
     def depth(self, p: np.ndarray) -> np.ndarray:
         """Camera-space depth (distance along the view axis) of world points (n, 3)."""

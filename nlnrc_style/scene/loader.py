@@ -30,7 +30,7 @@ from .transforms import parse_transform, transform_points
 
 SHAPE_PLUGINS = ("rectangle", "cube", "disk", "sphere") + shp.MESH_FILE_TYPES
 EMITTER_PLUGINS = ("area", "constant", "envmap", "point", "directional", "spot")
-SENSOR_PLUGINS = ("perspective", "thinlens")
+SENSOR_PLUGINS = ("perspective", "thinlens", "orthographic")
 INTEGRATOR_PLUGINS = ("path",)
 SAMPLER_PLUGINS = ("independent", "stratified", "multijitter", "orthogonal", "ldsampler")
 FILM_PLUGINS = ("hdrfilm",)
@@ -580,6 +580,12 @@ class _Builder:
                                       set(_SENSOR_SPECS) | {"to_world"}, {"film": "film", "sampler": "sampler"})
         body = {x: y for x, y in props.items() if x != "to_world"}
         vals = parse_params(_SENSOR_SPECS, body, key, t)
+        if t == "orthographic":
+            for p in ("fov", "fov_axis", "focal_length", "aperture_radius", "focus_distance"):
+                if p in body:
+                    raise ConfigError(f"unknown parameter {p!r} of plugin 'orthographic' (allowed: near_clip, "
+                                      "far_clip, to_world; the view is to_world's [-1, 1] x [-1/aspect, 1/aspect])",
+                                      f"{key}.{p}")
         if "focal_length" in vals:
             raise ConfigError("focal_length is not supported; give 'fov' in degrees", key + ".focal_length")
         to_world = parse_transform(v.get("to_world"), key + ".to_world")
@@ -616,7 +622,8 @@ class _Builder:
         elif "aperture_radius" in vals:
             raise ConfigError("unknown parameter 'aperture_radius' of plugin 'perspective' (use thinlens)",
                               key + ".aperture_radius")
-        cam = Camera(to_world, w, h, fov, vals["fov_axis"], vals["near_clip"], far, aperture, focus)
+        cam = Camera(to_world, w, h, fov, vals["fov_axis"], vals["near_clip"], far, aperture, focus,
+                     ortho=t == "orthographic")
         return cam, svals["sample_count"]
 
 
