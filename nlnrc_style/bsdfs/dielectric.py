@@ -75,26 +75,11 @@ class RoughDielectric(BSDFKind):
         return min(float(np.sqrt(row["au"] * row["av"])), 1.0)
 
 
-class ThinDielectric(BSDFKind):
+class ThinDielectric(Dielectric):
     """A thin dielectric sheet: each path is reflected (with the Fresnel reflectance of both faces
     and the internal reflections between them) or passes straight through, as Mitsuba's
-    ``thindielectric``; the path stays in the medium it came from."""
+    ``thindielectric``; the path stays in the medium it came from. Parameters and packed row are
+    the smooth dielectric's; only the kernel's sampling differs."""
 
     name = "thindielectric"
     code = K.THINDIELECTRIC
-    params = dict(_IOR)
-    has_smooth = False
-
-    @classmethod
-    def resolve(cls, values, key):
-        return {"eta": _eta(values, key), "refl": np.asarray(values["specular_reflectance"]),
-                "trans": np.asarray(values["specular_transmittance"]),
-                "albedo_aov": np.asarray(values["specular_transmittance"])}
-
-    @classmethod
-    def pack(cls, row):
-        return _row(row["eta"], row["refl"], row["trans"])
-
-    @classmethod
-    def roughness_of(cls, row):
-        return 0.0
