@@ -36,9 +36,10 @@ def test_mode_exact_on_a_plain_scene_warns_once(tmp_path, capsys):
 
 
 def test_unknown_plugin_lists_only_the_expected_kind(capsys):
-    assert main(["render", "cornell-box", "--set", "sensor.type=orthographic"] + SMALL) == 2
+    assert main(["render", "cornell-box", "--set", "sensor.type=radiancemeter"] + SMALL) == 2
     err = capsys.readouterr().err
-    assert "sensor.type: unknown sensor plugin 'orthographic' (sensor plugins: perspective, thinlens)" in err
+    assert ("sensor.type: unknown sensor plugin 'radiancemeter' (sensor plugins: perspective, thinlens, "
+            "orthographic)") in err
     assert "rectangle" not in err and "diffuse" not in err  # not every plugin of every kind
 
 
