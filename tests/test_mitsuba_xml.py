@@ -237,7 +237,8 @@ ARTIST = """<?xml version="1.0"?>
             </bsdf>
         </bsdf>
     </shape>
-    <shape type="disk" id="pane"><bsdf type="thindielectric"><float name="int_ior" value="1.5"/></bsdf></shape>
+    <shape type="disk" id="pane"><bsdf type="thindielectric"><float name="int_ior" value="1.5"/>
+        <spectrum name="specular_transmittance" value="400:0.2, 500:0.4, 600:0.6"/></bsdf></shape>
 </scene>
 """
 
@@ -260,7 +261,8 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
                  "texture 'bitmap' replaced by its mean",
                  "principled' replaced by roughplastic",
                  "texture 'checkerboard' replaced by its mean colour (0.5, 0.5, 0.5)",
-                 "floor.bsdf_1.bsdf_1.sheen: dropped"):
+                 "floor.bsdf_1.bsdf_1.sheen: dropped",
+                 "<spectrum> 'specular_transmittance' of wavelength:value pairs replaced by its mean value 0.4"):
         assert what in w, what
     assert all(": line " in x for x in sc.warnings if "dropped" in x or "replaced" in x)
     # the stand-ins' values: sky mean x scale, the texture's sRGB-decoded mean, the point light's place

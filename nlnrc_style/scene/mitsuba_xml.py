@@ -336,6 +336,21 @@ class _Reader:
             if len(v) != 1:
                 self.fail(c, f"<spectrum> takes one number or wavelength:value pairs, got {value!r}")
             return v[0]
+        if self.permissive:
+            lam, val = [], []
+            for pair in (p for p in re.split(r"[,\s]+", value.strip()) if p):
+                w_, _, v_ = pair.partition(":")
+                nums = self.numbers(c, f"{w_} {v_}", "wavelength:value pair")
+                if len(nums) != 2:
+                    self.fail(c, f"<spectrum> pair {pair!r} is not wavelength:value")
+                lam.append(nums[0])
+                val.append(nums[1])
+            if len(lam) < 2 or np.any(np.diff(lam) <= 0):
+                self.fail(c, "<spectrum> needs at least two pairs with increasing wavelengths")
+            mean = float(np.trapezoid(val, lam) / (lam[-1] - lam[0]))
+            self.warn(c, f"<spectrum> {c.attrs.get('name')!r} of wavelength:value pairs replaced by its mean value "
+                         f"{mean:.3g} (grey: no CIE tables here)")
+            return mean
         self.fail(c, "<spectrum> with wavelength:value pairs is not supported (Mitsuba's RGB variants convert "
                      "it with tabulated CIE and D65 data that this renderer does not ship); give the colour as <rgb>")
 
