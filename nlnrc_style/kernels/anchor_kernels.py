@@ -138,20 +138,22 @@ def record_step(flag, tri, tri_shape, o, s, node, p, ro, rd, to, td, depth, n_sh
             nh += 1
         if not more:
             continue
-        for a in range(3):
-            nxt_o[nn, a] = ro[i, a]
-            nxt_d[nn, a] = rd[i, a]
-        nxt_s[nn, 0], nxt_s[nn, 1] = s[i, 0], s[i, 1]
-        nxt_node[nn] = c
-        nn += 1
+        nn = _continue(nn, i, c, ro, rd, s, nxt_o, nxt_d, nxt_s, nxt_node)
         if flag[i] == BOTH:
-            for a in range(3):
-                nxt_o[nn, a] = to[i, a]
-                nxt_d[nn, a] = td[i, a]
-            nxt_s[nn, 0], nxt_s[nn, 1] = s[i, 0], s[i, 1]
-            nxt_node[nn] = c
-            nn += 1
+            nn = _continue(nn, i, c, to, td, s, nxt_o, nxt_d, nxt_s, nxt_node)
     return nh, nn
+
+
+@nb.njit(inline="always", **JIT)
+def _continue(nn, i, c, o, d, s, nxt_o, nxt_d, nxt_s, nxt_node):
+    """Write row i's continuation ray (o, d) with its film position and prefix node c as row nn
+    of the next depth; returns nn + 1."""
+    for a in range(3):
+        nxt_o[nn, a] = o[i, a]
+        nxt_d[nn, a] = d[i, a]
+    nxt_s[nn, 0], nxt_s[nn, 1] = s[i, 0], s[i, 1]
+    nxt_node[nn] = c
+    return nn + 1
 
 
 @nb.njit(**JIT)

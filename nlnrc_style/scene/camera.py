@@ -30,12 +30,12 @@ class Camera:
     ortho: bool = False
 
     def __post_init__(self):
+        self.R = self.to_world[:3, :3]
+        self.origin = self.to_world[:3, 3].copy()
+        self.forward = self.R[:, 2] / np.linalg.norm(self.R[:, 2])
         aspect = self.width / self.height
         if self.ortho:  # half extents of the view in camera units
             self.tan_x, self.tan_y = 1.0, 1.0 / aspect
-            self.R = self.to_world[:3, :3]
-            self.origin = self.to_world[:3, 3].copy()
-            self.forward = self.R[:, 2] / np.linalg.norm(self.R[:, 2])
             return
         axis = self.fov_axis
         if axis == "smaller":
@@ -50,9 +50,6 @@ class Camera:
         else:  # diagonal
             d = np.hypot(aspect, 1.0)
             self.tan_x, self.tan_y = t * aspect / d, t / d
-        self.R = self.to_world[:3, :3]
-        self.origin = self.to_world[:3, 3].copy()
-        self.forward = self.R[:, 2] / np.linalg.norm(self.R[:, 2])
 
     def generate_rays(self, fx: np.ndarray, fy: np.ndarray, lens: np.ndarray | None):
         """Primary rays through film positions.

@@ -520,11 +520,8 @@ class _Builder:
                 vals = parse_params({"irradiance": ParamSpec("rgb", np.ones(3), lo=0.0, hi=MAX_RADIANCE),
                                      "direction": ParamSpec("vec3", None)}, {x: y for x, y in v.items()
                                                                              if x != "to_world"}, k, t)
-                if "direction" in vals and "to_world" in v:
-                    raise ConfigError("give either 'direction' or 'to_world', not both", k)
-                dv = vals.get("direction")
-                if dv is None:  # Mitsuba: the to_world image of +z
-                    dv = parse_transform(v.get("to_world"), k + ".to_world")[:3, :3] @ np.array([0.0, 0.0, 1.0])
+                # Mitsuba: without a direction, the to_world image of +z
+                dv = _given_or_to_world(vals, v, k, "direction", lambda m: m[:3, :3] @ np.array([0.0, 0.0, 1.0]))
                 n = float(np.linalg.norm(dv))
                 if not n > 0.0:
                     raise ConfigError("the direction must not be zero", k + (".direction" if "direction" in vals
@@ -551,11 +548,7 @@ class _Builder:
                 vals = parse_params({"intensity": ParamSpec("rgb", np.ones(3), lo=0.0, hi=MAX_RADIANCE),
                                      "position": ParamSpec("vec3", None)}, {x: y for x, y in v.items()
                                                                             if x != "to_world"}, k, t)
-                if "position" in vals and "to_world" in v:
-                    raise ConfigError("give either 'position' or 'to_world', not both", k)
-                pos = vals.get("position")
-                if pos is None:
-                    pos = parse_transform(v.get("to_world"), k + ".to_world")[:3, 3]
+                pos = _given_or_to_world(vals, v, k, "position", lambda m: m[:3, 3])
                 emitter_objs.append(PointEmitter(np.asarray(pos, dtype=np.float64), vals["intensity"]))
 
         camera, spp = self.sensor(d[sensor_key], sensor_key)
@@ -625,6 +618,16 @@ class _Builder:
         cam = Camera(to_world, w, h, fov, vals["fov_axis"], vals["near_clip"], far, aperture, focus,
                      ortho=t == "orthographic")
         return cam, svals["sample_count"]
+
+
+def _given_or_to_world(vals: dict, v: dict, key: str, name: str, from_matrix) -> np.ndarray:
+    """An emitter's parameter ``name`` as given, else ``from_matrix`` of its to_world (4x4);
+    giving both is an error."""
+    if name in vals and "to_world" in v:
+        raise ConfigError(f"give either {name!r} or 'to_world', not both", key)
+    if name in vals:
+        return vals[name]
+    return from_matrix(parse_transform(v.get("to_world"), key + ".to_world"))
 
 
 def read_environment(path: str, key: str) -> np.ndarray:
