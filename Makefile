@@ -12,12 +12,18 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install -q -e '.[test]'
 	touch $@
 
+# Headless Chromium for the compare report's screenshot test (Debian's package; the test fails,
+# naming this target, when it is missing).
+CHROMIUM ?= /usr/bin/chromium
+$(CHROMIUM):
+	apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+
 setup: $(VENV)/.installed
 
 demo: setup
 	$(VENV)/bin/nlnrc-style render cornell-box --spp 64
 
-test: setup
+test: setup $(CHROMIUM)
 	$(PY) -m pytest -q
 
 lint: setup

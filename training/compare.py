@@ -17,8 +17,9 @@ import time
 import numpy as np
 
 from nlnrc_style.integrators import CachedIntegrator, PathTreeIntegrator, RenderStats
-from nlnrc_style.outputs import read_exr_rgb, to_srgb8, write_exr, write_json, write_png, write_text
+from nlnrc_style.outputs import MISS_ID, read_exr, read_exr_rgb, to_srgb8, write_exr, write_json, write_png, write_text
 
+from .diagnostics import EDGE_AMPLIFICATION, i_diagnosis, inner_maps, regions, summary
 from .session import Session
 from .trainer import Trainer
 
@@ -45,7 +46,12 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
     entries = []
     # Reference.
     if cmp.reference_exr:
+        ref_ch, _ = read_exr(cmp.reference_exr)
         ref = read_exr_rgb(cmp.reference_exr)
+        ref_imgs = {"rgb": ref, **{k: v for k, v in ref_ch.items() if k.startswith("inner_I_")}}
+        if "shape_id" in ref_ch:
+            sid = ref_ch["shape_id"].astype(np.int64)
+            ref_imgs["shape_id"] = np.where(sid == MISS_ID, -1, sid)
         if ref.shape[:2] != (sc.height, sc.width):
             from nlnrc_style.errors import ConfigError
 
@@ -57,7 +63,7 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
                                           [4 * n for n in cfg.exact.inner_samples]})
         log(f"reference: exact, {cmp.reference_spp} spp, inner samples {ex.inner_samples}")
         imgs, t, _ = _render(PathTreeIntegrator(sc, session.tracer, ss, ex), cmp.reference_spp, session.seed + 1000)
-        ref = imgs["rgb"]
+        ref, ref_imgs = imgs["rgb"], imgs
         ref_info = {"spp": cmp.reference_spp, "inner_samples": ex.inner_samples, "seconds": t}
         write_exr(os.path.join(run_dir, "reference.exr"), imgs)
     write_png(os.path.join(run_dir, "reference.png"), ref)
@@ -74,7 +80,7 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
             write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
             entries.append(e)
             log(f"exact N={ns} {spp:>4} spp: {t:7.2f} s, relMSE {e['rel_mse']:.5f}")
-            e["_img"] = imgs["rgb"]
+            e["_img"], e["_imgs"] = imgs["rgb"], imgs
     # Cached after several training budgets.
     trainer = Trainer(session, run_dir)
     for it in sorted(cmp.train_iterations):
@@ -89,7 +95,10 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
              "image": f"cached-{it}it.png"}
         write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
         entries.append(e)
-        e["_img"] = imgs["rgb"]
+        e["_img"], e["_imgs"] = imgs["rgb"], imgs
+        d = i_diagnosis(inner_maps(imgs), inner_maps(ref_imgs), imgs["rgb"], ref)
+        if d is not None:
+            e["i_diagnosis"] = summary(d)
         log(f"cached {it:>4} it: {e['seconds']:7.2f} s (training {trainer.train_seconds:.2f} s), relMSE "
             f"{e['rel_mse']:.5f}")
     trainer.save()
@@ -104,18 +113,45 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
             if ex is not None:
                 log(f"cached {e['iterations']:>4} it at {e['seconds']:.1f} s: "
                     f"{e['ratio_to_exact']:.3f} x exact's error at equal time")
+    diag = diagnose(session, entries, ref_imgs, ref)
     prepass = session.run.prepass_seconds
     report = {"config": session.path, "scene_hash": session.scene_hash, "width": sc.width, "height": sc.height,
               **({} if prepass is None else {"timings_s": {"prepass": prepass}}), "reference": ref_info,
-              "entries": [{k: v for k, v in e.items() if k != "_img"} for e in entries],
+              "entries": [{k: v for k, v in e.items() if not k.startswith("_")} for e in entries],
+              "diagnosis": {k: v for k, v in diag.items() if not k.startswith("_")},
               "conventions": conventions(session),
               "crossover_seconds": crossover(entries), "quarter_error_seconds": crossover(entries, 0.25),
               "by_exact_setting": {str(list(ns)): {"crossover_seconds": crossover(entries, 1.0, ns),
                                                    "quarter_error_seconds": crossover(entries, 0.25, ns)}
                                    for ns in exact_settings(entries)}}
     write_json(os.path.join(run_dir, "report.json"), report)
-    write_text(os.path.join(run_dir, "report.html"), html_report(report, entries, ref))
+    write_text(os.path.join(run_dir, "report.html"), html_report(report, entries, ref, diag))
     return report
+
+
+def diagnose(session: Session, entries: list[dict], ref_imgs: dict, ref: np.ndarray) -> dict:
+    """Where the best cached render's error comes from (:mod:`.diagnostics`): its I against the
+    reference's (bias, variance and amplification maps, kept under ``_maps`` for the page), the
+    best exact render's I likewise, and the errors of both per region (shape at the first hit)."""
+    sc = session.scene
+    best = {m: min((e for e in entries if e["mode"] == m), key=lambda e: e["rel_mse"], default=None)
+            for m in ("exact", "cached")}
+    ref_inner = inner_maps(ref_imgs)
+    out: dict = {"_maps": {}}
+    for m, e in best.items():
+        if e is None:
+            continue
+        d = i_diagnosis(inner_maps(e["_imgs"]), ref_inner, e["_img"], ref)
+        out[m] = {"entry": e["image"], **({} if d is None else summary(d))}
+        out["_maps"][m] = d
+    if "shape_id" in ref_imgs:
+        mt = sc.materials
+        kinds = [mt.kinds[mt.mat_kind[s.material]].name for s in sc.shapes]
+        rough = [float(sc.mat_roughness[s.material]) for s in sc.shapes]
+        errs = {m: np.mean((e["_img"] - ref) ** 2 / (ref**2 + 1e-2), axis=2) for m, e in best.items() if e}
+        out["regions"] = regions(np.asarray(ref_imgs["shape_id"]), [s.name for s in sc.shapes], kinds, rough, errs,
+                                 out["_maps"].get("cached"))
+    return out
 
 
 def conventions(session: Session) -> dict:
@@ -229,8 +265,110 @@ def _plot(entries) -> str:
     return base64.b64encode(buf.getvalue()).decode()
 
 
-def html_report(report: dict, entries: list[dict], ref: np.ndarray) -> str:
-    """Self-contained HTML: side-by-side exact | cached | reference, error maps, speed-vs-error."""
+def _signed(x: np.ndarray, vmax: float) -> np.ndarray:
+    """Signed values -> RGB8: blue below 0, red above, white at 0, saturated at +-vmax."""
+    import matplotlib
+
+    cmap = matplotlib.colormaps["RdBu_r"]
+    return (cmap(np.clip(0.5 + 0.5 * x / max(vmax, 1e-12), 0, 1))[..., :3] * 255).astype(np.uint8)
+
+
+def _figure(img8: np.ndarray, caption: str) -> str:
+    return (f'<figure><img src="data:image/png;base64,{_png_b64(img8)}" alt="{html.escape(caption)}">'
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+
+def _fmt(x, f: str) -> str:
+    """``x`` formatted with ``f``, or an empty string for None."""
+    return "" if x is None else format(x, f)
+
+
+def _when(t) -> str:
+    return f"{t:.1f} s" if t is not None else "not in the measured range"
+
+
+def reference_text(ref: dict) -> str:
+    """One sentence on the reference, for a reader."""
+    if "exr" in ref:
+        return f"the reference is the image {ref['exr']}"
+    return (f"the reference is an exact render with {ref['spp']} spp and N_d = {ref['inner_samples']} inner "
+            f"samples ({ref['seconds']:.0f} s)")
+
+
+def verdicts(report: dict, entries: list[dict]) -> list[dict]:
+    """Rows of the summary table: against the best exact curve at each time, then against each
+    exact setting: when the cached render wins, when its error is a quarter of exact's, and its
+    lowest error ratio (with the budget where it was reached)."""
+    rows = [("best exact curve at each time", report["crossover_seconds"], report["quarter_error_seconds"], None)]
+    for k, v in report.get("by_exact_setting", {}).items():
+        rows.append((f"exact, N_d = {k}", v["crossover_seconds"], v["quarter_error_seconds"], k))
+    out = []
+    for label, win, quarter, key in rows:
+        best = None
+        for e in entries:
+            if e["mode"] != "cached":
+                continue
+            r = e.get("ratio_to_exact") if key is None else e.get("ratio_by_exact_setting", {}).get(key)
+            if r is not None and (best is None or r < best[0]):
+                best = (r, e["seconds"])
+        r, at = best if best is not None else (None, None)
+        out.append({"against": label, "wins_from": win, "quarter_from": quarter, "best_ratio": r, "best_ratio_at": at})
+    return out
+
+
+def _diagnosis_html(diag: dict | None) -> str:
+    """The section on where the cached error comes from: maps, summary numbers, regions."""
+    if not diag or not diag.get("_maps", {}).get("cached"):
+        return ("<h2>Where the cached error comes from</h2><p>No I channels in the renders (no rough styled "
+                "vertex at the first hit, or a reference image without them): nothing to diagnose.</p>")
+    maps = diag["_maps"]
+    c = maps["cached"]
+    lum = np.array([0.2126, 0.7152, 0.0722])
+    rel_bias = np.where(c["mask"], (c["bias"] @ lum), 0.0)
+    bmax = float(np.percentile(np.abs(rel_bias[c["mask"]]), 99)) if c["mask"].any() else 1.0
+    imax = max(float(np.percentile(d["i_err"][d["mask"]], 99)) for d in maps.values() if d is not None)
+    vmax = max(float(np.percentile(d["variance"][d["mask"]], 99)) for d in maps.values() if d is not None)
+    figs = [_figure(_signed(rel_bias, bmax), f"cached I bias, luminance (red: too bright; +-{bmax:.3g})"),
+            _figure(_heat(c["variance"], vmax), f"cached I variance over the pixel's samples (0 to {vmax:.3g})"),
+            _figure(_heat(c["i_err"], imax), f"cached I relative squared error (0 to {imax:.3g})"),
+            _figure(_heat(np.minimum(c["amplification"], 30.0), 30.0),
+                    "amplification: styled error / I error (0 to 30)")]
+    if maps.get("exact") is not None:
+        e = maps["exact"]
+        figs.append(_figure(_heat(e["i_err"], imax), f"best exact render's I relative squared error (0 to {imax:.3g})"))
+        figs.append(_figure(_heat(e["variance"], vmax), f"best exact render's I variance (0 to {vmax:.3g})"))
+
+    def num(x, f=".4g"):
+        return "" if x is None else format(x, f)
+
+    summ = "".join(
+        f"<tr><td>{m}</td><td>{num(d.get('styled_rel_mse'))}</td><td>{num(d.get('i_rel_mse'))}</td>"
+        f"<td>{num(d.get('i_mean_bias_lum'), '+.4g')}</td><td>{num(d.get('i_variance'))}</td>"
+        f"<td>{num(d.get('edge_pixels'), '.1%')}</td><td>{num(d.get('edge_error_share'), '.1%')}</td></tr>"
+        for m, d in ((m, diag.get(m)) for m in ("cached", "exact")) if d and "pixels" in d)
+    reg = ""
+    if diag.get("regions"):
+        reg = "<h3>By region (shape at the first hit)</h3><table><tr><th>region</th><th>material</th><th>pixels</th>" \
+              "<th>cached relMSE</th><th>share of cached error</th><th>exact relMSE</th><th>share of exact error</th>" \
+              "<th>cached I relMSE</th><th>cached I bias</th></tr>" + "".join(
+                  f"<tr><td>{html.escape(r['region'])}</td><td>{html.escape(r['material'])}</td><td>{r['pixels']}</td>"
+                  f"<td>{num(r.get('cached_rel_mse'))}</td><td>{num(r.get('cached_share'), '.1%')}</td>"
+                  f"<td>{num(r.get('exact_rel_mse'))}</td><td>{num(r.get('exact_share'), '.1%')}</td>"
+                  f"<td>{num(r.get('cached_i_rel_mse'))}</td><td>{num(r.get('cached_i_bias_lum'), '+.4g')}</td></tr>"
+                  for r in diag["regions"]) + "</table>"
+    return f"""<h2>Where the cached error comes from</h2>
+<p>The I that each style is applied to at the camera vertex, against the reference's I, on the pixels
+whose samples all had one. Band edges are the pixels where the styled error is at least
+{EDGE_AMPLIFICATION:g} times the I error.</p>
+<div class="row">{''.join(figs)}</div>
+<table><tr><th>best render</th><th>styled relMSE</th><th>I relMSE</th><th>mean I bias (luminance)</th>
+<th>I variance</th><th>band-edge pixels</th><th>their share of the styled error</th></tr>{summ}</table>
+{reg}"""
+
+
+def html_report(report: dict, entries: list[dict], ref: np.ndarray, diag: dict | None = None) -> str:
+    """Self-contained HTML: the verdicts, side-by-side exact | cached | reference, error maps,
+    where the cached error comes from, speed against error, every run."""
     best = {m: min((e for e in entries if e["mode"] == m), key=lambda e: e["rel_mse"], default=None)
             for m in ("exact", "cached")}
     errs = {m: np.mean((e["_img"] - ref) ** 2 / (ref**2 + 1e-2), axis=2) for m, e in best.items() if e}
@@ -240,13 +378,12 @@ def html_report(report: dict, entries: list[dict], ref: np.ndarray) -> str:
         e = best[m]
         if e is None:
             continue
-        label = f"{m}: {e['seconds']:.1f} s, relMSE {e['rel_mse']:.4f}"
-        cells.append(f'<figure><img src="data:image/png;base64,{_png_b64(to_srgb8(e["_img"]))}">'
-                     f"<figcaption>{html.escape(label)}</figcaption></figure>")
-        heat.append(f'<figure><img src="data:image/png;base64,{_png_b64(_heat(errs[m], vmax))}">'
-                    f"<figcaption>{m} relative squared error (0 to {vmax:.3g})</figcaption></figure>")
-    cells.append(f'<figure><img src="data:image/png;base64,{_png_b64(to_srgb8(ref))}">'
-                 f"<figcaption>reference</figcaption></figure>")
+        what = f"N_d = {e['inner_samples']}, {e['spp']} spp" if m == "exact" else f"{e['iterations']} iterations"
+        label = f"best {m} ({what}): {e['seconds']:.1f} s, relMSE {e['rel_mse']:.4f}"
+        cells.append(_figure(to_srgb8(e["_img"]), label))
+        heat.append(_figure(_heat(errs[m], vmax), f"{m}: relative squared error (0 to {vmax:.3g})"))
+    cells.append(_figure(to_srgb8(ref), "reference"))
+
     def ratio(e):
         r = e.get("ratio_to_exact")
         return "" if r is None else f"{r:.3f}"
@@ -254,28 +391,29 @@ def html_report(report: dict, entries: list[dict], ref: np.ndarray) -> str:
     rows = "".join(
         f"<tr><td>{e['mode']}</td><td>{e.get('inner_samples', '')}</td><td>{e.get('spp', '')}</td>"
         f"<td>{e.get('iterations', '')}</td><td>{e['seconds']:.2f}</td><td>{e['rel_mse']:.5f}</td>"
+        f"<td>{_fmt(e.get('i_diagnosis', {}).get('i_rel_mse'), '.5f')}</td>"
         f"<td>{ratio(e)}</td></tr>" for e in entries)
-
-    def when(t):
-        return f"{t:.2f} s" if t is not None else "not reached in the measured range"
-
-    cross_txt = when(report["crossover_seconds"]) + "; its error is a quarter of exact's from " + when(
-        report.get("quarter_error_seconds"))
-    by = report.get("by_exact_setting", {})
-    if len(by) > 1:
-        cross_txt += " (against the best exact curve at each time). Against one exact setting: " + "; ".join(
-            f"N = {k}: wins from {when(v['crossover_seconds'])}, a quarter from {when(v['quarter_error_seconds'])}"
-            for k, v in by.items())
+    vrows = "".join(
+        f"<tr><td>{html.escape(v['against'])}</td><td>{_when(v['wins_from'])}</td><td>{_when(v['quarter_from'])}</td>"
+        f"<td>{'' if v['best_ratio'] is None else format(v['best_ratio'], '.3f')}"
+        f"{'' if v['best_ratio_at'] is None else ' at ' + format(v['best_ratio_at'], '.1f') + ' s'}</td></tr>"
+        for v in verdicts(report, entries))
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>nlnrc-style compare</title>
-<style>body{{font-family:sans-serif;margin:1.5em}} figure{{display:inline-block;margin:0 1em 1em 0}}
-img{{image-rendering:pixelated;width:320px}} td,th{{padding:0 1em;text-align:right}}</style></head><body>
+<style>body{{font-family:sans-serif;margin:1.5em;max-width:1400px}} figure{{display:inline-block;margin:0 1em 1em 0;
+vertical-align:top;width:320px}} figcaption{{font-size:90%}} img{{image-rendering:pixelated;width:320px}}
+table{{border-collapse:collapse;margin:0.5em 0 1em}} td,th{{padding:0.15em 0.8em;text-align:right;
+border-bottom:1px solid #ddd}} th{{background:#f3f3f3}} td:first-child,th:first-child{{text-align:left}}
+.row{{display:flex;flex-wrap:wrap}}</style></head><body>
 <h1>Exact vs cached: {html.escape(os.path.basename(report['config']))}</h1>
-<p>{report['width']}x{report['height']}; reference {html.escape(str(report['reference']))}.
-Cached wins from {cross_txt}.</p>
-<h2>Best of each</h2>{''.join(cells)}
-<h2>Error maps</h2>{''.join(heat)}
-<h2>Speed against error</h2><img style="width:550px" src="data:image/png;base64,{_plot(entries)}">
+<p>{report['width']}x{report['height']} pixels; {html.escape(reference_text(report['reference']))}. Errors are
+relMSE against the reference; cached times include all training so far.</p>
+<table id="verdicts"><tr><th>cached against</th><th>cached wins from</th><th>its error is a quarter of exact's from</th>
+<th>lowest cached / exact error at equal time</th></tr>{vrows}</table>
+<h2>Best of each</h2><div class="row">{''.join(cells)}</div>
+<h2>Error maps</h2><div class="row">{''.join(heat)}</div>
+{_diagnosis_html(diag)}
+<h2>Speed against error</h2><img style="width:550px" src="data:image/png;base64,{_plot(entries)}" alt="plot">
 <h2>All runs</h2><table><tr><th>mode</th><th>inner samples</th><th>spp</th><th>iterations</th><th>seconds</th>
-<th>relMSE</th><th>cached / exact at equal time</th></tr>
+<th>relMSE</th><th>I relMSE</th><th>cached / exact at equal time</th></tr>
 {rows}</table></body></html>
 """

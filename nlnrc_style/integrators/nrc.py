@@ -34,6 +34,7 @@ from ..kernels.bundles import aovs
 from ..scene import UNBOUNDED_DEPTH
 from .base import Integrator, camera_rays, offset_camera
 from .batch import PathBatch
+from .path_tree import INNER_I_AOVS, write_inner_i
 from .stats import RenderStats, Timer
 from .styling import StyleEval, drop_rows, hold_style_parts
 from .vertex import CACHE_COLUMNS, VertexRecords, hit_records
@@ -254,14 +255,17 @@ class CachedIntegrator(Integrator):
     def cv_emission(self, style: np.ndarray, le: np.ndarray, rec: VertexRecords) -> np.ndarray:
         return self.apply_styles(style, le, rec) if self.styleset.stylize_emitters else le
 
+    film_extras = INNER_I_AOVS
+
     def trace_samples(self, flat, spp, seed):
         rays = self.camera_rays(flat, spp, seed)
         batch = PathBatch.start(rays, self.styling.path_state(flat // spp, rays[5]))
         if self.blocks is not None:
             self.blocks.start(batch, offset_camera(self.scene, flat, spp, seed, self.stats))
         aov = aovs(len(flat))
-        L = self._chain(batch, aov)
-        return (self.finish(L), *aov)
+        extra = {k: np.zeros(len(flat)) for k in self.film_extras}
+        L = self._chain(batch, aov, extra)
+        return (self.finish(L), *aov, extra)
 
     def _query(self, rec: VertexRecords) -> np.ndarray:
         with Timer(self.stats, "cache_query"):
@@ -269,9 +273,10 @@ class CachedIntegrator(Integrator):
         self.cache_queries += len(rec)
         return pred
 
-    def _chain(self, batch: PathBatch, aov=None) -> np.ndarray:
+    def _chain(self, batch: PathBatch, aov=None, extra=None) -> np.ndarray:
         """Outgoing radiance L (n, 3) at the first vertex of each path of ``batch`` (styles applied,
-        its beta not included)."""
+        its beta not included). ``extra`` (the camera wavefront's): :data:`INNER_I_AOVS` of its
+        rough styled vertices are written there."""
         sc = self.scene
         integ = sc.integrator
         max_depth = integ.depth_bound
@@ -314,6 +319,9 @@ class CachedIntegrator(Integrator):
             elif len(gi):
                 # No final gather: the cache's prediction of I at the vertex itself (emission included).
                 I[rough] = self._query(rec if len(gi) == len(hit) else rec.take(np.nonzero(rough)[0]))
+            if extra is not None:
+                fi = np.nonzero(rough & (style >= 0))[0]
+                write_inner_i(extra, batch.root[hit[fi]], I[fi])
             smooth = np.nonzero(~rough)[0]
             plain = smooth[style[smooth] < 0]
             if len(plain):

@@ -26,7 +26,8 @@ import numpy as np
 from ..kernels import path_kernels as K
 from ..kernels.bundles import aovs
 from ..scene import UNBOUNDED_DEPTH  # noqa: F401  (re-exported for the cache and training)
-from ..styles.estimators import inner_variance
+from ..styles.base import luminance
+from ..styles.estimators import inner_mean, inner_variance
 from .base import Integrator, offset_camera
 from .batch import PathBatch, PathState
 from .plain_paths import PlainPaths
@@ -52,6 +53,22 @@ class TreeOutputs:
     def __init__(self, n: int, extras):
         self.aov = aovs(n)
         self.extra = {k: np.zeros(n) for k in extras}
+
+
+#: Film channels of the unstylized inner estimate at a styled camera vertex, the I that g is
+#: applied to (exact: the mean of its N_d samples; cached: the cache's prediction or the gather's
+#: mean): its RGB, the square of its luminance (for the pixel's variance of I) and the fraction of
+#: the pixel's samples that had one (divide the others by it). Rough styled camera vertices only on
+#: the cached side; 0 elsewhere.
+INNER_I_AOVS = ("inner_I_r", "inner_I_g", "inner_I_b", "inner_I_lum2", "inner_I_w")
+
+
+def write_inner_i(extra: dict, roots: np.ndarray, I: np.ndarray) -> None:
+    """Write :data:`INNER_I_AOVS` of the camera samples ``roots`` (m,) from their I (m, 3)."""
+    for c, name in enumerate(INNER_I_AOVS[:3]):
+        extra[name][roots] = I[:, c]
+    extra["inner_I_lum2"][roots] = luminance(I) ** 2
+    extra["inner_I_w"][roots] = 1.0
 
 
 #: Film channels of image-space tone: how each sample's first styled vertex with a lifted
@@ -92,7 +109,7 @@ class PathTreeIntegrator(Integrator):
     per-path blocks (``blocks``, None unless a block is declared).
     """
 
-    film_extras = ("tree_nodes", "style_evals", "inner_variance")
+    film_extras = ("tree_nodes", "style_evals", "inner_variance", *INNER_I_AOVS)
     #: Children whose sub-paths cannot be styled are traced like the base tracer's paths, in
     #: parts on the workers (:meth:`PlainPaths.children`); False sends them the general way (tests
     #: compare the two).
@@ -316,6 +333,7 @@ class PathTreeIntegrator(Integrator):
             K.count_into(out.extra["style_evals"], r)
             if depth == 0:
                 out.extra["inner_variance"][r] = inner_variance(est_state)
+                write_inner_i(out.extra, r, inner_mean(est_state))
             return Lv
 
         res = self.styling.run_estimator(k, depth, batch.key[rows], self.batch_size, samples, th, defer)

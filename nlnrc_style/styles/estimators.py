@@ -88,6 +88,11 @@ def inner_variance(state: dict) -> np.ndarray:
     return _Moments.variance(state)
 
 
+def inner_mean(state: dict) -> np.ndarray:
+    """(n, 3) running mean of the inner samples: the estimate of I the style is applied to."""
+    return state["m_mean"]
+
+
 class Direct(Estimator):
     """g(mean of N samples) with g = ``style`` (any style, theta-dependent ones included)."""
 

@@ -1,0 +1,45 @@
+# Exact vs cached off the cache's home scene (issue 14): cross-hatching on the walls and the large
+# box of a Cornell box whose small box is a glass sphere. Each path's first diffuse vertex is
+# styled (then: disable), so the hatched walls are also seen through the glass and in its
+# reflection: the cached render follows the delta chain explicitly and applies g to the cache's
+# I at the wall. 96x96; the cache settings are cel-compare's.
+description: Hatched walls seen directly and through glass, exact against cached (96x96).
+scene: cornell-glass.yaml
+styles:
+  hatch:
+    type: hatching
+    scale: 0.5
+    paper: null
+    layers:
+      - {direction: [1, 1, 0], period: 0.06, threshold: 0.35, width: 0.35}
+      - {direction: [1, -1, 0.3], period: 0.06, threshold: 0.6, width: 0.35}
+      - {direction: [0, 1, 1], period: 0.05, threshold: 0.85, width: 0.4}
+bindings:
+  - {bsdf: white, style: hatch, then: disable}
+  - {bsdf: red, style: hatch, then: disable}
+  - {bsdf: green, style: hatch, then: disable}
+exact:
+  inner_samples: [16]
+render: {spp: 4}
+cache:
+  encodings:
+    position: {otype: HashGrid, n_levels: 8, n_features_per_level: 2, log2_hashmap_size: 14, base_resolution: 4,
+               per_level_scale: 1.6}
+  network: {otype: FullyFusedMLP, activation: ReLU, output_activation: None, n_neurons: 64, n_hidden_layers: 2}
+  optimizer:
+    otype: EMA
+    decay: 0.99
+    nested:
+      otype: ExponentialDecay
+      decay_interval: 50
+      decay_base: 0.99
+      nested: {otype: Adam, learning_rate: 0.005, beta1: 0.9, beta2: 0.99, epsilon: 1.0e-8}
+training: {iterations: 400, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
+cached: {gather: 0}
+compare:
+  reference_spp: 32
+  reference_inner_samples: [1024]
+  exact_spp: [1, 4, 16, 64, 256]
+  exact_inner_samples: [[16], [64]]
+  train_iterations: [50, 100, 200, 400]
+  cached_spp: 16

@@ -1,0 +1,46 @@
+# Exact vs cached off the cache's home scene (issue 14): the Cornell box with a rough GGX gold
+# sphere and a plastic sphere, toon on the walls and the plastic, a colour ramp on the metal,
+# styles at the first hit (later vertices unstyled), 96x96. The cache settings are cel-compare's.
+description: Toon walls and plastic, a ramp on rough metal, exact against cached (96x96).
+scene: cornell-spheres.yaml
+styles:
+  toon: {type: toon, width: 0.125}
+  ramp:
+    type: ramp
+    scale: 0.5
+    smooth: true
+    stops:
+      - [0.0, [0.12, 0.05, 0.02]]
+      - [0.3, [0.75, 0.4, 0.08]]
+      - [1.0, [1.0, 0.95, 0.75]]
+bindings:
+  - {bsdf: white, style: toon, then: disable}
+  - {bsdf: red, style: toon, then: disable}
+  - {bsdf: green, style: toon, then: disable}
+  - {bsdf: plastic, style: toon, then: disable}
+  - {bsdf: metal, style: ramp, then: disable}
+exact:
+  inner_samples: [16]
+render: {spp: 4}
+cache:
+  encodings:
+    position: {otype: HashGrid, n_levels: 8, n_features_per_level: 2, log2_hashmap_size: 14, base_resolution: 4,
+               per_level_scale: 1.6}
+  network: {otype: FullyFusedMLP, activation: ReLU, output_activation: None, n_neurons: 64, n_hidden_layers: 2}
+  optimizer:
+    otype: EMA
+    decay: 0.99
+    nested:
+      otype: ExponentialDecay
+      decay_interval: 50
+      decay_base: 0.99
+      nested: {otype: Adam, learning_rate: 0.005, beta1: 0.9, beta2: 0.99, epsilon: 1.0e-8}
+training: {iterations: 400, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
+cached: {gather: 0}
+compare:
+  reference_spp: 32
+  reference_inner_samples: [1024]
+  exact_spp: [1, 4, 16, 64, 256]
+  exact_inner_samples: [[16], [64]]
+  train_iterations: [50, 100, 200, 400]
+  cached_spp: 16
