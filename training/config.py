@@ -177,6 +177,13 @@ class TrainingConfig(_Model):
     #: Target mixing along the path: 0 = NL-NRC's one-step bootstrap (the cache at the next
     #: vertex), 1 = NRC's radiance summed along the path up to the next styled vertex.
     td_lambda: float = Field(0.0, ge=0.0, le=1.0)
+    #: Vertices of the kind the cached render queries (its first rough vertices, or the ones
+    #: after them with a gather) are drawn into training batches this many times as often.
+    query_boost: float = Field(1.0, ge=1.0)
+    #: Training vertices are drawn in proportion to 1 + sensitivity_boost x min(s, 10), s the
+    #: style's sensitivity to an error in I (NRCSampler.sensitivity: 0 inside a cel band, large
+    #: at its edges, 1 for an unstyled vertex); 0 draws uniformly.
+    sensitivity_boost: float = Field(0.0, ge=0.0)
     #: Save a checkpoint every K iterations (and at the end).
     checkpoint_every: int = Field(50, ge=1)
     seed: int = Field(0, ge=0)

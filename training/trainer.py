@@ -110,12 +110,20 @@ class Trainer:
         pred = self.cache.predict(x, use_ema=False, factors=fac, static=static).numpy().astype(np.float64)
         T = self.sampler.targets(tp, pred, t.td_lambda)
         ok = np.all(np.isfinite(T), axis=1)
+        p = self.draw_weights(tp, pred)
         y = torch.from_numpy(T[ok].astype(np.float32))
         x, fac, static = (_rows(v, torch.from_numpy(ok)) for v in (x, fac, static))
         gen = np.random.default_rng([t.seed, self.iteration])
+        cdf = None
+        if p is not None and len(y):
+            cdf = np.cumsum(p[ok])
+            cdf /= cdf[-1]
         losses = []
         for _ in range(t.batches_per_iter):
-            idx = torch.from_numpy(gen.integers(0, len(y), min(t.batch_size, len(y)) if len(y) else 0))
+            m = min(t.batch_size, len(y)) if len(y) else 0
+            pick = gen.integers(0, len(y), m) if cdf is None else np.minimum(np.searchsorted(cdf, gen.random(m)),
+                                                                             len(y) - 1)
+            idx = torch.from_numpy(pick)
             if len(idx):
                 losses.append(self.cache.train_step(x[idx], y[idx], _rows(fac, idx), _rows(static, idx)))
         dt = time.perf_counter() - t0
@@ -126,6 +134,19 @@ class Trainer:
                "train_seconds": self.train_seconds}
         self.history.append(row)
         return row
+
+    def draw_weights(self, tp, pred: np.ndarray) -> np.ndarray | None:
+        """(n,) relative probabilities of drawing each training vertex into a batch
+        (``training.query_boost``, ``training.sensitivity_boost``); None: uniform."""
+        t = self.s.side.training
+        if t.query_boost == 1.0 and t.sensitivity_boost == 0.0:
+            return None
+        w = np.ones(len(pred))
+        if t.query_boost != 1.0:
+            w[self.sampler.query_vertices(tp, self.s.side.cached.gather)] *= t.query_boost
+        if t.sensitivity_boost > 0.0:
+            w *= 1.0 + t.sensitivity_boost * np.minimum(self.sampler.sensitivity(tp, pred), 10.0)
+        return w
 
     def run(self, iterations: int | None = None, progress: bool = True, log=print) -> list[dict]:
         """Train until ``iterations`` (default: the config's) are done, checkpointing every K."""

@@ -199,6 +199,39 @@ class NRCSampler:
         return TrainingPaths(records, np.concatenate(les), np.concatenate(wbs), np.concatenate(dirs), escaped, nxt,
                              beta_next, np.concatenate(styles), {"rays": dict(st.rays), "vertices": total}, fixed)
 
+    def query_vertices(self, tp: TrainingPaths, gather: int = 0) -> np.ndarray:
+        """(n,) bool: the training vertices of the kind a cached render queries. With ``gather``
+        = 0 that is a path's first rough vertex (the camera's first hit, or the first vertex
+        after a chain of smooth ones: glass, mirrors); with a gather, the vertex after it."""
+        rec = tp.records
+        n = len(rec)
+        rough = rec.roughness > ROUGH
+        chain = rec.depth == 0  # every vertex before this one was smooth
+        first = np.zeros(n, bool)
+        for d in range(int(rec.depth.max()) + 1 if n else 0):
+            rows = np.nonzero((rec.depth == d) & chain)[0]
+            first[rows] = rough[rows]
+            go = rows[~rough[rows] & (tp.nxt[rows] >= 0)]
+            chain[tp.nxt[go]] = True
+        if gather <= 0:
+            return first
+        out = np.zeros(n, bool)
+        has = first & (tp.nxt >= 0)
+        out[tp.nxt[has]] = True
+        return out
+
+    def sensitivity(self, tp: TrainingPaths, predicted: np.ndarray, delta: float = 0.05) -> np.ndarray:
+        """(n,) how strongly each vertex's style turns a relative error of ``delta`` in I into
+        an error of L = g(I): mean over channels of |g(I (1 + delta)) - g(I (1 - delta))| /
+        (2 delta (|g(I)| + 0.01)), at the predicted I (n, 3). 1 for an unstyled (identity)
+        vertex with bright I; 0 inside a cel or toon band; large at its edges."""
+        I = np.maximum(predicted, 0.0)
+        st, rec = tp.style, tp.records
+        hi = self.styling.apply(st, I * (1.0 + delta), rec)
+        lo = self.styling.apply(st, I * (1.0 - delta), rec)
+        g = self.styling.apply(st, I, rec)
+        return np.mean(np.abs(hi - lo) / (2.0 * delta * (np.abs(g) + 0.01)), axis=1)
+
     def targets(self, tp: TrainingPaths, predicted: np.ndarray, td_lambda: float = 0.0) -> np.ndarray:
         """Training targets T_i (n, 3) from the cache's predictions at every vertex.
 
