@@ -22,9 +22,9 @@ import yaml
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from nlnrc_style.integrators import CachedIntegrator  # noqa: E402
 from nlnrc_style.outputs import read_exr  # noqa: E402
 from nlnrc_style.render import RenderOptions  # noqa: E402
+from training.cached import cached_integrator  # noqa: E402
 from training.compare import rel_mse  # noqa: E402
 from training.diagnostics import i_diagnosis, inner_maps, summary  # noqa: E402
 from training.session import open_session  # noqa: E402
@@ -61,7 +61,7 @@ def main() -> None:
             tr = Trainer(s, d)
             for it in budgets:
                 tr.run(it, progress=False, log=lambda m: None)
-                ci = CachedIntegrator(s.scene, s.tracer, s.styleset, s.cfg.exact, tr.cache, s.side.cached.gather)
+                ci = cached_integrator(s, tr.cache)
                 ci.warm_up()
                 t0 = time.perf_counter()
                 imgs = ci.render(args.spp, s.seed).images()

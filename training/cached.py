@@ -9,6 +9,13 @@ from nlnrc_style.integrators import CachedIntegrator
 from .session import Session
 
 
+def cached_integrator(session: Session, cache) -> CachedIntegrator:
+    """The cached render of ``session``'s run with ``cache`` and the run's ``cached`` settings."""
+    run, c = session.run, session.side.cached
+    return CachedIntegrator(run.scene, run.tracer, run.styleset, run.cfg.exact, cache, c.gather,
+                            gather_glossy=c.gather_glossy)
+
+
 def cached_hook(session: Session, checkpoint: str):
     """An integrator hook for :func:`nlnrc_style.render.render_config` of ``session.run``: the
     cached render on the run's scene, tracer and styles (one scene, one BVH for both sides)."""
@@ -19,8 +26,9 @@ def cached_hook(session: Session, checkpoint: str):
         side = session.side
         spec = FeatureSpec.for_scene(run.scene, run.styleset)
         cache, _ = load_checkpoint(checkpoint, spec, session.scene_hash, bfloat16=side.cached.bfloat16)
-        it = CachedIntegrator(run.scene, run.tracer, run.styleset, run.cfg.exact, cache, side.cached.gather)
+        it = cached_integrator(session, cache)
         return it, {"cached": {"checkpoint": checkpoint, "step": cache.step, "gather": side.cached.gather,
+                               "gather_glossy": side.cached.gather_glossy,
                                "feature_spec": spec.fields, "bfloat16": cache.bfloat16}}
 
     return hook

@@ -16,9 +16,10 @@ import time
 
 import numpy as np
 
-from nlnrc_style.integrators import CachedIntegrator, PathTreeIntegrator, RenderStats
+from nlnrc_style.integrators import PathTreeIntegrator, RenderStats
 from nlnrc_style.outputs import MISS_ID, read_exr, read_exr_rgb, to_srgb8, write_exr, write_json, write_png, write_text
 
+from .cached import cached_integrator
 from .diagnostics import EDGE_AMPLIFICATION, i_diagnosis, inner_maps, regions, summary
 from .session import Session
 from .trainer import Trainer
@@ -85,9 +86,10 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
     trainer = Trainer(session, run_dir)
     for it in sorted(cmp.train_iterations):
         trainer.run(it, progress=progress, log=log)
-        ci = CachedIntegrator(sc, session.tracer, ss, cfg.exact, trainer.cache, side.cached.gather)
+        ci = cached_integrator(session, trainer.cache)
         imgs, t, st = _render(ci, cmp.cached_spp, session.seed)
         e = {"mode": "cached", "iterations": it, "spp": cmp.cached_spp, "gather": side.cached.gather,
+             "gather_glossy": side.cached.gather_glossy,
              # Styled smooth chain vertices (glass, mirrors) run the exact side's estimator over these.
              "smooth_inner_samples": list(cfg.exact.inner_samples),
              "train_seconds": trainer.train_seconds, "render_seconds": t, "seconds": trainer.train_seconds + t,
@@ -169,6 +171,8 @@ def conventions(session: Session) -> dict:
                                   "continuations on both sides",
         "rough_first_vertex": ("g(cache(v))" if side.cached.gather == 0 else
                                f"g(mean of {side.cached.gather} one-bounce samples with the cache behind them)")
+                              + ("" if side.cached.gather_glossy <= side.cached.gather else
+                                 f"; at glossy ones g(mean of {side.cached.gather_glossy} one-bounce samples)")
                               + f"; exact: {cfg.exact.estimator} over N_d full sub-paths",
     }
 

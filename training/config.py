@@ -197,6 +197,9 @@ class CachedConfig(_Model):
     #: One-bounce samples at the first rough vertex; 0 queries the cache at that vertex itself
     #: (no noise inside the style, so no mollification; NL-NRC without final gather).
     gather: int = Field(16, ge=0)
+    #: One-bounce samples at glossy rough vertices (roughness <= 0.5, or a specular coat over a
+    #: diffuse base) where this exceeds ``gather``: the cache is queried one bounce later there.
+    gather_glossy: int = Field(0, ge=0)
     #: bfloat16 inference (needs AVX512-BF16 / AMX).
     bfloat16: bool = False
 

@@ -143,7 +143,8 @@ class Trainer:
             return None
         w = np.ones(len(pred))
         if t.query_boost != 1.0:
-            w[self.sampler.query_vertices(tp, self.s.side.cached.gather)] *= t.query_boost
+            c = self.s.side.cached
+            w[self.sampler.query_vertices(tp, c.gather, c.gather_glossy)] *= t.query_boost
         if t.sensitivity_boost > 0.0:
             w *= 1.0 + t.sensitivity_boost * np.minimum(self.sampler.sensitivity(tp, pred), 10.0)
         return w

@@ -53,6 +53,9 @@ class BSDFKind:
     params: ClassVar[dict[str, ParamSpec]] = {}
     #: True if the BSDF has a non-delta lobe, so light sampling (NEE) is worth doing.
     has_smooth: ClassVar[bool] = True
+    #: True if a delta lobe (a smooth specular coat) lies over the non-delta one, so that the
+    #: radiance leaving the surface is a sharp function of the view direction.
+    delta_coat: ClassVar[bool] = False
 
     def __init__(self, materials: list[dict[str, np.ndarray]]):
         self.count = len(materials)

@@ -46,6 +46,7 @@ def _base(values, fdr_int):
 
 class Plastic(BSDFKind):
     name = "plastic"
+    delta_coat = True
     code = K.PLASTIC
     params = dict(_COATING)
 

@@ -74,6 +74,18 @@ class TrainingPaths:
     fixed: np.ndarray | None = None
 
 
+#: Rough materials up to this roughness count as glossy (:func:`glossy_materials`).
+GLOSSY = 0.5
+
+
+def glossy_materials(scene) -> np.ndarray:
+    """(n_materials,) bool: rough materials whose I depends sharply on the view direction, those
+    with roughness <= GLOSSY (rough metal) and those with a delta coat over a rough base
+    (plastic's specular coat over its diffuse base)."""
+    r = scene.mat_roughness
+    return (r > ROUGH) & ((r <= GLOSSY) | scene.mat_delta_coat)
+
+
 class NRCSampler:
     """Training paths of the cache and their bootstrapped targets (a path that never branches).
 
@@ -199,10 +211,11 @@ class NRCSampler:
         return TrainingPaths(records, np.concatenate(les), np.concatenate(wbs), np.concatenate(dirs), escaped, nxt,
                              beta_next, np.concatenate(styles), {"rays": dict(st.rays), "vertices": total}, fixed)
 
-    def query_vertices(self, tp: TrainingPaths, gather: int = 0) -> np.ndarray:
+    def query_vertices(self, tp: TrainingPaths, gather: int = 0, gather_glossy: int = 0) -> np.ndarray:
         """(n,) bool: the training vertices of the kind a cached render queries. With ``gather``
         = 0 that is a path's first rough vertex (the camera's first hit, or the first vertex
-        after a chain of smooth ones: glass, mirrors); with a gather, the vertex after it."""
+        after a chain of smooth ones: glass, mirrors); with a gather, the vertex after it (and
+        after the glossy first rough vertices with ``gather_glossy``)."""
         rec = tp.records
         n = len(rec)
         rough = rec.roughness > ROUGH
@@ -213,10 +226,11 @@ class NRCSampler:
             first[rows] = rough[rows]
             go = rows[~rough[rows] & (tp.nxt[rows] >= 0)]
             chain[tp.nxt[go]] = True
-        if gather <= 0:
-            return first
-        out = np.zeros(n, bool)
-        has = first & (tp.nxt >= 0)
+        gathered = first.copy() if gather > 0 else np.zeros(n, bool)
+        if gather_glossy > 0:
+            gathered |= first & glossy_materials(self.scene)[rec.material]
+        out = first & ~gathered
+        has = gathered & (tp.nxt >= 0)
         out[tp.nxt[has]] = True
         return out
 
@@ -272,13 +286,18 @@ class CachedIntegrator(Integrator):
     scene, tracer, styles, exact : as :class:`~.path_tree.PathTreeIntegrator`
     cache : object with ``query(VertexRecords) -> (n, 3)``
     gather : K, one-bounce samples at the gather vertex (0: query the cache at the vertex itself)
+    gather_glossy : K at glossy rough vertices (:func:`glossy_materials`) where it exceeds ``gather``:
+        the cache is then queried one bounce later, where I is a smoother function of the view
     """
 
-    def __init__(self, scene, tracer, styles, exact, cache, gather: int = 16, batch_size: int | None = None):
+    def __init__(self, scene, tracer, styles, exact, cache, gather: int = 16, batch_size: int | None = None,
+                 gather_glossy: int = 0):
         super().__init__(scene, tracer, batch_size)
         hold_style_parts(self, scene, styles, exact)
         self.cache = cache
         self.gather = gather
+        self.gather_glossy = gather_glossy
+        self.glossy = glossy_materials(scene)
         self.cache_queries = 0
 
     def apply_styles(self, style: np.ndarray, I: np.ndarray, rec: VertexRecords) -> np.ndarray:
@@ -346,12 +365,14 @@ class CachedIntegrator(Integrator):
         I = v.le[hit].copy()
         if depth + 1 < max_depth:
             rough = sc.mat_roughness[v.mat[hit]] > ROUGH
-            gi = hit[rough]
-            if len(gi) and self.gather > 0:
-                I[rough] += self._gather(batch, v, gi)
-            elif len(gi):
-                # No final gather: the cache's prediction of I at the vertex itself (emission included).
-                I[rough] = self._query(rec if len(gi) == len(hit) else rec.take(np.nonzero(rough)[0]))
+            k_of = self.gather_counts(v.mat[hit])
+            for K_ in np.unique(k_of[rough]):
+                a = np.nonzero(rough & (k_of == K_))[0]
+                if K_ > 0:
+                    I[a] += self._gather(batch, v, hit[a], int(K_))
+                else:
+                    # No final gather: the cache's prediction of I at the vertex itself (emission included).
+                    I[a] = self._query(rec if len(a) == len(hit) else rec.take(a))
             if extra is not None:
                 fi = np.nonzero(rough & (style >= 0))[0]
                 write_inner_i(extra, batch.root[hit[fi]], I[fi])
@@ -401,10 +422,17 @@ class CachedIntegrator(Integrator):
             x[nxt.slot] += nxt.beta * self._chain(nxt)
         return x
 
-    def _gather(self, batch, v, sel) -> np.ndarray:
-        """Mean over K samples of D + beta (g(cache(next)) - w_light g(Le(next))) + escaped light."""
+    def gather_counts(self, mat: np.ndarray) -> np.ndarray:
+        """(n,) one-bounce samples K at rough vertices of materials ``mat`` (n,): ``gather``, or
+        ``gather_glossy`` where that is larger and the material is glossy (:func:`glossy_materials`)."""
+        k = np.full(len(mat), self.gather, np.int64)
+        if self.gather_glossy > self.gather:
+            k[self.glossy[mat]] = self.gather_glossy
+        return k
+
+    def _gather(self, batch, v, sel, K_: int) -> np.ndarray:
+        """Mean over K_ samples of D + beta (g(cache(next)) - w_light g(Le(next))) + escaped light."""
         integ = self.scene.integrator
-        K_ = self.gather
         m = len(sel)
         rows = sel[np.tile(np.arange(m), K_)]
         child = np.repeat(np.arange(K_), m)

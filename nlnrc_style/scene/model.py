@@ -135,6 +135,7 @@ class Scene:
         self.mat_albedo = np.zeros((nm, 3))
         self.mat_roughness = np.zeros(nm)
         self.mat_smooth = np.zeros(nm, bool)
+        self.mat_delta_coat = np.zeros(nm, bool)
         self.mat_aniso = np.zeros(nm, bool)
         for m in range(nm):
             kind = mt.kinds[mt.mat_kind[m]]
@@ -147,6 +148,7 @@ class Scene:
             self.mat_albedo[m] = kind.albedo_table[r]
             self.mat_roughness[m] = kind.roughness_table[r]
             self.mat_smooth[m] = kind.has_smooth
+            self.mat_delta_coat[m] = kind.delta_coat
             self.mat_aniso[m] = kind.anisotropic_table[r]
         ne = len(self.emitters)
         self.em_type = np.zeros(ne, np.int64)
