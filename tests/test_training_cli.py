@@ -59,7 +59,7 @@ def test_cached_render_errors(tmp_path, capsys):
     assert "training.iterations: Input should be greater than or equal to 1" in capsys.readouterr().err
 
 
-def test_compare_writes_json_and_html(tmp_path):
+def test_compare_writes_json_and_html(tmp_path, capsys):
     out = tmp_path / "cmp"
     assert main(["compare", "configs/cel-compare.yaml", "--out", str(out), "--set", "compare.reference_spp=2",
                  "--set", "compare.reference_inner_samples=[32]", "--set", "compare.exact_spp=[1,2]",
@@ -82,6 +82,22 @@ def test_compare_writes_json_and_html(tmp_path):
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 6 and "Speed against error" in page
     assert (out / "reference.png").exists() and (out / "exact-N4-1spp.png").exists()
+    assert "Where the cached error comes from" in page and 'id="verdicts"' in page
+    # The reference again, from the first run's file: its settings come from the file's header.
+    ref = str(out / "reference.exr")
+    again = ["compare", "configs/cel-compare.yaml", "--set", f"compare.reference_exr={ref}", "--set",
+             "compare.exact_spp=[1]", "--set", "compare.train_iterations=[1]", "--set", "compare.cached_spp=1"] + TINY
+    assert main(again + ["--out", str(tmp_path / "cmp2")]) == 0
+    rep2 = json.loads((tmp_path / "cmp2" / "report.json").read_text())
+    assert rep2["reference"] == {"exr": ref, "spp": 2, "inner_samples": [32],
+                                 "seconds": pytest.approx(rep["reference"]["seconds"], rel=1e-6)}
+    assert rep2["diagnosis"]["cached"]["pixels"] > 0  # the file's I channels are there
+    # Not for another style: refused in one line, nothing written.
+    capsys.readouterr()
+    assert main(again + ["--out", str(tmp_path / "cmp3"), "--set", "styles.cel.levels=[0.1,0.4,0.9]"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "compare.reference_exr" in err and "another scene, camera, styles" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "cmp3").exists()
 
 
 def test_exact_at_takes_the_best_curve_and_crossover_uses_it():

@@ -249,7 +249,7 @@ def _compare(args) -> int:
 
     from nlnrc_style.render import RenderOptions
 
-    from .compare import run_compare
+    from .compare import read_reference, reference_key, run_compare
     from .session import open_session
 
     s = open_session(args.config, RenderOptions(width=args.width, height=args.height, overrides=_parse_set(args.set),
@@ -257,6 +257,8 @@ def _compare(args) -> int:
                      "compare")
     _check_run_dir(args.config, args.out)
     s.run.run_prepass()  # before the run folder is made: a failing prepass leaves none
+    if s.side.compare.reference_exr:  # likewise a reference image that does not fit
+        read_reference(s.side.compare.reference_exr, s, reference_key(s))
     run_dir = _run_dir(args.config, args.out)
     rep = run_compare(s, run_dir, progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))
     print(f"wrote {os.path.join(run_dir, 'report.json')}, {os.path.join(run_dir, 'report.html')}")

@@ -11,13 +11,14 @@ from __future__ import annotations
 import base64
 import html
 import io
+import json
 import os
 import time
 
 import numpy as np
 
 from nlnrc_style.integrators import PathTreeIntegrator, RenderStats
-from nlnrc_style.outputs import MISS_ID, read_exr, read_exr_rgb, to_srgb8, write_exr, write_json, write_png, write_text
+from nlnrc_style.outputs import MISS_ID, read_exr, to_srgb8, write_exr, write_json, write_png, write_text
 
 from .cached import cached_integrator
 from .diagnostics import EDGE_AMPLIFICATION, i_diagnosis, inner_maps, regions, summary
@@ -43,30 +44,22 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
     sc, ss, cfg, side = session.scene, session.styleset, session.cfg, session.side
     session.run.run_prepass()
     cmp = side.compare
-    os.makedirs(run_dir, exist_ok=True)
     entries = []
     # Reference.
+    key = reference_key(session)
     if cmp.reference_exr:
-        ref_ch, _ = read_exr(cmp.reference_exr)
-        ref = read_exr_rgb(cmp.reference_exr)
-        ref_imgs = {"rgb": ref, **{k: v for k, v in ref_ch.items() if k.startswith("inner_I_")}}
-        if "shape_id" in ref_ch:
-            sid = ref_ch["shape_id"].astype(np.int64)
-            ref_imgs["shape_id"] = np.where(sid == MISS_ID, -1, sid)
-        if ref.shape[:2] != (sc.height, sc.width):
-            from nlnrc_style.errors import ConfigError
-
-            raise ConfigError(f"reference is {ref.shape[1]}x{ref.shape[0]}, render is {sc.width}x{sc.height}",
-                              "compare.reference_exr", session.path)
-        ref_info = {"exr": cmp.reference_exr}
-    else:
+        ref, ref_imgs, ref_info = read_reference(cmp.reference_exr, session, key)
+    os.makedirs(run_dir, exist_ok=True)
+    if not cmp.reference_exr:
         ex = cfg.exact.model_copy(update={"inner_samples": cmp.reference_inner_samples or
                                           [4 * n for n in cfg.exact.inner_samples]})
         log(f"reference: exact, {cmp.reference_spp} spp, inner samples {ex.inner_samples}")
         imgs, t, _ = _render(PathTreeIntegrator(sc, session.tracer, ss, ex), cmp.reference_spp, session.seed + 1000)
         ref, ref_imgs = imgs["rgb"], imgs
         ref_info = {"spp": cmp.reference_spp, "inner_samples": ex.inner_samples, "seconds": t}
-        write_exr(os.path.join(run_dir, "reference.exr"), imgs)
+        write_exr(os.path.join(run_dir, "reference.exr"), imgs,
+                  {"reference_key": key, "reference_spp": cmp.reference_spp,
+                   "reference_inner_samples": json.dumps(ex.inner_samples), "reference_seconds": float(t)})
     write_png(os.path.join(run_dir, "reference.png"), ref)
     # Exact at several budgets, for each inner-sample setting (one curve each).
     settings = cmp.exact_inner_samples or [cfg.exact.inner_samples]
@@ -154,6 +147,52 @@ def diagnose(session: Session, entries: list[dict], ref_imgs: dict, ref: np.ndar
         out["regions"] = regions(np.asarray(ref_imgs["shape_id"]), [s.name for s in sc.shapes], kinds, rough, errs,
                                  out["_maps"].get("cached"))
     return out
+
+
+def reference_key(session: Session) -> str:
+    """What a reference image depends on: the scene as rendered (camera and film included), the
+    styles, the bindings and the exact estimator's settings other than its sample counts."""
+    from nlnrc_style.render import config_hash
+
+    cfg = session.cfg
+    return config_hash({"scene": session.run.scene_dict, "styles": cfg.styles,
+                        "bindings": [b.model_dump() for b in cfg.bindings], "global_style": cfg.global_style,
+                        "exact": cfg.exact.model_dump(exclude={"inner_samples"})})
+
+
+def read_reference(path: str, session: Session, key: str) -> tuple[np.ndarray, dict, dict]:
+    """The reference EXR ``path`` (a ``reference.exr`` of an earlier compare, or any image of
+    the scene's size): (rgb, images with its I channels and shape ids, info for the report).
+    Refuses, in one line, an image of another size or one that an earlier compare rendered from
+    another scene, camera, styles or estimator."""
+    from nlnrc_style.errors import ConfigError
+
+    sc = session.scene
+    if not os.path.isfile(path):
+        raise ConfigError(f"reference image {path} not found", "compare.reference_exr", session.path)
+    try:
+        ch, header = read_exr(path)
+        ref = np.stack([ch["R"], ch["G"], ch["B"]], axis=-1).astype(np.float32)
+    except Exception as e:  # not an EXR, or no RGB layer
+        raise ConfigError(f"cannot read reference image {path}: {str(e).strip() or type(e).__name__}",
+                          "compare.reference_exr", session.path) from None
+    if ref.shape[:2] != (sc.height, sc.width):
+        raise ConfigError(f"reference is {ref.shape[1]}x{ref.shape[0]}, render is {sc.width}x{sc.height}",
+                          "compare.reference_exr", session.path)
+    saved = header.get("reference_key")
+    if saved is not None and str(saved) != key:
+        raise ConfigError(f"reference image {path} was rendered from another scene, camera, styles or estimator "
+                          "than this config's (render it again: leave compare.reference_exr unset)",
+                          "compare.reference_exr", session.path)
+    imgs = {"rgb": ref, **{k: v for k, v in ch.items() if k.startswith("inner_I_")}}
+    if "shape_id" in ch:
+        sid = ch["shape_id"].astype(np.int64)
+        imgs["shape_id"] = np.where(sid == MISS_ID, -1, sid)
+    info = {"exr": path}
+    if saved is not None:
+        info.update(spp=int(header["reference_spp"]), inner_samples=json.loads(str(header["reference_inner_samples"])),
+                    seconds=float(header["reference_seconds"]))
+    return ref, imgs, info
 
 
 def conventions(session: Session) -> dict:
@@ -293,6 +332,9 @@ def _when(t) -> str:
 
 def reference_text(ref: dict) -> str:
     """One sentence on the reference, for a reader."""
+    if "exr" in ref and "spp" in ref:
+        return (f"the reference is {ref['exr']}, an exact render with {ref['spp']} spp and N_d = "
+                f"{ref['inner_samples']} inner samples ({ref['seconds']:.0f} s)")
     if "exr" in ref:
         return f"the reference is the image {ref['exr']}"
     return (f"the reference is an exact render with {ref['spp']} spp and N_d = {ref['inner_samples']} inner "
