@@ -38,8 +38,8 @@ cache:
 training: {iterations: 400, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}
 compare:
-  reference_spp: 32
-  reference_inner_samples: [1024]
+  reference_spp: 16
+  reference_inner_samples: [4096]
   exact_spp: [1, 4, 16, 64, 256]
   exact_inner_samples: [[16], [64]]
   train_iterations: [50, 100, 200, 400]

@@ -90,6 +90,10 @@ def _parser() -> argparse.ArgumentParser:
         c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
         if name == "train":
             c.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
+        else:
+            c.add_argument("--reference-only", action="store_true",
+                           help="render only the reference (reference.exr in the run directory), to be reused by "
+                                "later compares with --set compare.reference_exr=PATH")
     return ap
 
 
@@ -249,7 +253,7 @@ def _compare(args) -> int:
 
     from nlnrc_style.render import RenderOptions
 
-    from .compare import read_reference, reference_key, run_compare
+    from .compare import read_reference, reference_key, render_reference, run_compare
     from .session import open_session
 
     s = open_session(args.config, RenderOptions(width=args.width, height=args.height, overrides=_parse_set(args.set),
@@ -260,6 +264,10 @@ def _compare(args) -> int:
     if s.side.compare.reference_exr:  # likewise a reference image that does not fit
         read_reference(s.side.compare.reference_exr, s, reference_key(s))
     run_dir = _run_dir(args.config, args.out)
+    if args.reference_only:
+        path = render_reference(s, run_dir, log=lambda m: print(m, file=sys.stderr))
+        print(f"wrote {path}; reuse it with --set compare.reference_exr={path}")
+        return 0
     rep = run_compare(s, run_dir, progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))
     print(f"wrote {os.path.join(run_dir, 'report.json')}, {os.path.join(run_dir, 'report.html')}")
     cross, quarter = rep["crossover_seconds"], rep["quarter_error_seconds"]

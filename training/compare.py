@@ -51,15 +51,9 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         ref, ref_imgs, ref_info = read_reference(cmp.reference_exr, session, key)
     os.makedirs(run_dir, exist_ok=True)
     if not cmp.reference_exr:
-        ex = cfg.exact.model_copy(update={"inner_samples": cmp.reference_inner_samples or
-                                          [4 * n for n in cfg.exact.inner_samples]})
-        log(f"reference: exact, {cmp.reference_spp} spp, inner samples {ex.inner_samples}")
-        imgs, t, _ = _render(PathTreeIntegrator(sc, session.tracer, ss, ex), cmp.reference_spp, session.seed + 1000)
-        ref, ref_imgs = imgs["rgb"], imgs
-        ref_info = {"spp": cmp.reference_spp, "inner_samples": ex.inner_samples, "seconds": t}
-        write_exr(os.path.join(run_dir, "reference.exr"), imgs,
-                  {"reference_key": key, "reference_spp": cmp.reference_spp,
-                   "reference_inner_samples": json.dumps(ex.inner_samples), "reference_seconds": float(t)})
+        path = render_reference(session, run_dir, log)
+        ref, ref_imgs, ref_info = read_reference(path, session, key)
+        del ref_info["exr"]
     write_png(os.path.join(run_dir, "reference.png"), ref)
     # Exact at several budgets, for each inner-sample setting (one curve each).
     settings = cmp.exact_inner_samples or [cfg.exact.inner_samples]
@@ -147,6 +141,24 @@ def diagnose(session: Session, entries: list[dict], ref_imgs: dict, ref: np.ndar
         out["regions"] = regions(np.asarray(ref_imgs["shape_id"]), [s.name for s in sc.shapes], kinds, rough, errs,
                                  out["_maps"].get("cached"))
     return out
+
+
+def render_reference(session: Session, run_dir: str, log=print) -> str:
+    """Render the exact reference of ``session``'s compare (``compare.reference_spp`` and
+    ``reference_inner_samples``) into ``run_dir/reference.exr``, with what it was rendered from
+    in its header (:func:`read_reference` checks it); returns the path."""
+    cfg, cmp = session.cfg, session.side.compare
+    session.run.run_prepass()
+    ex = cfg.exact.model_copy(update={"inner_samples": cmp.reference_inner_samples or
+                                      [4 * n for n in cfg.exact.inner_samples]})
+    log(f"reference: exact, {cmp.reference_spp} spp, inner samples {ex.inner_samples}")
+    it = PathTreeIntegrator(session.scene, session.tracer, session.styleset, ex)
+    imgs, t, _ = _render(it, cmp.reference_spp, session.seed + 1000)
+    os.makedirs(run_dir, exist_ok=True)
+    path = os.path.join(run_dir, "reference.exr")
+    write_exr(path, imgs, {"reference_key": reference_key(session), "reference_spp": cmp.reference_spp,
+                           "reference_inner_samples": json.dumps(ex.inner_samples), "reference_seconds": float(t)})
+    return path
 
 
 def reference_key(session: Session) -> str:
