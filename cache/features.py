@@ -5,8 +5,8 @@ field          width  contents
 =============  =====  ===========================================================
 position       3      world position normalised to the scene bounds, [0, 1]
 normal         3      shading normal * 0.5 + 0.5
-wo             3      direction to the viewer * 0.5 + 0.5
-roughness      1      BSDF roughness in [0, 1]
+wo             3      direction to the viewer * 0.5 + 0.5, unless every material is diffuse
+roughness      1      BSDF roughness in [0, 1], if the materials' roughness differs
 albedo         3      BSDF albedo
 depth          D      one-hot path depth (D = max_depth, capped at 16), if the depth matters
 flags          S      one-hot path state (disabled, normal, switched to style k), if bindings write it
@@ -31,6 +31,14 @@ DEFAULT_ENCODINGS = {
     "wo": {"otype": "OneBlob", "n_bins": 4},
     "roughness": {"otype": "OneBlob", "n_bins": 4},
 }
+
+
+def view_dependent(scene) -> bool:
+    """True unless every material is Lambertian (``diffuse``): I(v) = Le + integral f L cos is
+    then the same for every view direction (area lights emit alike in all directions), so the
+    cache needs no ``wo``."""
+    mt = scene.materials
+    return any(mt.kinds[mt.mat_kind[m]].name != "diffuse" for m in range(len(mt.names)))
 
 
 @dataclass
@@ -64,7 +72,12 @@ class FeatureSpec:
         """Derive the inputs from the scene (depth bound) and the styles (theta they read, flags)."""
         # Vertex tests (feature lines) are evaluated outside the network: only material styles' theta.
         needs = styleset.needs(tests=False) if styleset is not None else frozenset()
-        fields = [("position", 3), ("normal", 3), ("wo", 3), ("roughness", 1), ("albedo", 3)]
+        fields = [("position", 3), ("normal", 3)]
+        if view_dependent(scene) or "wo" in needs:
+            fields.append(("wo", 3))
+        if len(np.unique(scene.mat_roughness)) > 1 or "roughness" in needs:
+            fields.append(("roughness", 1))
+        fields.append(("albedo", 3))
         from nlnrc_style.integrators.path_tree import UNBOUNDED_DEPTH, depth_bound
 
         md = depth_bound(scene.integrator)  # the bound every integrator uses

@@ -150,10 +150,14 @@ def test_feature_spec_models_only_what_the_scene_needs():
     assert session("cel-cornell").styleset is not None
     s = session("cel-cornell")
     spec = FeatureSpec.for_scene(s.scene, s.styleset)
-    assert spec.names() == ["position", "normal", "wo", "roughness", "albedo", "depth"] and spec.width == 21
+    # All diffuse (Lambertian) materials of one roughness: no wo, no roughness.
+    assert spec.names() == ["position", "normal", "albedo", "depth"] and spec.width == 17
+    g = session("toon-metal-compare")  # gold and plastic: I depends on the view; roughness 0.2 and 1
+    assert FeatureSpec.for_scene(g.scene, g.styleset).names()[:5] == ["position", "normal", "wo", "roughness",
+                                                                       "albedo"]
     h = session("halftone")  # bindings write path state: flags one-hot (disabled, normal, 1 style)
     sh = FeatureSpec.for_scene(h.scene, h.styleset)
-    assert sh.names()[-1] == "flags" and sh.width == 21 + 3
+    assert sh.names()[-1] == "flags" and sh.width == 17 + 3
     e = session("environment")  # bare scene, max_depth 8, no styles
     assert FeatureSpec.for_scene(e.scene, e.styleset).width == 21
 
@@ -211,7 +215,7 @@ def test_same_seed_same_training(tmp_path):
         s = session("cel-cornell", **{"training.paths_per_iter": 512, "training.batch_size": 256})
         tr = Trainer(s, str(tmp_path))
         tr.run(3, progress=False)
-        return [r["loss"] for r in tr.history], tr.cache.predict(torch.full((4, 21), 0.5))
+        return [r["loss"] for r in tr.history], tr.cache.predict(torch.full((4, tr.cache.spec.width), 0.5))
 
     (l1, p1), (l2, p2) = train(), train()
     assert l1 == l2 and torch.equal(p1, p2)
@@ -313,14 +317,14 @@ def test_checkpoint_writes_are_atomic(tmp_path):
 def test_position_feature_maps_the_scene_bounds_to_0_and_1():
     from nlnrc_style.integrators.nrc import VertexRecords
 
-    s = session("cel-cornell")
+    s = session("toon-metal-compare")  # glossy materials: wo is an input
     spec = FeatureSpec.for_scene(s.scene, s.styleset)
     lo, hi = s.scene.bounds
     p = np.stack([lo, hi, 0.5 * (lo + hi), np.array([lo[0], hi[1], lo[2]])])
     n = len(p)
     rec = VertexRecords(p=p, normal=np.tile([0.0, 0.0, 1.0], (n, 1)), wo=np.tile([0.0, 1.0, 0.0], (n, 1)),
                         roughness=np.zeros(n), albedo=np.zeros((n, 3)), depth=np.zeros(n, np.int64),
-                        material=np.zeros(n, np.int64), shape=np.zeros(n, np.int64))
+                        material=np.zeros(n, np.int64), shape=np.zeros(n, np.int64), flags=np.zeros(n, np.int64))
     x = spec.build(rec)[:, :3]
     pad = 2e-3  # the bounds are padded by 1e-3 of the extent
     assert np.allclose(x[0], 0.0, atol=pad) and np.allclose(x[1], 1.0, atol=pad)

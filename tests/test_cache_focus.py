@@ -92,8 +92,13 @@ def test_weighted_draws_follow_the_boosts():
     w = tr.draw_weights(tp, np.zeros((len(tp.style), 3)))
     q = tr.sampler.query_vertices(tp, s.side.cached.gather, s.side.cached.gather_glossy)
     assert np.all(w[q] == 5.0) and np.all(w[~q] == 1.0)
-    assert Trainer(session("toon-metal-compare"), "/nonexistent").draw_weights(tp, np.zeros((len(tp.style), 3))) \
-        is None  # no boost: uniform draws
+    zero = np.zeros((len(tp.style), 3))
+    assert Trainer(session("toon-metal-compare", **{"training.query_boost": 1.0}), "/nonexistent").draw_weights(
+        tp, zero) is None  # no boost: uniform draws
+    # auto (the default): the query vertices get half of the draws.
+    assert 0.1 < q.mean() < 0.45
+    wa = Trainer(session("toon-metal-compare"), "/nonexistent").draw_weights(tp, zero)
+    assert wa[q].sum() / wa.sum() == pytest.approx(0.5) and np.all(wa[~q] == 1.0)
 
 
 class FakeCache:

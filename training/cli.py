@@ -197,7 +197,9 @@ def _train(args) -> int:
             return 0
     s.run.run_prepass()  # before a new run folder is made: a failing prepass leaves none
     run_dir = tr.run_dir = _run_dir(args.config, args.out)
-    print(f"cache inputs: {tr.cache.spec.fields} (width {tr.cache.spec.width})", file=sys.stderr)
+    print(f"cache inputs: {tr.cache.spec.fields} (width {tr.cache.spec.width}); the plan:", file=sys.stderr)
+    for item in s.plan:
+        print(item.line(), file=sys.stderr)
     note = s.run.styleset.line_note()
     if note:
         print(note, file=sys.stderr)

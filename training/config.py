@@ -6,7 +6,7 @@ opaque and this module validates them (unknown keys and bad values fail with the
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -178,8 +178,9 @@ class TrainingConfig(_Model):
     #: vertex), 1 = NRC's radiance summed along the path up to the next styled vertex.
     td_lambda: float = Field(0.0, ge=0.0, le=1.0)
     #: Vertices of the kind the cached render queries (its first rough vertices, or the ones
-    #: after them with a gather) are drawn into training batches this many times as often.
-    query_boost: float = Field(1.0, ge=1.0)
+    #: after them with a gather) are drawn into training batches this many times as often;
+    #: ``auto``: as often as gives them half of the draws (``training/plan.py``).
+    query_boost: Literal["auto"] | Annotated[float, Field(ge=1.0)] = "auto"
     #: Training vertices are drawn in proportion to 1 + sensitivity_boost x min(s, 10), s the
     #: style's sensitivity to an error in I (NRCSampler.sensitivity: 0 inside a cel band, large
     #: at its edges, 1 for an unstyled vertex); 0 draws uniformly.
@@ -199,7 +200,8 @@ class CachedConfig(_Model):
     gather: int = Field(16, ge=0)
     #: One-bounce samples at glossy rough vertices (roughness <= 0.5, or a specular coat over a
     #: diffuse base) where this exceeds ``gather``: the cache is queried one bounce later there.
-    gather_glossy: int = Field(0, ge=0)
+    #: ``auto``: 8 where a styled glossy material is seen, else 0 (``training/plan.py``).
+    gather_glossy: Literal["auto"] | Annotated[int, Field(ge=0)] = "auto"
     #: bfloat16 inference (needs AVX512-BF16 / AMX).
     bfloat16: bool = False
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from nlnrc_style.render import config_hash
 from nlnrc_style.resolved_run import RenderOptions, ResolvedRun, resolve_run
@@ -24,6 +24,9 @@ class Session:
     run: ResolvedRun
     side: CachedSide
     scene_hash: str
+    #: What the cache models and why (:func:`~.plan.resolve_plan`, which resolved ``side``'s
+    #: ``auto`` settings).
+    plan: list = field(default_factory=list)
 
     # What the trainer, the comparison and the cached render read from the run, passed on.
     path = _of_run("path")
@@ -51,4 +54,6 @@ def open_session(config: str | ResolvedRun, opts: RenderOptions | None = None, m
     h = config_hash({"scene": sd, "styles": cfg.styles,
                      "bindings": [b.model_dump() for b in cfg.bindings], "global_style": cfg.global_style,
                      "stylize_emitters": cfg.exact.stylize_emitters})
-    return Session(run, side, h)
+    from .plan import resolve_plan
+
+    return Session(run, side, h, resolve_plan(run, side))

@@ -144,7 +144,12 @@ class Trainer:
         w = np.ones(len(pred))
         if t.query_boost != 1.0:
             c = self.s.side.cached
-            w[self.sampler.query_vertices(tp, c.gather, c.gather_glossy)] *= t.query_boost
+            q = self.sampler.query_vertices(tp, c.gather, c.gather_glossy)
+            boost = t.query_boost
+            if boost == "auto":  # half of the draws on the query vertices
+                share = q.mean() if len(q) else 1.0
+                boost = max(1.0, (1.0 - share) / share) if share > 0 else 1.0
+            w[q] *= boost
         if t.sensitivity_boost > 0.0:
             w *= 1.0 + t.sensitivity_boost * np.minimum(self.sampler.sensitivity(tp, pred), 10.0)
         return w
