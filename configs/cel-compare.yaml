@@ -1,5 +1,5 @@
 # Exact vs cached on the cel-shaded Cornell box, cel at the first hit (later vertices
-# unstyled), so a near-unbiased exact reference (N = 1024, 32 spp) is affordable. With cel at every
+# unstyled), so a near-unbiased exact reference (N = 4096, 16 spp) is affordable. With cel at every
 # depth (configs/cel-cornell.yaml) the exact reference's cost grows exponentially with depth.
 description: Cel-shaded Cornell box for the exact-vs-cached benchmark (128x128).
 scene: cornell-box
@@ -28,10 +28,11 @@ cache:
 training: {iterations: 800, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}
 compare:
-  # N = 1024: the reference's own blur of cel's steps (the noise of its inner estimate) must stay
-  # well below the errors compared; see the README for N = 256 against N = 1024. About 6 minutes.
-  reference_spp: 32
-  reference_inner_samples: [1024]
+  # N = 4096: the reference's own blur of cel's steps (the noise of its inner estimate) must stay
+  # well below the errors compared; a reference with N = 1024 blurs them half as much as N = 64
+  # does (see the README). About 15 minutes: render it once with `compare --reference-only`.
+  reference_spp: 16
+  reference_inner_samples: [4096]
   exact_spp: [1, 4, 16, 64, 256]
   # Exact curves at N = 16 (the run's setting) and N = 64; cached is judged against the best.
   exact_inner_samples: [[16], [64]]

@@ -34,13 +34,15 @@ def _report():
     for ns, t0 in (([16], 1.0), ([64], 4.0)):
         for k, spp in enumerate((1, 4, 16)):
             im = _imgs(rng, I, 0.05 / (k + 1))
+            err = 0.02 / 4**k / (1 + (ns == [64]))
             entries.append({"mode": "exact", "inner_samples": ns, "spp": spp, "seconds": t0 * 4**k,
-                            "rel_mse": 0.02 / 4**k / (1 + (ns == [64])), "image": f"e{ns[0]}-{spp}.png",
+                            "rel_mse": err, "rel_mse_trimmed": 0.8 * err, "image": f"e{ns[0]}-{spp}.png",
                             "_img": im["rgb"], "_imgs": im})
     for it, t in ((50, 10.0), (100, 20.0)):
         im = _imgs(rng, I, 0.01)
         d = summary(i_diagnosis(inner_maps(im), inner_maps(ref), im["rgb"], ref["rgb"]))
         entries.append({"mode": "cached", "iterations": it, "spp": 16, "seconds": t, "rel_mse": 0.0005 / (it / 50),
+                        "rel_mse_trimmed": 0.0004 / (it / 50),
                         "image": f"c{it}.png", "ratio_to_exact": 0.2, "ratio_by_exact_setting": {"[16]": 0.1,
                                                                                                 "[64]": 0.2},
                         "i_diagnosis": d, "_img": im["rgb"], "_imgs": im})
@@ -55,15 +57,26 @@ def _report():
               "crossover_seconds": 10.0, "quarter_error_seconds": 20.0,
               "by_exact_setting": {"[16]": {"crossover_seconds": 10.0, "quarter_error_seconds": 10.0},
                                    "[64]": {"crossover_seconds": 10.0, "quarter_error_seconds": None}}}
+    report["trimmed"] = {k: v for k, v in report.items() if k in ("crossover_seconds", "quarter_error_seconds",
+                                                                  "by_exact_setting")}
     return report, entries, ref["rgb"], diag
 
 
 def test_verdicts_read_the_report():
     report, entries, _, _ = _report()
     v = verdicts(report, entries)
-    assert [r["against"] for r in v] == ["best exact curve at each time", "exact, N_d = [16]", "exact, N_d = [64]"]
+    assert [r["against"] for r in v] == ["best exact curve at each time", "exact, N_d = [16]",
+                                         "exact, N_d = [64]"] * 2
     assert v[0]["quarter_from"] == 20.0 and v[2]["quarter_from"] is None
-    assert v[1]["best_ratio"] == pytest.approx(0.1) and v[1]["best_ratio_at"] == 10.0
+    # The lowest ratio against N = 16 alone: cached 0.00025 at 20 s against exact 0.02 / 4^k at t = 4^k.
+    from training.compare import exact_at
+
+    cached = [e for e in entries if e["mode"] == "cached"]
+    r = [e["rel_mse"] / exact_at(entries, e["seconds"], (16,)) for e in cached]
+    assert v[1]["best_ratio"] == pytest.approx(min(r)) and v[1]["best_ratio_at"] == cached[int(np.argmin(r))]["seconds"]
+    # The trimmed rows use the trimmed errors.
+    rt = [e["rel_mse_trimmed"] / exact_at(entries, e["seconds"], (16,), "rel_mse_trimmed") for e in cached]
+    assert v[4]["metric"].startswith("relMSE, worst") and v[4]["best_ratio"] == pytest.approx(min(rt))
 
 
 def test_report_page_layout_in_headless_chromium(tmp_path):
@@ -91,7 +104,7 @@ def test_report_page_layout_in_headless_chromium(tmp_path):
         # The verdict table is above the fold, right under the title, with one row per verdict.
         box = page.locator("#verdicts").bounding_box()
         assert box is not None and box["y"] + box["height"] < 800
-        assert page.locator("#verdicts tr").count() == 4
+        assert page.locator("#verdicts tr").count() == 1 + 6  # relMSE and trimmed: best curve + 2 settings
         assert page.locator("h1").bounding_box()["y"] < box["y"]
         # Figures do not overlap.
         figs = page.eval_on_selector_all("figure", "els => els.map(e => { const r = e.getBoundingClientRect();"

@@ -30,6 +30,19 @@ def rel_mse(img: np.ndarray, ref: np.ndarray) -> float:
     return float(np.mean((img - ref) ** 2 / (ref**2 + 1e-2)))
 
 
+#: The share of the worst pixels that the trimmed relMSE leaves out.
+TRIM = 1e-3
+
+
+def rel_mse_trimmed(img: np.ndarray, ref: np.ndarray, trim: float = TRIM) -> float:
+    """relMSE without the ``trim`` share of pixels with the largest error. A few pixels beside a
+    bright emitter's edge, where a sample hits the emitter that the reference's samples missed,
+    can hold half of an image's relMSE and swing it by 2x between seeds; this metric does not."""
+    e = np.sort(np.mean((img - ref) ** 2 / (ref**2 + 1e-2), axis=-1).ravel())
+    keep = max(1, len(e) - int(trim * len(e)))
+    return float(e[:keep].mean())
+
+
 def _render(integrator, spp, seed):
     st = RenderStats()
     integrator.warm_up()
@@ -63,11 +76,12 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         for spp in cmp.exact_spp:
             imgs, t, st = _render(PathTreeIntegrator(sc, session.tracer, ss, ex), spp, session.seed)
             e = {"mode": "exact", "spp": spp, "inner_samples": list(ns), "seconds": t,
-                 "rel_mse": rel_mse(imgs["rgb"], ref), "rays": int(sum(st.rays.values())),
-                 "image": f"exact-{tag}{spp}spp.png"}
+                 "rel_mse": rel_mse(imgs["rgb"], ref), "rel_mse_trimmed": rel_mse_trimmed(imgs["rgb"], ref),
+                 "rays": int(sum(st.rays.values())), "image": f"exact-{tag}{spp}spp.png"}
             write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
             entries.append(e)
-            log(f"exact N={ns} {spp:>4} spp: {t:7.2f} s, relMSE {e['rel_mse']:.5f}")
+            log(f"exact N={ns} {spp:>4} spp: {t:7.2f} s, relMSE {e['rel_mse']:.5f} "
+                f"(trimmed {e['rel_mse_trimmed']:.5f})")
             e["_img"], e["_imgs"] = imgs["rgb"], imgs
     # Cached after several training budgets.
     trainer = Trainer(session, run_dir)
@@ -80,8 +94,8 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
              # Styled smooth chain vertices (glass, mirrors) run the exact side's estimator over these.
              "smooth_inner_samples": list(cfg.exact.inner_samples),
              "train_seconds": trainer.train_seconds, "render_seconds": t, "seconds": trainer.train_seconds + t,
-             "rel_mse": rel_mse(imgs["rgb"], ref), "rays": int(sum(st.rays.values())),
-             "image": f"cached-{it}it.png"}
+             "rel_mse": rel_mse(imgs["rgb"], ref), "rel_mse_trimmed": rel_mse_trimmed(imgs["rgb"], ref),
+             "rays": int(sum(st.rays.values())), "image": f"cached-{it}it.png"}
         write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
         entries.append(e)
         e["_img"], e["_imgs"] = imgs["rgb"], imgs
@@ -89,7 +103,7 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         if d is not None:
             e["i_diagnosis"] = summary(d)
         log(f"cached {it:>4} it: {e['seconds']:7.2f} s (training {trainer.train_seconds:.2f} s), relMSE "
-            f"{e['rel_mse']:.5f}")
+            f"{e['rel_mse']:.5f} (trimmed {e['rel_mse_trimmed']:.5f})")
     trainer.save()
     for e in entries:
         if e["mode"] == "cached":
@@ -99,9 +113,12 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
             e["exact_rel_mse_at_equal_time"] = ex
             e["ratio_to_exact"] = None if ex is None else e["rel_mse"] / ex
             e["ratio_by_exact_setting"] = {k: None if v is None else e["rel_mse"] / v for k, v in per.items()}
+            ext = exact_at(entries, e["seconds"], metric="rel_mse_trimmed")
+            e["ratio_to_exact_trimmed"] = None if ext is None else e["rel_mse_trimmed"] / ext
             if ex is not None:
                 log(f"cached {e['iterations']:>4} it at {e['seconds']:.1f} s: "
-                    f"{e['ratio_to_exact']:.3f} x exact's error at equal time")
+                    f"{e['ratio_to_exact']:.3f} x exact's error at equal time "
+                    f"(trimmed: {e['ratio_to_exact_trimmed']:.3f})")
     diag = diagnose(session, entries, ref_imgs, ref)
     prepass = session.run.prepass_seconds
     report = {"config": session.path, "scene_hash": session.scene_hash, "width": sc.width, "height": sc.height,
@@ -112,7 +129,8 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
               "crossover_seconds": crossover(entries), "quarter_error_seconds": crossover(entries, 0.25),
               "by_exact_setting": {str(list(ns)): {"crossover_seconds": crossover(entries, 1.0, ns),
                                                    "quarter_error_seconds": crossover(entries, 0.25, ns)}
-                                   for ns in exact_settings(entries)}}
+                                   for ns in exact_settings(entries)},
+              "trimmed": {"share": TRIM, **verdict_times(entries, "rel_mse_trimmed")}}
     write_json(os.path.join(run_dir, "report.json"), report)
     write_text(os.path.join(run_dir, "report.html"), html_report(report, entries, ref, diag))
     return report
@@ -241,7 +259,17 @@ def exact_settings(entries: list[dict]) -> list[tuple]:
     return out
 
 
-def exact_at(entries: list[dict], t: float, only: tuple | None = None) -> float | None:
+def verdict_times(entries: list[dict], metric: str = "rel_mse") -> dict:
+    """When cached wins and when its error is a quarter of exact's, by ``metric``: against the
+    best exact curve and against each exact setting."""
+    return {"crossover_seconds": crossover(entries, 1.0, None, metric),
+            "quarter_error_seconds": crossover(entries, 0.25, None, metric),
+            "by_exact_setting": {str(list(ns)): {"crossover_seconds": crossover(entries, 1.0, ns, metric),
+                                                 "quarter_error_seconds": crossover(entries, 0.25, ns, metric)}
+                                 for ns in exact_settings(entries)}}
+
+
+def exact_at(entries: list[dict], t: float, only: tuple | None = None, metric: str = "rel_mse") -> float | None:
     """The exact renders' relMSE at wall time t: each inner-sample setting's curve interpolated
     log-log, the lowest of them (or the curve of setting ``only``). None when no exact render was
     that fast.
@@ -252,7 +280,7 @@ def exact_at(entries: list[dict], t: float, only: tuple | None = None) -> float 
     flat."""
     best = None
     for ns in exact_settings(entries) if only is None else [tuple(only)]:
-        pts = sorted((e["seconds"], e["rel_mse"]) for e in entries
+        pts = sorted((e["seconds"], e[metric]) for e in entries
                      if e["mode"] == "exact" and _setting(e) == ns)
         lt, le = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
         x = np.log(t)
@@ -271,12 +299,13 @@ def exact_at(entries: list[dict], t: float, only: tuple | None = None) -> float 
     return best
 
 
-def crossover(entries: list[dict], factor: float = 1.0, only: tuple | None = None) -> float | None:
+def crossover(entries: list[dict], factor: float = 1.0, only: tuple | None = None,
+              metric: str = "rel_mse") -> float | None:
     """The first cached budget (seconds) whose error is below ``factor`` x the exact error at equal
     time (:func:`exact_at`, best curve or the curve ``only``); None if none is in the measured range."""
     for e in sorted((e for e in entries if e["mode"] == "cached"), key=lambda e: e["seconds"]):
-        ex = exact_at(entries, e["seconds"], only)
-        if ex is not None and e["rel_mse"] < factor * ex:
+        ex = exact_at(entries, e["seconds"], only, metric)
+        if ex is not None and e[metric] < factor * ex:
             return float(e["seconds"])
     return None
 
@@ -354,24 +383,33 @@ def reference_text(ref: dict) -> str:
 
 
 def verdicts(report: dict, entries: list[dict]) -> list[dict]:
-    """Rows of the summary table: against the best exact curve at each time, then against each
-    exact setting: when the cached render wins, when its error is a quarter of exact's, and its
-    lowest error ratio (with the budget where it was reached)."""
-    rows = [("best exact curve at each time", report["crossover_seconds"], report["quarter_error_seconds"], None)]
-    for k, v in report.get("by_exact_setting", {}).items():
-        rows.append((f"exact, N_d = {k}", v["crossover_seconds"], v["quarter_error_seconds"], k))
+    """Rows of the summary table, for relMSE and then for the trimmed relMSE: against the best
+    exact curve at each time, then against each exact setting: when the cached render wins,
+    when its error is a quarter of exact's, and its lowest error ratio (with the budget where it
+    was reached)."""
     out = []
-    for label, win, quarter, key in rows:
-        best = None
-        for e in entries:
-            if e["mode"] != "cached":
-                continue
-            r = e.get("ratio_to_exact") if key is None else e.get("ratio_by_exact_setting", {}).get(key)
-            if r is not None and (best is None or r < best[0]):
-                best = (r, e["seconds"])
-        r, at = best if best is not None else (None, None)
-        out.append({"against": label, "wins_from": win, "quarter_from": quarter, "best_ratio": r, "best_ratio_at": at})
+    for metric, label, times in (("rel_mse", "relMSE", report),
+                                 ("rel_mse_trimmed", "relMSE, worst 0.1 % of pixels left out", report.get("trimmed"))):
+        if times is None or not all(metric in e for e in entries):
+            continue
+        rows = [("best exact curve at each time", times["crossover_seconds"], times["quarter_error_seconds"], None)]
+        for k, v in times.get("by_exact_setting", {}).items():
+            rows.append((f"exact, N_d = {k}", v["crossover_seconds"], v["quarter_error_seconds"], tuple(eval_list(k))))
+        for against, win, quarter, only in rows:
+            best = None
+            for e in entries:
+                ex = exact_at(entries, e["seconds"], only, metric) if e["mode"] == "cached" else None
+                if ex is not None and (best is None or e[metric] / ex < best[0]):
+                    best = (e[metric] / ex, e["seconds"])
+            r, at = best if best is not None else (None, None)
+            out.append({"metric": label, "against": against, "wins_from": win, "quarter_from": quarter,
+                        "best_ratio": r, "best_ratio_at": at})
     return out
+
+
+def eval_list(text: str) -> list[int]:
+    """The inner-sample setting of a report key such as ``"[16, 4]"``."""
+    return [int(x) for x in text.strip("[]").split(",") if x.strip()]
 
 
 def _diagnosis_html(diag: dict | None) -> str:
@@ -449,10 +487,12 @@ def html_report(report: dict, entries: list[dict], ref: np.ndarray, diag: dict |
     rows = "".join(
         f"<tr><td>{e['mode']}</td><td>{e.get('inner_samples', '')}</td><td>{e.get('spp', '')}</td>"
         f"<td>{e.get('iterations', '')}</td><td>{e['seconds']:.2f}</td><td>{e['rel_mse']:.5f}</td>"
+        f"<td>{_fmt(e.get('rel_mse_trimmed'), '.5f')}</td>"
         f"<td>{_fmt(e.get('i_diagnosis', {}).get('i_rel_mse'), '.5f')}</td>"
-        f"<td>{ratio(e)}</td></tr>" for e in entries)
+        f"<td>{ratio(e)}</td><td>{_fmt(e.get('ratio_to_exact_trimmed'), '.3f')}</td></tr>" for e in entries)
     vrows = "".join(
-        f"<tr><td>{html.escape(v['against'])}</td><td>{_when(v['wins_from'])}</td><td>{_when(v['quarter_from'])}</td>"
+        f"<tr><td>{html.escape(v['metric'])}</td><td>{html.escape(v['against'])}</td>"
+        f"<td>{_when(v['wins_from'])}</td><td>{_when(v['quarter_from'])}</td>"
         f"<td>{'' if v['best_ratio'] is None else format(v['best_ratio'], '.3f')}"
         f"{'' if v['best_ratio_at'] is None else ' at ' + format(v['best_ratio_at'], '.1f') + ' s'}</td></tr>"
         for v in verdicts(report, entries))
@@ -464,14 +504,16 @@ border-bottom:1px solid #ddd}} th{{background:#f3f3f3}} td:first-child,th:first-
 .row{{display:flex;flex-wrap:wrap}}</style></head><body>
 <h1>Exact vs cached: {html.escape(os.path.basename(report['config']))}</h1>
 <p>{report['width']}x{report['height']} pixels; {html.escape(reference_text(report['reference']))}. Errors are
-relMSE against the reference; cached times include all training so far.</p>
-<table id="verdicts"><tr><th>cached against</th><th>cached wins from</th><th>its error is a quarter of exact's from</th>
-<th>lowest cached / exact error at equal time</th></tr>{vrows}</table>
+relMSE against the reference (and, less swayed by a few pixels at a bright emitter's edge,
+without the worst 0.1 % of pixels); cached times include all training so far.</p>
+<table id="verdicts"><tr><th>error</th><th>cached against</th><th>cached wins from</th>
+<th>its error is a quarter of exact's from</th><th>lowest cached / exact error at equal time</th></tr>{vrows}</table>
 <h2>Best of each</h2><div class="row">{''.join(cells)}</div>
 <h2>Error maps</h2><div class="row">{''.join(heat)}</div>
 {_diagnosis_html(diag)}
 <h2>Speed against error</h2><img style="width:550px" src="data:image/png;base64,{_plot(entries)}" alt="plot">
 <h2>All runs</h2><table><tr><th>mode</th><th>inner samples</th><th>spp</th><th>iterations</th><th>seconds</th>
-<th>relMSE</th><th>I relMSE</th><th>cached / exact at equal time</th></tr>
+<th>relMSE</th><th>trimmed relMSE</th><th>I relMSE</th><th>cached / exact at equal time</th>
+<th>trimmed</th></tr>
 {rows}</table></body></html>
 """
