@@ -25,7 +25,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from nlnrc_style.outputs import read_exr  # noqa: E402
 from nlnrc_style.render import RenderOptions  # noqa: E402
 from training.cached import cached_integrator  # noqa: E402
-from training.compare import rel_mse  # noqa: E402
+from training.compare import rel_mse, rel_mse_trimmed  # noqa: E402
 from training.diagnostics import i_diagnosis, inner_maps, summary  # noqa: E402
 from training.session import open_session  # noqa: E402
 from training.trainer import Trainer  # noqa: E402
@@ -69,7 +69,8 @@ def main() -> None:
                 dg = i_diagnosis(inner_maps(imgs), ref_inner, imgs["rgb"], ref)
                 sm = summary(dg) if dg is not None else {}
                 print(f"{name:>14} {it:>5} it: train {tr.train_seconds:7.2f} s, render {t:6.2f} s, total "
-                      f"{tr.train_seconds + t:7.2f} s, relMSE {rel_mse(imgs['rgb'], ref):.5f}, "
+                      f"{tr.train_seconds + t:7.2f} s, relMSE {rel_mse(imgs['rgb'], ref):.5f} "
+                      f"(trimmed {rel_mse_trimmed(imgs['rgb'], ref):.5f}), "
                       f"I relMSE {sm.get('i_rel_mse', float('nan')):.5f}, "
                       f"I bias {sm.get('i_mean_bias_lum', float('nan')):+.4f}, "
                       f"edge share {sm.get('edge_error_share', float('nan')):.2f}", flush=True)

@@ -24,7 +24,7 @@ cache:
       otype: ExponentialDecay
       decay_interval: 50
       decay_base: 0.99
-      nested: {otype: Adam, learning_rate: 0.005, beta1: 0.9, beta2: 0.99, epsilon: 1.0e-8}
+      nested: {otype: Adam, learning_rate: 0.01, beta1: 0.9, beta2: 0.99, epsilon: 1.0e-8}
 training: {iterations: 800, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}
 compare:
@@ -37,4 +37,4 @@ compare:
   # Exact curves at N = 16 (the run's setting) and N = 64; cached is judged against the best.
   exact_inner_samples: [[16], [64]]
   train_iterations: [50, 100, 200, 400]
-  cached_spp: 16
+  cached_spp: 64
