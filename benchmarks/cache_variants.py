@@ -25,7 +25,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from nlnrc_style.outputs import read_exr  # noqa: E402
 from nlnrc_style.render import RenderOptions  # noqa: E402
 from training.cached import cached_integrator  # noqa: E402
-from training.compare import rel_mse, rel_mse_trimmed  # noqa: E402
+from training.compare import emitter_margin_mask, rel_mse, rel_mse_off  # noqa: E402
 from training.diagnostics import i_diagnosis, inner_maps, summary  # noqa: E402
 from training.session import open_session  # noqa: E402
 from training.trainer import Trainer  # noqa: E402
@@ -53,10 +53,13 @@ def main() -> None:
     ref = np.stack([ch["R"], ch["G"], ch["B"]], -1)
     ref_inner = inner_maps({**ch, "rgb": ref})
     budgets = [int(b) for b in args.budgets.split(",")]
+    drop = None
     for var in args.variant or ["base="]:
         name, _, spec = var.partition("=")
         s = open_session(args.config, RenderOptions(overrides=_overrides(spec)), "compare")
         s.run.run_prepass()
+        sid = ch["shape_id"].astype(np.int64)
+        drop = emitter_margin_mask(np.where(sid == 0xFFFFFFFF, -1, sid), s.scene.shape_emitter)
         with tempfile.TemporaryDirectory() as d:
             tr = Trainer(s, d)
             for it in budgets:
@@ -70,7 +73,7 @@ def main() -> None:
                 sm = summary(dg) if dg is not None else {}
                 print(f"{name:>14} {it:>5} it: train {tr.train_seconds:7.2f} s, render {t:6.2f} s, total "
                       f"{tr.train_seconds + t:7.2f} s, relMSE {rel_mse(imgs['rgb'], ref):.5f} "
-                      f"(trimmed {rel_mse_trimmed(imgs['rgb'], ref):.5f}), "
+                      f"(off the emitters {rel_mse_off(imgs['rgb'], ref, drop):.5f}), "
                       f"I relMSE {sm.get('i_rel_mse', float('nan')):.5f}, "
                       f"I bias {sm.get('i_mean_bias_lum', float('nan')):+.4f}, "
                       f"edge share {sm.get('edge_error_share', float('nan')):.2f}", flush=True)

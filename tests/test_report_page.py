@@ -36,13 +36,13 @@ def _report():
             im = _imgs(rng, I, 0.05 / (k + 1))
             err = 0.02 / 4**k / (1 + (ns == [64]))
             entries.append({"mode": "exact", "inner_samples": ns, "spp": spp, "seconds": t0 * 4**k,
-                            "rel_mse": err, "rel_mse_trimmed": 0.8 * err, "image": f"e{ns[0]}-{spp}.png",
+                            "rel_mse": err, "rel_mse_off_emitters": 0.8 * err, "image": f"e{ns[0]}-{spp}.png",
                             "_img": im["rgb"], "_imgs": im})
     for it, t in ((50, 10.0), (100, 20.0)):
         im = _imgs(rng, I, 0.01)
         d = summary(i_diagnosis(inner_maps(im), inner_maps(ref), im["rgb"], ref["rgb"]))
         entries.append({"mode": "cached", "iterations": it, "spp": 16, "seconds": t, "rel_mse": 0.0005 / (it / 50),
-                        "rel_mse_trimmed": 0.0004 / (it / 50),
+                        "rel_mse_off_emitters": 0.0004 / (it / 50),
                         "image": f"c{it}.png", "ratio_to_exact": 0.2, "ratio_by_exact_setting": {"[16]": 0.1,
                                                                                                 "[64]": 0.2},
                         "i_diagnosis": d, "_img": im["rgb"], "_imgs": im})
@@ -57,7 +57,7 @@ def _report():
               "crossover_seconds": 10.0, "quarter_error_seconds": 20.0,
               "by_exact_setting": {"[16]": {"crossover_seconds": 10.0, "quarter_error_seconds": 10.0},
                                    "[64]": {"crossover_seconds": 10.0, "quarter_error_seconds": None}}}
-    report["trimmed"] = {k: v for k, v in report.items() if k in ("crossover_seconds", "quarter_error_seconds",
+    report["off_emitters"] = {k: v for k, v in report.items() if k in ("crossover_seconds", "quarter_error_seconds",
                                                                   "by_exact_setting")}
     return report, entries, ref["rgb"], diag
 
@@ -74,9 +74,9 @@ def test_verdicts_read_the_report():
     cached = [e for e in entries if e["mode"] == "cached"]
     r = [e["rel_mse"] / exact_at(entries, e["seconds"], (16,)) for e in cached]
     assert v[1]["best_ratio"] == pytest.approx(min(r)) and v[1]["best_ratio_at"] == cached[int(np.argmin(r))]["seconds"]
-    # The trimmed rows use the trimmed errors.
-    rt = [e["rel_mse_trimmed"] / exact_at(entries, e["seconds"], (16,), "rel_mse_trimmed") for e in cached]
-    assert v[4]["metric"].startswith("relMSE, worst") and v[4]["best_ratio"] == pytest.approx(min(rt))
+    # The rows off the emitters use those errors.
+    rt = [e["rel_mse_off_emitters"] / exact_at(entries, e["seconds"], (16,), "rel_mse_off_emitters") for e in cached]
+    assert v[4]["metric"].startswith("relMSE off the emitters") and v[4]["best_ratio"] == pytest.approx(min(rt))
 
 
 def test_report_page_layout_in_headless_chromium(tmp_path):
@@ -104,7 +104,7 @@ def test_report_page_layout_in_headless_chromium(tmp_path):
         # The verdict table is above the fold, right under the title, with one row per verdict.
         box = page.locator("#verdicts").bounding_box()
         assert box is not None and box["y"] + box["height"] < 800
-        assert page.locator("#verdicts tr").count() == 1 + 6  # relMSE and trimmed: best curve + 2 settings
+        assert page.locator("#verdicts tr").count() == 1 + 6  # relMSE and off the emitters: best curve + 2 settings
         assert page.locator("h1").bounding_box()["y"] < box["y"]
         # Figures do not overlap.
         figs = page.eval_on_selector_all("figure", "els => els.map(e => { const r = e.getBoundingClientRect();"
@@ -123,3 +123,21 @@ def test_report_page_layout_in_headless_chromium(tmp_path):
     # The table region of the screenshot holds text (dark pixels), not a blank page.
     y0, y1 = int(box["y"]), int(box["y"] + box["height"])
     assert (img[y0:y1, int(box["x"]):int(box["x"] + box["width"])] < 100).mean() > 0.01
+
+
+def test_emitter_margin_mask_and_the_error_off_it():
+    from training.compare import emitter_margin_mask, rel_mse, rel_mse_off
+
+    sid = np.zeros((10, 12), np.int64)
+    sid[0, 4:6] = 2  # an emitter seen at the top
+    sid[9, :] = -1  # misses
+    m = emitter_margin_mask(sid, np.array([-1, -1, 0]), margin=2)
+    want = np.zeros_like(m)
+    want[0:3, 2:8] = True
+    assert np.array_equal(m, want)
+    ref = np.full((10, 12, 3), 0.1)
+    img = ref.copy()
+    img[1, 5] = 18.0  # a sample that hit the light beside it
+    assert rel_mse(img, ref) > 100 * rel_mse_off(img, ref, m) and rel_mse_off(img, ref, m) == 0.0
+    img[5, 5] = 0.2
+    assert rel_mse_off(img, ref, m) == pytest.approx(0.01 / 0.02 / (120 - m.sum()))

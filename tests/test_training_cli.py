@@ -92,6 +92,9 @@ def test_compare_writes_json_and_html(tmp_path, capsys):
     assert rep2["reference"] == {"exr": ref, "spp": 2, "inner_samples": [32],
                                  "seconds": pytest.approx(rep["reference"]["seconds"], rel=1e-6)}
     assert rep2["diagnosis"]["cached"]["pixels"] > 0  # the file's I channels are there
+    assert rep2["off_emitters"]["margin_px"] == 2 and rep2["off_emitters"]["pixels_left_out"] < 64
+    for e in rep2["entries"]:
+        assert 0 <= e["rel_mse_off_emitters"] and np.isfinite(e["rel_mse_off_emitters"])
     # Not for another style: refused in one line, nothing written.
     capsys.readouterr()
     assert main(again + ["--out", str(tmp_path / "cmp3"), "--set", "styles.cel.levels=[0.1,0.4,0.9]"]) == 2

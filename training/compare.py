@@ -30,17 +30,37 @@ def rel_mse(img: np.ndarray, ref: np.ndarray) -> float:
     return float(np.mean((img - ref) ** 2 / (ref**2 + 1e-2)))
 
 
-#: The share of the worst pixels that the trimmed relMSE leaves out.
-TRIM = 1e-3
+#: Pixels this close (in pixels) to one whose first hit is an emitter are left out of the error
+#: off the emitters (:func:`rel_mse_off`).
+EMITTER_MARGIN = 2
 
 
-def rel_mse_trimmed(img: np.ndarray, ref: np.ndarray, trim: float = TRIM) -> float:
-    """relMSE without the ``trim`` share of pixels with the largest error. A few pixels beside a
-    bright emitter's edge, where a sample hits the emitter that the reference's samples missed,
-    can hold half of an image's relMSE and swing it by 2x between seeds; this metric does not."""
-    e = np.sort(np.mean((img - ref) ** 2 / (ref**2 + 1e-2), axis=-1).ravel())
-    keep = max(1, len(e) - int(trim * len(e)))
-    return float(e[:keep].mean())
+def emitter_margin_mask(shape_id: np.ndarray, shape_emitter: np.ndarray, margin: int = EMITTER_MARGIN) -> np.ndarray:
+    """(H, W) bool: pixels within ``margin`` pixels (Chebyshev distance) of a pixel whose
+    reference sample 0 hit an emitting shape (``shape_id`` (H, W), -1 for a miss;
+    ``shape_emitter`` (n_shapes,), -1 for none)."""
+    em = np.zeros(shape_id.shape, bool)
+    hit = shape_id >= 0
+    em[hit] = shape_emitter[shape_id[hit]] >= 0
+    out = em.copy()
+    H, W = em.shape
+    for dy in range(-margin, margin + 1):
+        for dx in range(-margin, margin + 1):
+            ys, yd = slice(max(0, -dy), H - max(0, dy)), slice(max(0, dy), H - max(0, -dy))
+            xs, xd = slice(max(0, -dx), W - max(0, dx)), slice(max(0, dx), W - max(0, -dx))
+            out[yd, xd] |= em[ys, xs]
+    return out
+
+
+def rel_mse_off(img: np.ndarray, ref: np.ndarray, drop: np.ndarray) -> float:
+    """relMSE over the pixels not in ``drop`` (:func:`emitter_margin_mask`). At a bright
+    emitter's silhouette the error is the pixel's coverage by the emitter, the same for every
+    estimator (the emitter's radiance is exact on both sides): a few such pixels, where a sample
+    hits the light that the reference's samples missed, held more than half of a Cornell box's
+    relMSE and swung it 2x between seeds."""
+    e = np.mean((img - ref) ** 2 / (ref**2 + 1e-2), axis=-1)
+    keep = ~drop
+    return float(e[keep].mean()) if keep.any() else float(e.mean())
 
 
 def _render(integrator, spp, seed):
@@ -68,6 +88,8 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         ref, ref_imgs, ref_info = read_reference(path, session, key)
         del ref_info["exr"]
     write_png(os.path.join(run_dir, "reference.png"), ref)
+    drop = (emitter_margin_mask(np.asarray(ref_imgs["shape_id"]), sc.shape_emitter) if "shape_id" in ref_imgs
+            else np.zeros(ref.shape[:2], bool))
     # Exact at several budgets, for each inner-sample setting (one curve each).
     settings = cmp.exact_inner_samples or [cfg.exact.inner_samples]
     for ns in settings:
@@ -76,12 +98,12 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         for spp in cmp.exact_spp:
             imgs, t, st = _render(PathTreeIntegrator(sc, session.tracer, ss, ex), spp, session.seed)
             e = {"mode": "exact", "spp": spp, "inner_samples": list(ns), "seconds": t,
-                 "rel_mse": rel_mse(imgs["rgb"], ref), "rel_mse_trimmed": rel_mse_trimmed(imgs["rgb"], ref),
+                 "rel_mse": rel_mse(imgs["rgb"], ref), "rel_mse_off_emitters": rel_mse_off(imgs["rgb"], ref, drop),
                  "rays": int(sum(st.rays.values())), "image": f"exact-{tag}{spp}spp.png"}
             write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
             entries.append(e)
             log(f"exact N={ns} {spp:>4} spp: {t:7.2f} s, relMSE {e['rel_mse']:.5f} "
-                f"(trimmed {e['rel_mse_trimmed']:.5f})")
+                f"(off the emitters {e['rel_mse_off_emitters']:.5f})")
             e["_img"], e["_imgs"] = imgs["rgb"], imgs
     # Cached after several training budgets.
     trainer = Trainer(session, run_dir)
@@ -94,7 +116,7 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
              # Styled smooth chain vertices (glass, mirrors) run the exact side's estimator over these.
              "smooth_inner_samples": list(cfg.exact.inner_samples),
              "train_seconds": trainer.train_seconds, "render_seconds": t, "seconds": trainer.train_seconds + t,
-             "rel_mse": rel_mse(imgs["rgb"], ref), "rel_mse_trimmed": rel_mse_trimmed(imgs["rgb"], ref),
+             "rel_mse": rel_mse(imgs["rgb"], ref), "rel_mse_off_emitters": rel_mse_off(imgs["rgb"], ref, drop),
              "rays": int(sum(st.rays.values())), "image": f"cached-{it}it.png"}
         write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
         entries.append(e)
@@ -103,7 +125,7 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         if d is not None:
             e["i_diagnosis"] = summary(d)
         log(f"cached {it:>4} it: {e['seconds']:7.2f} s (training {trainer.train_seconds:.2f} s), relMSE "
-            f"{e['rel_mse']:.5f} (trimmed {e['rel_mse_trimmed']:.5f})")
+            f"{e['rel_mse']:.5f} (off the emitters {e['rel_mse_off_emitters']:.5f})")
     trainer.save()
     for e in entries:
         if e["mode"] == "cached":
@@ -113,12 +135,12 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
             e["exact_rel_mse_at_equal_time"] = ex
             e["ratio_to_exact"] = None if ex is None else e["rel_mse"] / ex
             e["ratio_by_exact_setting"] = {k: None if v is None else e["rel_mse"] / v for k, v in per.items()}
-            ext = exact_at(entries, e["seconds"], metric="rel_mse_trimmed")
-            e["ratio_to_exact_trimmed"] = None if ext is None else e["rel_mse_trimmed"] / ext
+            ext = exact_at(entries, e["seconds"], metric="rel_mse_off_emitters")
+            e["ratio_to_exact_off_emitters"] = None if ext is None else e["rel_mse_off_emitters"] / ext
             if ex is not None:
                 log(f"cached {e['iterations']:>4} it at {e['seconds']:.1f} s: "
                     f"{e['ratio_to_exact']:.3f} x exact's error at equal time "
-                    f"(trimmed: {e['ratio_to_exact_trimmed']:.3f})")
+                    f"(off the emitters: {e['ratio_to_exact_off_emitters']:.3f})")
     diag = diagnose(session, entries, ref_imgs, ref)
     prepass = session.run.prepass_seconds
     report = {"config": session.path, "scene_hash": session.scene_hash, "width": sc.width, "height": sc.height,
@@ -130,7 +152,8 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
               "by_exact_setting": {str(list(ns)): {"crossover_seconds": crossover(entries, 1.0, ns),
                                                    "quarter_error_seconds": crossover(entries, 0.25, ns)}
                                    for ns in exact_settings(entries)},
-              "trimmed": {"share": TRIM, **verdict_times(entries, "rel_mse_trimmed")}}
+              "off_emitters": {"margin_px": EMITTER_MARGIN, "pixels_left_out": int(drop.sum()),
+                               **verdict_times(entries, "rel_mse_off_emitters")}}
     write_json(os.path.join(run_dir, "report.json"), report)
     write_text(os.path.join(run_dir, "report.html"), html_report(report, entries, ref, diag))
     return report
@@ -383,13 +406,14 @@ def reference_text(ref: dict) -> str:
 
 
 def verdicts(report: dict, entries: list[dict]) -> list[dict]:
-    """Rows of the summary table, for relMSE and then for the trimmed relMSE: against the best
+    """Rows of the summary table, for relMSE and then for relMSE off the emitters: against the best
     exact curve at each time, then against each exact setting: when the cached render wins,
     when its error is a quarter of exact's, and its lowest error ratio (with the budget where it
     was reached)."""
     out = []
-    for metric, label, times in (("rel_mse", "relMSE", report),
-                                 ("rel_mse_trimmed", "relMSE, worst 0.1 % of pixels left out", report.get("trimmed"))):
+    metrics = (("rel_mse", "relMSE", report),
+               ("rel_mse_off_emitters", "relMSE off the emitters' edges", report.get("off_emitters")))
+    for metric, label, times in metrics:
         if times is None or not all(metric in e for e in entries):
             continue
         rows = [("best exact curve at each time", times["crossover_seconds"], times["quarter_error_seconds"], None)]
@@ -487,9 +511,9 @@ def html_report(report: dict, entries: list[dict], ref: np.ndarray, diag: dict |
     rows = "".join(
         f"<tr><td>{e['mode']}</td><td>{e.get('inner_samples', '')}</td><td>{e.get('spp', '')}</td>"
         f"<td>{e.get('iterations', '')}</td><td>{e['seconds']:.2f}</td><td>{e['rel_mse']:.5f}</td>"
-        f"<td>{_fmt(e.get('rel_mse_trimmed'), '.5f')}</td>"
+        f"<td>{_fmt(e.get('rel_mse_off_emitters'), '.5f')}</td>"
         f"<td>{_fmt(e.get('i_diagnosis', {}).get('i_rel_mse'), '.5f')}</td>"
-        f"<td>{ratio(e)}</td><td>{_fmt(e.get('ratio_to_exact_trimmed'), '.3f')}</td></tr>" for e in entries)
+        f"<td>{ratio(e)}</td><td>{_fmt(e.get('ratio_to_exact_off_emitters'), '.3f')}</td></tr>" for e in entries)
     vrows = "".join(
         f"<tr><td>{html.escape(v['metric'])}</td><td>{html.escape(v['against'])}</td>"
         f"<td>{_when(v['wins_from'])}</td><td>{_when(v['quarter_from'])}</td>"
@@ -504,8 +528,9 @@ border-bottom:1px solid #ddd}} th{{background:#f3f3f3}} td:first-child,th:first-
 .row{{display:flex;flex-wrap:wrap}}</style></head><body>
 <h1>Exact vs cached: {html.escape(os.path.basename(report['config']))}</h1>
 <p>{report['width']}x{report['height']} pixels; {html.escape(reference_text(report['reference']))}. Errors are
-relMSE against the reference (and, less swayed by a few pixels at a bright emitter's edge,
-without the worst 0.1 % of pixels); cached times include all training so far.</p>
+relMSE against the reference, over all pixels and off the emitters' edges (without the pixels
+within {EMITTER_MARGIN} px of a directly seen emitter, whose error is their coverage by the emitter, the
+same for every estimator); cached times include all training so far.</p>
 <table id="verdicts"><tr><th>error</th><th>cached against</th><th>cached wins from</th>
 <th>its error is a quarter of exact's from</th><th>lowest cached / exact error at equal time</th></tr>{vrows}</table>
 <h2>Best of each</h2><div class="row">{''.join(cells)}</div>
@@ -513,7 +538,7 @@ without the worst 0.1 % of pixels); cached times include all training so far.</p
 {_diagnosis_html(diag)}
 <h2>Speed against error</h2><img style="width:550px" src="data:image/png;base64,{_plot(entries)}" alt="plot">
 <h2>All runs</h2><table><tr><th>mode</th><th>inner samples</th><th>spp</th><th>iterations</th><th>seconds</th>
-<th>relMSE</th><th>trimmed relMSE</th><th>I relMSE</th><th>cached / exact at equal time</th>
-<th>trimmed</th></tr>
+<th>relMSE</th><th>off the emitters</th><th>I relMSE</th><th>cached / exact at equal time</th>
+<th>off the emitters</th></tr>
 {rows}</table></body></html>
 """
