@@ -141,3 +141,16 @@ def test_emitter_margin_mask_and_the_error_off_it():
     assert rel_mse(img, ref) > 100 * rel_mse_off(img, ref, m) and rel_mse_off(img, ref, m) == 0.0
     img[5, 5] = 0.2
     assert rel_mse_off(img, ref, m) == pytest.approx(0.01 / 0.02 / (120 - m.sum()))
+
+
+def test_regions_keep_the_emitter_margin_apart():
+    sid = np.zeros((6, 6), np.int64)
+    sid[:, 3:] = 1
+    apart = np.zeros((6, 6), bool)
+    apart[0, :] = True
+    err = {"cached": np.where(apart, 10.0, 1.0), "exact": np.ones((6, 6))}
+    rows = regions(sid, ["walls", "light"], ["diffuse", "diffuse"], [1.0, 1.0], err, None, apart, "beside")
+    by = {r["region"]: r for r in rows}
+    assert set(by) == {"walls", "light", "beside"} and by["beside"]["pixels"] == 6 and by["walls"]["pixels"] == 15
+    assert rows[0]["region"] == "beside" and by["beside"]["cached_share"] == pytest.approx(60 / 90)
+    assert sum(r["exact_share"] for r in rows) == pytest.approx(1.0)

@@ -141,7 +141,7 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
                 log(f"cached {e['iterations']:>4} it at {e['seconds']:.1f} s: "
                     f"{e['ratio_to_exact']:.3f} x exact's error at equal time "
                     f"(off the emitters: {e['ratio_to_exact_off_emitters']:.3f})")
-    diag = diagnose(session, entries, ref_imgs, ref)
+    diag = diagnose(session, entries, ref_imgs, ref, drop)
     prepass = session.run.prepass_seconds
     report = {"config": session.path, "scene_hash": session.scene_hash, "width": sc.width, "height": sc.height,
               **({} if prepass is None else {"timings_s": {"prepass": prepass}}), "reference": ref_info,
@@ -159,10 +159,12 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
     return report
 
 
-def diagnose(session: Session, entries: list[dict], ref_imgs: dict, ref: np.ndarray) -> dict:
+def diagnose(session: Session, entries: list[dict], ref_imgs: dict, ref: np.ndarray,
+             drop: np.ndarray | None = None) -> dict:
     """Where the best cached render's error comes from (:mod:`.diagnostics`): its I against the
     reference's (bias, variance and amplification maps, kept under ``_maps`` for the page), the
-    best exact render's I likewise, and the errors of both per region (shape at the first hit)."""
+    best exact render's I likewise, and the errors of both per region (shape at the first hit;
+    the pixels ``drop`` beside a seen emitter apart)."""
     sc = session.scene
     best = {m: min((e for e in entries if e["mode"] == m), key=lambda e: e["rel_mse"], default=None)
             for m in ("exact", "cached")}
@@ -180,7 +182,8 @@ def diagnose(session: Session, entries: list[dict], ref_imgs: dict, ref: np.ndar
         rough = [float(sc.mat_roughness[s.material]) for s in sc.shapes]
         errs = {m: np.mean((e["_img"] - ref) ** 2 / (ref**2 + 1e-2), axis=2) for m, e in best.items() if e}
         out["regions"] = regions(np.asarray(ref_imgs["shape_id"]), [s.name for s in sc.shapes], kinds, rough, errs,
-                                 out["_maps"].get("cached"))
+                                 out["_maps"].get("cached"), drop,
+                                 f"within {EMITTER_MARGIN} px of a seen emitter")
     return out
 
 

@@ -77,17 +77,24 @@ def summary(d: dict) -> dict:
 
 
 def regions(shape_id: np.ndarray, names: list[str], kinds: list[str], roughness: list[float],
-            errs: dict[str, np.ndarray], diag: dict | None) -> list[dict]:
+            errs: dict[str, np.ndarray], diag: dict | None, apart: np.ndarray | None = None,
+            apart_name: str = "beside a seen emitter") -> list[dict]:
     """Per shape seen at the first hit (``shape_id`` (H, W) of the reference, -1 for a miss):
     pixels, each render's styled relMSE over them (``errs``: label -> (H, W) relative squared
     error) and its share of that render's image error, and the cached I's relMSE and mean
-    luminance bias there (from ``diag``). Rows sorted by the cached render's error share."""
+    luminance bias there (from ``diag``). The pixels of ``apart`` (H, W) bool form a region of
+    their own (``apart_name``) and leave the shapes'. Rows sorted by the cached render's error share."""
     out = []
     total = {k: max(float(e.sum()), 1e-30) for k, e in errs.items()}
-    for sid in np.unique(shape_id):
-        m = shape_id == sid
-        row = {"region": "background" if sid < 0 else names[sid],
-               "material": "" if sid < 0 else f"{kinds[sid]}, roughness {roughness[sid]:.2f}",
+    apart = np.zeros(shape_id.shape, bool) if apart is None else apart
+    groups = [(sid, (shape_id == sid) & ~apart) for sid in np.unique(shape_id)]
+    if apart.any():
+        groups.append((None, apart))
+    for sid, m in groups:
+        if not m.any():
+            continue
+        row = {"region": apart_name if sid is None else "background" if sid < 0 else names[sid],
+               "material": "" if sid is None or sid < 0 else f"{kinds[sid]}, roughness {roughness[sid]:.2f}",
                "pixels": int(m.sum())}
         for k, e in errs.items():
             row[f"{k}_rel_mse"] = float(e[m].mean())
