@@ -20,7 +20,11 @@ def test_train_then_cached_render(tmp_path, capsys):
     assert rep["iterations"] == 3 and rep["feature_spec"]["fields"][0] == ["position", 3]
     assert sorted(os.listdir(run / "checkpoints")) == ["step-000000002.ckpt", "step-000000003.ckpt"]
     assert (run / "loss.csv").read_text().count("\n") == 4 and (run / "loss.png").stat().st_size > 0
-    assert "cache inputs" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "cache inputs" in err
+    # The plan, with reasons: cel-cornell's materials are all diffuse, of one roughness.
+    assert "inputs.wo = 0: every material is diffuse" in err and "inputs.roughness = 0:" in err
+    assert "training.query_boost = auto: half the batch draws" in err and "cached.gather_glossy = 0:" in err
     ck = str(run / "checkpoints" / "step-000000003.ckpt")
     out = tmp_path / "c.exr"
     assert main(["render", "configs/cel-cornell.yaml", "--mode", "cached", "--checkpoint", ck, "--spp", "1",
