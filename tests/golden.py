@@ -64,7 +64,9 @@ def _film(integ, spp=SPP, seed=SEED) -> dict[str, np.ndarray]:
     film = integ.render(spp, seed)
     out = {"rgb": film.rgb, "albedo": film.albedo, "normal": film.normal, "depth": film.depth,
            "shape_id": film.shape_id}
-    out.update({f"extra_{k}": v for k, v in film.extra.items()})
+    # The inner_I channels (the compare diagnosis) came after these renders were saved; they are
+    # tested in tests/test_inner_aovs.py.
+    out.update({f"extra_{k}": v for k, v in film.extra.items() if not k.startswith("inner_I_")})
     return out
 
 
