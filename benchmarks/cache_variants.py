@@ -22,7 +22,7 @@ import yaml
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from nlnrc_style.outputs import read_exr  # noqa: E402
+from nlnrc_style.outputs import MISS_ID, read_exr  # noqa: E402
 from nlnrc_style.render import RenderOptions  # noqa: E402
 from training.cached import cached_integrator  # noqa: E402
 from training.compare import emitter_margin_mask, rel_mse, rel_mse_off  # noqa: E402
@@ -59,7 +59,7 @@ def main() -> None:
         s = open_session(args.config, RenderOptions(overrides=_overrides(spec)), "compare")
         s.run.run_prepass()
         sid = ch["shape_id"].astype(np.int64)
-        drop = emitter_margin_mask(np.where(sid == 0xFFFFFFFF, -1, sid), s.scene.shape_emitter)
+        drop = emitter_margin_mask(np.where(sid == MISS_ID, -1, sid), s.scene.shape_emitter)
         with tempfile.TemporaryDirectory() as d:
             tr = Trainer(s, d)
             for it in budgets:

@@ -21,13 +21,14 @@ from nlnrc_style.integrators import PathTreeIntegrator, RenderStats
 from nlnrc_style.outputs import MISS_ID, read_exr, to_srgb8, write_exr, write_json, write_png, write_text
 
 from .cached import cached_integrator
-from .diagnostics import EDGE_AMPLIFICATION, i_diagnosis, inner_maps, regions, summary
+from .diagnostics import EDGE_AMPLIFICATION, LUM, i_diagnosis, inner_maps, regions, rel_sq, summary
 from .session import Session
 from .trainer import Trainer
 
 
 def rel_mse(img: np.ndarray, ref: np.ndarray) -> float:
-    return float(np.mean((img - ref) ** 2 / (ref**2 + 1e-2)))
+    """mean((img - ref)^2 / (ref^2 + 0.01)) over pixels and channels."""
+    return float(rel_sq(img, ref).mean())
 
 
 #: Pixels this close (in pixels) to one whose first hit is an emitter are left out of the error
@@ -58,7 +59,7 @@ def rel_mse_off(img: np.ndarray, ref: np.ndarray, drop: np.ndarray) -> float:
     estimator (the emitter's radiance is exact on both sides): a few such pixels, where a sample
     hits the light that the reference's samples missed, held more than half of a Cornell box's
     relMSE and swung it 2x between seeds."""
-    e = np.mean((img - ref) ** 2 / (ref**2 + 1e-2), axis=-1)
+    e = rel_sq(img, ref)
     keep = ~drop
     return float(e[keep].mean()) if keep.any() else float(e.mean())
 
@@ -159,6 +160,12 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
     return report
 
 
+def best_entries(entries: list[dict]) -> dict:
+    """The lowest-relMSE entry of each mode (``exact``, ``cached``; None where there is none)."""
+    return {m: min((e for e in entries if e["mode"] == m), key=lambda e: e["rel_mse"], default=None)
+            for m in ("exact", "cached")}
+
+
 def diagnose(session: Session, entries: list[dict], ref_imgs: dict, ref: np.ndarray,
              drop: np.ndarray | None = None) -> dict:
     """Where the best cached render's error comes from (:mod:`.diagnostics`): its I against the
@@ -166,8 +173,7 @@ def diagnose(session: Session, entries: list[dict], ref_imgs: dict, ref: np.ndar
     best exact render's I likewise, and the errors of both per region (shape at the first hit;
     the pixels ``drop`` beside a seen emitter apart)."""
     sc = session.scene
-    best = {m: min((e for e in entries if e["mode"] == m), key=lambda e: e["rel_mse"], default=None)
-            for m in ("exact", "cached")}
+    best = best_entries(entries)
     ref_inner = inner_maps(ref_imgs)
     out: dict = {"_maps": {}}
     for m, e in best.items():
@@ -180,7 +186,7 @@ def diagnose(session: Session, entries: list[dict], ref_imgs: dict, ref: np.ndar
         mt = sc.materials
         kinds = [mt.kinds[mt.mat_kind[s.material]].name for s in sc.shapes]
         rough = [float(sc.mat_roughness[s.material]) for s in sc.shapes]
-        errs = {m: np.mean((e["_img"] - ref) ** 2 / (ref**2 + 1e-2), axis=2) for m, e in best.items() if e}
+        errs = {m: rel_sq(e["_img"], ref) for m, e in best.items() if e}
         out["regions"] = regions(np.asarray(ref_imgs["shape_id"]), [s.name for s in sc.shapes], kinds, rough, errs,
                                  out["_maps"].get("cached"), drop,
                                  f"within {EMITTER_MARGIN} px of a seen emitter")
@@ -446,8 +452,7 @@ def _diagnosis_html(diag: dict | None) -> str:
                 "vertex at the first hit, or a reference image without them): nothing to diagnose.</p>")
     maps = diag["_maps"]
     c = maps["cached"]
-    lum = np.array([0.2126, 0.7152, 0.0722])
-    rel_bias = np.where(c["mask"], (c["bias"] @ lum), 0.0)
+    rel_bias = np.where(c["mask"], (c["bias"] @ LUM), 0.0)
     bmax = float(np.percentile(np.abs(rel_bias[c["mask"]]), 99)) if c["mask"].any() else 1.0
     imax = max(float(np.percentile(d["i_err"][d["mask"]], 99)) for d in maps.values() if d is not None)
     vmax = max(float(np.percentile(d["variance"][d["mask"]], 99)) for d in maps.values() if d is not None)
@@ -492,9 +497,8 @@ whose samples all had one. Band edges are the pixels where the styled error is a
 def html_report(report: dict, entries: list[dict], ref: np.ndarray, diag: dict | None = None) -> str:
     """Self-contained HTML: the verdicts, side-by-side exact | cached | reference, error maps,
     where the cached error comes from, speed against error, every run."""
-    best = {m: min((e for e in entries if e["mode"] == m), key=lambda e: e["rel_mse"], default=None)
-            for m in ("exact", "cached")}
-    errs = {m: np.mean((e["_img"] - ref) ** 2 / (ref**2 + 1e-2), axis=2) for m, e in best.items() if e}
+    best = best_entries(entries)
+    errs = {m: rel_sq(e["_img"], ref) for m, e in best.items() if e}
     vmax = max((np.percentile(v, 99) for v in errs.values()), default=1.0)
     cells, heat = [], []
     for m in ("exact", "cached"):

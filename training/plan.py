@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cache.features import FeatureSpec
+from nlnrc_style.integrators.nrc import glossy_materials
 
 #: One-bounce samples of ``cached.gather_glossy: auto`` where a styled glossy material is seen.
 GLOSSY_GATHER = 8
@@ -53,8 +54,6 @@ class PlanItem:
 def styled_glossy(run) -> list[str]:
     """Names of the glossy materials (:func:`~nlnrc_style.integrators.nrc.glossy_materials`) that
     a binding styles (or all glossy ones under a global style)."""
-    from nlnrc_style.integrators.nrc import glossy_materials
-
     sc, ss = run.scene, run.styleset
     gl = glossy_materials(sc)
     names = sc.materials.names
@@ -81,8 +80,6 @@ def resolve_plan(run, side) -> list[PlanItem]:
     for name, w in spec.fields:
         reason = INPUT_REASONS.get(name, "")
         if name == "wo":
-            from nlnrc_style.integrators.nrc import glossy_materials
-
             gl = [run.scene.materials.names[m] for m in np.nonzero(glossy_materials(run.scene))[0]]
             reason = ("I of the glossy materials (" + ", ".join(gl) + ") depends on the view" if gl else
                       "not every material is diffuse: I of the others (glass, mirrors) depends on the view")
