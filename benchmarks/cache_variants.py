@@ -3,7 +3,7 @@
     python benchmarks/cache_variants.py CONFIG REFERENCE.exr --budgets 50,100,200 \
         --variant base= --variant lambda1=training.td_lambda=1 ...
 
-Each variant is a name and ``--set``-style overrides (comma-separated ``key=value``). For each
+Each variant is a name and ``--set``-style overrides (``key=value`` separated by ``;``). For each
 variant the cache trains up to each budget (iterations, accumulated), renders cached at
 ``--spp`` and prints: training seconds, render seconds, relMSE of the styled image and of the
 cached I (against the reference EXR's ``inner_I_*`` channels, when it has them). The reference
@@ -22,10 +22,9 @@ import yaml
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from nlnrc_style.outputs import MISS_ID, read_exr  # noqa: E402
 from nlnrc_style.render import RenderOptions  # noqa: E402
 from training.cached import cached_integrator  # noqa: E402
-from training.compare import emitter_margin_mask, rel_mse, rel_mse_off  # noqa: E402
+from training.compare import emitter_margin_mask, read_reference, reference_key, rel_mse, rel_mse_off  # noqa: E402
 from training.diagnostics import i_diagnosis, inner_maps, summary  # noqa: E402
 from training.session import open_session  # noqa: E402
 from training.trainer import Trainer  # noqa: E402
@@ -47,19 +46,14 @@ def main() -> None:
     ap.add_argument("--spp", type=int, default=16)
     ap.add_argument("--variant", action="append", default=[], help="name=key=value;key=value")
     args = ap.parse_args()
-    ch, _ = read_exr(args.reference)
-    import numpy as np
-
-    ref = np.stack([ch["R"], ch["G"], ch["B"]], -1)
-    ref_inner = inner_maps({**ch, "rgb": ref})
     budgets = [int(b) for b in args.budgets.split(",")]
-    drop = None
     for var in args.variant or ["base="]:
         name, _, spec = var.partition("=")
         s = open_session(args.config, RenderOptions(overrides=_overrides(spec)), "compare")
         s.run.run_prepass()
-        sid = ch["shape_id"].astype(np.int64)
-        drop = emitter_margin_mask(np.where(sid == MISS_ID, -1, sid), s.scene.shape_emitter)
+        ref, ref_imgs, _ = read_reference(args.reference, s, reference_key(s))
+        ref_inner = inner_maps(ref_imgs)
+        drop = emitter_margin_mask(ref_imgs["shape_id"], s.scene.shape_emitter)
         with tempfile.TemporaryDirectory() as d:
             tr = Trainer(s, d)
             for it in budgets:

@@ -108,6 +108,7 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
             e["_img"], e["_imgs"] = imgs["rgb"], imgs
     # Cached after several training budgets.
     trainer = Trainer(session, run_dir)
+    ref_inner = inner_maps(ref_imgs)
     for it in sorted(cmp.train_iterations):
         trainer.run(it, progress=progress, log=log)
         ci = cached_integrator(session, trainer.cache)
@@ -122,7 +123,7 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
         entries.append(e)
         e["_img"], e["_imgs"] = imgs["rgb"], imgs
-        d = i_diagnosis(inner_maps(imgs), inner_maps(ref_imgs), imgs["rgb"], ref)
+        d = i_diagnosis(inner_maps(imgs), ref_inner, imgs["rgb"], ref)
         if d is not None:
             e["i_diagnosis"] = summary(d)
         log(f"cached {it:>4} it: {e['seconds']:7.2f} s (training {trainer.train_seconds:.2f} s), relMSE "
@@ -149,10 +150,7 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
               "entries": [{k: v for k, v in e.items() if not k.startswith("_")} for e in entries],
               "diagnosis": {k: v for k, v in diag.items() if not k.startswith("_")},
               "conventions": conventions(session),
-              "crossover_seconds": crossover(entries), "quarter_error_seconds": crossover(entries, 0.25),
-              "by_exact_setting": {str(list(ns)): {"crossover_seconds": crossover(entries, 1.0, ns),
-                                                   "quarter_error_seconds": crossover(entries, 0.25, ns)}
-                                   for ns in exact_settings(entries)},
+              **verdict_times(entries),
               "off_emitters": {"margin_px": EMITTER_MARGIN, "pixels_left_out": int(drop.sum()),
                                **verdict_times(entries, "rel_mse_off_emitters")}}
     write_json(os.path.join(run_dir, "report.json"), report)
