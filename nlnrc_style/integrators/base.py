@@ -50,7 +50,7 @@ class Workers:
         """:meth:`run` without waiting: returns ``wait(stats)``, which waits for the parts and
         adds their stats. The parts run on the workers meanwhile (with one worker, or with
         ``inline`` and a single part, in the calling thread at ``wait``)."""
-        parts = [(a, min(a + PART, n)) for a in range(0, n, PART)]
+        parts = even_parts(n, self.n)
         workers = min(self.n, len(parts)) if inline else self.n
         if workers > 1:
             futures = [self.pool().submit(part, ab) for ab in parts]
@@ -61,6 +61,19 @@ class Workers:
             def wait(stats):
                 merge_stats(stats, [part(ab) for ab in parts], workers)
         return wait
+
+
+def even_parts(n: int, workers: int) -> list[tuple[int, int]]:
+    """[0, n) cut into parts of at most PART rows, as many as the fewest whole rounds of
+    ``workers`` need and of equal size (within a row), so that no worker is left with a short
+    tail while another traces a full part."""
+    if n <= 0:
+        return []
+    k = -(-n // PART)
+    if workers > 1 and k > 1:
+        k = -(-k // workers) * workers
+    cuts = [n * i // k for i in range(k + 1)]
+    return [(a, b) for a, b in zip(cuts[:-1], cuts[1:], strict=True) if b > a]
 
 
 def merge_stats(stats: RenderStats, results, workers: int) -> None:

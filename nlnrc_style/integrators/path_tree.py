@@ -254,6 +254,10 @@ class PathTreeIntegrator(Integrator):
                 break
             mat_c = np.where(hit, v.mat, -1)
             mat_c[styled] = -1  # styled vertices were handled by their children
+            if mat_c.max() < 0:
+                # Nothing goes on here (all styled or missed): skip the empty light and BSDF
+                # kernels, which cost a thread round each while the workers trace the children.
+                break
             step.light(batch, v, mat_c, batch.beta, value, batch.slot, counts=out.extra["style_evals"])
             batch = step.scatter(batch, v, mat_c, batch.beta, depth + 1 >= integ.rr_depth)
         return (value, pending) if defer else value
