@@ -201,6 +201,32 @@ def integrator_of(run: ResolvedRun):
         raise e.with_source(run.path) from None
 
 
+def _render_on_ray(run: ResolvedRun, opts: RenderOptions, integrator_hook, stats: RenderStats):
+    """The render of :func:`render_config` as Ray tasks (:mod:`nlnrc_style.cluster`): returns
+    (film, the driver's integrator, warm-up seconds (0: the workers warm up in their tasks), wall
+    seconds of the tasks, the report's extra entries). ``stats`` gets the tasks' merged stats
+    (their stage seconds summed over the tasks). Ctrl-C cancels the tasks and writes nothing."""
+    from . import cluster
+
+    if integrator_hook is not None:
+        raise ConfigError("the cached render does not run on Ray yet (drop --workers/--cluster, or render "
+                          "--mode exact)", "--workers" if opts.workers is not None else "--cluster")
+    bar = None
+    if opts.progress:
+        def bar(total):
+            return progress_bar(total=total, desc=f"render {os.path.basename(run.path)}", unit="task")
+    t0 = time.perf_counter()
+    res = cluster.render_distributed(run, integrator_of, opts.workers, opts.cluster, progress=bar)
+    wall = time.perf_counter() - t0
+    stats.rays.update(res.stats.rays)
+    stats.vertices, stats.nan_caught, stats.samples = res.stats.vertices, res.stats.nan_caught, res.stats.samples
+    stats.timings.update(res.stats.timings)
+    report = {"cluster": {"workers": res.workers, "address": res.address, "tasks": res.tasks,
+                          "task_seconds_total": sum(t["seconds"] for t in res.tasks),
+                          "note": "stage seconds (timings_s) are summed over the tasks; render is the wall time"}}
+    return res.film, res.integrator, 0.0, wall, report
+
+
 def resolve_render(config: str, opts: RenderOptions) -> ResolvedRun:
     """Check the render flags (``--spp``, ``--width``, ``--height``, ``--threads``, ``--seed``,
     ``--out``), then resolve ``config`` for a render (:func:`~nlnrc_style.resolved_run.resolve_run`)."""
@@ -214,6 +240,12 @@ def resolve_render(config: str, opts: RenderOptions) -> ResolvedRun:
         raise ConfigError(f"must be >= 1, got {opts.threads}", "--threads")
     if opts.seed is not None and opts.seed < 0:
         raise ConfigError(f"must be >= 0, got {opts.seed}", "--seed")
+    if opts.workers is not None and opts.workers < 1:
+        raise ConfigError(f"must be >= 1, got {opts.workers}", "--workers")
+    if opts.distributed:
+        from .cluster import ray_module
+
+        ray_module()  # installed, else one line before any work
     if opts.out is not None and not opts.out.endswith(".exr"):
         raise ConfigError(f"output must end in .exr, got {opts.out!r}", "--out")
     return resolve_run(config, opts, "render")
@@ -247,20 +279,23 @@ def render_config(run: str | ResolvedRun, opts: RenderOptions, log=print, integr
     for w in scene.warnings:
         log(f"warning: {w}")
     stats = RenderStats()
-    pt, extra_report = integrator_hook(run) if integrator_hook is not None else (integrator_of(run), {})
-    run.run_prepass()  # before the warm-up, which evaluates styles
-    with compile_notice(log):  # before the bar: the bar would sit at 0 % while kernels compile
-        t_warm = pt.warm_up()
-    bar = None
-    if opts.progress:  # a bar on a terminal, a few plain lines in a log
-        bar = progress_bar(total=total, desc=f"render {os.path.basename(path)}", unit="spl", unit_scale=True)
-    t0 = time.perf_counter()
-    try:
-        film = pt.render(spp, seed, progress=_Expected(total, log, bar.update if bar else None), stats=stats)
-    finally:
-        if bar is not None:
-            bar.close()
-    wall = time.perf_counter() - t0
+    if opts.distributed:
+        film, pt, t_warm, wall, extra_report = _render_on_ray(run, opts, integrator_hook, stats)
+    else:
+        pt, extra_report = integrator_hook(run) if integrator_hook is not None else (integrator_of(run), {})
+        run.run_prepass()  # before the warm-up, which evaluates styles
+        with compile_notice(log):  # before the bar: the bar would sit at 0 % while kernels compile
+            t_warm = pt.warm_up()
+        bar = None
+        if opts.progress:  # a bar on a terminal, a few plain lines in a log
+            bar = progress_bar(total=total, desc=f"render {os.path.basename(path)}", unit="spl", unit_scale=True)
+        t0 = time.perf_counter()
+        try:
+            film = pt.render(spp, seed, progress=_Expected(total, log, bar.update if bar else None), stats=stats)
+        finally:
+            if bar is not None:
+                bar.close()
+        wall = time.perf_counter() - t0
     images = film.images()
     # The run folder is made now, not before the work: an error on the way leaves no empty folder.
     no_run_dir = None

@@ -51,6 +51,15 @@ class RenderOptions:
     defines: dict | None = None
     #: Read a Mitsuba XML scene permissively (unsupported plugins replaced, with warnings).
     permissive: bool = False
+    #: ``--workers N``: render as Ray tasks on a local Ray of N CPUs (None: in this process).
+    workers: int | None = None
+    #: ``--cluster ADDRESS``: render as Ray tasks on the cluster at ADDRESS.
+    cluster: str | None = None
+
+    @property
+    def distributed(self) -> bool:
+        """True when the work goes to Ray tasks (``--workers``, ``--cluster``)."""
+        return self.workers is not None or self.cluster is not None
 
 
 @dataclass(eq=False)

@@ -2,10 +2,12 @@
 
 ``nlnrc-style render CONFIG [--mode exact|cached] [--checkpoint CKPT] [--spp N] [--seed S]
 [--width W --height H] [--out FILE.exr] [--set key=value ...] [-D name=value ...]`` (``-D``: the
-``$name`` parameters of a Mitsuba XML scene)
+``$name`` parameters of a Mitsuba XML scene) [--workers N | --cluster ADDRESS]`` (Ray tasks; the
+same image)
 
 Exit status 0 on success, 2 on bad input (one line naming file, key and problem; traceback only
-with ``--debug``), 130 when interrupted (the partial image is written).
+with ``--debug``), 130 when interrupted (the partial image is written; on Ray nothing is written
+and the finished tasks are said), 1 when a Ray task or the cluster failed.
 """
 
 from __future__ import annotations
@@ -47,6 +49,12 @@ def _parse_defines(items: list[str]) -> dict[str, str]:
     return out
 
 
+def _cluster_args(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--workers", type=int, default=None, metavar="N", help=f"{what}; needs the 'cluster' extra")
+    p.add_argument("--cluster", default=None, metavar="ADDRESS",
+                   help="run the tasks on the Ray cluster at ADDRESS (also: RAY_ADDRESS) instead of a local Ray")
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="nlnrc-style", description="Stylized physically based rendering.")
     ap.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -72,6 +80,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="a Mitsuba XML scene: replace unsupported plugins by the nearest supported one and drop "
                         "unknown parameters, each listed in the report's warnings")
     r.add_argument("--threads", type=int, default=None, help="tracing threads (default 2)")
+    _cluster_args(r, "split the render into tasks of whole pixels on a local Ray of N CPUs (the image is "
+                     "bit-identical to a one-process render)")
     r.add_argument("--no-progress", action="store_true")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     for name, hlp in (("train", "train the neural radiance cache of a run config (NL-NRC)"),
@@ -102,7 +112,8 @@ def _render(args) -> int:
 
     opts = RenderOptions(spp=args.spp, seed=args.seed, width=args.width, height=args.height, out=args.out,
                          overrides=_parse_set(args.set), threads=args.threads, progress=not args.no_progress,
-                         mode=args.mode, defines=_parse_defines(args.define), permissive=args.permissive)
+                         mode=args.mode, defines=_parse_defines(args.define), permissive=args.permissive,
+                         workers=args.workers, cluster=args.cluster)
     if args.mode == "cached" and args.checkpoint is None:
         raise ConfigError("--mode cached needs --checkpoint CKPT (from nlnrc-style train)", "--checkpoint")
     if args.mode != "cached" and args.checkpoint is not None:
@@ -298,7 +309,9 @@ def main(argv: list[str] | None = None) -> int:
     except NlnrcError as e:
         if args.debug:
             raise
-        print(f"nlnrc-style: error: {e}", file=sys.stderr)
+        from nlnrc_style.cluster import ClusterInterrupted
+
+        print(f"nlnrc-style: {'' if isinstance(e, ClusterInterrupted) else 'error: '}{e}", file=sys.stderr)
         return getattr(e, "status", 2)
     except KeyboardInterrupt:  # before the work that keeps a partial result (loading, compiling kernels)
         if args.debug:
