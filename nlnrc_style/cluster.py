@@ -20,6 +20,7 @@ running cluster.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 import uuid
@@ -257,15 +258,37 @@ def run_tasks(ray, refs: list, what: str, on_done=None, progress=None) -> list:
     return results
 
 
+@contextlib.contextmanager
+def without_tracer(run):
+    """``run`` without its BVH while in the block (an Embree scene does not pickle; each worker
+    builds its own from the shipped triangles)."""
+    tracer = run.__dict__.pop("tracer", None)
+    try:
+        yield run
+    finally:
+        if tracer is not None:
+            run.__dict__["tracer"] = tracer
+
+
+def put_run(ray, obj, run):
+    """``obj`` (the run, or an object holding it) in Ray's object store, without the run's BVH."""
+    with without_tracer(run):
+        return ray.put(obj)
+
+
 def render_distributed(run, factory, workers: int | None = None, address: str | None = None,
-                       tasks: int | None = None, progress=None, before=None) -> DistributedResult:
+                       tasks: int | None = None, progress=None, before=None, spp: int | None = None,
+                       seed: int | None = None) -> DistributedResult:
     """Render ``run`` with ``factory(run)`` on Ray: ``tasks`` tasks of whole pixels (default
     :data:`TASKS_PER_WORKER` per CPU of the cluster), on a local Ray of ``workers`` CPUs or the
     cluster at ``address``. ``progress(total)``, when given, makes a bar (``update(n)``,
     ``close()``) that counts the finished tasks. The film is bit-identical to
-    ``factory(run).render(spp, seed)``'s (see the module docstring)."""
+    ``factory(run).render(spp, seed)``'s (see the module docstring); ``spp`` and ``seed`` default
+    to the run's."""
     check_workers(workers)
     sc = run.scene
+    spp = sc.spp if spp is None else spp
+    seed = run.seed if seed is None else seed
     # Made here once before any task: a setting the integrator refuses fails now, in one line,
     # and its film extras say what the tasks return.
     driver_integ = factory(run)
@@ -276,16 +299,11 @@ def render_distributed(run, factory, workers: int | None = None, address: str | 
     n_tasks = tasks or TASKS_PER_WORKER * max(n_cpu, 1)
     ranges = pixel_tasks(sc.width * sc.height, n_tasks)
     remote = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(render_task)
-    tracer = run.__dict__.pop("tracer", None)  # the BVH stays here; each worker builds its own
-    try:
-        run_ref = ray.put(run)
-    finally:
-        if tracer is not None:
-            run.__dict__["tracer"] = tracer
+    run_ref = put_run(ray, run, run)
     job = uuid.uuid4().hex
-    refs = [remote.remote(job, run_ref, factory, sc.width, sc.height, sc.spp, run.seed, a, b, before)
+    refs = [remote.remote(job, run_ref, factory, sc.width, sc.height, spp, seed, a, b, before)
             for a, b in ranges]
-    film = Film(sc.width, sc.height, sc.spp, extras)
+    film = Film(sc.width, sc.height, spp, extras)
     lifter = tone_lifter(driver_integ)
     stats = RenderStats()
     facts = []

@@ -173,3 +173,34 @@ def test_cli_render_on_two_workers_matches_one_process(tmp_path):
 
     rep = json.loads((tmp_path / "a.report.json").read_text())
     assert rep["cluster"]["workers"] == 2 and len(rep["cluster"]["tasks"]) == 8
+
+
+def test_compare_on_ray_gives_the_one_process_images(local_ray, tmp_path):
+    """compare --workers 2: the reference as pixel tasks, each exact budget and the cached chain
+    as tasks; the reference and the exact renders are bit-identical, the cached ones the same."""
+    from nlnrc_style.outputs import read_exr
+    from training.cli import main
+
+    args = ["compare", "configs/cel-compare.yaml", "--set", "compare.reference_spp=2", "--set",
+            "compare.reference_inner_samples=[16]", "--set", "compare.exact_spp=[1,2]", "--set",
+            "compare.train_iterations=[1,2]", "--set", "compare.cached_spp=1", "--set", "training.paths_per_iter=256",
+            "--set", "training.batch_size=256", "--set", "training.batches_per_iter=1", "--width", "8", "--height",
+            "8", "--no-progress"]
+    one, many = tmp_path / "one", tmp_path / "many"
+    assert main(args + ["--out", str(one)]) == 0
+    assert main(args + ["--out", str(many), "--workers", "2"]) == 0
+    (a, _), (b, _) = read_exr(str(one / "reference.exr")), read_exr(str(many / "reference.exr"))
+    assert set(a) == set(b) and all(np.array_equal(a[k], b[k]) for k in a)
+    import json
+
+    r1, r2 = (json.loads((d / "report.json").read_text()) for d in (one, many))
+    assert [e["mode"] for e in r2["entries"]] == [e["mode"] for e in r1["entries"]]
+    for e1, e2 in zip(r1["entries"], r2["entries"], strict=True):
+        assert e1["image"] == e2["image"]
+        if e1["mode"] == "exact":
+            assert e1["rel_mse"] == e2["rel_mse"]
+        else:  # trained with one torch thread in the task: the same up to float reduction order
+            assert e2["rel_mse"] == pytest.approx(e1["rel_mse"], rel=1e-3)
+    # The cached task's checkpoint and loss curve came back into the run folder.
+    assert sorted(p.name for p in (many / "checkpoints").iterdir()) == ["step-000000002.ckpt"]
+    assert (many / "loss.csv").read_text().count("\n") == 3

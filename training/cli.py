@@ -101,6 +101,8 @@ def _parser() -> argparse.ArgumentParser:
         if name == "train":
             c.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
         else:
+            _cluster_args(c, "run the reference (as tasks of whole pixels), each exact budget and the cached chain "
+                             "as Ray tasks on a local Ray of N CPUs, each budget timed on one CPU")
             c.add_argument("--reference-only", action="store_true",
                            help="render only the reference (reference.exr in the run directory), to be reused by "
                                 "later compares with --set compare.reference_exr=PATH")
@@ -269,6 +271,13 @@ def _compare(args) -> int:
     from .compare import read_reference, reference_key, render_reference, run_compare
     from .session import open_session
 
+    ray_opts = None
+    if args.workers is not None or args.cluster is not None:
+        from nlnrc_style.cluster import check_workers, ray_module
+
+        check_workers(args.workers)
+        ray_module()
+        ray_opts = (args.workers, args.cluster)
     s = open_session(args.config, RenderOptions(width=args.width, height=args.height, overrides=_parse_set(args.set),
                                                 defines=_parse_defines(args.define), permissive=args.permissive),
                      "compare")
@@ -278,10 +287,11 @@ def _compare(args) -> int:
         read_reference(s.side.compare.reference_exr, s, reference_key(s))
     run_dir = _run_dir(args.config, args.out)
     if args.reference_only:
-        path = render_reference(s, run_dir, log=lambda m: print(m, file=sys.stderr))
+        path = render_reference(s, run_dir, log=lambda m: print(m, file=sys.stderr), ray_opts=ray_opts)
         print(f"wrote {path}; reuse it with --set compare.reference_exr={path}")
         return 0
-    rep = run_compare(s, run_dir, progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr))
+    rep = run_compare(s, run_dir, progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr),
+                      ray_opts=ray_opts)
     print(f"wrote {os.path.join(run_dir, 'report.json')}, {os.path.join(run_dir, 'report.html')}")
     cross, quarter = rep["crossover_seconds"], rep["quarter_error_seconds"]
     print(f"cached wins from {cross:.2f} s" if cross is not None else "cached did not win in the measured range")

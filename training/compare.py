@@ -72,10 +72,53 @@ def _render(integrator, spp, seed):
     return film.images(), time.perf_counter() - t0, st
 
 
-def run_compare(session: Session, run_dir: str, progress: bool = True, log=print) -> dict:
+def exact_budgets(session: Session) -> list[tuple[list[int], int]]:
+    """The exact renders a compare makes: (inner samples, spp) for each setting and budget."""
+    cmp = session.side.compare
+    settings = cmp.exact_inner_samples or [session.cfg.exact.inner_samples]
+    return [(list(ns), spp) for ns in settings for spp in cmp.exact_spp]
+
+
+def exact_budget(session: Session, ns: list[int], spp: int) -> tuple[dict, dict]:
+    """One exact render of the compare, inner samples ``ns`` at ``spp``: (entry without its
+    errors, images)."""
+    settings = session.side.compare.exact_inner_samples or [session.cfg.exact.inner_samples]
+    ex = session.cfg.exact.model_copy(update={"inner_samples": ns})
+    tag = "" if len(settings) == 1 else "N" + "-".join(map(str, ns)) + "-"
+    imgs, t, st = _render(PathTreeIntegrator(session.scene, session.tracer, session.styleset, ex), spp, session.seed)
+    return {"mode": "exact", "spp": spp, "inner_samples": list(ns), "seconds": t,
+            "rays": int(sum(st.rays.values())), "image": f"exact-{tag}{spp}spp.png"}, imgs
+
+
+def cached_chain(session: Session, run_dir: str, progress: bool = True, log=print) -> list[tuple[dict, dict]]:
+    """Train the cache through the compare's budgets (``compare.train_iterations``, one chain:
+    each budget continues the last) and render after each: [(entry without its errors,
+    images)]. The checkpoint and loss curve go to ``run_dir``."""
+    side, cfg, cmp = session.side, session.cfg, session.side.compare
+    trainer = Trainer(session, run_dir)
+    out = []
+    for it in sorted(cmp.train_iterations):
+        trainer.run(it, progress=progress, log=log)
+        ci = cached_integrator(session, trainer.cache)
+        imgs, t, st = _render(ci, cmp.cached_spp, session.seed)
+        out.append(({"mode": "cached", "iterations": it, "spp": cmp.cached_spp, "gather": side.cached.gather,
+                     "gather_glossy": side.cached.gather_glossy,
+                     # Styled smooth chain vertices (glass, mirrors) run the exact side's estimator over these.
+                     "smooth_inner_samples": list(cfg.exact.inner_samples),
+                     "train_seconds": trainer.train_seconds, "render_seconds": t,
+                     "seconds": trainer.train_seconds + t, "rays": int(sum(st.rays.values())),
+                     "image": f"cached-{it}it.png"}, imgs))
+    trainer.save()
+    return out
+
+
+def run_compare(session: Session, run_dir: str, progress: bool = True, log=print, ray_opts=None) -> dict:
     """Reference, exact and cached renders of ``session``'s run into ``run_dir``; returns the report.
-    The styles' prepasses run once (if they have not yet) and every render shares their results."""
-    sc, ss, cfg, side = session.scene, session.styleset, session.cfg, session.side
+    The styles' prepasses run once (if they have not yet) and every render shares their results.
+
+    ``ray_opts`` ``(workers, address)``: the reference, each exact budget and the cached chain
+    run as Ray tasks (:mod:`.compare_tasks`), each budget on one CPU."""
+    sc, side = session.scene, session.side
     session.run.run_prepass()
     cmp = side.compare
     entries = []
@@ -85,50 +128,42 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         ref, ref_imgs, ref_info = read_reference(cmp.reference_exr, session, key)
     os.makedirs(run_dir, exist_ok=True)
     if not cmp.reference_exr:
-        path = render_reference(session, run_dir, log)
+        path = render_reference(session, run_dir, log, ray_opts)
         ref, ref_imgs, ref_info = read_reference(path, session, key)
         del ref_info["exr"]
     write_png(os.path.join(run_dir, "reference.png"), ref)
     drop = (emitter_margin_mask(np.asarray(ref_imgs["shape_id"]), sc.shape_emitter) if "shape_id" in ref_imgs
             else np.zeros(ref.shape[:2], bool))
-    # Exact at several budgets, for each inner-sample setting (one curve each).
-    settings = cmp.exact_inner_samples or [cfg.exact.inner_samples]
-    for ns in settings:
-        ex = cfg.exact.model_copy(update={"inner_samples": ns})
-        tag = "" if len(settings) == 1 else "N" + "-".join(map(str, ns)) + "-"
-        for spp in cmp.exact_spp:
-            imgs, t, st = _render(PathTreeIntegrator(sc, session.tracer, ss, ex), spp, session.seed)
-            e = {"mode": "exact", "spp": spp, "inner_samples": list(ns), "seconds": t,
-                 "rel_mse": rel_mse(imgs["rgb"], ref), "rel_mse_off_emitters": rel_mse_off(imgs["rgb"], ref, drop),
-                 "rays": int(sum(st.rays.values())), "image": f"exact-{tag}{spp}spp.png"}
-            write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
-            entries.append(e)
-            log(f"exact N={ns} {spp:>4} spp: {t:7.2f} s, relMSE {e['rel_mse']:.5f} "
-                f"(off the emitters {e['rel_mse_off_emitters']:.5f})")
-            e["_img"], e["_imgs"] = imgs["rgb"], imgs
-    # Cached after several training budgets.
-    trainer = Trainer(session, run_dir)
     ref_inner = inner_maps(ref_imgs)
-    for it in sorted(cmp.train_iterations):
-        trainer.run(it, progress=progress, log=log)
-        ci = cached_integrator(session, trainer.cache)
-        imgs, t, st = _render(ci, cmp.cached_spp, session.seed)
-        e = {"mode": "cached", "iterations": it, "spp": cmp.cached_spp, "gather": side.cached.gather,
-             "gather_glossy": side.cached.gather_glossy,
-             # Styled smooth chain vertices (glass, mirrors) run the exact side's estimator over these.
-             "smooth_inner_samples": list(cfg.exact.inner_samples),
-             "train_seconds": trainer.train_seconds, "render_seconds": t, "seconds": trainer.train_seconds + t,
-             "rel_mse": rel_mse(imgs["rgb"], ref), "rel_mse_off_emitters": rel_mse_off(imgs["rgb"], ref, drop),
-             "rays": int(sum(st.rays.values())), "image": f"cached-{it}it.png"}
+
+    def scored(e: dict, imgs: dict) -> None:
+        """A measured render's errors against the reference, its PNG and its log line."""
+        e["rel_mse"], e["rel_mse_off_emitters"] = rel_mse(imgs["rgb"], ref), rel_mse_off(imgs["rgb"], ref, drop)
         write_png(os.path.join(run_dir, e["image"]), imgs["rgb"])
         entries.append(e)
         e["_img"], e["_imgs"] = imgs["rgb"], imgs
+        if e["mode"] == "exact":
+            log(f"exact N={e['inner_samples']} {e['spp']:>4} spp: {e['seconds']:7.2f} s, relMSE {e['rel_mse']:.5f} "
+                f"(off the emitters {e['rel_mse_off_emitters']:.5f})")
+            return
         d = i_diagnosis(inner_maps(imgs), ref_inner, imgs["rgb"], ref)
         if d is not None:
             e["i_diagnosis"] = summary(d)
-        log(f"cached {it:>4} it: {e['seconds']:7.2f} s (training {trainer.train_seconds:.2f} s), relMSE "
+        log(f"cached {e['iterations']:>4} it: {e['seconds']:7.2f} s (training {e['train_seconds']:.2f} s), relMSE "
             f"{e['rel_mse']:.5f} (off the emitters {e['rel_mse_off_emitters']:.5f})")
-    trainer.save()
+
+    # Exact at several budgets, for each inner-sample setting (one curve each), and the cached
+    # render after several training budgets: here, or as Ray tasks (training/compare_tasks.py).
+    if ray_opts is not None:
+        from .compare_tasks import budgets_on_ray
+
+        for e, imgs in budgets_on_ray(session, run_dir, ray_opts, log):
+            scored(e, imgs)
+    else:
+        for ns, spp in exact_budgets(session):
+            scored(*exact_budget(session, ns, spp))
+        for e, imgs in cached_chain(session, run_dir, progress, log):
+            scored(e, imgs)
     for e in entries:
         if e["mode"] == "cached":
             per = {str(list(ns)): exact_at(entries, e["seconds"], ns) for ns in exact_settings(entries)}
@@ -191,17 +226,35 @@ def diagnose(session: Session, entries: list[dict], ref_imgs: dict, ref: np.ndar
     return out
 
 
-def render_reference(session: Session, run_dir: str, log=print) -> str:
+def reference_exact(session: Session):
+    """The exact settings of the compare's reference (``compare.reference_inner_samples``, else
+    4x the run's inner samples)."""
+    cfg, cmp = session.cfg, session.side.compare
+    return cfg.exact.model_copy(update={"inner_samples": cmp.reference_inner_samples or
+                                        [4 * n for n in cfg.exact.inner_samples]})
+
+
+#: The reference's seed is the run's plus this (independent of the renders it is compared with).
+REFERENCE_SEED_OFFSET = 1000
+
+
+def render_reference(session: Session, run_dir: str, log=print, ray_opts=None) -> str:
     """Render the exact reference of ``session``'s compare (``compare.reference_spp`` and
     ``reference_inner_samples``) into ``run_dir/reference.exr``, with what it was rendered from
-    in its header (:func:`read_reference` checks it); returns the path."""
-    cfg, cmp = session.cfg, session.side.compare
+    in its header (:func:`read_reference` checks it); returns the path. With ``ray_opts``
+    ``(workers, address)`` it renders as Ray tasks of whole pixels (the same image)."""
+    cmp = session.side.compare
     session.run.run_prepass()
-    ex = cfg.exact.model_copy(update={"inner_samples": cmp.reference_inner_samples or
-                                      [4 * n for n in cfg.exact.inner_samples]})
-    log(f"reference: exact, {cmp.reference_spp} spp, inner samples {ex.inner_samples}")
-    it = PathTreeIntegrator(session.scene, session.tracer, session.styleset, ex)
-    imgs, t, _ = _render(it, cmp.reference_spp, session.seed + 1000)
+    ex = reference_exact(session)
+    log(f"reference: exact, {cmp.reference_spp} spp, inner samples {ex.inner_samples}"
+        + ("" if ray_opts is None else " (Ray tasks)"))
+    if ray_opts is None:
+        it = PathTreeIntegrator(session.scene, session.tracer, session.styleset, ex)
+        imgs, t, _ = _render(it, cmp.reference_spp, session.seed + REFERENCE_SEED_OFFSET)
+    else:
+        from .compare_tasks import reference_on_ray
+
+        imgs, t = reference_on_ray(session, ex, ray_opts)
     os.makedirs(run_dir, exist_ok=True)
     path = os.path.join(run_dir, "reference.exr")
     write_exr(path, imgs, {"reference_key": reference_key(session), "reference_spp": cmp.reference_spp,
