@@ -204,3 +204,21 @@ def test_compare_on_ray_gives_the_one_process_images(local_ray, tmp_path):
     # The cached task's checkpoint and loss curve came back into the run folder.
     assert sorted(p.name for p in (many / "checkpoints").iterdir()) == ["step-000000002.ckpt"]
     assert (many / "loss.csv").read_text().count("\n") == 3
+
+
+def test_render_sweep_on_ray_matches_the_one_process_sweep(local_ray, tmp_path):
+    from nlnrc_style.outputs import read_exr
+    from training.cli import main
+
+    args = ["render", "cel-cornell", "--spp", "1", "--width", "16", "--height", "12", "--no-progress",
+            "--sweep", "render.seed=3,4"]
+    assert main(args + ["--out", str(tmp_path / "one")]) == 0
+    assert main(args + ["--out", str(tmp_path / "ray"), "--workers", "2"]) == 0
+    import json
+
+    idx = json.loads((tmp_path / "ray" / "sweep.json").read_text())
+    assert idx["finished"] == 2
+    for row in idx["variants"]:
+        (a, _), (b, _) = (read_exr(str(tmp_path / d / f"{row['name']}.exr")) for d in ("one", "ray"))
+        assert all(np.array_equal(a[k], b[k]) for k in a)
+        assert json.loads(open(row["outputs"]["report"]).read())["cluster"]["workers"] == 2

@@ -49,6 +49,12 @@ def _parse_defines(items: list[str]) -> dict[str, str]:
     return out
 
 
+def _sweep_arg(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help=f"one {what} per value (the product of several --sweep keys), into one folder with a "
+                        "sweep.json index; with --workers/--cluster each runs as Ray tasks")
+
+
 def _cluster_args(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--workers", type=int, default=None, metavar="N", help=f"{what}; needs the 'cluster' extra")
     p.add_argument("--cluster", default=None, metavar="ADDRESS",
@@ -82,6 +88,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--threads", type=int, default=None, help="tracing threads (default 2)")
     _cluster_args(r, "split the render into tasks of whole pixels on a local Ray of N CPUs (the image is "
                      "bit-identical to a one-process render)")
+    _sweep_arg(r, "render")
     r.add_argument("--no-progress", action="store_true")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     for name, hlp in (("train", "train the neural radiance cache of a run config (NL-NRC)"),
@@ -103,19 +110,88 @@ def _parser() -> argparse.ArgumentParser:
         else:
             _cluster_args(c, "run the reference (as tasks of whole pixels), each exact budget and the cached chain "
                              "as Ray tasks on a local Ray of N CPUs, each budget timed on one CPU")
+            _sweep_arg(c, "compare")
             c.add_argument("--reference-only", action="store_true",
                            help="render only the reference (reference.exr in the run directory), to be reused by "
                                 "later compares with --set compare.reference_exr=PATH")
     return ap
 
 
+def _sweep_dir(config: str, out: str | None) -> str:
+    """The folder of a sweep's outputs: ``--out DIR``, else a new ``runs/<config>/<timestamp>``
+    (checked writable first; made only now, after every variant resolved)."""
+    import os
+
+    if out is not None and out.endswith(".exr"):
+        raise ConfigError("a sweep writes one image per variant: give a folder, not an .exr file", "--out")
+    _check_run_dir(config, out)
+    d = _run_dir(config, out)
+    os.makedirs(d, exist_ok=True)
+    return d
+
+
+def _sweep_index(folder: str, command: str, config: str, rows: list[dict], total: int, interrupted: bool) -> str:
+    import os
+
+    from nlnrc_style.outputs import write_json
+
+    path = os.path.join(folder, "sweep.json")
+    write_json(path, {"command": command, "config": os.path.abspath(config), "variants": rows,
+                      "finished": len(rows), "total": total, "interrupted": interrupted})
+    return path
+
+
+def _render_sweep(args, opts, sets: dict, variants: list[dict]) -> int:
+    """``render --sweep``: every variant resolved first, then rendered in turn (as Ray tasks with
+    ``--workers``/``--cluster``) into one folder."""
+    import dataclasses
+    import os
+
+    from nlnrc_style.cluster import ClusterInterrupted
+    from nlnrc_style.render import render_config, resolve_render
+
+    from .sweeps import slug
+
+    if args.mode == "cached":
+        raise ConfigError("a sweep renders exact or plain images (train a cache per variant instead)", "--sweep")
+    runs = []
+    for v in variants:
+        o = dataclasses.replace(opts, overrides={**sets, **v}, out=None)
+        runs.append((v, o, resolve_render(args.config, o)))
+    folder = _sweep_dir(args.config, args.out)
+    rows, stopped = [], False
+    for k, (v, o, run) in enumerate(runs):
+        name = slug(k, v)
+        print(f"variant {k + 1} of {len(runs)}: {name}", file=sys.stderr)
+        o = dataclasses.replace(o, out=os.path.join(folder, name + ".exr"))
+        try:
+            rep = render_config(run, o, log=lambda m: print(m, file=sys.stderr))
+        except ClusterInterrupted as e:
+            print(f"nlnrc-style: variant {name}: {e}", file=sys.stderr)
+            stopped = True
+            break
+        rows.append({"variant": v, "name": name, "outputs": rep["outputs"], "seconds": rep["timings_s"]["render"],
+                     "interrupted": rep["interrupted"]})
+        if rep["interrupted"]:
+            stopped = True
+            break
+    index = _sweep_index(folder, "render", args.config, rows, len(runs), stopped)
+    print(f"wrote {len(rows)} of {len(runs)} variants in {folder}{os.sep} (index {index})")
+    return 130 if stopped else 0
+
+
 def _render(args) -> int:
     from nlnrc_style.render import RenderOptions, render_config, resolve_render
 
+    from .sweeps import parse_sweeps
+
+    sets = _parse_set(args.set)
     opts = RenderOptions(spp=args.spp, seed=args.seed, width=args.width, height=args.height, out=args.out,
-                         overrides=_parse_set(args.set), threads=args.threads, progress=not args.no_progress,
+                         overrides=sets, threads=args.threads, progress=not args.no_progress,
                          mode=args.mode, defines=_parse_defines(args.define), permissive=args.permissive,
                          workers=args.workers, cluster=args.cluster)
+    if args.sweep:
+        return _render_sweep(args, opts, sets, parse_sweeps(args.sweep, sets))
     if args.mode == "cached" and args.checkpoint is None:
         raise ConfigError("--mode cached needs --checkpoint CKPT (from nlnrc-style train)", "--checkpoint")
     if args.mode != "cached" and args.checkpoint is not None:
@@ -264,12 +340,15 @@ def _train(args) -> int:
 
 
 def _compare(args) -> int:
+    import dataclasses
     import os
 
+    from nlnrc_style.cluster import ClusterInterrupted
     from nlnrc_style.render import RenderOptions
 
     from .compare import read_reference, reference_key, render_reference, run_compare
     from .session import open_session
+    from .sweeps import parse_sweeps, slug
 
     ray_opts = None
     if args.workers is not None or args.cluster is not None:
@@ -278,20 +357,48 @@ def _compare(args) -> int:
         check_workers(args.workers)
         ray_module()
         ray_opts = (args.workers, args.cluster)
-    s = open_session(args.config, RenderOptions(width=args.width, height=args.height, overrides=_parse_set(args.set),
-                                                defines=_parse_defines(args.define), permissive=args.permissive),
-                     "compare")
+    sets = _parse_set(args.set)
+    base = RenderOptions(width=args.width, height=args.height, overrides=sets, defines=_parse_defines(args.define),
+                         permissive=args.permissive)
+    variants = parse_sweeps(args.sweep, sets)
+    sessions = []
+    for v in variants:  # every variant resolved and checked before any work
+        s = open_session(args.config, dataclasses.replace(base, overrides={**sets, **v}), "compare")
+        s.run.run_prepass()  # before the run folder is made: a failing prepass leaves none
+        if s.side.compare.reference_exr:  # likewise a reference image that does not fit
+            read_reference(s.side.compare.reference_exr, s, reference_key(s))
+        sessions.append((v, s))
+    log = lambda m: print(m, file=sys.stderr)  # noqa: E731
+    if args.sweep:
+        folder = _sweep_dir(args.config, args.out)
+        rows, stopped = [], False
+        for k, (v, s) in enumerate(sessions):
+            name = slug(k, v)
+            print(f"variant {k + 1} of {len(sessions)}: {name}", file=sys.stderr)
+            run_dir = os.path.join(folder, name)
+            try:
+                if args.reference_only:
+                    rows.append({"variant": v, "name": name, "reference": render_reference(s, run_dir, log, ray_opts)})
+                    continue
+                rep = run_compare(s, run_dir, progress=not args.no_progress, log=log, ray_opts=ray_opts)
+            except (ClusterInterrupted, KeyboardInterrupt) as e:
+                print(f"nlnrc-style: variant {name}: {e or 'interrupted'}", file=sys.stderr)
+                stopped = True
+                break
+            rows.append({"variant": v, "name": name, "report": os.path.join(run_dir, "report.json"),
+                         "crossover_seconds": rep["crossover_seconds"],
+                         "quarter_error_seconds": rep["quarter_error_seconds"]})
+        index = _sweep_index(folder, "compare", args.config, rows, len(sessions), stopped)
+        print(f"wrote {len(rows)} of {len(sessions)} variants in {folder}{os.sep} (index {index})")
+        return 130 if stopped else 0
+    s = sessions[0][1]
     _check_run_dir(args.config, args.out)
-    s.run.run_prepass()  # before the run folder is made: a failing prepass leaves none
-    if s.side.compare.reference_exr:  # likewise a reference image that does not fit
-        read_reference(s.side.compare.reference_exr, s, reference_key(s))
     run_dir = _run_dir(args.config, args.out)
     if args.reference_only:
-        path = render_reference(s, run_dir, log=lambda m: print(m, file=sys.stderr), ray_opts=ray_opts)
+        path = render_reference(s, run_dir, log=log, ray_opts=ray_opts)
         print(f"wrote {path}; reuse it with --set compare.reference_exr={path}")
         return 0
-    rep = run_compare(s, run_dir, progress=not args.no_progress, log=lambda m: print(m, file=sys.stderr),
-                      ray_opts=ray_opts)
+    rep = run_compare(s, run_dir, progress=not args.no_progress, log=log, ray_opts=ray_opts)
     print(f"wrote {os.path.join(run_dir, 'report.json')}, {os.path.join(run_dir, 'report.html')}")
     cross, quarter = rep["crossover_seconds"], rep["quarter_error_seconds"]
     print(f"cached wins from {cross:.2f} s" if cross is not None else "cached did not win in the measured range")
