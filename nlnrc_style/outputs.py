@@ -256,7 +256,8 @@ def progress_bar(total: int, desc: str, unit: str = "it", initial: int = 0, unit
 class PlainProgress:
     """Progress as plain lines (no carriage returns): one each time another ``1/lines`` of the
     total is done, and one on ``close`` (``100%``, or where it stopped), e.g.
-    ``render x.yaml: 40% (26.2k/65.5k spl, 1.3 s, 20.1k spl/s)``."""
+    ``render x.yaml: 40% (26.2k/65.5k spl, 1.3 s, 20.1k spl/s, ETA 2 s)`` (tqdm's bar shows
+    the ETA too)."""
 
     def __init__(self, total, desc, unit="it", initial=0, unit_scale=False, stream=None, lines=10):
         self.total, self.desc, self.unit, self.unit_scale = total, desc, unit, unit_scale
@@ -294,8 +295,9 @@ class PlainProgress:
         rate = (self.n - self.initial) / dt if dt > 0 else 0.0
         pct = 100.0 * self.n / self.total if self.total else 100.0
         extra = f", {self.postfix}" if self.postfix else ""
+        eta = f", ETA {(self.total - self.n) / rate:.0f} s" if rate > 0 and self.n < self.total and not note else ""
         self.stream.write(f"{self.desc}: {pct:.0f}% ({self._fmt(self.n)}/{self._fmt(self.total)} {self.unit}, "
-                          f"{dt:.1f} s, {self._fmt(rate)} {self.unit}/s{extra}){note}\n")
+                          f"{dt:.1f} s, {self._fmt(rate)} {self.unit}/s{eta}{extra}){note}\n")
         self.stream.flush()
 
 

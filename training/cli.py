@@ -398,7 +398,17 @@ def _compare(args) -> int:
         path = render_reference(s, run_dir, log=log, ray_opts=ray_opts)
         print(f"wrote {path}; reuse it with --set compare.reference_exr={path}")
         return 0
-    rep = run_compare(s, run_dir, progress=not args.no_progress, log=log, ray_opts=ray_opts)
+    try:
+        rep = run_compare(s, run_dir, progress=not args.no_progress, log=log, ray_opts=ray_opts)
+    except ClusterInterrupted as e:
+        kept = os.path.join(run_dir, "reference.exr")
+        if not os.path.exists(kept):
+            raise
+        # The reference was complete before the budgets' tasks began: it is kept, for reuse.
+        print(f"nlnrc-style: interrupted: {e.finished} of {e.total} budget tasks had finished, the rest were cancelled; "
+              f"no report was written; kept the reference {kept} (reuse it with --set compare.reference_exr={kept})",
+              file=sys.stderr)
+        return 130
     print(f"wrote {os.path.join(run_dir, 'report.json')}, {os.path.join(run_dir, 'report.html')}")
     cross, quarter = rep["crossover_seconds"], rep["quarter_error_seconds"]
     print(f"cached wins from {cross:.2f} s" if cross is not None else "cached did not win in the measured range")
