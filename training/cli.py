@@ -405,8 +405,9 @@ def _compare(args) -> int:
         if not os.path.exists(kept):
             raise
         # The reference was complete before the budgets' tasks began: it is kept, for reuse.
-        print(f"nlnrc-style: interrupted: {e.finished} of {e.total} budget tasks had finished, the rest were cancelled; "
-              f"no report was written; kept the reference {kept} (reuse it with --set compare.reference_exr={kept})",
+        print(f"nlnrc-style: interrupted: {e.finished} of {e.total} budget tasks had finished, the rest were "
+              f"cancelled; no report was written; kept the reference {kept} (reuse it with --set "
+              f"compare.reference_exr={kept})",
               file=sys.stderr)
         return 130
     print(f"wrote {os.path.join(run_dir, 'report.json')}, {os.path.join(run_dir, 'report.html')}")
