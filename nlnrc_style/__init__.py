@@ -5,6 +5,7 @@ integrators through a small protocol.
 """
 
 import os as _os
+import re as _re
 
 # OpenMP threads (numba's parallel kernels, torch) spin after each parallel region by default
 # and then compete with Embree's threads on the 2 cores; passive waiting made the Cornell box
@@ -37,13 +38,17 @@ _no_numpy_hugepages()
 __version__ = "0.1.0"
 
 
+#: A source file that imports numba (its docstrings may name numba without making it a kernel file).
+_USES_NUMBA = _re.compile(rb"^\s*(import numba|from numba)", _re.MULTILINE)
+
+
 def _kernel_cache_dir() -> str:
     """The numba cache folder for the current kernel sources.
 
     numba's ``cache=True`` checks only the timestamp of the file a function is defined in, but the
     kernels inline device functions from other files, so an edit there left a warm cache running
     the old code. The folder is keyed on a hash of every source file of the three packages that
-    uses numba; it lies under ``$NUMBA_CACHE_DIR`` if set, else the user cache directory. The
+    imports numba; it lies under ``$NUMBA_CACHE_DIR`` if set, else the user cache directory. The
     eight most recent folders are kept."""
     import hashlib
     import shutil
@@ -57,9 +62,14 @@ def _kernel_cache_dir() -> str:
                 if f.endswith(".py"):
                     with open(_os.path.join(dirpath, f), "rb") as fh:
                         src = fh.read()
-                    if b"numba" in src:
+                    if _USES_NUMBA.search(src):
                         h.update(_os.path.relpath(_os.path.join(dirpath, f), root).encode() + b"\0" + src)
-    base = _os.environ.get("NLNRC_KERNEL_CACHE_BASE") or _os.environ.get("NUMBA_CACHE_DIR") or _os.path.join(
+    # A subprocess (a test's, a Ray worker's) inherits the base its parent saw, "" for the default:
+    # not its parent's NUMBA_CACHE_DIR, which is already a keyed folder (it would nest one more).
+    base = _os.environ.get("NLNRC_KERNEL_CACHE_BASE")
+    if base is None:
+        base = _os.environ.get("NUMBA_CACHE_DIR", "")
+    base = base or _os.path.join(
         _os.environ.get("XDG_CACHE_HOME") or _os.path.join(_os.path.expanduser("~"), ".cache"), "nlnrc-style", "numba")
     path = _os.path.join(base, h.hexdigest()[:16])
     if not _os.path.isdir(path):

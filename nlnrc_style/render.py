@@ -208,20 +208,24 @@ def _render_on_ray(run: ResolvedRun, opts: RenderOptions, integrator_hook, stats
     (their stage seconds summed over the tasks). Ctrl-C cancels the tasks and writes nothing."""
     from . import cluster
 
+    factory, extra = integrator_of, {}
     if integrator_hook is not None:
-        raise ConfigError("the cached render does not run on Ray yet (drop --workers/--cluster, or render "
-                          "--mode exact)", "--workers" if opts.workers is not None else "--cluster")
+        if not hasattr(integrator_hook, "factory"):
+            raise ConfigError("this integrator does not run on Ray (drop --workers/--cluster)",
+                              "--workers" if opts.workers is not None else "--cluster")
+        _, extra = integrator_hook(run)  # its checks (a checkpoint that does not fit) before any task
+        factory = integrator_hook.factory()
     bar = None
     if opts.progress:
         def bar(total):
             return progress_bar(total=total, desc=f"render {os.path.basename(run.path)}", unit="task")
     t0 = time.perf_counter()
-    res = cluster.render_distributed(run, integrator_of, opts.workers, opts.cluster, progress=bar)
+    res = cluster.render_distributed(run, factory, opts.workers, opts.cluster, progress=bar)
     wall = time.perf_counter() - t0
     stats.rays.update(res.stats.rays)
     stats.vertices, stats.nan_caught, stats.samples = res.stats.vertices, res.stats.nan_caught, res.stats.samples
     stats.timings.update(res.stats.timings)
-    report = {"cluster": {"workers": res.workers, "address": res.address, "tasks": res.tasks,
+    report = {**extra, "cluster": {"workers": res.workers, "address": res.address, "tasks": res.tasks,
                           "task_seconds_total": sum(t["seconds"] for t in res.tasks),
                           "note": "stage seconds (timings_s) are summed over the tasks; render is the wall time"}}
     return res.film, res.integrator, 0.0, wall, report

@@ -222,3 +222,27 @@ def test_render_sweep_on_ray_matches_the_one_process_sweep(local_ray, tmp_path):
         (a, _), (b, _) = (read_exr(str(tmp_path / d / f"{row['name']}.exr")) for d in ("one", "ray"))
         assert all(np.array_equal(a[k], b[k]) for k in a)
         assert json.loads(open(row["outputs"]["report"]).read())["cluster"]["workers"] == 2
+
+
+def test_cached_render_on_ray_is_the_one_process_image(local_ray, tmp_path):
+    """render --mode cached --workers 2: the checkpoint travels with the task factory (no file
+    on the workers) and the image is the one-process cached render's."""
+    from nlnrc_style.outputs import read_exr
+    from training.cli import main
+
+    run = tmp_path / "run"
+    assert main(["train", "configs/cel-cornell.yaml", "--set", "training.iterations=2", "--set",
+                 "training.paths_per_iter=256", "--set", "training.batch_size=256", "--set",
+                 "training.batches_per_iter=1", "--width", "16", "--height", "12", "--no-progress",
+                 "--out", str(run)]) == 0
+    ck = str(run / "checkpoints" / "step-000000002.ckpt")
+    common = ["render", "configs/cel-cornell.yaml", "--mode", "cached", "--checkpoint", ck, "--spp", "2",
+              "--width", "16", "--height", "12", "--no-progress"]
+    assert main(common + ["--out", str(tmp_path / "a.exr")]) == 0
+    assert main(common + ["--out", str(tmp_path / "b.exr"), "--workers", "2"]) == 0
+    (a, _), (b, _) = read_exr(str(tmp_path / "a.exr")), read_exr(str(tmp_path / "b.exr"))
+    assert set(a) == set(b) and all(np.array_equal(a[k], b[k]) for k in a)
+    import json
+
+    rep = json.loads((tmp_path / "b.report.json").read_text())
+    assert rep["cached"]["step"] == 2 and len(rep["cluster"]["tasks"]) == 8

@@ -37,3 +37,24 @@ def test_cache_folder_follows_every_kernel_source(tmp_path):
     out = root / "nlnrc_style" / "outputs.py"
     out.write_text(out.read_text() + "\n# edited\n")
     assert _cache_dir(root, base) == b
+
+
+def test_a_docstring_naming_numba_is_not_a_kernel_source_and_children_share_the_folder(tmp_path):
+    root = tmp_path / "src"
+    for pkg in ("nlnrc_style", "cache", "training"):
+        shutil.copytree(os.path.join(REPO, pkg), root / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    base = tmp_path / "numba"
+    a = _cache_dir(root, base)
+    render = root / "nlnrc_style" / "render.py"
+    render.write_text(render.read_text() + '\n"""the numba cache, named in a docstring"""\n')
+    assert _cache_dir(root, base) == a
+    # A subprocess of a process that imported the package (a test's, a Ray worker's) uses the
+    # same folder, not one nested in it.
+    env = dict(os.environ, PYTHONPATH=str(root), NUMBA_CACHE_DIR=str(base))
+    env.pop("NLNRC_KERNEL_CACHE_BASE", None)
+    child = ("import nlnrc_style, os, subprocess, sys; print(subprocess.run([sys.executable, '-c', "
+             "'import nlnrc_style, os; print(os.environ[\"NUMBA_CACHE_DIR\"])'], capture_output=True, text=True, "
+             "check=True).stdout.strip())")
+    out = subprocess.run([sys.executable, "-c", child], cwd=root, env=env, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == a

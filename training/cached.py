@@ -16,9 +16,32 @@ def cached_integrator(session: Session, cache) -> CachedIntegrator:
                             gather_glossy=c.gather_glossy)
 
 
+class CachedFactory:
+    """The cached render of a run from a checkpoint's bytes: ``factory(run)`` is the
+    CachedIntegrator on ``run`` (a Ray task's copy of the run), with the cached-side settings
+    ``side`` and the scene hash the checkpoint must match. Picklable, so render tasks make their
+    own (:mod:`nlnrc_style.cluster`); the checkpoint travels with it, not as a file."""
+
+    def __init__(self, side, scene_hash: str, checkpoint: str):
+        self.side, self.scene_hash, self.name = side, scene_hash, checkpoint
+        with open(checkpoint, "rb") as f:
+            self.data = f.read()
+
+    def __call__(self, run) -> CachedIntegrator:
+        import tempfile
+
+        spec = FeatureSpec.for_scene(run.scene, run.styleset)
+        with tempfile.NamedTemporaryFile(suffix=".ckpt") as f:
+            f.write(self.data)
+            f.flush()
+            cache, _ = load_checkpoint(f.name, spec, self.scene_hash, bfloat16=self.side.cached.bfloat16)
+        return cached_integrator(Session(run, self.side, self.scene_hash), cache)
+
+
 def cached_hook(session: Session, checkpoint: str):
     """An integrator hook for :func:`nlnrc_style.render.render_config` of ``session.run``: the
-    cached render on the run's scene, tracer and styles (one scene, one BVH for both sides)."""
+    cached render on the run's scene, tracer and styles (one scene, one BVH for both sides).
+    Its ``factory()`` gives a :class:`CachedFactory` for renders on Ray."""
 
     def hook(run):
         if run is not session.run:
@@ -31,4 +54,5 @@ def cached_hook(session: Session, checkpoint: str):
                                "gather_glossy": side.cached.gather_glossy,
                                "feature_spec": spec.fields, "bfloat16": cache.bfloat16}}
 
+    hook.factory = lambda: CachedFactory(session.side, session.scene_hash, checkpoint)
     return hook
