@@ -213,6 +213,8 @@ class DistributedResult:
     #: The integrator made on the driver (its checks ran before any task; its tone lifter holds
     #: the tasks' summed counters).
     integrator: object = None
+    #: Seconds spent starting or joining Ray in this call (0 when it was up already).
+    start_seconds: float = 0.0
 
 
 def run_tasks(ray, refs: list, what: str, on_done=None, progress=None) -> list:
@@ -278,7 +280,7 @@ def put_run(ray, obj, run):
 
 def render_distributed(run, factory, workers: int | None = None, address: str | None = None,
                        tasks: int | None = None, progress=None, before=None, spp: int | None = None,
-                       seed: int | None = None) -> DistributedResult:
+                       seed: int | None = None, log=None) -> DistributedResult:
     """Render ``run`` with ``factory(run)`` on Ray: ``tasks`` tasks of whole pixels (default
     :data:`TASKS_PER_WORKER` per CPU of the cluster), on a local Ray of ``workers`` CPUs or the
     cluster at ``address``. ``progress(total)``, when given, makes a bar (``update(n)``,
@@ -294,10 +296,18 @@ def render_distributed(run, factory, workers: int | None = None, address: str | 
     driver_integ = factory(run)
     extras = tuple(driver_integ.film_extras)
     run.run_prepass()  # once, here: its results travel with the run (the tone anchors)
+    started = time.perf_counter()
+    fresh = not ray_module().is_initialized()
     ray = connect(workers, address)
+    start_seconds = time.perf_counter() - started
     n_cpu = int(ray.cluster_resources().get("CPU", workers or 1))
     n_tasks = tasks or TASKS_PER_WORKER * max(n_cpu, 1)
     ranges = pixel_tasks(sc.width * sc.height, n_tasks)
+    if log is not None:
+        where = address or os.environ.get("RAY_ADDRESS")
+        how = (f"joined the Ray cluster at {where}" if where else "started a local Ray") if fresh else "Ray"
+        log(f"{how} ({n_cpu} CPUs{f', {start_seconds:.1f} s' if fresh else ''}): {len(ranges)} tasks of "
+            f"{sc.width * sc.height // len(ranges)}+ pixels")
     remote = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(render_task)
     run_ref = put_run(ray, run, run)
     job = uuid.uuid4().hex
@@ -331,5 +341,5 @@ def render_distributed(run, factory, workers: int | None = None, address: str | 
             bar.close()
     facts.sort(key=lambda f: f["task"])
     return DistributedResult(film, stats, facts, n_cpu, address or os.environ.get("RAY_ADDRESS") or None,
-                             driver_integ)
+                             driver_integ, start_seconds)
 

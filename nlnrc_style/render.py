@@ -201,7 +201,7 @@ def integrator_of(run: ResolvedRun):
         raise e.with_source(run.path) from None
 
 
-def _render_on_ray(run: ResolvedRun, opts: RenderOptions, integrator_hook, stats: RenderStats):
+def _render_on_ray(run: ResolvedRun, opts: RenderOptions, integrator_hook, stats: RenderStats, log=print):
     """The render of :func:`render_config` as Ray tasks (:mod:`nlnrc_style.cluster`): returns
     (film, the driver's integrator, warm-up seconds (0: the workers warm up in their tasks), wall
     seconds of the tasks, the report's extra entries). ``stats`` gets the tasks' merged stats
@@ -220,14 +220,15 @@ def _render_on_ray(run: ResolvedRun, opts: RenderOptions, integrator_hook, stats
         def bar(total):
             return progress_bar(total=total, desc=f"render {os.path.basename(run.path)}", unit="task")
     t0 = time.perf_counter()
-    res = cluster.render_distributed(run, factory, opts.workers, opts.cluster, progress=bar)
-    wall = time.perf_counter() - t0
+    res = cluster.render_distributed(run, factory, opts.workers, opts.cluster, progress=bar, log=log)
+    wall = time.perf_counter() - t0 - res.start_seconds  # the render, without starting Ray
     stats.rays.update(res.stats.rays)
     stats.vertices, stats.nan_caught, stats.samples = res.stats.vertices, res.stats.nan_caught, res.stats.samples
     stats.timings.update(res.stats.timings)
-    report = {**extra, "cluster": {"workers": res.workers, "address": res.address, "tasks": res.tasks,
-                          "task_seconds_total": sum(t["seconds"] for t in res.tasks),
-                          "note": "stage seconds (timings_s) are summed over the tasks; render is the wall time"}}
+    report = {**extra, "cluster": {
+        "workers": res.workers, "address": res.address, "ray_start_s": res.start_seconds, "tasks": res.tasks,
+        "task_seconds_total": sum(t["seconds"] for t in res.tasks),
+        "note": "stage seconds (timings_s) are summed over the tasks; render is the wall time once Ray was up"}}
     return res.film, res.integrator, 0.0, wall, report
 
 
@@ -284,7 +285,7 @@ def render_config(run: str | ResolvedRun, opts: RenderOptions, log=print, integr
         log(f"warning: {w}")
     stats = RenderStats()
     if opts.distributed:
-        film, pt, t_warm, wall, extra_report = _render_on_ray(run, opts, integrator_hook, stats)
+        film, pt, t_warm, wall, extra_report = _render_on_ray(run, opts, integrator_hook, stats, log)
     else:
         pt, extra_report = integrator_hook(run) if integrator_hook is not None else (integrator_of(run), {})
         run.run_prepass()  # before the warm-up, which evaluates styles

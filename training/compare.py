@@ -254,7 +254,7 @@ def render_reference(session: Session, run_dir: str, log=print, ray_opts=None) -
     else:
         from .compare_tasks import reference_on_ray
 
-        imgs, t = reference_on_ray(session, ex, ray_opts)
+        imgs, t = reference_on_ray(session, ex, ray_opts, log=log)
     os.makedirs(run_dir, exist_ok=True)
     path = os.path.join(run_dir, "reference.exr")
     write_exr(path, imgs, {"reference_key": reference_key(session), "reference_spp": cmp.reference_spp,

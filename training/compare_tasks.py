@@ -31,7 +31,7 @@ def reference_integrator(exact, run):
     return PathTreeIntegrator(run.scene, run.tracer, run.styleset, exact)
 
 
-def reference_on_ray(session: Session, exact, ray_opts, progress: bool = True) -> tuple[dict, float]:
+def reference_on_ray(session: Session, exact, ray_opts, progress: bool = True, log=None) -> tuple[dict, float]:
     """The compare's reference as Ray tasks: (images, wall seconds)."""
     from .compare import REFERENCE_SEED_OFFSET
 
@@ -43,8 +43,8 @@ def reference_on_ray(session: Session, exact, ray_opts, progress: bool = True) -
     t0 = time.perf_counter()
     res = cluster.render_distributed(session.run, functools.partial(reference_integrator, exact), workers, address,
                                      progress=bar, spp=session.side.compare.reference_spp,
-                                     seed=session.seed + REFERENCE_SEED_OFFSET)
-    return res.film.images(), time.perf_counter() - t0
+                                     seed=session.seed + REFERENCE_SEED_OFFSET, log=log)
+    return res.film.images(), time.perf_counter() - t0 - res.start_seconds
 
 
 def _one_cpu(session: Session) -> Session:
