@@ -280,20 +280,21 @@ def put_run(ray, obj, run):
 
 def render_distributed(run, factory, workers: int | None = None, address: str | None = None,
                        tasks: int | None = None, progress=None, before=None, spp: int | None = None,
-                       seed: int | None = None, log=None) -> DistributedResult:
+                       seed: int | None = None, log=None, integrator=None) -> DistributedResult:
     """Render ``run`` with ``factory(run)`` on Ray: ``tasks`` tasks of whole pixels (default
     :data:`TASKS_PER_WORKER` per CPU of the cluster), on a local Ray of ``workers`` CPUs or the
     cluster at ``address``. ``progress(total)``, when given, makes a bar (``update(n)``,
     ``close()``) that counts the finished tasks. The film is bit-identical to
     ``factory(run).render(spp, seed)``'s (see the module docstring); ``spp`` and ``seed`` default
-    to the run's."""
+    to the run's. ``integrator``: the driver's own ``factory(run)`` when the caller made it
+    already (its checks and film extras; it renders nothing)."""
     check_workers(workers)
     sc = run.scene
     spp = sc.spp if spp is None else spp
     seed = run.seed if seed is None else seed
     # Made here once before any task: a setting the integrator refuses fails now, in one line,
     # and its film extras say what the tasks return.
-    driver_integ = factory(run)
+    driver_integ = factory(run) if integrator is None else integrator
     extras = tuple(driver_integ.film_extras)
     run.run_prepass()  # once, here: its results travel with the run (the tone anchors)
     started = time.perf_counter()

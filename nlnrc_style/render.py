@@ -208,19 +208,19 @@ def _render_on_ray(run: ResolvedRun, opts: RenderOptions, integrator_hook, stats
     (their stage seconds summed over the tasks). Ctrl-C cancels the tasks and writes nothing."""
     from . import cluster
 
-    factory, extra = integrator_of, {}
+    factory, extra, mine = integrator_of, {}, None
     if integrator_hook is not None:
         if not hasattr(integrator_hook, "factory"):
             raise ConfigError("this integrator does not run on Ray (drop --workers/--cluster)",
                               "--workers" if opts.workers is not None else "--cluster")
-        _, extra = integrator_hook(run)  # its checks (a checkpoint that does not fit) before any task
+        mine, extra = integrator_hook(run)  # its checks (a checkpoint that does not fit) before any task
         factory = integrator_hook.factory()
     bar = None
     if opts.progress:
         def bar(total):
             return progress_bar(total=total, desc=f"render {os.path.basename(run.path)}", unit="task")
     t0 = time.perf_counter()
-    res = cluster.render_distributed(run, factory, opts.workers, opts.cluster, progress=bar, log=log)
+    res = cluster.render_distributed(run, factory, opts.workers, opts.cluster, progress=bar, log=log, integrator=mine)
     wall = time.perf_counter() - t0 - res.start_seconds  # the render, without starting Ray
     stats.rays.update(res.stats.rays)
     stats.vertices, stats.nan_caught, stats.samples = res.stats.vertices, res.stats.nan_caught, res.stats.samples
@@ -245,11 +245,10 @@ def resolve_render(config: str, opts: RenderOptions) -> ResolvedRun:
         raise ConfigError(f"must be >= 1, got {opts.threads}", "--threads")
     if opts.seed is not None and opts.seed < 0:
         raise ConfigError(f"must be >= 0, got {opts.seed}", "--seed")
-    if opts.workers is not None and opts.workers < 1:
-        raise ConfigError(f"must be >= 1, got {opts.workers}", "--workers")
     if opts.distributed:
-        from .cluster import ray_module
+        from .cluster import check_workers, ray_module
 
+        check_workers(opts.workers)
         ray_module()  # installed, else one line before any work
     if opts.out is not None and not opts.out.endswith(".exr"):
         raise ConfigError(f"output must end in .exr, got {opts.out!r}", "--out")
