@@ -28,6 +28,7 @@ from nlnrc_style.integrators import CachedIntegrator, PathTracer, PathTreeIntegr
 from nlnrc_style.outputs import read_exr_rgb
 from nlnrc_style.render import RenderOptions, config_hash
 from training.compare import reference_key, rel_mse
+from training.compare_tasks import one_cpu, warm_up_training
 from training.session import open_session
 from training.sweeps import parse_sweeps
 from training.trainer import Trainer
@@ -65,11 +66,8 @@ def variant_rows(s, ref, plain, iterations) -> list[str]:
 
 def variant_task(s, ref, plain, iterations) -> list[str]:
     """:func:`variant_rows` as a Ray task, on the one CPU it holds (tracing and torch threads 1)."""
-    s.run.threads = 1
-    s.side.training.threads = 1
-    # One untimed iteration of a throwaway trainer: the fresh worker loads its kernels there.
-    with tempfile.TemporaryDirectory() as d:
-        Trainer(s, d).iterate()
+    s = one_cpu(s)
+    warm_up_training(s)
     return variant_rows(s, ref, plain, iterations)
 
 

@@ -94,6 +94,12 @@ def check_workers(workers: int | None, source: str = "--workers") -> None:
         raise ConfigError(f"must be >= 1, got {workers}", source)
 
 
+def check_ray_options(workers: int | None) -> None:
+    """The ``--workers`` count is valid and Ray is installed: one line before any work."""
+    check_workers(workers)
+    ray_module()
+
+
 def pixel_tasks(n_pixels: int, n_tasks: int) -> list[tuple[int, int]]:
     """[0, n_pixels) cut into ``n_tasks`` ranges of whole pixels, of equal size within one pixel
     (fewer when there are fewer pixels)."""

@@ -246,10 +246,9 @@ def resolve_render(config: str, opts: RenderOptions) -> ResolvedRun:
     if opts.seed is not None and opts.seed < 0:
         raise ConfigError(f"must be >= 0, got {opts.seed}", "--seed")
     if opts.distributed:
-        from .cluster import check_workers, ray_module
+        from .cluster import check_ray_options
 
-        check_workers(opts.workers)
-        ray_module()  # installed, else one line before any work
+        check_ray_options(opts.workers)
     if opts.out is not None and not opts.out.endswith(".exr"):
         raise ConfigError(f"output must end in .exr, got {opts.out!r}", "--out")
     return resolve_run(config, opts, "render")

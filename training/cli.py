@@ -352,10 +352,9 @@ def _compare(args) -> int:
 
     ray_opts = None
     if args.workers is not None or args.cluster is not None:
-        from nlnrc_style.cluster import check_workers, ray_module
+        from nlnrc_style.cluster import check_ray_options
 
-        check_workers(args.workers)
-        ray_module()
+        check_ray_options(args.workers)
         ray_opts = (args.workers, args.cluster)
     sets = _parse_set(args.set)
     base = RenderOptions(width=args.width, height=args.height, overrides=sets, defines=_parse_defines(args.define),

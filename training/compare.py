@@ -72,19 +72,22 @@ def _render(integrator, spp, seed):
     return film.images(), time.perf_counter() - t0, st
 
 
+def exact_curves(session: Session) -> list:
+    """The inner-sample settings of the compare's exact curves (``compare.exact_inner_samples``,
+    else the run's own)."""
+    return session.side.compare.exact_inner_samples or [session.cfg.exact.inner_samples]
+
+
 def exact_budgets(session: Session) -> list[tuple[list[int], int]]:
     """The exact renders a compare makes: (inner samples, spp) for each setting and budget."""
-    cmp = session.side.compare
-    settings = cmp.exact_inner_samples or [session.cfg.exact.inner_samples]
-    return [(list(ns), spp) for ns in settings for spp in cmp.exact_spp]
+    return [(list(ns), spp) for ns in exact_curves(session) for spp in session.side.compare.exact_spp]
 
 
 def exact_budget(session: Session, ns: list[int], spp: int) -> tuple[dict, dict]:
     """One exact render of the compare, inner samples ``ns`` at ``spp``: (entry without its
     errors, images)."""
-    settings = session.side.compare.exact_inner_samples or [session.cfg.exact.inner_samples]
     ex = session.cfg.exact.model_copy(update={"inner_samples": ns})
-    tag = "" if len(settings) == 1 else "N" + "-".join(map(str, ns)) + "-"
+    tag = "" if len(exact_curves(session)) == 1 else "N" + "-".join(map(str, ns)) + "-"
     imgs, t, st = _render(PathTreeIntegrator(session.scene, session.tracer, session.styleset, ex), spp, session.seed)
     return {"mode": "exact", "spp": spp, "inner_samples": list(ns), "seconds": t,
             "rays": int(sum(st.rays.values())), "image": f"exact-{tag}{spp}spp.png"}, imgs

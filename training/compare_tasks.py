@@ -47,39 +47,45 @@ def reference_on_ray(session: Session, exact, ray_opts, progress: bool = True, l
     return res.film.images(), time.perf_counter() - t0 - res.start_seconds
 
 
-def _one_cpu(session: Session) -> Session:
-    """The task's session on the one CPU it holds: one tracing thread, one torch thread."""
+def one_cpu(session: Session) -> Session:
+    """A task's session on the one CPU it holds: one tracing thread, one torch thread."""
     session.run.threads = 1
     session.side.training.threads = 1
     return session
+
+
+def warm_up_training(session: Session) -> None:
+    """One untimed iteration of a throwaway trainer: a fresh worker loads the kernels and torch
+    there (the cache is seeded when made, so a later trainer starts from the same state)."""
+    from .trainer import Trainer
+
+    with tempfile.TemporaryDirectory(prefix="nlnrc-warm-up-") as tmp:
+        Trainer(session, tmp).iterate()
 
 
 def exact_task(session: Session, ns: list[int], spp: int):
     """One exact budget (a task): :func:`~.compare.exact_budget` on one CPU."""
     from .compare import exact_budget
 
-    return exact_budget(_one_cpu(session), ns, spp)
+    return exact_budget(one_cpu(session), ns, spp)
 
 
 def cached_task(session: Session):
     """The cached chain (a task): :func:`~.compare.cached_chain` on one CPU, trained in a scratch
     folder. Returns (its [(entry, images)], {path relative to the run folder: bytes})."""
     from .compare import cached_chain
-    from .trainer import Trainer
 
-    session = _one_cpu(session)
+    session = one_cpu(session)
+    # Untimed: the one-process compare loads the kernels and torch in its exact renders, before.
+    warm_up_training(session)
     with tempfile.TemporaryDirectory(prefix="nlnrc-compare-") as tmp:
-        # One untimed iteration of a throwaway trainer first: a fresh worker loads the kernels
-        # and torch there, as the one-process compare did in its exact renders before training.
-        # (The cache is seeded when made: the chain's own trainer starts from the same state.)
-        Trainer(session, os.path.join(tmp, "warm-up")).iterate()
-        out = cached_chain(session, os.path.join(tmp, "run"), progress=False, log=lambda m: None)
+        out = cached_chain(session, tmp, progress=False, log=lambda m: None)
         files = {}
-        for root, _, names in os.walk(os.path.join(tmp, "run")):
+        for root, _, names in os.walk(tmp):
             for n in names:
                 p = os.path.join(root, n)
                 with open(p, "rb") as f:
-                    files[os.path.relpath(p, os.path.join(tmp, "run"))] = f.read()
+                    files[os.path.relpath(p, tmp)] = f.read()
     return out, files
 
 
