@@ -76,6 +76,7 @@ def test_zero_offsets_reproduce_the_base_path_bit_for_bit():
     it.blocks.spec.radius = 0.0
     it.trace_samples(np.arange(24 * 24 * 2), 2, 0)
     pool = it.blocks.pool
+    L = it.blocks.spec.layout  # noqa: N806  (the frames' own layout)
     f = pool.data[:pool.size].reshape(pool.size, L.WIDTH, -1)
     at = pool.depth[:pool.size]
     # Vertex nodes (a camera node holds offsets only).
@@ -134,6 +135,7 @@ def test_the_compiled_first_frames_hold_the_stratified_offsets():
     u1 = np.stack([rng.uniform(keys, 2 * j) for j in range(16)], axis=1)
     u2 = np.stack([rng.uniform(keys, 2 * j + 1) for j in range(16)], axis=1)
     off = stratified_disk(u1, u2, 16, it.blocks.spec.radius)
+    L = it.blocks.spec.layout  # noqa: N806
     assert np.allclose(f[:, L.OFF:L.OFF + 2, 1:].transpose(0, 2, 1), off, atol=1e-12, rtol=0)
     assert np.all(f[:, L.OFF:L.OFF + 2, 0] == 0)
 
@@ -186,7 +188,7 @@ def test_the_expected_line_weight_is_M_to_the_n(n):
     trials = 40000
     store = np.repeat(frame, trials, axis=0)
     u = rng.random((trials, 1 + 2 * n))
-    fired, _ = LK.search(store, np.arange(trials), *LK.EVERYWHERE, u, float(n), False,
+    fired, _ = LK.search(store, LK.FULL, np.arange(trials), *LK.EVERYWHERE, u, float(n), False,
                          LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
     w = 1.0 - fired.mean()
     se = math.sqrt(M ** n * (1 - M ** n) / trials)
@@ -201,7 +203,7 @@ def test_a_fractional_count_is_rounded_stochastically():
     M = np.mean([hit[a] == hit[b] for a in range(6) for b in range(6) if a != b])
     trials = 40000
     u = rng.random((trials, 1 + 2 * 3))
-    fired, _ = LK.search(np.repeat(frame, trials, axis=0), np.arange(trials), *LK.EVERYWHERE, u, 2.25,
+    fired, _ = LK.search(np.repeat(frame, trials, axis=0), LK.FULL, np.arange(trials), *LK.EVERYWHERE, u, 2.25,
                          False, LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
     want = 0.75 * M ** 2 + 0.25 * M ** 3
     assert abs((1 - fired.mean()) - want) < 0.012
@@ -287,7 +289,7 @@ def band_half_width(radius: float, n: int) -> float:
         data[:, L.VALID] = 1.0
         data[:, L.HIT] = side
         data[:, L.OFF:L.OFF + 2] = off.transpose(0, 2, 1)
-        fired, _ = LK.search(data, np.arange(trials), *LK.EVERYWHERE, g.random((trials, 1 + 2 * n)),
+        fired, _ = LK.search(data, LK.FULL, np.arange(trials), *LK.EVERYWHERE, g.random((trials, 1 + 2 * n)),
                              float(n), False, LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
         lo, hi = (mid, hi) if fired.mean() > 0.5 else (lo, mid)
     return 0.5 * (lo + hi)
@@ -505,3 +507,45 @@ def test_the_cache_gets_no_input_for_the_line_dictionary():
     a = FeatureSpec.for_scene(plain.scene, plain.styleset)
     b = FeatureSpec.for_scene(lined.scene, lined.styleset)
     assert a.fields == b.fields and ("flags", 3) in a.fields
+
+
+# -- frames hold what their metrics read ----------------------------------------------------------
+def test_frames_hold_only_the_fields_their_metrics_and_edges_read():
+    """Depth and normal lines at the camera vertex keep 11 of the 21 floats of a candidate; lines
+    detected deeper add what the next edge reads, anisotropic scenes the tangent too."""
+    from nlnrc_style.lines.layout import FIELDS, Layout
+
+    top = Layout.for_lines(["depth", "normal"], continues=False, anisotropic=False)
+    assert top.fields == {"valid", "hit", "off", "dist", "n", "d"} and top.WIDTH == 11
+    assert top.P == top.S == top.EVENTS == -1
+    assert Layout.for_lines(["shape"], False, False).WIDTH == 6
+    deep = Layout.for_lines(["shape"], continues=True, anisotropic=False)
+    assert {"p", "n", "d", "tri", "events"} <= deep.fields and "s" not in deep.fields
+    assert "s" in Layout.for_lines(["shape"], True, True).fields
+    assert Layout().WIDTH == Layout.WIDTH == sum(w for _, w in FIELDS)
+    with pytest.raises(ValueError, match="unknown frame fields"):
+        Layout({"colour"})
+
+
+@pytest.mark.parametrize("depths", [[0], [0, 1]])
+def test_trimmed_frames_draw_the_same_lines_as_full_ones(monkeypatch, depths):
+    """The lines dictionary (four metrics, material-, shape- and radiance-based among them) gives
+    the same image, bit for bit, whether its frames hold every field or only the ones it reads."""
+    from nlnrc_style.lines import layout
+
+    cfg = yaml.safe_load(open(os.path.join(os.path.dirname(HERE), "configs", "lines-dictionary.yaml")))
+    for t in cfg["lines"]["types"]:
+        t["depths"] = depths
+        t["through"] = ["diffuse", "glossy", "delta"]
+    cfg["scene"] = os.path.join(os.path.dirname(HERE), "nlnrc_style", "builtin_configs", "cornell-box.yaml")
+    cfg.pop("render", None)
+
+    def image():
+        it = integrator_of(resolve(cfg, 48, 48, 2))
+        return it.render(2, 5).images()["rgb"], it.blocks.spec.layout.WIDTH
+
+    trimmed, w_trim = image()
+    monkeypatch.setattr(layout.Layout, "for_lines", classmethod(lambda cls, *a: cls()))
+    full, w_full = image()
+    assert w_full == 21 and w_trim < w_full
+    assert np.array_equal(trimmed, full)

@@ -20,9 +20,11 @@ from .batch import PathState
 from .vertex import columns_for, emitter_records, hit_records
 
 SALT_TEST = 0x7E57
-# Samples per wavefront when vertex tests read auxiliary frames: a frame is (1 + n_aux) x 21
-# floats per vertex (n_aux = 16: 2.9 kB), so 2^15 samples keep a depth's frames near 95 MB. The
-# Cornell box with two line types (256x256, 16 spp, a fresh process): 7.6 s at 2^13, 5.9 s at 2^15.
+# Samples per wavefront when vertex tests read auxiliary frames: a frame is (1 + n_aux) x width
+# floats per vertex (width 21 with every field; 11 for depth and normal lines at the camera
+# vertex, lines.layout.Layout.for_lines), so 2^15 samples keep a depth's frames near 50-95 MB. The
+# Cornell box with two line types (256x256, 16 spp, a fresh process, full frames): 7.6 s at 2^13,
+# 5.9 s at 2^15.
 AUX_BATCH = 1 << 15
 
 

@@ -1,8 +1,10 @@
 """Compiled kernels of feature lines: the pair metrics and the pair search over auxiliary frames.
 
-A frame block is field-major: ``data`` (m, WIDTH, 1 + n_aux) with the fields of
-:class:`nlnrc_style.lines.layout.Layout` (candidate 0 is the base path). The metric codes are
-:data:`METRIC_CODES`; the maths is described in :mod:`nlnrc_style.lines.metrics`.
+A frame block is field-major: ``data`` (m, WIDTH, 1 + n_aux) with the fields of a
+:class:`nlnrc_style.lines.layout.Layout` (candidate 0 is the base path). Every kernel takes the
+layout's ``offsets`` ``fo`` (12,): the row of each field, indexed by the F_* codes below (-1: the
+frame does not hold it; writers skip it). The metric codes are :data:`METRIC_CODES`; the maths is
+described in :mod:`nlnrc_style.lines.metrics`.
 """
 
 from __future__ import annotations
@@ -17,58 +19,81 @@ from . import JIT
 from .path_kernels import camera_ray_at, camera_sample, child_key, shading_basis, surface
 from .rng_kernels import uniform
 
-VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S, EVENTS = (
-    Layout.VALID, Layout.HIT, Layout.OFF, Layout.P, Layout.N, Layout.D, Layout.SHAPE, Layout.MAT, Layout.DIST,
-    Layout.TRI, Layout.S, Layout.EVENTS)
+# Field codes: positions in lines.layout.FIELDS (and in a layout's offsets).
+F_VALID, F_HIT, F_OFF, F_P, F_N, F_D, F_SHAPE, F_MAT, F_DIST, F_TRI, F_S, F_EVENTS = range(12)
+#: The rows of the full frame (synthetic frames of tests and estimates).
+FULL = Layout.OFFSETS
 #: A stencil that holds every offset (``search``'s stencil arguments), for synthetic frames.
 EVERYWHERE = (0, math.inf, math.inf, np.zeros(1), np.zeros(1))
 METRIC_CODES = {"depth": 0, "normal": 1, "shape": 2, "material": 3, "hit": 4, "albedo": 5, "radiance": 6}
+#: A normal pair whose cosine exceeds cos(min_difference) by this much is closer than the
+#: minimum angle for certain (the comparison skips its arc cosine).
+_COS_MARGIN = 1e-12
+
+
+@nb.njit(**JIT)
+def cos_of_degrees(a):
+    """(T,) cos of angles ``a`` (T,) in degrees (the normal metric's early exit)."""
+    out = np.empty(a.shape[0])
+    for t in range(a.shape[0]):
+        out[t] = math.cos(math.radians(a[t]))
+    return out
 
 
 @nb.njit(inline="always", **JIT)
-def fires(f, ja, jb, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
-    """True where candidates ja, jb of frame ``f`` (WIDTH, 1 + n_aux) straddle a line."""
-    ha = f[HIT, ja] > 0.0
-    hb = f[HIT, jb] > 0.0
+def fires(f, fo, ja, jb, metric, pixel_angle, threshold, min_diff, cos_min, albedo_lum, emit_lum):
+    """True where candidates ja, jb of frame ``f`` (WIDTH, 1 + n_aux) of layout ``fo`` straddle a
+    line (``cos_min``: cos(min_diff) for the normal metric)."""
+    ha = f[fo[F_HIT], ja] > 0.0
+    hb = f[fo[F_HIT], jb] > 0.0
     if ha != hb:
         return True
     if not ha or metric == 4:
         return False
     if metric == 2:
-        return f[SHAPE, ja] != f[SHAPE, jb]
+        return f[fo[F_SHAPE], ja] != f[fo[F_SHAPE], jb]
     if metric == 3:
-        return f[MAT, ja] != f[MAT, jb]
-    dx = f[OFF, ja] - f[OFF, jb]
-    dy = f[OFF + 1, ja] - f[OFF + 1, jb]
+        return f[fo[F_MAT], ja] != f[fo[F_MAT], jb]
+    o = fo[F_OFF]
+    dx = f[o, ja] - f[o, jb]
+    dy = f[o + 1, ja] - f[o + 1, jb]
     dpx = max(math.sqrt(dx * dx + dy * dy), 1e-9)
     if metric == 0:
-        da, db = f[DIST, ja], f[DIST, jb]
-        ca = abs(f[N, ja] * f[D, ja] + f[N + 1, ja] * f[D + 1, ja] + f[N + 2, ja] * f[D + 2, ja])
-        cb = abs(f[N, jb] * f[D, jb] + f[N + 1, jb] * f[D + 1, jb] + f[N + 2, jb] * f[D + 2, jb])
+        n, dd, di = fo[F_N], fo[F_D], fo[F_DIST]
+        da, db = f[di, ja], f[di, jb]
+        ca = abs(f[n, ja] * f[dd, ja] + f[n + 1, ja] * f[dd + 1, ja] + f[n + 2, ja] * f[dd + 2, ja])
+        cb = abs(f[n, jb] * f[dd, jb] + f[n + 1, jb] * f[dd + 1, jb] + f[n + 2, jb] * f[dd + 2, jb])
         cos = max(max(ca, cb), 0.05)
         diff = abs(da - db)
         return diff > threshold * max(da, db) * pixel_angle * dpx / cos and diff >= min_diff
     if metric == 1:
-        c = f[N, ja] * f[N, jb] + f[N + 1, ja] * f[N + 1, jb] + f[N + 2, ja] * f[N + 2, jb]
-        ang = math.degrees(math.acos(min(max(c, -1.0), 1.0)))
+        n = fo[F_N]
+        c = f[n, ja] * f[n, jb] + f[n + 1, ja] * f[n + 1, jb] + f[n + 2, ja] * f[n + 2, jb]
+        if c > cos_min + _COS_MARGIN:
+            return False  # closer than min_diff: no arc cosine needed
+        ang = 0.0 if c >= 1.0 else math.degrees(math.acos(max(c, -1.0)))
         return ang >= threshold * dpx and ang >= min_diff
     if metric == 5:
-        diff = abs(albedo_lum[int(f[MAT, ja])] - albedo_lum[int(f[MAT, jb])])
+        m = fo[F_MAT]
+        diff = abs(albedo_lum[int(f[m, ja])] - albedo_lum[int(f[m, jb])])
     else:
-        diff = abs(emit_lum[int(f[TRI, ja])] - emit_lum[int(f[TRI, jb])])
+        tr = fo[F_TRI]
+        diff = abs(emit_lum[int(f[tr, ja])] - emit_lum[int(f[tr, jb])])
     return diff > 0.0 and diff >= threshold * dpx and diff >= min_diff
 
 
 @nb.njit(parallel=True, **JIT)
-def pair_fires(store, refs, ja, jb, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
-    """(m, k) bool: does pair (ja[i, q], jb[i, q]) of frame store[refs[i]] straddle a line of
-    ``metric``."""
+def pair_fires(store, fo, refs, ja, jb, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
+    """(m, k) bool: does pair (ja[i, q], jb[i, q]) of frame store[refs[i]] (layout ``fo``)
+    straddle a line of ``metric``."""
     m, k = ja.shape
     out = np.zeros((m, k), np.bool_)
+    cos_min = math.cos(math.radians(min_diff))
     for i in nb.prange(m):
         f = store[refs[i]]
         for q in range(k):
-            out[i, q] = fires(f, ja[i, q], jb[i, q], metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum)
+            out[i, q] = fires(f, fo, ja[i, q], jb[i, q], metric, pixel_angle, threshold, min_diff, cos_min, albedo_lum,
+                              emit_lum)
     return out
 
 
@@ -96,17 +121,18 @@ def stencil_inside(x, y, kind, size, bound, prof_r, prof_w):
 
 
 @nb.njit(inline="always", **JIT)
-def search_row(f, idx, u, i, c0, n_max, n_comp, west, metric, kind, size, bound, prof_r, prof_w, pixel_angle,
-               threshold, min_diff, albedo_lum, emit_lum):
-    """The pair search of one line type at one frame ``f`` (WIDTH, 1 + N), with the uniforms
-    u[i, c0:c0 + 1 + 2 n_max] (the rounding of ``n_comp``, then a and b of each comparison) and
-    ``idx`` (1 + N,) scratch: returns the line's distance (the path length to the nearer vertex of
-    the first pair that straddles a line), inf when no pair does."""
+def search_row(f, fo, idx, u, i, c0, n_max, n_comp, west, metric, kind, size, bound, prof_r, prof_w, pixel_angle,
+               threshold, min_diff, cos_min, albedo_lum, emit_lum):
+    """The pair search of one line type at one frame ``f`` (WIDTH, 1 + N) of layout ``fo``, with
+    the uniforms u[i, c0:c0 + 1 + 2 n_max] (the rounding of ``n_comp``, then a and b of each
+    comparison) and ``idx`` (1 + N,) scratch: returns the line's distance (the path length to the
+    nearer vertex of the first pair that straddles a line), inf when no pair does."""
     n1 = f.shape[1]
+    ov, oo, od = fo[F_VALID], fo[F_OFF], fo[F_DIST]
     idx[0] = 0
     c = 1
     for j in range(1, n1):
-        if f[VALID, j] > 0.0 and inside(kind, size, bound, prof_r, prof_w, f[OFF, j], f[OFF + 1, j]):
+        if f[ov, j] > 0.0 and inside(kind, size, bound, prof_r, prof_w, f[oo, j], f[oo + 1, j]):
             idx[c] = j
             c += 1
     if c < 2:
@@ -124,115 +150,158 @@ def search_row(f, idx, u, i, c0, n_max, n_comp, west, metric, kind, size, bound,
             if b >= a:
                 b += 1
         ja, jb = idx[a], idx[b]
-        if fires(f, ja, jb, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
-            return min(f[DIST, ja], f[DIST, jb])
+        if fires(f, fo, ja, jb, metric, pixel_angle, threshold, min_diff, cos_min, albedo_lum, emit_lum):
+            return min(f[od, ja], f[od, jb])
     return np.inf
 
 
+@nb.njit(inline="always", **JIT)
+def _chunks(m):
+    """How many row chunks a parallel loop over m rows uses (one scratch allocation each: enough
+    chunks to balance the threads)."""
+    return min(m, 256)
+
+
 @nb.njit(parallel=True, **JIT)
-def search(store, refs, kind, size, bound, prof_r, prof_w, u, n_comp, west, metric, pixel_angle, threshold, min_diff,
-           albedo_lum, emit_lum):
+def search(store, fo, refs, kind, size, bound, prof_r, prof_w, u, n_comp, west, metric, pixel_angle, threshold,
+           min_diff, albedo_lum, emit_lum):
     """The pair search of one line type at m vertices (LLaT S1.4).
 
-    store[refs] (m, WIDTH, 1 + N) frames ; kind, size, bound, prof_r, prof_w: the type's stencil
-    (:func:`inside`) ; u (m, 1 + 2 n_max) uniforms: the rounding of ``n_comp`` comparisons, then
-    (a, b) per comparison ; ``west``: pairs (base, auxiliary) only (West 2021). Candidates: the
-    base and the valid auxiliary paths inside the stencil; the first pair that straddles a line
-    ends the search. Returns fired (m,) bool and the line's distance (m,): the path length to the
-    nearer vertex of that pair (inf where none fired)."""
+    store[refs] (m, WIDTH, 1 + N) frames of layout ``fo`` ; kind, size, bound, prof_r, prof_w: the
+    type's stencil (:func:`inside`) ; u (m, 1 + 2 n_max) uniforms: the rounding of ``n_comp``
+    comparisons, then (a, b) per comparison ; ``west``: pairs (base, auxiliary) only (West 2021).
+    Candidates: the base and the valid auxiliary paths inside the stencil; the first pair that
+    straddles a line ends the search. Returns fired (m,) bool and the line's distance (m,): the
+    path length to the nearer vertex of that pair (inf where none fired)."""
     m = refs.shape[0]
     n_max = (u.shape[1] - 1) // 2
     fired = np.zeros(m, np.bool_)
     dist = np.full(m, np.inf)
-    for i in nb.prange(m):
+    cos_min = math.cos(math.radians(min_diff))
+    n_ch = _chunks(m)
+    for ch in nb.prange(n_ch):
         idx = np.empty(store.shape[2], np.int64)
-        dist[i] = search_row(store[refs[i]], idx, u, i, 0, n_max, n_comp, west, metric, kind, size, bound, prof_r,
-                             prof_w, pixel_angle, threshold, min_diff, albedo_lum, emit_lum)
-        fired[i] = dist[i] < np.inf
+        for i in range(ch * m // n_ch, (ch + 1) * m // n_ch):
+            dist[i] = search_row(store[refs[i]], fo, idx, u, i, 0, n_max, n_comp, west, metric, kind, size, bound,
+                                 prof_r, prof_w, pixel_angle, threshold, min_diff, cos_min, albedo_lum, emit_lum)
+            fired[i] = dist[i] < np.inf
     return fired, dist
 
 
 @nb.njit(parallel=True, **JIT)
-def dictionary(store, refs, u, active, barred, cols, n_max, n_comp, metric, threshold, min_diff, kind, size, bound,
-               prof_r, prof_w, prof_n, west, front_to_back, nearer, pixel_angle, albedo_lum, emit_lum):
-    """A line dictionary of T types at m vertices in one pass over each frame: per type t (arrays
-    of length T) its uniforms u[:, cols[t]:cols[t] + 1 + 2 n_max[t]], count ``n_comp``, metric,
-    threshold, min difference and stencil (profile knots prof_r[t, :prof_n[t]], prof_w[t, ...]);
-    a type runs where ``active[t]`` (it detects at this depth) and the frame's base events share
-    no bit with ``barred[t]``. Front to back the type whose line point is nearest wins (nearer by
-    more than ``nearer``, relative, else the earlier type); otherwise the first type that fires.
-    Returns the winning type per vertex (m,) (-1: no line)."""
+def dictionary(store, fo, refs, u, active, barred, cols, n_max, n_comp, metric, threshold, min_diff, kind, size,
+               bound, prof_r, prof_w, prof_n, west, front_to_back, nearer, pixel_angle, albedo_lum, emit_lum):
+    """A line dictionary of T types at m vertices in one pass over each frame (layout ``fo``): per
+    type t (arrays of length T) its uniforms u[:, cols[t]:cols[t] + 1 + 2 n_max[t]], count
+    ``n_comp``, metric, threshold, min difference and stencil (profile knots prof_r[t, :prof_n[t]],
+    prof_w[t, ...]); a type runs where ``active[t]`` (it detects at this depth) and the frame's
+    base events (none where the layout holds no events: the camera vertex) share no bit with
+    ``barred[t]``. Front to back the type whose line point is nearest wins (nearer by more than
+    ``nearer``, relative, else the earlier type); otherwise the first type that fires. Returns the
+    winning type per vertex (m,) (-1: no line)."""
     m = refs.shape[0]
     n_types = active.shape[0]
     winner = np.full(m, -1, np.int64)
-    for i in nb.prange(m):
-        f = store[refs[i]]
-        idx = np.empty(f.shape[1], np.int64)
-        events = int(f[EVENTS, 0])
-        best = np.inf
-        for t in range(n_types):
-            if not active[t] or (events & barred[t]) != 0:
-                continue
-            k = prof_n[t]
-            dist = search_row(f, idx, u, i, cols[t], n_max[t], n_comp[t], west, metric[t], kind[t], size[t], bound[t],
-                              prof_r[t, :k], prof_w[t, :k], pixel_angle, threshold[t], min_diff[t], albedo_lum,
-                              emit_lum)
-            if dist == np.inf:
-                continue
-            if not front_to_back:
-                winner[i] = t
-                break
-            if winner[i] < 0 or dist < best * (1.0 - nearer):
-                winner[i] = t
-                best = dist
+    cos_min = cos_of_degrees(min_diff)
+    oe = fo[F_EVENTS]
+    n_ch = _chunks(m)
+    for ch in nb.prange(n_ch):
+        idx = np.empty(store.shape[2], np.int64)
+        for i in range(ch * m // n_ch, (ch + 1) * m // n_ch):
+            f = store[refs[i]]
+            events = int(f[oe, 0]) if oe >= 0 else 0
+            best = np.inf
+            for t in range(n_types):
+                if not active[t] or (events & barred[t]) != 0:
+                    continue
+                k = prof_n[t]
+                dist = search_row(f, fo, idx, u, i, cols[t], n_max[t], n_comp[t], west, metric[t], kind[t], size[t],
+                                  bound[t], prof_r[t, :k], prof_w[t, :k], pixel_angle, threshold[t], min_diff[t],
+                                  cos_min[t], albedo_lum, emit_lum)
+                if dist == np.inf:
+                    continue
+                if not front_to_back:
+                    winner[i] = t
+                    break
+                if winner[i] < 0 or dist < best * (1.0 - nearer):
+                    winner[i] = t
+                    best = dist
     return winner
 
 
 @nb.njit(parallel=True, **JIT)
-def write_aux_hits(out, rows, cols, tri, u, v, t, d, dist0, geo):
-    """Write the vertices the auxiliary rays reached into frames ``out`` (m, WIDTH, 1 + N):
-    ray q goes to frame rows[q], candidate cols[q] (>= 1); tri, u, v, t (k,) its hit (tri -1: a
-    miss), d (k, 3) its direction, dist0 (k,) the path length at its origin. The offsets stay as
-    they are; every other field is written (the point, the shading normal as the kernels'
-    ``surface`` and two-sided flip give it, its tangent as ``shading_basis`` gives it, ids, the
-    path length)."""
+def write_aux_hits(out, fo, rows, cols, tri, u, v, t, d, dist0, geo):
+    """Write the vertices the auxiliary rays reached into frames ``out`` (m, WIDTH, 1 + N) of
+    layout ``fo``: ray q goes to frame rows[q], candidate cols[q] (>= 1); tri, u, v, t (k,) its
+    hit (tri -1: a miss), d (k, 3) its direction, dist0 (k,) the path length at its origin. The
+    offsets stay as they are; every other field the layout holds is written (the point, the
+    shading normal as the kernels' ``surface`` and two-sided flip give it, its tangent as
+    ``shading_basis`` gives it, ids, the path length)."""
     tri_p, tri_n, tri_shape, tri_sphere, tri_flat = geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat
     shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
     shape_material, tri_emitter, mat_twosided = geo.shape_material, geo.tri_emitter, geo.mat_twosided
     tri_dpdu, shape_frame, shape_frame_origin = geo.tri_dpdu, geo.shape_frame, geo.shape_frame_origin
     shape_frame_axis, mat_aniso = geo.shape_frame_axis, geo.mat_aniso
+    ov, oh, op, on, od, osh, om, odi, ot, os_ = (fo[F_VALID], fo[F_HIT], fo[F_P], fo[F_N], fo[F_D], fo[F_SHAPE],
+                                                 fo[F_MAT], fo[F_DIST], fo[F_TRI], fo[F_S])
     for q in nb.prange(tri.shape[0]):
         i, j = rows[q], cols[q]
         f = tri[q]
-        out[i, VALID, j] = 1.0
-        for c in range(3):
-            out[i, D + c, j] = d[q, c]
-        if f < 0:
-            out[i, HIT, j] = 0.0
+        out[i, ov, j] = 1.0
+        if od >= 0:
             for c in range(3):
-                out[i, P + c, j] = 0.0
-                out[i, N + c, j] = 0.0
-                out[i, S + c, j] = 0.0
-            out[i, SHAPE, j] = -1.0
-            out[i, MAT, j] = -1.0
-            out[i, TRI, j] = -1.0
-            out[i, DIST, j] = np.inf
+                out[i, od + c, j] = d[q, c]
+        if f < 0:
+            out[i, oh, j] = 0.0
+            for o in (op, on, os_):
+                if o >= 0:
+                    for c in range(3):
+                        out[i, o + c, j] = 0.0
+            for o in (osh, om, ot):
+                if o >= 0:
+                    out[i, o, j] = -1.0
+            out[i, odi, j] = np.inf
             continue
         px, py, pz, nx, ny, nz, cos_o, sh, m, _ = surface(
             tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
             tri_emitter, f, u[q], v[q], d[q, 0], d[q, 1], d[q, 2])
         if mat_twosided[m] and cos_o < 0.0:
             nx, ny, nz = -nx, -ny, -nz
-        s, _ = shading_basis(nx, ny, nz, mat_aniso[m], f, sh, px, py, pz, tri_dpdu, shape_frame, shape_frame_origin,
-                             shape_frame_axis)
-        out[i, S, j], out[i, S + 1, j], out[i, S + 2, j] = s
-        out[i, HIT, j] = 1.0
-        out[i, P, j], out[i, P + 1, j], out[i, P + 2, j] = px, py, pz
-        out[i, N, j], out[i, N + 1, j], out[i, N + 2, j] = nx, ny, nz
-        out[i, SHAPE, j] = sh
-        out[i, MAT, j] = m
-        out[i, TRI, j] = f
-        out[i, DIST, j] = dist0[q] + t[q]
+        if os_ >= 0:
+            s, _ = shading_basis(nx, ny, nz, mat_aniso[m], f, sh, px, py, pz, tri_dpdu, shape_frame,
+                                 shape_frame_origin, shape_frame_axis)
+            out[i, os_, j], out[i, os_ + 1, j], out[i, os_ + 2, j] = s
+        out[i, oh, j] = 1.0
+        if op >= 0:
+            out[i, op, j], out[i, op + 1, j], out[i, op + 2, j] = px, py, pz
+        if on >= 0:
+            out[i, on, j], out[i, on + 1, j], out[i, on + 2, j] = nx, ny, nz
+        if osh >= 0:
+            out[i, osh, j] = sh
+        if om >= 0:
+            out[i, om, j] = m
+        if ot >= 0:
+            out[i, ot, j] = f
+        out[i, odi, j] = dist0[q] + t[q]
+
+
+# Taylor coefficients of sin and cos (x^(2k+1) / (2k+1)!, x^(2k) / (2k)!) to x^17 and x^18: on
+# |x| <= pi / 4 they are within 1e-16 of math.sin / math.cos, and several times faster.
+_SIN = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(9))
+_COS = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(10))
+
+
+@nb.njit(inline="always", **JIT)
+def _sincos_quarter(x):
+    """(sin x, cos x) for |x| <= pi / 4 by polynomials (error below 1e-16)."""
+    x2 = x * x
+    s = _SIN[8]
+    for k in range(7, -1, -1):
+        s = s * x2 + _SIN[k]
+    c = _COS[9]
+    for k in range(8, -1, -1):
+        c = c * x2 + _COS[k]
+    return s * x, c
 
 
 @nb.njit(inline="always", **JIT)
@@ -242,22 +311,23 @@ def _disk(x, y):
     if a == 0.0 and b == 0.0:
         return 0.0, 0.0
     if abs(a) > abs(b):
-        r, phi = a, (math.pi / 4.0) * (b / a)
-    else:
-        r, phi = b, math.pi / 2.0 - (math.pi / 4.0) * (a / b)
-    return r * math.cos(phi), r * math.sin(phi)
+        sn, cs = _sincos_quarter((math.pi / 4.0) * (b / a))
+        return a * cs, a * sn
+    # phi = pi / 2 - x: cos phi = sin x, sin phi = cos x.
+    sn, cs = _sincos_quarter((math.pi / 4.0) * (a / b))
+    return b * sn, b * cs
 
 
 @nb.njit(parallel=True, **JIT)
-def first_frames(out, keys, pix, salt, n_aux, radius, rows, cols, width, height, tan_x, tan_y, R, origin, near_clip,
-                 aperture, focus):
-    """The auxiliary offsets of the frames of m camera paths' first vertices into ``out`` (m,
-    WIDTH, 1 + n_aux), and their camera rays: n_aux stratified offsets in the disk of ``radius``
-    pixels (column 0, the base, at offset 0). Offset j: cell (row, col) = divmod(j, cols) of a
-    rows x cols grid, jittered by uniforms 2j, 2j + 1 of the child stream (0, salt) of the path
-    key ``keys[i]``, mapped by the concentric disk map (lines.stencil.stratified_disk). Ray j of
-    path i (row i * n_aux + j of the returned d, o32 and d32) is the camera ray of
-    key ``keys[i]`` through pixel ``pix[i]`` moved by the offset (path_kernels.camera_ray, as the
+def first_frames(out, fo, keys, pix, salt, n_aux, radius, rows, cols, width, height, tan_x, tan_y, R, origin,
+                 near_clip, aperture, focus):
+    """The auxiliary offsets of the frames (layout ``fo``) of m camera paths' first vertices into
+    ``out`` (m, WIDTH, 1 + n_aux), and their camera rays: n_aux stratified offsets in the disk of
+    ``radius`` pixels (column 0, the base, at offset 0). Offset j: cell (row, col) = divmod(j,
+    cols) of a rows x cols grid, jittered by uniforms 2j, 2j + 1 of the child stream (0, salt) of
+    the path key ``keys[i]``, mapped by the concentric disk map (lines.stencil.stratified_disk).
+    Ray j of path i (row i * n_aux + j of the returned d, o32 and d32) is the camera ray of key
+    ``keys[i]`` through pixel ``pix[i]`` moved by the offset (path_kernels.camera_ray, as the
     base ray: the same lens sample). Returns the directions d (float64, for the vertices) and
     o32, d32 (for Embree); no float64 origin is needed. The camera node holds nothing: all of it
     follows from the key."""
@@ -266,16 +336,17 @@ def first_frames(out, keys, pix, salt, n_aux, radius, rows, cols, width, height,
     d = np.empty((k, 3))
     o32 = np.empty((k, 3), np.float32)
     d32 = np.empty((k, 3), np.float32)
+    oo = fo[F_OFF]
     for i in nb.prange(m):
         key = keys[i]
         ka = child_key(key, 0, salt)
         jx, jy, lx, ly = camera_sample(key, aperture)  # shared by the base ray and its neighbours
-        out[i, OFF, 0] = out[i, OFF + 1, 0] = 0.0
+        out[i, oo, 0] = out[i, oo + 1, 0] = 0.0
+        row = col = 0
         for j in range(n_aux):
-            row, col = j // cols, j % cols
             dx, dy = _disk((col + uniform(ka, 2 * j)) / cols, (row + uniform(ka, 2 * j + 1)) / rows)
             ox, oy = radius * dx, radius * dy
-            out[i, OFF, j + 1], out[i, OFF + 1, j + 1] = ox, oy
+            out[i, oo, j + 1], out[i, oo + 1, j + 1] = ox, oy
             q = i * n_aux + j
             px, py, pz, wx, wy, wz, _, _ = camera_ray_at(pix[i], jx, jy, lx, ly, ox, oy, width, height, tan_x, tan_y,
                                                          R, origin, near_clip, aperture, focus)
@@ -283,39 +354,54 @@ def first_frames(out, keys, pix, salt, n_aux, radius, rows, cols, width, height,
             o32[q, 0], o32[q, 1], o32[q, 2] = px, py, pz
             for c in range(3):
                 d32[q, c] = d[q, c]
+            col += 1  # (row, col) = divmod(j + 1, cols), without dividing
+            if col == cols:
+                row, col = row + 1, 0
     return d, o32, d32
 
 
 @nb.njit(parallel=True, **JIT)
-def write_base(out, store, parents, first, rows, tri, t, p, frame, d, shape, mat, event):
-    """Frames of the vertices ``rows`` of a batch into ``out`` (m, WIDTH, 1 + N): the parent
-    nodes' offsets (with ``first``, at the camera: the offsets already in ``out``, path length
-    and events 0), the base vertex (interactions tri, t, p, frame, d, shape, mat of the batch) in
-    column 0 with the parent's event mask or'ed with ``event[i]`` (the kind of the event that
-    made row i's ray), and the auxiliary columns marked not reached (the caller traces them)."""
+def write_base(out, fo, store, parents, first, rows, tri, t, p, frame, d, shape, mat, event):
+    """Frames (layout ``fo``) of the vertices ``rows`` of a batch into ``out`` (m, WIDTH, 1 + N):
+    the parent nodes' offsets (with ``first``, at the camera: the offsets already in ``out``, path
+    length and events 0), the base vertex (interactions tri, t, p, frame, d, shape, mat of the
+    batch) in column 0 with the parent's event mask or'ed with ``event[i]`` (the kind of the event
+    that made row i's ray), and the auxiliary columns marked not reached (the caller traces
+    them)."""
     m = rows.shape[0]
     n1 = out.shape[2]
+    ov, oh, oo, op, on, od, osh, om, odi, ot, os_, oe = (fo[F_VALID], fo[F_HIT], fo[F_OFF], fo[F_P], fo[F_N], fo[F_D],
+                                                         fo[F_SHAPE], fo[F_MAT], fo[F_DIST], fo[F_TRI], fo[F_S],
+                                                         fo[F_EVENTS])
     for i in nb.prange(m):
         par = store[parents[i]]
         r = rows[i]
         for j in range(n1):
             if not first:
-                out[i, OFF, j] = par[OFF, j]
-                out[i, OFF + 1, j] = par[OFF + 1, j]
-            out[i, VALID, j] = 0.0
-            out[i, HIT, j] = 0.0
-        out[i, VALID, 0] = 1.0
+                out[i, oo, j] = par[oo, j]
+                out[i, oo + 1, j] = par[oo + 1, j]
+            out[i, ov, j] = 0.0
+            out[i, oh, j] = 0.0
+        out[i, ov, 0] = 1.0
         h = tri[r] >= 0
-        out[i, HIT, 0] = 1.0 if h else 0.0
+        out[i, oh, 0] = 1.0 if h else 0.0
         for c in range(3):
-            out[i, P + c, 0] = p[r, c] if h else 0.0
-            out[i, N + c, 0] = frame[r, 2, c] if h else 0.0
-            out[i, S + c, 0] = frame[r, 0, c] if h else 0.0
-            out[i, D + c, 0] = d[r, c]
-        out[i, SHAPE, 0] = shape[r] if h else -1.0
-        out[i, MAT, 0] = mat[r] if h else -1.0
-        out[i, TRI, 0] = tri[r] if h else -1.0
-        d0 = 0.0 if first else par[DIST, 0]
-        e0 = 0 if first else int(par[EVENTS, 0])
-        out[i, DIST, 0] = d0 + (t[r] if h else np.inf)
-        out[i, EVENTS, 0] = float(e0 | event[i])
+            if op >= 0:
+                out[i, op + c, 0] = p[r, c] if h else 0.0
+            if on >= 0:
+                out[i, on + c, 0] = frame[r, 2, c] if h else 0.0
+            if os_ >= 0:
+                out[i, os_ + c, 0] = frame[r, 0, c] if h else 0.0
+            if od >= 0:
+                out[i, od + c, 0] = d[r, c]
+        if osh >= 0:
+            out[i, osh, 0] = shape[r] if h else -1.0
+        if om >= 0:
+            out[i, om, 0] = mat[r] if h else -1.0
+        if ot >= 0:
+            out[i, ot, 0] = tri[r] if h else -1.0
+        d0 = 0.0 if first else par[odi, 0]
+        out[i, odi, 0] = d0 + (t[r] if h else np.inf)
+        if oe >= 0:
+            e0 = 0 if first else int(par[oe, 0])
+            out[i, oe, 0] = float(e0 | event[i])

@@ -58,10 +58,12 @@ class AuxFrames(BlockSpec):
     fired : ``fired(view, depth) -> (m, n_aux) bool`` the auxiliary paths that would draw a line
         against the base at a vertex of ``depth`` of a line type that detects deeper (they are
         dropped from later vertices), or None
+    metrics : the metrics the line types read (the frames hold only their fields, and what
+        extending the paths deeper reads); None: every field
     """
 
     def __init__(self, owner, n_aux: int, radius: float, max_depth: int, method: str = "pairs",
-                 prune_normal_deg: float = 60.0, fired=None):
+                 prune_normal_deg: float = 60.0, fired=None, metrics=None):
         self.owner = owner
         self.n_aux = n_aux
         self.radius = radius
@@ -69,9 +71,11 @@ class AuxFrames(BlockSpec):
         self.method = method
         self.cos_prune = math.cos(math.radians(prune_normal_deg))
         self.fired = fired
-        self.width = (n_aux + 1) * Layout.WIDTH
-        self.grid = strata_grid(n_aux)
         sc = owner.scene
+        anisotropic = bool(np.any(sc.mat_aniso))
+        self.layout = Layout() if metrics is None else Layout.for_lines(metrics, max_depth > 0, anisotropic)
+        self.width = (n_aux + 1) * self.layout.WIDTH
+        self.grid = strata_grid(n_aux)
         if sc.camera.ortho:
             raise ConfigError("feature lines need a perspective or thinlens camera (their depth threshold is "
                               "scaled by the pixel angle; orthographic is not supported yet)", "sensor.type")
@@ -106,7 +110,7 @@ class AuxFrames(BlockSpec):
         """Frames of the vertices ``rows`` of ``batch`` (interactions ``v``) into ``out`` (m,
         width): the base vertex, and each auxiliary path extended by one edge from the parent
         frame (nodes ``parents``)."""
-        L, N = Layout, self.n_aux
+        L, N = self.layout, self.n_aux
         m = len(rows)
         store = self.store()
         f = out.reshape(m, L.WIDTH, N + 1)
@@ -116,10 +120,10 @@ class AuxFrames(BlockSpec):
                 cam, sc = self._camera, self.owner.scene
                 c = sc.camera
                 d64, o, d = LK.first_frames(
-                    f, batch.key[rows], cam.flat[batch.root[rows]] // cam.spp, SALT_AUX, N, self.radius, self.grid[0],
-                    self.grid[1], sc.width, sc.height, c.tan_x, c.tan_y, c.R, c.origin, c.near_clip, c.kernel_aperture,
-                    c.focus_distance)
-            LK.write_base(f, store, parents, first, rows, v.tri, v.t, v.p, v.frame, v.d, v.shape, v.mat,
+                    f, L.offsets, batch.key[rows], cam.flat[batch.root[rows]] // cam.spp, SALT_AUX, N, self.radius,
+                    self.grid[0], self.grid[1], sc.width, sc.height, c.tan_x, c.tan_y, c.R, c.origin, c.near_clip,
+                    c.kernel_aperture, c.focus_distance)
+            LK.write_base(f, L.offsets, store, parents, first, rows, v.tri, v.t, v.p, v.frame, v.d, v.shape, v.mat,
                           event_bits(None if first else batch.lobe[rows], m))
             # The auxiliary paths: one more edge each; those that do not go on are not valid here.
             if first:
@@ -138,21 +142,21 @@ class AuxFrames(BlockSpec):
     def store(self) -> np.ndarray:
         """The pool's nodes as frames (n_nodes, WIDTH, 1 + n_aux) (a view)."""
         data = self.owner.blocks.pool.data
-        return data.reshape(len(data), Layout.WIDTH, self.n_aux + 1)
+        return data.reshape(len(data), self.layout.WIDTH, self.n_aux + 1)
 
     def view(self, refs: np.ndarray) -> AuxView:
         """The frames of block references ``refs`` (m,) (all >= 0)."""
         if np.any(refs == NO_BLOCK):
             raise ValueError("feature lines: a vertex without an auxiliary frame was tested")
-        return AuxView(self.store(), refs, self.pixel_angle, self.albedo_lum, self.emit_lum)
+        return AuxView(self.store(), refs, self.pixel_angle, self.albedo_lum, self.emit_lum, self.layout)
 
     # -- the edges ------------------------------------------------------------------------------
     def _continue(self, batch, rows, parent):
         """(live (m, N), origins (m, N, 3), directions (m, N, 3)) of the auxiliary edges that
         follow the base edge the rows ``rows`` of ``batch`` took from the parent frame's vertex."""
-        L = Layout
+        L = self.layout
         sc = self.owner.scene
-        pview = AuxView(parent, None, self.pixel_angle, self.albedo_lum, self.emit_lum)
+        pview = AuxView(parent, None, self.pixel_angle, self.albedo_lum, self.emit_lum, L)
         vec = pview.field
         p, n, dd = vec(L.P, 3), vec(L.N, 3), vec(L.D, 3)
         n_b, n_a = n[:, 0], n[:, 1:]
@@ -198,7 +202,7 @@ class AuxFrames(BlockSpec):
             hits = owner.tracer.intersect(o, d)
         owner.stats.rays["aux"] += len(o)
         with Timer(owner.stats, "aux_frames"):
-            LK.write_aux_hits(f, ri, ci, hits.tri, hits.u, hits.v, hits.t,
+            LK.write_aux_hits(f, self.layout.offsets, ri, ci, hits.tri, hits.u, hits.v, hits.t,
                               np.ascontiguousarray(d if d64 is None else d64, np.float64), dist0, owner.scene.geo)
 
 

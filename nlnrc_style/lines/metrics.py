@@ -40,6 +40,6 @@ def pair_fires(metric: str, view: AuxView, ja: np.ndarray, jb: np.ndarray, thres
     if metric not in LK.METRIC_CODES:
         raise ValueError(f"unknown line metric {metric!r} (allowed: {', '.join(METRICS)})")
     t = DEFAULT_THRESHOLD[metric] if threshold is None else threshold
-    return LK.pair_fires(view.store, view.refs, np.ascontiguousarray(ja, np.int64), np.ascontiguousarray(jb, np.int64),
-                         LK.METRIC_CODES[metric], view.pixel_angle, float(t), float(min_difference), view.albedo_lum,
-                         view.emit_lum)
+    return LK.pair_fires(view.store, view.layout.offsets, view.refs, np.ascontiguousarray(ja, np.int64),
+                         np.ascontiguousarray(jb, np.int64), LK.METRIC_CODES[metric], view.pixel_angle, float(t),
+                         float(min_difference), view.albedo_lum, view.emit_lum)

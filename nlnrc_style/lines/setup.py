@@ -33,6 +33,7 @@ def aux_blocks(owner, styles) -> Blocks:
             out |= s.fired_vs_base(view, depth)
         return out
 
+    metrics = {t.metric for s in styles for t in s.p.types}
     spec = AuxFrames(owner, n_aux, radius, max(s.max_depth for s in styles), styles[0].p.method,
-                     styles[0].p.prune_normal_deg, fired if deepest else None)
+                     styles[0].p.prune_normal_deg, fired if deepest else None, metrics)
     return Blocks(spec)
