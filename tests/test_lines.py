@@ -529,11 +529,12 @@ def test_frames_hold_only_the_fields_their_metrics_and_edges_read():
 
 @pytest.mark.parametrize("depths", [[0], [0, 1]])
 def test_trimmed_frames_draw_the_same_lines_as_full_ones(monkeypatch, depths):
-    """The lines dictionary (four metrics, material-, shape- and radiance-based among them) gives
-    the same image, bit for bit, whether its frames hold every field or only the ones it reads."""
+    """The lines dictionary (five metrics, shape-, radiance- and shadow-based among them) gives the
+    same image, bit for bit, whether its frames hold every field or only the ones it reads."""
     from nlnrc_style.lines import layout
 
     cfg = yaml.safe_load(open(os.path.join(os.path.dirname(HERE), "configs", "lines-dictionary.yaml")))
+    cfg["lines"]["types"].append(line_type(metric="shadow", stencil={"type": "disk", "radius": 2.0}))
     for t in cfg["lines"]["types"]:
         t["depths"] = depths
         t["through"] = ["diffuse", "glossy", "delta"]
@@ -547,5 +548,85 @@ def test_trimmed_frames_draw_the_same_lines_as_full_ones(monkeypatch, depths):
     trimmed, w_trim = image()
     monkeypatch.setattr(layout.Layout, "for_lines", classmethod(lambda cls, *a: cls()))
     full, w_full = image()
-    assert w_full == 21 and w_trim < w_full
+    assert w_full == layout.Layout.WIDTH and w_trim < w_full
     assert np.array_equal(trimmed, full)
+
+
+# -- shadow lines: the light connection extends the auxiliary paths ------------------------------------
+def shadow_scene(types):
+    """A point light, a sphere above and outside the view, its shadow on a dim floor seen from
+    above: light (2, 4, 0), sphere (1, 2, 0) r 0.4 (its shadow falls around the origin)."""
+    scene = {"type": "scene", "integrator": {"type": "path", "max_depth": 3},
+             "sensor": {"type": "perspective", "fov": 60,
+                        "to_world": {"lookat": {"origin": [0, 2.0, 0], "target": [0, 0, 0], "up": [0, 0, -1]}},
+                        "film": {"type": "hdrfilm", "width": 96, "height": 96}},
+             "floor": {"type": "rectangle", "to_world": [{"rotate": {"axis": [1, 0, 0], "angle": -90}}, {"scale": 5}],
+                       "bsdf": {"type": "diffuse", "reflectance": 0.1}},
+             "ball": {"type": "sphere", "center": [1.0, 2.0, 0.0], "radius": 0.4, "bsdf": BLACK},
+             "sun": {"type": "point", "position": [2.0, 4.0, 0.0], "intensity": 20.0}}
+    return {"scene": scene, "lines": {"types": types, "reference_width": None, "n_aux": 16}}
+
+
+def shadow_distance(sc, light, centre, radius):
+    """Signed distance in pixels of each pixel centre's floor point (y = 0) to the edge of the
+    sphere's shadow (positive where lit), from the light-ray-to-centre distance and its image
+    gradient."""
+    from nlnrc_style import rng
+    from nlnrc_style.integrators.stats import RenderStats
+
+    w, h = sc.width, sc.height
+    pix = np.arange(w * h)
+    cam = offset_camera(sc, pix, 1, 0, RenderStats())
+    key = cam(pix, np.zeros((w * h, 2)))[5]
+    centre_off = 0.5 - np.stack([rng.uniform(key, 0), rng.uniform(key, 1)], axis=1)
+    light, centre = np.asarray(light, float), np.asarray(centre, float)
+
+    def dist(off):
+        o, d = cam(pix, centre_off + off)[:2]
+        x = o - (o[:, 1] / d[:, 1])[:, None] * d  # the floor point
+        u = x - light
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        oc = centre - light
+        return np.linalg.norm(oc - (u @ oc)[:, None] * u, axis=1) - radius
+
+    e = 1e-3
+    g = np.hypot((dist(np.array([e, 0])) - dist(np.array([-e, 0]))) / (2 * e),
+                 (dist(np.array([0, e])) - dist(np.array([0, -e]))) / (2 * e))
+    return (dist(np.zeros(2)) / np.maximum(g, 1e-12)).reshape(h, w)
+
+
+def test_a_shadow_line_follows_the_edge_of_a_cast_shadow():
+    """White shadow lines (a lit and an unlit candidate on the base's light connection) lie in
+    the band around the analytic edge of the sphere's shadow on the floor (IoU >= 0.8), on both
+    sides of it; the floor elsewhere stays dark, and a shadow-less outline type draws nothing
+    there."""
+    white = {"type": "constant", "colour": [1.0, 1.0, 1.0]}
+    run = resolve(shadow_scene([line_type(metric="shadow", appearance=white)]), 96, 96, 32)
+    it = integrator_of(run)
+    img = it.render(32, 1).images()["rgb"][..., 0]
+    assert it.blocks.spec.layout.LIT >= 0
+    sd = shadow_distance(run.scene, [2.0, 4.0, 0.0], [1.0, 2.0, 0.0], 0.4)
+    assert (sd < -3).sum() > 300, "the shadow is not in view"
+    want = np.abs(sd) < band_half_width(3.0, 16)
+    got = img > 0.5
+    assert iou(got, want) >= 0.8, iou(got, want)
+    assert got[sd > 1].sum() > 30 and got[sd < -1].sum() > 30
+    assert img[np.abs(sd) > 5].max() < 0.2
+    # The same scene with a depth type only: the floor is one surface, no line anywhere.
+    run = resolve(shadow_scene([line_type(metric="depth", appearance=white)]), 96, 96, 4)
+    assert integrator_of(run).render(4, 1).images()["rgb"].max() < 0.2
+
+
+def test_shadow_lines_are_the_same_in_plain_exact_and_cached_renders():
+    """Shadow lines are vertex tests like every line type: the plain and exact renders of a run
+    give the same image, and the cached render draws the same line pixels."""
+    colour = [0.0, 1.0, 0.0]
+    cfg = shadow_scene([line_type(metric="shadow", appearance={"type": "constant", "colour": colour})])
+    a = integrator_of(resolve(cfg, 32, 32, 2, mode="plain")).render(2, 4).images()["rgb"]
+    run = resolve(cfg, 32, 32, 2, mode="exact")
+    b = integrator_of(run).render(2, 4).images()["rgb"]
+    assert np.array_equal(a, b)
+    ca = CachedIntegrator(run.scene, run.tracer, run.styleset, run.cfg.exact, FakeCache()).render(2, 4).images()["rgb"]
+    line_b = np.all(np.abs(b - colour) < 1e-6, axis=-1)
+    assert line_b.sum() > 5
+    assert np.array_equal(line_b, np.all(np.abs(ca - colour) < 1e-6, axis=-1))

@@ -2,7 +2,7 @@
 
 A frame block is field-major: ``data`` (m, WIDTH, 1 + n_aux) with the fields of a
 :class:`nlnrc_style.lines.layout.Layout` (candidate 0 is the base path). Every kernel takes the
-layout's ``offsets`` ``fo`` (12,): the row of each field, indexed by the F_* codes below (-1: the
+layout's ``offsets`` ``fo`` (13,): the row of each field, indexed by the F_* codes below (-1: the
 frame does not hold it; writers skip it). The metric codes are :data:`METRIC_CODES`; the maths is
 described in :mod:`nlnrc_style.lines.metrics`.
 """
@@ -16,16 +16,17 @@ import numpy as np
 
 from ..lines.layout import Layout
 from . import JIT
-from .path_kernels import camera_ray_at, camera_sample, child_key, shading_basis, surface
+from .path_kernels import _spawn, camera_ray_at, camera_sample, child_key, offset_scale, shading_basis, surface
 from .rng_kernels import uniform
 
 # Field codes: positions in lines.layout.FIELDS (and in a layout's offsets).
-F_VALID, F_HIT, F_OFF, F_P, F_N, F_D, F_SHAPE, F_MAT, F_DIST, F_TRI, F_S, F_EVENTS = range(12)
+F_VALID, F_HIT, F_OFF, F_P, F_N, F_D, F_SHAPE, F_MAT, F_DIST, F_TRI, F_S, F_EVENTS, F_LIT = range(13)
 #: The rows of the full frame (synthetic frames of tests and estimates).
 FULL = Layout.OFFSETS
 #: A stencil that holds every offset (``search``'s stencil arguments), for synthetic frames.
 EVERYWHERE = (0, math.inf, math.inf, np.zeros(1), np.zeros(1))
-METRIC_CODES = {"depth": 0, "normal": 1, "shape": 2, "material": 3, "hit": 4, "albedo": 5, "radiance": 6}
+METRIC_CODES = {"depth": 0, "normal": 1, "shape": 2, "material": 3, "hit": 4, "albedo": 5, "radiance": 6,
+                "shadow": 7}
 #: A normal pair whose cosine exceeds cos(min_difference) by this much is closer than the
 #: minimum angle for certain (the comparison skips its arc cosine).
 _COS_MARGIN = 1e-12
@@ -44,6 +45,10 @@ def cos_of_degrees(a):
 def fires(f, fo, ja, jb, metric, pixel_angle, threshold, min_diff, cos_min, albedo_lum, emit_lum):
     """True where candidates ja, jb of frame ``f`` (WIDTH, 1 + n_aux) of layout ``fo`` straddle a
     line (``cos_min``: cos(min_diff) for the normal metric)."""
+    if metric == 7:
+        # Shadow lines: one candidate lit, the other not (-1: not a candidate of the light edge).
+        la, lb = f[fo[F_LIT], ja], f[fo[F_LIT], jb]
+        return la >= 0.0 and lb >= 0.0 and la != lb
     ha = f[fo[F_HIT], ja] > 0.0
     hb = f[fo[F_HIT], jb] > 0.0
     if ha != hb:
@@ -405,3 +410,71 @@ def write_base(out, fo, store, parents, first, rows, tri, t, p, frame, d, shape,
         if oe >= 0:
             e0 = 0 if first else int(par[oe, 0])
             out[i, oe, 0] = float(e0 | event[i])
+
+
+@nb.njit(**JIT)
+def light_rays(store, fo, refs, y, sd, stmax, ytri, tri_ng, extent, cos_prune):
+    """The light connections of the auxiliary paths (shadow lines, lines.shadows): for m base
+    vertices whose light sample reached emitter point ``y[i]`` (or direction ``sd[i]`` when
+    ``stmax[i]`` is inf: a light at infinity), from frames store[refs[i]] (layout ``fo``), each
+    auxiliary path j that reached a surface of the base's shape, with a shading normal within
+    ``cos_prune`` of the base's, connects its own vertex to the same point. A connection that
+    leaves on the other side of its surface than the base's (``sd[i]`` against the base normal)
+    is not lit and traces nothing.
+
+    Returns rows, cols (k,) of the traced connections, their float32 origins, directions and
+    lengths (k, 3), (k, 3), (k,) (shortened at an area light as the base's are), and ``cand``
+    (m, 1 + N) bool: the candidates of each vertex (the base, and the auxiliary paths above)."""
+    m = refs.shape[0]
+    n1 = store.shape[2]
+    ov, oh, op, on, osh, ot = fo[F_VALID], fo[F_HIT], fo[F_P], fo[F_N], fo[F_SHAPE], fo[F_TRI]
+    cand = np.zeros((m, n1), np.bool_)
+    k = 0
+    for i in range(m):
+        f = store[refs[i]]
+        cand[i, 0] = True
+        for j in range(1, n1):
+            if f[ov, j] > 0.0 and f[oh, j] > 0.0 and f[osh, j] == f[osh, 0]:
+                c = f[on, 0] * f[on, j] + f[on + 1, 0] * f[on + 1, j] + f[on + 2, 0] * f[on + 2, j]
+                if c >= cos_prune:
+                    cand[i, j] = True
+                    k += 1
+    rows = np.empty(k, np.int64)
+    cols = np.empty(k, np.int64)
+    o32 = np.empty((k, 3), np.float32)
+    d32 = np.empty((k, 3), np.float32)
+    t32 = np.empty(k, np.float32)
+    q = 0
+    for i in range(m):
+        f = store[refs[i]]
+        side_b = sd[i, 0] * f[on, 0] + sd[i, 1] * f[on + 1, 0] + sd[i, 2] * f[on + 2, 0] >= 0.0
+        far = stmax[i] == np.inf
+        for j in range(1, n1):
+            if not cand[i, j]:
+                continue
+            px, py, pz = f[op, j], f[op + 1, j], f[op + 2, j]
+            if far:
+                dx, dy, dz, tmax = sd[i, 0], sd[i, 1], sd[i, 2], np.inf
+            else:
+                dx, dy, dz = y[i, 0] - px, y[i, 1] - py, y[i, 2] - pz
+                dd = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if dd <= 0.0:
+                    continue
+                dx, dy, dz = dx / dd, dy / dd, dz / dd
+                tmax = dd
+                t = ytri[i]
+                if t >= 0:  # an area light: stop short of its surface, as the base's ray does
+                    cos_l = abs(dx * tri_ng[t, 0] + dy * tri_ng[t, 1] + dz * tri_ng[t, 2])
+                    tmax = dd - (4.0 * offset_scale(y[i, 0], y[i, 1], y[i, 2], extent)
+                                 + 2.0 * offset_scale(px, py, pz, extent)) / max(cos_l, 1e-6)
+            side_a = dx * f[on, j] + dy * f[on + 1, j] + dz * f[on + 2, j] >= 0.0
+            if side_a != side_b or tmax <= 0.0:
+                continue  # unlit: the light is behind this surface
+            g = int(f[ot, j])
+            ox, oy, oz = _spawn(px, py, pz, tri_ng[g, 0], tri_ng[g, 1], tri_ng[g, 2], dx, dy, dz, extent)
+            rows[q], cols[q] = i, j
+            o32[q, 0], o32[q, 1], o32[q, 2] = ox, oy, oz
+            d32[q, 0], d32[q, 1], d32[q, 2] = dx, dy, dz
+            t32[q] = tmax
+            q += 1
+    return rows[:q], cols[:q], o32[:q], d32[:q], t32[:q], cand

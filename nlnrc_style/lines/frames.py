@@ -8,7 +8,8 @@ transport for microfacet events, the same branch for delta events, the minimal r
 diffuse ones; or West 2021's cone with ``method: west2021``). An auxiliary path is pruned when it
 hits another shape than the base, when its normal turns more than ``prune_normal_deg`` from the
 base's, and (for line types detected deeper) when it would have drawn a line against the base at
-an earlier vertex.
+an earlier vertex. At the depths shadow lines detect at, the base's light connection extends them
+too (:mod:`~nlnrc_style.lines.shadows`).
 
 A frame is one node of a :class:`~nlnrc_style.integrators.batch.BlockPool`: for the base (row 0)
 and each auxiliary path (rows 1..n_aux), the columns of :class:`Layout`. Children of a path-tree
@@ -28,6 +29,7 @@ from ..integrators.stats import Timer
 from ..kernels import line_kernels as LK
 from ..kernels import path_kernels as K
 from .layout import AuxView, Layout
+from .shadows import write_lit
 from .stencil import strata_grid
 from .transport import continue_directions
 
@@ -60,10 +62,12 @@ class AuxFrames(BlockSpec):
         dropped from later vertices), or None
     metrics : the metrics the line types read (the frames hold only their fields, and what
         extending the paths deeper reads); None: every field
+    shadow_depths : the depths at which shadow lines detect (their frames get the ``lit`` field
+        of the base's light connection: :mod:`~nlnrc_style.lines.shadows`)
     """
 
     def __init__(self, owner, n_aux: int, radius: float, max_depth: int, method: str = "pairs",
-                 prune_normal_deg: float = 60.0, fired=None, metrics=None):
+                 prune_normal_deg: float = 60.0, fired=None, metrics=None, shadow_depths=frozenset()):
         self.owner = owner
         self.n_aux = n_aux
         self.radius = radius
@@ -71,6 +75,7 @@ class AuxFrames(BlockSpec):
         self.method = method
         self.cos_prune = math.cos(math.radians(prune_normal_deg))
         self.fired = fired
+        self.shadow_depths = frozenset(shadow_depths)
         sc = owner.scene
         anisotropic = bool(np.any(sc.mat_aniso))
         self.layout = Layout() if metrics is None else Layout.for_lines(metrics, max_depth > 0, anisotropic)
@@ -138,6 +143,8 @@ class AuxFrames(BlockSpec):
                 dist0, d64 = parent[ri, L.DIST, ci], None
         if len(ri):
             self._trace(f, ri, ci, o, d, dist0, d64)
+        if batch.depth in self.shadow_depths:
+            write_lit(self, batch, rows, v, f)
 
     def store(self) -> np.ndarray:
         """The pool's nodes as frames (n_nodes, WIDTH, 1 + n_aux) (a view)."""

@@ -10,13 +10,15 @@ import numpy as np
 
 #: The fields a frame can hold, in storage order, and their widths (floats).
 FIELDS = (("valid", 1), ("hit", 1), ("off", 2), ("p", 3), ("n", 3), ("d", 3), ("shape", 1), ("mat", 1),
-          ("dist", 1), ("tri", 1), ("s", 3), ("events", 1))
+          ("dist", 1), ("tri", 1), ("s", 3), ("events", 1), ("lit", 1))
 #: What every frame holds: the pair search reads whether a candidate was reached and hit, its
 #: image offset (the stencil) and its path length (the line's distance, front to back).
 ALWAYS = frozenset({"valid", "hit", "off", "dist"})
-#: What the metrics read besides :data:`ALWAYS` (lines.metrics; ``hit`` reads nothing more).
+#: What the metrics read besides :data:`ALWAYS` (lines.metrics; ``hit`` reads nothing more;
+#: ``shadow`` reads ``lit``, which connecting each candidate's vertex to the light needs the
+#: point, normal, shape and triangle for: lines.shadows).
 METRIC_FIELDS = {"depth": {"n", "d"}, "normal": {"n"}, "shape": {"shape"}, "material": {"mat"}, "hit": set(),
-                 "albedo": {"mat"}, "radiance": {"tri"}}
+                 "albedo": {"mat"}, "radiance": {"tri"}, "shadow": {"p", "n", "shape", "tri", "lit"}}
 #: What extending the auxiliary paths by one more edge reads (frames above the deepest
 #: detection depth): the vertex, its normal and incoming direction, the shape (pruning), the
 #: triangle (ray offsets), the material (anisotropy) and the base path's event kinds; ``s`` is
@@ -46,18 +48,20 @@ class Layout:
     miss) ; dist : path length from the camera (inf: miss) ; tri : the triangle hit (-1: miss) ;
     s : (3) the shading tangent (anisotropic BSDFs orient their microfacets by it) ; events (the
     base column only): the kinds of BSDF events the base path took to reach the vertex, a bit
-    mask of EVENT_DIFFUSE, EVENT_GLOSSY, EVENT_DELTA.
+    mask of EVENT_DIFFUSE, EVENT_GLOSSY, EVENT_DELTA ; lit : at the depths shadow lines detect
+    at, 1 where the candidate's connection to the base's light sample is lit, 0 where not, -1
+    where it is no candidate (lines.shadows).
 
     The class attributes (``Layout.P``, ``Layout.WIDTH``, ...) place every field (synthetic frames
     of tests and estimates use them). An instance, ``Layout(fields)``, holds only ``fields``
     (names of :data:`FIELDS`; those of :data:`ALWAYS` are added): its attributes of the same names
     are the row of each field in that frame, -1 for a field it does not hold, ``WIDTH`` its
-    width and ``offsets`` (12,) int64 the rows in :data:`FIELDS` order, as the compiled kernels
+    width and ``offsets`` (13,) int64 the rows in :data:`FIELDS` order, as the compiled kernels
     take them."""
 
-    VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S, EVENTS = map(int, _FULL)
+    VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S, EVENTS, LIT = map(int, _FULL)
     WIDTH = _FULL_WIDTH
-    #: (12,) the rows of every field of the full frame.
+    #: (13,) the rows of every field of the full frame.
     OFFSETS = _FULL
     EVENT_DIFFUSE, EVENT_GLOSSY, EVENT_DELTA = 1, 2, 4
 
@@ -70,7 +74,7 @@ class Layout:
         self.fields = frozenset(fields)
         self.offsets, self.WIDTH = _offsets(fields)
         (self.VALID, self.HIT, self.OFF, self.P, self.N, self.D, self.SHAPE, self.MAT, self.DIST, self.TRI, self.S,
-         self.EVENTS) = (int(o) for o in self.offsets)
+         self.EVENTS, self.LIT) = (int(o) for o in self.offsets)
 
     @classmethod
     def for_lines(cls, metrics, continues: bool, anisotropic: bool) -> "Layout":

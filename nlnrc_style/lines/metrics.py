@@ -1,8 +1,8 @@
 """Line metrics: does a pair of candidates (base or auxiliary paths at one vertex) straddle a line?
 
 A metric is 0 ("a line") on a pair that straddles a feature and 1 elsewhere (supplemental S1.2,
-S1.5). Every metric draws a line between a hit and a miss (a visibility jump, an infinite
-gradient). The others compare a field f of the two vertices:
+S1.5). Every metric but ``shadow`` draws a line between a hit and a miss (a visibility jump, an
+infinite gradient). The others compare a field f of the two vertices:
 
 * ``shape`` / ``material``: ids differ (silhouettes between objects, material boundaries);
 * ``depth``: path lengths from the camera differ by more than ``threshold`` times what a smooth
@@ -12,7 +12,9 @@ gradient). The others compare a field f of the two vertices:
   ``threshold`` > 1);
 * ``normal``: the angle between shading normals, degrees per pixel of offset;
 * ``albedo`` / ``radiance``: the luminance of the material's albedo / of the radiance the hit
-  triangle's emitter gives, per pixel of offset.
+  triangle's emitter gives, per pixel of offset;
+* ``shadow``: one candidate's connection to the base's light sample is lit and the other's is
+  not (a shadow edge; only candidates on the base's surface take part: lines.shadows).
 
 The slope |f_a - f_b| / |o_a - o_b| is a lower bound on the field's gradient in the stencil
 (S1.2); ``min_difference`` is a minimum on the difference itself (the primal value), so fine
@@ -30,7 +32,7 @@ from .layout import AuxView
 METRICS = tuple(LK.METRIC_CODES)
 #: Slope thresholds when a line type gives none (units: see the module docstring).
 DEFAULT_THRESHOLD = {"depth": 2.0, "normal": 10.0, "shape": 0.0, "material": 0.0, "hit": 0.0, "albedo": 0.05,
-                     "radiance": 0.05}
+                     "radiance": 0.05, "shadow": 0.0}
 
 
 def pair_fires(metric: str, view: AuxView, ja: np.ndarray, jb: np.ndarray, threshold: float | None = None,

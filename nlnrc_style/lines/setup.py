@@ -34,6 +34,7 @@ def aux_blocks(owner, styles) -> Blocks:
         return out
 
     metrics = {t.metric for s in styles for t in s.p.types}
+    shadow = {d for s in styles for t in s.p.types if t.metric == "shadow" for d in t.depths}
     spec = AuxFrames(owner, n_aux, radius, max(s.max_depth for s in styles), styles[0].p.method,
-                     styles[0].p.prune_normal_deg, fired if deepest else None, metrics)
+                     styles[0].p.prune_normal_deg, fired if deepest else None, metrics, shadow)
     return Blocks(spec)

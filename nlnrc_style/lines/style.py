@@ -102,7 +102,8 @@ class LineTypeConfig(_Model):
     """One line type of a dictionary."""
 
     name: str = ""
-    metric: Literal["depth", "normal", "shape", "material", "hit", "albedo", "radiance"] = "depth"
+    #: ``shadow``: a lit-unlit pair on the light connection leaving the vertex (lines.shadows).
+    metric: Literal["depth", "normal", "shape", "material", "hit", "albedo", "radiance", "shadow"] = "depth"
     #: Slope threshold (metrics module); None = the metric's default.
     threshold: float | None = Field(None, ge=0)
     #: Minimum on the difference itself (the primal value), in the metric's units.
@@ -290,6 +291,7 @@ class FeatureLines(Style):
         ja = np.zeros((m, n1 - 1), np.int64)
         jb = np.broadcast_to(np.arange(1, n1), (m, n1 - 1))
         for t in self.types:
-            if max(t.depths) > depth:
+            # Shadow types compare light connections, which the later edges do not continue.
+            if max(t.depths) > depth and t.cfg.metric != "shadow":
                 out |= pair_fires(t.cfg.metric, view, ja, jb, t.threshold, t.cfg.min_difference)
         return out
