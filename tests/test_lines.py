@@ -630,3 +630,29 @@ def test_shadow_lines_are_the_same_in_plain_exact_and_cached_renders():
     line_b = np.all(np.abs(b - colour) < 1e-6, axis=-1)
     assert line_b.sum() > 5
     assert np.array_equal(line_b, np.all(np.abs(ca - colour) < 1e-6, axis=-1))
+
+
+def test_wavefronts_on_the_worker_threads_give_the_one_thread_image():
+    """With auxiliary frames, whole wavefronts go to the worker threads (integrators.wavefronts):
+    the image, bit for bit, and the ray counts are those of one wavefront at a time."""
+    from nlnrc_style.integrators.base import Integrator
+    from nlnrc_style.integrators.stats import RenderStats
+
+    cfg = yaml.safe_load(open(os.path.join(os.path.dirname(HERE), "configs", "lines-dictionary.yaml")))
+    cfg["scene"] = os.path.join(os.path.dirname(HERE), "nlnrc_style", "builtin_configs", "cornell-box.yaml")
+    cfg.pop("render", None)
+    cfg["lines"]["types"].append(line_type(metric="shadow", depths=[0, 1]))
+    run = resolve(cfg, 40, 40, 8)
+    it = integrator_of(run)
+    it.batch_size = 2048  # 7 wavefronts
+    assert it.workers.n > 1
+    threaded = it.render(8, 3, stats=RenderStats())
+    st_t = dict(it.stats.rays)
+    one = integrator_of(run)
+    one.batch_size = 2048
+    one._fill = Integrator._fill.__get__(one)
+    single = one.render(8, 3, stats=RenderStats())
+    assert it.__dict__.get("_wave_pool") is not None and one.__dict__.get("_wave_pool") is None
+    for k in ("rgb", "normal", "shape_id"):
+        assert np.array_equal(threaded.images()[k], single.images()[k]), k
+    assert st_t == dict(one.stats.rays) and st_t["aux"] > 0

@@ -34,6 +34,7 @@ from .plain_paths import PlainPaths
 from .stats import Timer
 from .styling import drop_rows, hold_style_parts
 from .vertex import columns_for, hit_records
+from .wavefronts import run_wavefronts, thread_attr
 
 SALT_CHILD = 0x7EE
 # Samples per chunk of the path tree's pipelined wavefront (PathTreeIntegrator.trace_samples).
@@ -114,6 +115,11 @@ class PathTreeIntegrator(Integrator):
     #: parts on the workers (:meth:`PlainPaths.children`); False sends them the general way (tests
     #: compare the two).
     fuse_plain_children: bool = True
+    #: A wavefront thread traces whole wavefronts with its own blocks, stats and workers
+    #: (:mod:`.wavefronts`); elsewhere these are the integrator's own.
+    blocks = thread_attr("blocks")
+    stats = thread_attr("stats")
+    workers = thread_attr("workers")
 
     def __init__(self, scene, tracer, styles, exact, batch_size: int | None = None):
         super().__init__(scene, tracer, batch_size)
@@ -133,6 +139,15 @@ class PathTreeIntegrator(Integrator):
         return self.styling.path_state(pixel, key)
 
     # -- samples --------------------------------------------------------------------------------
+    def _fill(self, film, total: int, spp: int, seed: int, progress) -> None:
+        """With auxiliary frames (feature lines), several workers and more than one wavefront,
+        whole wavefronts go to the worker threads (:func:`.wavefronts.run_wavefronts`: the same
+        image); otherwise one wavefront at a time, each pipelined over the workers."""
+        step = max(film.block, (self.batch_size // film.block) * film.block)
+        if self.blocks is None or self.workers.n <= 1 or total <= step or "lifted_s" in self.needs:
+            return super()._fill(film, total, spp, seed, progress)
+        run_wavefronts(self, film, total, step, spp, seed, progress)
+
     def trace_samples(self, flat: np.ndarray, spp: int, seed: int):
         """Per-sample radiance, AOVs and counters of the flat sample indices ``flat``.
 
