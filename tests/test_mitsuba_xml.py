@@ -158,8 +158,8 @@ CAM = '<sensor type="perspective"><film type="hdrfilm"><integer name="width" val
     ('<shape type="sphere">\n<float name="radius" value="big"/>\n</shape>', r"line 5: value: expected numbers"),
     ('<include filename="missing.xml"/>', r"line 4: <include> file not found"),
     ('<shape type="sphere">\n<rgb value="1"/>\n</shape>', r"line 5: <rgb> needs the attribute 'name'"),
-    ('<shape type="sphere">\n<bsdf type="diffuse">\n<spectrum name="reflectance" value="400:0.1, 700:0.9"/>\n'
-     '</bsdf>\n</shape>', r"line 6: <spectrum> with wavelength:value pairs is not supported"),
+    ('<shape type="sphere">\n<bsdf type="diffuse">\n<spectrum name="reflectance" value="700:0.1, 400:0.9"/>\n'
+     '</bsdf>\n</shape>', r"line 6: <spectrum> needs at least two pairs with increasing wavelengths"),
     ('<shape type="sphere">\n<transform name="to_world"><shear value="1"/></transform>\n</shape>',
      r"line 5: unknown transform step <shear>"),
     ('<shape type="sphere">\n<bsdf type="diffuse">\n<float name="roughness" value="1"/>\n</bsdf>\n</shape>',
@@ -261,8 +261,7 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
                  "texture 'bitmap' replaced by its mean",
                  "principled' replaced by roughplastic",
                  "texture 'checkerboard' replaced by its mean colour (0.5, 0.5, 0.5)",
-                 "floor.bsdf_1.bsdf_1.sheen: dropped",
-                 "<spectrum> 'specular_transmittance' of wavelength:value pairs replaced by its mean value 0.4"):
+                 "floor.bsdf_1.bsdf_1.sheen: dropped"):
         assert what in w, what
     assert all(": line " in x for x in sc.warnings if "dropped" in x or "replaced" in x)
     # the stand-ins' values: sky mean x scale, the texture's sRGB-decoded mean, the point light's place
@@ -283,3 +282,60 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     assert sc.materials.opacity[floor] == 0.5  # mask: supported, kept
     pane = sc.materials.names.index("pane.bsdf_1")
     assert sc.materials.kinds[sc.materials.mat_kind[pane]].name == "thindielectric"  # supported: kept
+
+
+SPECTRA = """<scene version="3.0.0">
+    <sensor type="perspective"><film type="hdrfilm"><integer name="width" value="8"/>
+        <integer name="height" value="8"/></film></sensor>
+    <shape type="sphere" id="ball"><bsdf type="diffuse">
+        <spectrum name="reflectance" value="400:0.1, 450:0.3, 500:0.8, 600:0.3, 700:0.5"/></bsdf></shape>
+    <shape type="sphere" id="sat"><bsdf type="diffuse">
+        <spectrum name="reflectance" value="500:0.0, 540:0.0, 545:1.0, 555:1.0, 560:0.0, 600:0.0"/></bsdf></shape>
+    <shape type="sphere" id="gold"><bsdf type="conductor">
+        <spectrum name="eta" value="400:1.1, 500:0.9, 600:0.3, 700:0.2"/>
+        <spectrum name="k" value="400:1.9, 500:1.8, 600:2.9, 700:3.9"/></bsdf></shape>
+    <shape type="rectangle" id="lamp"><emitter type="area">
+        <spectrum name="radiance" value="380:2.0, 550:9.0, 780:4.0"/></emitter></shape>
+</scene>
+"""
+
+
+def test_spectra_of_wavelength_value_pairs_match_mitsubas_rgb(mi, tmp_path):
+    """<spectrum> pairs become the RGB Mitsuba's scalar_rgb variant loads them as: D65-weighted
+    and clamped to [0, 1] for a reflectance (a saturated green goes out of gamut), unclamped for
+    a conductor's eta and k, without the D65 weight inside an emitter."""
+    path = tmp_path / "spectra.xml"
+    path.write_text(SPECTRA)
+    sc = load_scene_file(str(path))
+    p = mi.traverse(mi.load_file(str(path)))
+
+    def mat(name):
+        return sc.materials.names.index(name)
+
+    for name, key in (("ball.bsdf_1", "ball.bsdf.reflectance.value"), ("sat.bsdf_1", "sat.bsdf.reflectance.value")):
+        kind = sc.materials.kinds[sc.materials.mat_kind[mat(name)]]
+        np.testing.assert_allclose(kind.albedo_table[sc.materials.mat_row[mat(name)]], p[key], rtol=1e-4, atol=1e-6)
+    assert np.array(p["sat.bsdf.reflectance.value"]).min() == 0.0  # clamped, as ours
+    prm = np.asarray(sc.mat_prm[mat("gold.bsdf_1")])
+    np.testing.assert_allclose(prm[0:3], p["gold.bsdf.eta.value"], rtol=1e-4)
+    np.testing.assert_allclose(prm[3:6], p["gold.bsdf.k.value"], rtol=1e-4)
+    assert np.array(p["gold.bsdf.k.value"]).max() > 1.0
+    lamp = sc.emitters[sc.shapes[[s.name for s in sc.shapes].index("lamp")].emitter]
+    np.testing.assert_allclose(lamp.radiance, p["lamp.emitter.radiance.value"], rtol=1e-4)
+
+
+def test_spectra_convert_like_mitsubas_own_function(mi):
+    """scene.spectra.spectrum_to_rgb against mi.spectrum_list_to_srgb on random spectra (with
+    and without D65, bounded or not, ranges inside and beyond 360-830 nm)."""
+    from nlnrc_style.scene.spectra import spectrum_to_rgb
+
+    g = np.random.default_rng(3)
+    for _ in range(40):
+        k = int(g.integers(2, 8))
+        wl = np.sort(g.choice(np.arange(340.0, 850.0, 3.0), k, replace=False))
+        v = g.uniform(0, 2, k)
+        for d65 in (True, False):
+            for bounded in (True, False):
+                want = np.array(mi.spectrum_list_to_srgb(list(wl), list(v), bounded=bounded, d65=d65))
+                got, _ = spectrum_to_rgb(wl, v, d65, bounded)
+                np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)

@@ -5,7 +5,7 @@ Read: ``<scene version>``, nested plugins (``type``, ``id``, ``name``), ``<ref i
 command line's ``-D name=value`` -- win over defaults, as in Mitsuba), ``<include filename>``
 (relative to the including file), ``<transform>`` with ``translate`` / ``rotate`` / ``scale`` /
 ``matrix`` / ``lookat`` in XML order (each acts after the ones above it), ``<rgb>``,
-``<spectrum>`` (a constant; wavelength:value pairs fail with a message), ``<float>``,
+``<spectrum>`` (a constant, or wavelength:value pairs: converted as Mitsuba's RGB variants do), ``<float>``,
 ``<integer>``, ``<boolean>``, ``<string>``, ``<point>``, ``<vector>``.
 
 Top-level objects are keyed by their ``id`` (else ``<tag>_<n>``), nested ones by their
@@ -336,23 +336,19 @@ class _Reader:
             if len(v) != 1:
                 self.fail(c, f"<spectrum> takes one number or wavelength:value pairs, got {value!r}")
             return v[0]
-        if self.permissive:
-            lam, val = [], []
-            for pair in (p for p in re.split(r"[,\s]+", value.strip()) if p):
-                w_, _, v_ = pair.partition(":")
-                nums = self.numbers(c, f"{w_} {v_}", "wavelength:value pair")
-                if len(nums) != 2:
-                    self.fail(c, f"<spectrum> pair {pair!r} is not wavelength:value")
-                lam.append(nums[0])
-                val.append(nums[1])
-            if len(lam) < 2 or np.any(np.diff(lam) <= 0):
-                self.fail(c, "<spectrum> needs at least two pairs with increasing wavelengths")
-            mean = float(np.trapezoid(val, lam) / (lam[-1] - lam[0]))
-            self.warn(c, f"<spectrum> {c.attrs.get('name')!r} of wavelength:value pairs replaced by its mean value "
-                         f"{mean:.3g} (grey: no CIE tables here)")
-            return mean
-        self.fail(c, "<spectrum> with wavelength:value pairs is not supported (Mitsuba's RGB variants convert "
-                     "it with tabulated CIE and D65 data that this renderer does not ship); give the colour as <rgb>")
+        lam, val = [], []
+        for pair in (p for p in re.split(r"[,\s]+", value.strip()) if p):
+            w_, _, v_ = pair.partition(":")
+            nums = self.numbers(c, f"{w_} {v_}", "wavelength:value pair")
+            if len(nums) != 2:
+                self.fail(c, f"<spectrum> pair {pair!r} is not wavelength:value")
+            lam.append(nums[0])
+            val.append(nums[1])
+        if len(lam) < 2 or np.any(np.diff(lam) <= 0):
+            self.fail(c, "<spectrum> needs at least two pairs with increasing wavelengths")
+        # Converted to RGB by the loader (scene.spectra), which knows the parameter: emitted
+        # light without the D65 weight, reflectances clamped to [0, 1], as Mitsuba does.
+        return {"type": "spectrum", "value": [[w_, v_] for w_, v_ in zip(lam, val, strict=True)]}
 
     def transform(self, node: _Node) -> list:
         steps = []

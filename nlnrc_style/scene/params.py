@@ -64,8 +64,16 @@ def _check_range(x: np.ndarray, spec: ParamSpec, key: str, shown=None) -> None:
         raise ConfigError(f"must be {lo}<= {spec.hi}, got {_fmt(shown)}", key)
 
 
-def parse_rgb(value, key: str) -> np.ndarray:
-    """A spectrum as Mitsuba writes it: a float, a list of 3, or ``{type: rgb, value: ...}``."""
+#: Parameters that hold emitted light: a spectrum there is converted without the D65 weight
+#: (as Mitsuba converts a spectrum inside an emitter).
+EMITTED = frozenset({"radiance", "irradiance", "intensity"})
+
+
+def parse_rgb(value, key: str, bounded: bool = False) -> np.ndarray:
+    """A spectrum as Mitsuba writes it: a float, a list of 3, ``{type: rgb, value: ...}``, or
+    ``{type: spectrum, value: [[wavelength, value], ...]}`` (at least two pairs, nm increasing),
+    converted to linear sRGB as Mitsuba's RGB variants do (:mod:`.spectra`: D65-weighted unless
+    the parameter is emitted light, clamped to [0, 1] when ``bounded``, else to >= 0)."""
     if isinstance(value, dict):
         t = value.get("type")
         if t not in ("rgb", "spectrum", "srgb"):
@@ -77,6 +85,8 @@ def parse_rgb(value, key: str) -> np.ndarray:
         if "value" not in value:
             raise ConfigError("missing 'value'", key)
         value = value["value"]
+        if t == "spectrum" and isinstance(value, (list, tuple)) and value and isinstance(value[0], (list, tuple)):
+            return _spectrum_pairs(value, key, bounded)
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -86,6 +96,25 @@ def parse_rgb(value, key: str) -> np.ndarray:
     if arr.shape != (3,):
         raise ConfigError(f"expected a float or a list of 3 floats, got {_fmt(value)}", key)
     return arr
+
+
+def _spectrum_pairs(pairs, key: str, bounded: bool) -> np.ndarray:
+    """Linear sRGB (3,) of wavelength:value pairs (see :func:`parse_rgb`)."""
+    from .spectra import spectrum_to_rgb
+
+    try:
+        arr = np.asarray(pairs, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(f"a spectrum's value must be [wavelength, value] pairs, got {_fmt(pairs)}", key) from None
+    if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 2:
+        raise ConfigError(f"a spectrum needs at least two [wavelength, value] pairs, got {_fmt(pairs)}", key)
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"a spectrum's pairs must be finite, got {_fmt(pairs)}", key)
+    if np.any(np.diff(arr[:, 0]) <= 0):
+        raise ConfigError(f"a spectrum's wavelengths must increase, got {_fmt(arr[:, 0].tolist())}", key)
+    emitted = str(key).rsplit(".", 1)[-1] in EMITTED
+    rgb, _ = spectrum_to_rgb(arr[:, 0], arr[:, 1], d65=not emitted, bounded=bounded and not emitted)
+    return rgb
 
 
 def parse_vec3(value, key: str) -> np.ndarray:
@@ -104,7 +133,7 @@ def parse_value(spec: ParamSpec, value, key: str):
     """Parse and check one value against its spec; raise :class:`ConfigError` naming ``key``."""
     k = spec.kind
     if k == "rgb":
-        arr = parse_rgb(value, key)
+        arr = parse_rgb(value, key, bounded=spec.hi is not None and spec.hi <= 1.0)
         _check_range(arr, spec, key)
         return arr
     if k == "vec3":
