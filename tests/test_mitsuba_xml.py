@@ -339,3 +339,20 @@ def test_spectra_convert_like_mitsubas_own_function(mi):
                 want = np.array(mi.spectrum_list_to_srgb(list(wl), list(v), bounded=bounded, d65=d65))
                 got, _ = spectrum_to_rgb(wl, v, d65, bounded)
                 np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
+
+
+def test_a_spectrum_file_loads_as_mitsuba_reads_it(mi, tmp_path):
+    """<spectrum filename="x.spd"> (comments, blank lines) gives a conductor the eta Mitsuba
+    loads from the same file; a malformed line fails with the file's line number."""
+    (tmp_path / "eta.spd").write_text("# a made-up metal\n400 1.2\n\n500 0.8  # mid\n600 0.35\n700 0.25\n")
+    xml = SPECTRA.replace('<spectrum name="eta" value="400:1.1, 500:0.9, 600:0.3, 700:0.2"/>',
+                          '<spectrum name="eta" filename="eta.spd"/>')
+    path = tmp_path / "spectra.xml"
+    path.write_text(xml)
+    sc = load_scene_file(str(path))
+    p = mi.traverse(mi.load_file(str(path)))
+    prm = np.asarray(sc.mat_prm[sc.materials.names.index("gold.bsdf_1")])
+    np.testing.assert_allclose(prm[0:3], p["gold.bsdf.eta.value"], rtol=1e-4)
+    (tmp_path / "eta.spd").write_text("400 1.2\n500 x\n")
+    with pytest.raises(ConfigError, match=r"spectra.xml: line \d+: <spectrum> file 'eta.spd': line 2 is not"):
+        load_scene_file(str(path))

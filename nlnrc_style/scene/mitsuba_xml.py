@@ -5,7 +5,8 @@ Read: ``<scene version>``, nested plugins (``type``, ``id``, ``name``), ``<ref i
 command line's ``-D name=value`` -- win over defaults, as in Mitsuba), ``<include filename>``
 (relative to the including file), ``<transform>`` with ``translate`` / ``rotate`` / ``scale`` /
 ``matrix`` / ``lookat`` in XML order (each acts after the ones above it), ``<rgb>``,
-``<spectrum>`` (a constant, or wavelength:value pairs: converted as Mitsuba's RGB variants do), ``<float>``,
+``<spectrum>`` (a constant, wavelength:value pairs or a ``.spd`` file: converted as Mitsuba's RGB
+variants do), ``<float>``,
 ``<integer>``, ``<boolean>``, ``<string>``, ``<point>``, ``<vector>``.
 
 Top-level objects are keyed by their ``id`` (else ``<tag>_<n>``), nested ones by their
@@ -307,6 +308,8 @@ class _Reader:
             return self.vec3(c, 0.0)
         if t == "transform":
             return self.transform(c)
+        if t == "spectrum" and "filename" in c.attrs and "value" not in c.attrs:
+            return self.spectrum_file(c)
         value = self.attr(c, "value")
         if t == "float":
             v = self.numbers(c, value, "value")
@@ -349,6 +352,34 @@ class _Reader:
         # Converted to RGB by the loader (scene.spectra), which knows the parameter: emitted
         # light without the D65 weight, reflectances clamped to [0, 1], as Mitsuba does.
         return {"type": "spectrum", "value": [[w_, v_] for w_, v_ in zip(lam, val, strict=True)]}
+
+    def spectrum_file(self, c: _Node) -> dict:
+        """``<spectrum filename="x.spd">``: a text file of "wavelength value" lines (``#``
+        comments), relative to the XML file, as Mitsuba reads it; converted like value pairs."""
+        name = self.attr(c, "filename")
+        path = os.path.join(os.path.dirname(os.path.abspath(c.file)), name)
+        if not name.lower().endswith(".spd"):
+            self.fail(c, f"<spectrum> file {name!r}: only text .spd files are read")
+        try:
+            with open(path, encoding="utf-8") as f:
+                lines = f.read().splitlines()
+        except OSError as e:
+            self.fail(c, f"<spectrum> file {name!r} cannot be read ({e.strerror or type(e).__name__})")
+        pairs = []
+        for k, line in enumerate(lines, 1):
+            text = line.split("#", 1)[0].strip()
+            if not text:
+                continue
+            nums = text.split()
+            try:
+                if len(nums) != 2:
+                    raise ValueError
+                pairs.append([float(nums[0]), float(nums[1])])
+            except ValueError:
+                self.fail(c, f"<spectrum> file {name!r}: line {k} is not 'wavelength value': {line.strip()!r}")
+        if len(pairs) < 2 or np.any(np.diff([w for w, _ in pairs]) <= 0):
+            self.fail(c, f"<spectrum> file {name!r} needs at least two lines with increasing wavelengths")
+        return {"type": "spectrum", "value": pairs}
 
     def transform(self, node: _Node) -> list:
         steps = []
