@@ -1,7 +1,8 @@
 """Cost of feature lines: the pair search against the plain render and the West 2021 baseline.
 
 The Cornell box at --size (default 256) with ``--types`` line types (default 2: depth
-silhouettes and normal creases), N_aux = 16 auxiliary paths and n = 16 comparisons per type,
+silhouettes and normal creases; 3 adds shape outlines, 4 shadow lines), N_aux = 16 auxiliary
+paths and n = 16 comparisons per type,
 detected at the first vertex: the plain render without lines, lines by the pair search
 (``method: pairs``) and West 2021's base-vs-auxiliary comparisons (``method: west2021``) at the same
 N_aux. The three run alternately, best of --repeat runs each, in one process. Printed: seconds,
@@ -38,6 +39,8 @@ TYPES = [
      "appearance": {"type": "constant", "colour": [0.05, 0.05, 0.2]}},
     {"name": "outline", "metric": "shape", "stencil": {"type": "disk", "radius": 2.0}, "comparisons": 16,
      "appearance": {"type": "constant", "colour": [0.2, 0, 0]}},
+    {"name": "shadow", "metric": "shadow", "stencil": {"type": "disk", "radius": 2.0}, "comparisons": 16,
+     "appearance": {"type": "constant", "colour": [0, 0, 0.3]}},
 ]
 
 
@@ -59,7 +62,8 @@ def main(argv=None):
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--spp", type=int, default=8)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--types", type=int, default=2, choices=(1, 2, 3))
+    ap.add_argument("--types", type=int, default=2, choices=(1, 2, 3, 4),
+                    help="line types: silhouette, crease, outline, shadow (the first N)")
     ap.add_argument("--n-aux", type=int, default=16)
     args = ap.parse_args(argv)
     d = read_config_file(os.path.join(BUILTIN_DIR, "cornell-box.yaml"))
