@@ -87,6 +87,28 @@ def merge_stats(stats: RenderStats, results, workers: int) -> None:
         stats.vertices += vertices
 
 
+def add_part(film: Film, stats: RenderStats, a: int, b: int, out, part_stats, nan: int, workers: int,
+             progress) -> None:
+    """Add a finished part's samples [a, b) (per-sample outputs ``out``) to ``film`` and its
+    (timings, rays, vertices) and ``nan`` rows caught to ``stats``; report them to ``progress``."""
+    merge_stats(stats, [part_stats], workers)
+    stats.nan_caught += nan
+    with Timer(stats, "film"):
+        film.add(a, *out)
+    stats.samples += b - a
+    if progress is not None:
+        progress(b - a)
+
+
+def drop_pending(futures) -> None:
+    """After an interruption: cancel the futures not started and let the running ones end."""
+    for f in futures:
+        f.cancel()
+    for f in futures:
+        if not f.cancelled():
+            f.exception()
+
+
 class Integrator:
     """Render a scene sample by sample into a :class:`~nlnrc_style.film.Film`.
 

@@ -16,10 +16,10 @@ import numpy as np
 
 from ..kernels import path_kernels as K
 from ..kernels.bundles import PathArrays, aovs
-from .base import PART, Integrator, merge_stats
+from .base import PART, Integrator, add_part, drop_pending
 from .batch import NO_BLOCK, PathBatch, PathState
 from .plain_paths import PlainPaths
-from .stats import RenderStats, Timer
+from .stats import RenderStats
 
 
 class PathTracer(Integrator):
@@ -57,20 +57,9 @@ class PathTracer(Integrator):
             results = self._in_order(pool, pending, parts(starts[window:]), spp, seed)
         try:
             for (a, b), (out, nan, part_stats) in zip(parts(starts), results, strict=False):
-                merge_stats(stats, [part_stats], max(self.workers.n, 1))
-                stats.nan_caught += nan
-                with Timer(stats, "film"):
-                    film.add(a, *out)
-                stats.samples += b - a
-                if progress is not None:
-                    progress(b - a)
+                add_part(film, stats, a, b, out, part_stats, nan, max(self.workers.n, 1), progress)
         finally:
-            # Interrupted: drop the parts not started, let the running ones end.
-            for f in pending:
-                f.cancel()
-            for f in pending:
-                if not f.cancelled():
-                    f.exception()
+            drop_pending(pending)
 
     def _in_order(self, pool, pending, rest, spp, seed):
         """Results of the submitted parts in order, topping the window up from ``rest``."""

@@ -21,9 +21,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from ..kernels import serial_kernels
-from .base import Workers, merge_stats
+from .base import Workers, add_part, drop_pending
 from .batch import Blocks
-from .stats import RenderStats, Timer
+from .stats import RenderStats
 
 
 class _Local(threading.local):
@@ -87,17 +87,6 @@ def run_wavefronts(owner, film, total: int, step: int, spp: int, seed: int, prog
             a, b, fut = pending.pop(0)
             out, st = fut.result()
             submit()
-            merge_stats(stats, [(st.timings, st.rays, st.vertices)], n)
-            stats.nan_caught += st.nan_caught
-            with Timer(stats, "film"):
-                film.add(a, *out)
-            stats.samples += b - a
-            if progress is not None:
-                progress(b - a)
+            add_part(film, stats, a, b, out, (st.timings, st.rays, st.vertices), st.nan_caught, n, progress)
     finally:
-        # Interrupted: drop the wavefronts not started, let the running ones end.
-        for _, _, f in pending:
-            f.cancel()
-        for _, _, f in pending:
-            if not f.cancelled():
-                f.exception()
+        drop_pending([f for _, _, f in pending])
