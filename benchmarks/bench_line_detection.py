@@ -41,7 +41,7 @@ def pair_search(n: int, trials: int, g) -> float:
     data[:, L.HIT] = proj > delta[:, None]
     data[:, L.OFF:L.OFF + 2] = off.transpose(0, 2, 1)
     fired, _ = LK.search(data, LK.FULL, np.arange(trials), *LK.EVERYWHERE, g.random((trials, 1 + 2 * n)),
-                         float(n), False, LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
+                         float(n), False, LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1))
     return float(fired.mean())
 
 

@@ -93,18 +93,41 @@ def _spectrum(v):
     return {"type": "rgb", "value": [float(x) for x in v]}
 
 
-def _bsdf(v, top):
+def _texture(v, top, base_dir="."):
+    """A texture value (a dict or a ref to a top-level one) for Mitsuba, or None if not a texture."""
+    if isinstance(v, dict) and v.get("type") == "ref" and isinstance(top.get(v.get("id")), dict):
+        v = top[v["id"]]
+    if not (isinstance(v, dict) and v.get("type") in ("bitmap", "checkerboard")):
+        return None
+    v = copy.deepcopy(v)
+    v.pop("id", None)
+    if "to_uv" in v:
+        v["to_uv"] = _to_transform(v["to_uv"])
+    if "filename" in v and not os.path.isabs(v["filename"]):
+        v["filename"] = os.path.join(base_dir, v["filename"])
+    for k in ("color0", "color1"):
+        if k in v:
+            v[k] = _spectrum(v[k])
+    return v
+
+
+def _bsdf(v, top, base_dir="."):
     v = copy.deepcopy(v)
     if v["type"] == "ref":
-        return _bsdf(top[v["id"]], top)
+        return _bsdf(top[v["id"]], top, base_dir)
     v.pop("id", None)
     if v["type"] == "twosided":
-        return {"type": "twosided", "bsdf": _bsdf(v["bsdf"], top)}
+        return {"type": "twosided", "bsdf": _bsdf(v["bsdf"], top, base_dir)}
     if v["type"] == "mask":
-        inner = next(x for k, x in v.items() if isinstance(x, dict) and "type" in x)
-        return {"type": "mask", "opacity": float(v.get("opacity", 0.5)), "bsdf": _bsdf(inner, top)}
+        inner = next(x for k, x in v.items() if isinstance(x, dict) and "type" in x and _texture(x, top) is None)
+        op = _texture(v.get("opacity"), top, base_dir)
+        return {"type": "mask", "opacity": op if op is not None else float(v.get("opacity", 0.5)),
+                "bsdf": _bsdf(inner, top, base_dir)}
     for k in list(v):
-        if k in _SPECTRUM_KEYS:
+        t = _texture(v[k], top, base_dir)
+        if t is not None:
+            v[k] = t
+        elif k in _SPECTRUM_KEYS:
             v[k] = _spectrum(v[k])
     kind = BSDF_PLUGINS.get(v["type"])
     if kind is not None and "distribution" in kind.params and "distribution" not in v:
@@ -119,7 +142,7 @@ def to_mitsuba(d: dict, base_dir: str = ".") -> dict:
         if key == "type":
             continue
         t = v["type"]
-        if t in BSDF_PLUGINS or t == "twosided":
+        if t in BSDF_PLUGINS or t in ("twosided", "mask", "bitmap", "checkerboard"):
             continue  # inlined where referenced
         v = copy.deepcopy(v)
         v.pop("id", None)
@@ -129,7 +152,7 @@ def to_mitsuba(d: dict, base_dir: str = ".") -> dict:
             if "filename" in v and not os.path.isabs(v["filename"]):
                 v["filename"] = os.path.join(base_dir, v["filename"])
             if "bsdf" in v:
-                v["bsdf"] = _bsdf(v["bsdf"], d)
+                v["bsdf"] = _bsdf(v["bsdf"], d, base_dir)
             else:
                 v["bsdf"] = {"type": "diffuse"}
             if "emitter" in v:

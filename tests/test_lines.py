@@ -189,7 +189,7 @@ def test_the_expected_line_weight_is_M_to_the_n(n):
     store = np.repeat(frame, trials, axis=0)
     u = rng.random((trials, 1 + 2 * n))
     fired, _ = LK.search(store, LK.FULL, np.arange(trials), *LK.EVERYWHERE, u, float(n), False,
-                         LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
+                         LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1))
     w = 1.0 - fired.mean()
     se = math.sqrt(M ** n * (1 - M ** n) / trials)
     assert abs(w - M ** n) < 5 * se + 1e-9, (w, M ** n)
@@ -204,7 +204,7 @@ def test_a_fractional_count_is_rounded_stochastically():
     trials = 40000
     u = rng.random((trials, 1 + 2 * 3))
     fired, _ = LK.search(np.repeat(frame, trials, axis=0), LK.FULL, np.arange(trials), *LK.EVERYWHERE, u, 2.25,
-                         False, LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
+                         False, LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1))
     want = 0.75 * M ** 2 + 0.25 * M ** 3
     assert abs((1 - fired.mean()) - want) < 0.012
 
@@ -290,7 +290,7 @@ def band_half_width(radius: float, n: int) -> float:
         data[:, L.HIT] = side
         data[:, L.OFF:L.OFF + 2] = off.transpose(0, 2, 1)
         fired, _ = LK.search(data, LK.FULL, np.arange(trials), *LK.EVERYWHERE, g.random((trials, 1 + 2 * n)),
-                             float(n), False, LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
+                             float(n), False, LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1))
         lo, hi = (mid, hi) if fired.mean() > 0.5 else (lo, mid)
     return 0.5 * (lo + hi)
 
@@ -383,7 +383,7 @@ def test_the_dictionary_draws_the_nearest_line_front_to_back():
         style = make_style({"type": "feature_lines", "types": [a, b], "order": order, "reference_width": None},
                            "lines", "lines")
         style.configure(64, 2, 3.0)
-        res = style.test(Theta(m, {"aux_frame": AuxView(f, None, 1e-3, np.zeros(2), np.zeros(1)),
+        res = style.test(Theta(m, {"aux_frame": AuxView(f, None, 1e-3, np.zeros(1)),
                                    "depth": np.zeros(m, np.int64)}), u)
         assert res.end.all()
         blue = res.colour[:, 2] > 0.5

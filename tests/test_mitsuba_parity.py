@@ -378,7 +378,64 @@ def _rr_cases():
     return {"rr-glass_cornell_rr_depth_1": cornell, "rr-glass_sky_rr_depth_1": sky}
 
 
-CASES = {**_bsdf_cases(), **_emitter_cases(), **_sensor_cases(), **_transform_cases(), **_rr_cases()}
+# -- textures --------------------------------------------------------------------------------------
+_TEX_DIR: list[str] = []
+
+
+def _texture_png() -> str:
+    """A 48 x 32 8-bit PNG of coloured blobs and a sharp bar (written once per session)."""
+    if not _TEX_DIR:
+        import tempfile
+
+        from PIL import Image
+
+        _TEX_DIR.append(tempfile.mkdtemp(prefix="nlnrc-tex-"))
+        y, x = np.mgrid[0:32, 0:48] / np.array([32.0, 48.0])[:, None, None]
+        img = np.stack([0.5 + 0.5 * np.sin(7 * x), 0.5 + 0.5 * np.cos(5 * y), 0.3 + 0.6 * x * y], -1)
+        img[10:14] = [0.05, 0.9, 0.1]
+        Image.fromarray((np.clip(img, 0, 1) * 255).astype(np.uint8)).save(os.path.join(_TEX_DIR[0], "blobs.png"))
+    return os.path.join(_TEX_DIR[0], "blobs.png")
+
+
+def _texture_cases():
+    checker = {"type": "checkerboard", "color0": [0.8, 0.7, 0.1], "color1": [0.1, 0.2, 0.6], "to_uv": {"scale": 4}}
+
+    def bitmap(**kw):
+        return {"type": "bitmap", "filename": _texture_png(), **kw}
+
+    def back_wall(bsdf):
+        d = _cornell()
+        d["back"]["bsdf"] = bsdf
+        return d
+
+    return {
+        # The back wall of the Cornell box (a rectangle's uv) with a bilinear bitmap, tiled.
+        "texture_bitmap_diffuse-cornell_back_wall": lambda: back_wall(
+            {"type": "diffuse", "reflectance": bitmap(to_uv={"scale": [2, 3, 1]})}),
+        # A plastic sphere (the analytic sphere's uv) under the sky, both plastic modes.
+        "texture_checker_plastic-sky": lambda: _sky_ball({"type": "plastic", "diffuse_reflectance": checker}),
+        "texture_bitmap_plastic_nonlinear-sky": lambda: _sky_ball(
+            {"type": "plastic", "nonlinear": True, "diffuse_reflectance": bitmap(filter_type="nearest")}),
+        "texture_bitmap_roughplastic-mesh": lambda: _cornell_with(_mesh(
+            {"type": "roughplastic", "alpha": 0.2, "distribution": "ggx", "diffuse_reflectance": bitmap(),
+             "specular_reflectance": checker})),
+        # Roughness from a texture (GGX alpha per hit), and a textured specular reflectance.
+        "texture_alpha_roughconductor-sky": lambda: _sky_ball(
+            {"type": "roughconductor", "material": "Cu", "distribution": "ggx",
+             "alpha": {"type": "checkerboard", "color0": 0.05, "color1": 0.5, "to_uv": {"scale": 3}},
+             "specular_reflectance": bitmap()}),
+        "texture_transmittance_roughdielectric-sky": lambda: _sky_ball(
+            {"type": "roughdielectric", "int_ior": 1.5, "alpha": 0.1, "distribution": "ggx",
+             "specular_transmittance": checker}),
+        # An alpha cut-out: a mask whose opacity is a texture (its luminance).
+        "texture_mask_opacity-sky": lambda: _sky_ball(
+            {"type": "mask", "opacity": {"type": "checkerboard", "color0": 1.0, "color1": 0.0, "to_uv": {"scale": 4}},
+             "bsdf": BSDFS["diffuse"]}),
+    }
+
+
+CASES = {**_bsdf_cases(), **_emitter_cases(), **_sensor_cases(), **_transform_cases(), **_rr_cases(),
+         **_texture_cases()}
 
 
 def check(name: str, d: dict, reps: int = REPS, spp: int = SPP) -> mr.Comparison:

@@ -151,7 +151,9 @@ CAM = '<sensor type="perspective"><film type="hdrfilm"><integer name="width" val
     ('<shape type="teapot"/>', r"line 4: unsupported shape plugin 'teapot' \(allowed: rectangle, cube, disk, sphere"),
     ('<shape type="diffuse"/>', r"line 4: unsupported shape plugin 'diffuse'"),
     ('<shape type="sphere">\n<bsdf type="diffuse">\n<texture type="bitmap" name="reflectance"/>\n</bsdf>\n</shape>',
-     r"line 6: unsupported texture plugin 'bitmap' \(allowed: none: this renderer has no <texture> plugins\)"),
+     r"line 6: .*reflectance: a bitmap needs a 'filename'"),
+    ('<shape type="sphere">\n<bsdf type="diffuse">\n<texture type="noise" name="reflectance"/>\n</bsdf>\n</shape>',
+     r"line 6: unsupported texture plugin 'noise' \(allowed: bitmap, checkerboard\)"),
     ('<shape type="sphere">\n<float name="radius" value="-1"/>\n</shape>', r"line 5: shape_1.radius: must be > 0"),
     ('<shape type="sphere">\n<float name="radius" value="$r"/>\n</shape>', r"line 5: \$r is not defined"),
     ('<shape type="sphere" id="a"/>\n<shape type="sphere" id="a"/>', r"line 5: id 'a' is used twice"),
@@ -260,7 +262,6 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     for what in ("integrator 'volpath' replaced by 'path'",
                  "texture 'bitmap' replaced by its mean",
                  "principled' replaced by roughplastic",
-                 "texture 'checkerboard' replaced by its mean colour (0.5, 0.5, 0.5)",
                  "floor.bsdf_1.bsdf_1.sheen: dropped"):
         assert what in w, what
     assert all(": line " in x for x in sc.warnings if "dropped" in x or "replaced" in x)
@@ -280,6 +281,7 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     np.testing.assert_allclose(sun.direction, [0, -1, 0])
     floor = sc.materials.names.index("floor.bsdf_1")
     assert sc.materials.opacity[floor] == 0.5  # mask: supported, kept
+    assert "checkerboard" not in w and len(sc.materials.bindings[floor]) == 1  # a texture: supported, kept
     pane = sc.materials.names.index("pane.bsdf_1")
     assert sc.materials.kinds[sc.materials.mat_kind[pane]].name == "thindielectric"  # supported: kept
 

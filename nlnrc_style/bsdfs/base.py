@@ -56,6 +56,11 @@ class BSDFKind:
     #: True if a delta lobe (a smooth specular coat) lies over the non-delta one, so that the
     #: radiance leaving the surface is a sharp function of the view direction.
     delta_coat: ClassVar[bool] = False
+    #: Parameters a texture may drive (as in Mitsuba): name -> the (first slot, channels) of the
+    #: packed row it writes.
+    textured: ClassVar[dict[str, tuple[tuple[int, int], ...]]] = {}
+    #: The textured parameter that is also the material's albedo (AOV, cache input), if any.
+    albedo_param: ClassVar[str | None] = None
 
     def __init__(self, materials: list[dict[str, np.ndarray]]):
         self.count = len(materials)
@@ -65,8 +70,16 @@ class BSDFKind:
         self.roughness_table = np.array([float(self.roughness_of(m)) for m in materials])
         # Anisotropic rows (alpha_u != alpha_v) need the shape's tangent frame; others are
         # invariant under a rotation about the normal.
-        self.anisotropic_table = np.array([bool("au" in m and "av" in m and float(m["au"]) != float(m["av"]))
-                                           for m in materials])
+        self.anisotropic_table = np.array([bool(m.get("textured_aniso") or "au" in m and "av" in m
+                                                and float(m["au"]) != float(m["av"])) for m in materials])
+
+    @classmethod
+    def bindings(cls, name: str, texture, row: dict) -> list:
+        """The :class:`~nlnrc_style.scene.textures.Binding` list of a texture driving parameter
+        ``name`` of the resolved material ``row``."""
+        from ..scene.textures import Binding
+
+        return [Binding(texture, slot, nch, albedo=name == cls.albedo_param) for slot, nch in cls.textured[name]]
 
     @classmethod
     def resolve(cls, values: dict, key: str) -> dict[str, np.ndarray]:

@@ -53,6 +53,7 @@ class Conductor(BSDFKind):
     code = K.CONDUCTOR
     params = dict(_COMMON)
     has_smooth = False
+    textured = {"specular_reflectance": ((6, 3),)}
 
     @classmethod
     def resolve(cls, values, key):
@@ -75,6 +76,8 @@ class RoughConductor(BSDFKind):
     params = dict(_COMMON) | {
         **microfacet_params(),
     }
+    textured = {"specular_reflectance": ((6, 3),), "alpha": ((9, 1), (10, 1)), "alpha_u": ((9, 1),),
+                "alpha_v": ((10, 1),)}
 
     @classmethod
     def resolve(cls, values, key):

@@ -34,6 +34,7 @@ class Dielectric(BSDFKind):
     code = K.DIELECTRIC
     params = dict(_IOR)
     has_smooth = False
+    textured = {"specular_reflectance": ((1, 3),), "specular_transmittance": ((4, 3),)}
 
     @classmethod
     def resolve(cls, values, key):
@@ -56,6 +57,8 @@ class RoughDielectric(BSDFKind):
     params = dict(_IOR) | {
         **microfacet_params(),
     }
+    textured = {"specular_reflectance": ((1, 3),), "specular_transmittance": ((4, 3),), "alpha": ((7, 1), (8, 1)),
+                "alpha_u": ((7, 1),), "alpha_v": ((8, 1),)}
 
     @classmethod
     def resolve(cls, values, key):

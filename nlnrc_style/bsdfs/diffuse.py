@@ -13,6 +13,8 @@ class Diffuse(BSDFKind):
     name = "diffuse"
     code = K.DIFFUSE
     params = {"reflectance": ParamSpec("rgb", np.full(3, 0.5), lo=0.0, hi=1.0, doc="albedo")}
+    textured = {"reflectance": ((0, 3),)}
+    albedo_param = "reflectance"
 
     @classmethod
     def resolve(cls, values, key):

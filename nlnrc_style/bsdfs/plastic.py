@@ -23,6 +23,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..kernels import bsdf_kernels as K
+from ..kernels import texture_kernels as TK
 from ..microfacet import fresnel_diffuse_reflectance
 from ..scene.params import ParamSpec
 from .base import BSDFKind, _row, microfacet_params, resolve_alpha
@@ -44,7 +45,25 @@ def _base(values, fdr_int):
     return d, d / denom, s, np.float64(s.mean() / (d.mean() + s.mean()))
 
 
-class Plastic(BSDFKind):
+class _Coated(BSDFKind):
+    """What plastic and roughplastic share: textures drive the diffuse and specular reflectances;
+    the packed diffuse is d / (1 - F_dr) (or d / (1 - d F_dr) when ``nonlinear``) of the texture's
+    value, the specular sampling weight stays that of the texture's mean (as in Mitsuba)."""
+
+    textured = {"diffuse_reflectance": ((1, 3),), "specular_reflectance": ((4, 3),)}
+    albedo_param = "diffuse_reflectance"
+
+    @classmethod
+    def bindings(cls, name, texture, row):
+        out = super().bindings(name, texture, row)
+        if name == "diffuse_reflectance":
+            for b in out:
+                b.mode, b.k = ((TK.MODE_NONLINEAR, row["fdr"]) if row["nonlinear"]
+                               else (TK.MODE_SCALED, 1.0 / (1.0 - row["fdr"])))
+        return out
+
+
+class Plastic(_Coated):
     name = "plastic"
     delta_coat = True
     code = K.PLASTIC
@@ -53,8 +72,10 @@ class Plastic(BSDFKind):
     @classmethod
     def resolve(cls, values, key):
         eta = values["int_ior"] / values["ext_ior"]
-        d, diff, s, sw = _base(values, fresnel_diffuse_reflectance(1.0 / eta))
-        return {"eta": np.float64(eta), "diff": diff, "spec": s, "spec_weight": sw, "albedo_aov": d}
+        fdr = float(fresnel_diffuse_reflectance(1.0 / eta))
+        d, diff, s, sw = _base(values, fdr)
+        return {"eta": np.float64(eta), "diff": diff, "spec": s, "spec_weight": sw, "albedo_aov": d, "fdr": fdr,
+                "nonlinear": bool(values["nonlinear"])}
 
     @classmethod
     def pack(cls, row):
@@ -74,7 +95,7 @@ def coating_tables(ggx: bool, alpha: float, eta: float) -> tuple[np.ndarray, flo
     return trans, float(r_int)
 
 
-class RoughPlastic(BSDFKind):
+class RoughPlastic(_Coated):
     name = "roughplastic"
     code = K.ROUGHPLASTIC
     params = dict(_COATING) | {
@@ -92,7 +113,8 @@ class RoughPlastic(BSDFKind):
         ggx = values["distribution"] == "ggx"
         trans, r_int = coating_tables(ggx, alpha, float(eta))
         d, diff, s, sw = _base(values, r_int)
-        return {"eta": np.float64(eta), "diff": diff, "spec": s, "spec_weight": sw,
+        return {"eta": np.float64(eta), "diff": diff, "spec": s, "spec_weight": sw, "fdr": r_int,
+                "nonlinear": bool(values["nonlinear"]),
                 "alpha": np.float64(alpha), "ggx": np.float64(ggx), "trans": trans, "albedo_aov": d}
 
     @classmethod

@@ -20,7 +20,8 @@ import numpy as np
 
 from ..interaction import env_mis_weight
 from ..kernels import path_kernels as K
-from ..kernels.bundles import Aovs
+from ..kernels import texture_kernels as TK
+from ..kernels.bundles import Aovs, Materials
 from .batch import PathBatch, PathState
 from .stats import Timer
 from .vertex import Vertices
@@ -57,7 +58,9 @@ class VertexStep:
                 sc.lights, aov is not None, batch.root, aov if aov is not None else _NO_AOV, sc.mat_albedo,
                 cam.origin, cam.forward)
             v = Vertices(hits.tri, hits.u, hits.v, hits.t, batch.d, p, ng, frame, wo_l, mat, shape, emit, le, w_b,
-                         batch.depth)
+                         batch.depth, mat, sc.mats)
+            if sc.textured:
+                self.texture(v, batch.root if aov is not None else None, aov)
             occ, tone = batch.state.occ, batch.state.tone
             if occ is not None or tone is not None:
                 hi = np.nonzero(mat >= 0)[0]
@@ -66,6 +69,16 @@ class VertexStep:
                 if tone is not None:
                     self.owner.styling.lifter.walk(tone, hi, shape[hi], batch.prev_delta[hi])
         return v
+
+    def texture(self, v: Vertices, root: np.ndarray | None, aov: Aovs | None) -> None:
+        """Give the textured hits of ``v`` rows of their own (Vertices.row, .mats) and, with
+        ``aov``, their textured albedo in the AOV rows ``root``."""
+        sc = self.scene
+        row, code, prm, smooth, albedo = TK.texture_rows(v.tri, v.u, v.v, v.p, v.mat, sc.mats)
+        v.row, v.mats = row, Materials(code, prm, smooth, albedo, sc.mats.tex)
+        if aov is not None:
+            t = np.nonzero(row >= len(sc.mats.code))[0]
+            aov.albedo[root[t]] = albedo[row[t]]
 
     def escaped(self, batch: PathBatch, v: Vertices, count_em: bool, weighted: bool = True):
         """(rows, radiance (m, 3)) of the rays that left the scene: the environment's MIS-weighted
@@ -96,7 +109,8 @@ class VertexStep:
             return None
         with Timer(st, "light_sampling"):
             fw, le, ytri, y, so, sd, stmax, valid = K.light_terms(
-                batch.key, v.depth, v.p, v.ng, v.frame, v.wo_l, mat, beta, sc.mats, sc.lights, sc.geo, sc.extent)
+                batch.key, v.depth, v.p, v.ng, v.frame, v.wo_l, v.rows_of(mat), beta, v.mats or sc.mats, sc.lights,
+                sc.geo, sc.extent)
             live = K.compact_index(valid)
             if len(live) and stylize and self.stylize_light is not None:
                 le = self.stylize_light(batch, live, le, ytri, y, sd, counts, origin=v.p)
@@ -116,8 +130,8 @@ class VertexStep:
         events. ``carry`` overrides the slot / root / ref / state the new batch takes rows of."""
         sc, st = self.scene, self.owner.stats
         with Timer(st, "bsdf_sampling"):
-            out = K.scatter(batch.key, v.depth, v.p, v.ng, v.frame, v.wo_l, mat, beta, batch.eta, sc.mats, rr_active,
-                            sc.extent)
+            out = K.scatter(batch.key, v.depth, v.p, v.ng, v.frame, v.wo_l, v.rows_of(mat), beta, batch.eta,
+                            v.mats or sc.mats, rr_active, sc.extent)
         with Timer(st, "compact"):
             return batch.continued(out, K.compact_index(out[6]), **carry)
 
@@ -133,10 +147,13 @@ class VertexStep:
         Returns the sub-paths that go on (slot = their row of ``sink``) or None when none does."""
         m = len(rows)
         with Timer(self.owner.stats, "tree_gather"):
-            pa, nga, fra, woa, mat_a, _, keys = K.gather_vertices(rows, v.p, v.ng, v.frame, v.wo_l, v.mat, v.le, vkeys)
+            pa, nga, fra, woa, row_a, _, keys = K.gather_vertices(rows, v.p, v.ng, v.frame, v.wo_l,
+                                                                  v.rows_of(v.mat), v.le, vkeys)
+            mat_a = row_a if v.row is None or v.row is v.mat else v.mat[rows]
             if child is not None:
                 keys = K.child_keys(keys, child, salt)
-        g = Vertices(None, None, None, None, None, pa, nga, fra, woa, mat_a, None, None, None, None, v.depth)
+        g = Vertices(None, None, None, None, None, pa, nga, fra, woa, mat_a, None, None, None, None, v.depth, row_a,
+                     v.mats)
         src = PathBatch(None, None, None, None, None, keys, np.arange(m), root,
                         np.full(m, -1, np.int64) if ref is None else ref, None, np.ones(m), None, None, state, v.depth)
         ones = np.ones((m, 3))

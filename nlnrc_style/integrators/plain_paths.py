@@ -70,6 +70,7 @@ class PlainPaths:
         shadow = shadow_rays(m)
         env = sc.env.radiance if sc.env is not None else np.zeros(3)
         cam = sc.camera
+        mats = sc.mats.with_scratch()  # this part's own row for textured hits
         while m and depth < max_depth:
             with Timer(st, "intersect"):
                 hits = tracer.intersect_raw(paths.o32[:m], paths.d32[:m], tmax32)
@@ -81,7 +82,7 @@ class PlainPaths:
                 m_next, n_shadow, n_hit = K.shade(
                     RawHits(hits.geom, hits.prim, hits.u, hits.v, hits.t), tracer.tri_offset, paths, L, depth,
                     not (integ.hide_emitters and depth == 0), depth + 1 < max_depth, depth + 1 >= integ.rr_depth,
-                    sc.geo, sc.lights, sc.mats, env, sc.env is not None, sc.extent, write_aov and depth == 0, aov,
+                    sc.geo, sc.lights, mats, env, sc.env is not None, sc.extent, write_aov and depth == 0, aov,
                     cam.origin, cam.forward, shadow, row_nodes is not None,
                     _NO_COUNTS if row_nodes is None else row_nodes)
             st.vertices += n_hit
@@ -129,8 +130,9 @@ class PlainPaths:
             xp = x[a:b]
             with Timer(st, "tree_bounce"):
                 n_alive, n_shadow = K.child_bounce(
-                    vrows[a:b], child[a:b], salt, depth, rr_active, v.p, v.ng, v.frame, v.wo_l, v.mat, v.le, vkeys,
-                    roots[a:b], refs[a:b], sc.lights, sc.geo, sc.mats, sc.extent, xp, paths, shadow)
+                    vrows[a:b], child[a:b], salt, depth, rr_active, v.p, v.ng, v.frame, v.wo_l, v.rows_of(v.mat),
+                    v.le, vkeys, roots[a:b], refs[a:b], sc.lights, sc.geo, v.mats or sc.mats, sc.extent, xp, paths,
+                    shadow)
             if n_shadow:
                 with Timer(st, "shadow"):
                     occ = owner.tracer.occluded(shadow.so32[:n_shadow], shadow.sd32[:n_shadow],

@@ -13,6 +13,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ..kernels import path_kernels as K
+from ..kernels import texture_kernels as TK
 from ..styles.base import RESERVED_THETA_FIELDS, Theta
 
 # Theta field -> the VertexRecords attribute that holds it (first_hit is derived from depth).
@@ -48,9 +49,21 @@ class Vertices:
     le: np.ndarray
     w_b: np.ndarray
     depth: int
+    #: (n,) each vertex's row of ``mats`` (its material's, or its own when textured) and the
+    #: tables it indexes (kernels.bundles.Materials); None: the material and the scene's tables.
+    row: np.ndarray | None = None
+    mats: object | None = None
 
     def __len__(self) -> int:
         return len(self.mat)
+
+    def rows_of(self, mat: np.ndarray) -> np.ndarray:
+        """The parameter rows of the vertices where ``mat`` (n,) (the vertices' materials, -1
+        where a stage must skip the vertex) is >= 0, -1 elsewhere: what the kernels take in place
+        of the material."""
+        if self.row is None or self.row is self.mat:
+            return mat
+        return np.where(mat >= 0, self.row, -1)
 
 
 @dataclass
@@ -153,7 +166,7 @@ def hit_records(sc, v: Vertices, sel: np.ndarray, state, columns, flags=None, li
     if "roughness" in columns:
         r.roughness = sc.mat_roughness[m]
     if "albedo" in columns:
-        r.albedo = sc.mat_albedo[m]
+        r.albedo = sc.mat_albedo[m] if v.row is None or v.row is v.mat else v.mats.albedo[v.row[sel]]
     if "depth" in columns:
         r.depth = np.full(len(sel), v.depth)
     if "material" in columns:
@@ -168,7 +181,7 @@ def hit_records(sc, v: Vertices, sel: np.ndarray, state, columns, flags=None, li
     if "occurrence" in columns and state.occ is not None:
         r.occurrence = state.occ[sel, m]
     if "uv" in columns:
-        r.uv = interpolate_uv(sc, v.tri[sel], v.u[sel], v.v[sel])
+        r.uv = interpolate_uv(sc, v.tri[sel], v.u[sel], v.v[sel], v.p[sel])
     if "emission" in columns:
         r.emission = v.le[sel]
     if "lifted_s" in columns:
@@ -217,7 +230,7 @@ def emitter_records(sc, depth: int, tri, y, sd, state, rows, columns, origin=Non
     if "occurrence" in columns and state.occ is not None:
         r.occurrence = state.occ[rows, mat] + 1
     if "uv" in columns:
-        r.uv = interpolate_uv(sc, tri, b1, b2)
+        r.uv = interpolate_uv(sc, tri, b1, b2, y)
     if "lifted_s" in columns:
         lf = _need_lifter(lifter, state)
         tone = state.tone[rows].copy()
@@ -228,11 +241,13 @@ def emitter_records(sc, depth: int, tri, y, sd, state, rows, columns, origin=Non
     return r
 
 
-def interpolate_uv(sc, tri, b1, b2) -> np.ndarray:
-    """Texture coordinates (n, 2) at barycentrics (b1, b2) of triangles ``tri``."""
-    uv = sc.tri_uv[tri]
-    c1, c2 = b1[:, None], b2[:, None]
-    return (1 - c1 - c2) * uv[:, 0] + c1 * uv[:, 1] + c2 * uv[:, 2]
+def interpolate_uv(sc, tri, b1, b2, p) -> np.ndarray:
+    """Texture coordinates (n, 2) of points p (n, 3) at barycentrics (b1, b2) of triangles ``tri``
+    (the kernels' rule: kernels.texture_kernels.hit_uv)."""
+    t = sc.mats.tex
+    return TK.hit_uvs(np.ascontiguousarray(tri), np.ascontiguousarray(b1, np.float64),
+                      np.ascontiguousarray(b2, np.float64), np.ascontiguousarray(p, np.float64), t.tri_uv, t.uv_kind,
+                      t.to_object, t.tri_shape)
 
 
 def barycentrics(tri_p: np.ndarray, tri: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

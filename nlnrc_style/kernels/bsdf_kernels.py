@@ -34,6 +34,9 @@ DIFFUSE, CONDUCTOR, ROUGHCONDUCTOR, DIELECTRIC, ROUGHDIELECTRIC, PLASTIC, ROUGHP
 #: MASK_SLOT) wraps it: the opacity picks the BSDF, else the path passes straight through.
 MASKED, MASK_SLOT = 16, 80
 BECKMANN, GGX = 0, 1
+#: How many leading slots of its row each BSDF reads (a masked one also reads MASK_SLOT).
+ROW_USED = {DIFFUSE: 3, CONDUCTOR: 12, ROUGHCONDUCTOR: 12, DIELECTRIC: 10, ROUGHDIELECTRIC: 10, PLASTIC: 8,
+            ROUGHPLASTIC: 80, THINDIELECTRIC: 7}
 # Lobes a BSDF sample reports (exported events): none (failed sample), diffuse, glossy reflection
 # or transmission (a microfacet normal), delta reflection or transmission.
 LOBE_NONE, LOBE_DIFFUSE, LOBE_GLOSSY_R, LOBE_GLOSSY_T, LOBE_DELTA_R, LOBE_DELTA_T = -1, 0, 1, 2, 3, 4

@@ -66,14 +66,49 @@ class Lights(NamedTuple):
     env_meta: np.ndarray
 
 
+class Textures(NamedTuple):
+    """The scene's textures and what reads them (layouts in kernels.texture_kernels): mat_tex (M, 2)
+    each material's range of ``bind`` ; bind (B, BIND) textured parameters ; meta (X, META) ;
+    data float32 texels ; tri_uv (T, 3, 2) vertex texture coordinates ; uv_kind (S,) UV_* rule ;
+    to_object (S, 12) world-to-object maps ; tri_shape (T,)."""
+
+    mat_tex: np.ndarray
+    bind: np.ndarray
+    meta: np.ndarray
+    data: np.ndarray
+    tri_uv: np.ndarray
+    uv_kind: np.ndarray
+    to_object: np.ndarray
+    tri_shape: np.ndarray
+
+
 class Materials(NamedTuple):
-    """BSDF tables: code (M,) BSDF kind ; prm (M, NPARAM) parameters ; smooth (M,) bool, True where
-    light sampling can contribute (not purely delta) ; albedo (M, 3) for the AOV and the cache."""
+    """BSDF tables: code (M,) BSDF kind ; prm (M', NPARAM) parameters ; smooth (M,) bool, True where
+    light sampling can contribute (not purely delta) ; albedo (M, 3) for the AOV and the cache ;
+    tex the textures.
+
+    A textured material's parameters at a hit live in a row of their own: ``prm`` may have more
+    rows than there are materials (the fused kernels' scratch row M, see :meth:`with_scratch`),
+    and the tables of a batch's textured hits (kernels.texture_kernels.texture_rows) extend all
+    four tables, indexed by each vertex's row instead of its material."""
 
     code: np.ndarray
     prm: np.ndarray
     smooth: np.ndarray
     albedo: np.ndarray
+    tex: Textures
+
+    @property
+    def textured(self) -> bool:
+        """True when some material has a texture."""
+        return len(self.tex.bind) > 0
+
+    def with_scratch(self) -> "Materials":
+        """These tables with one more (scratch) row of ``prm``, for a fused kernel that writes a
+        textured hit's row there (one per thread: the fused kernels run serially). Always a new,
+        writable ``prm``, so the kernel compiles the same whether the scene's tables are
+        writable or not (arrays a Ray worker receives are read-only)."""
+        return self._replace(prm=np.concatenate([self.prm, self.prm[:1]]))
 
 
 class RawHits(NamedTuple):

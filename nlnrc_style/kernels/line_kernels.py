@@ -18,9 +18,10 @@ from ..lines.layout import Layout
 from . import JIT
 from .path_kernels import _spawn, camera_ray_at, camera_sample, child_key, offset_scale, shading_basis, surface
 from .rng_kernels import uniform
+from .texture_kernels import LUM, hit_uv, textured_albedo
 
 # Field codes: positions in lines.layout.FIELDS (and in a layout's offsets).
-F_VALID, F_HIT, F_OFF, F_P, F_N, F_D, F_SHAPE, F_MAT, F_DIST, F_TRI, F_S, F_EVENTS, F_LIT = range(13)
+F_VALID, F_HIT, F_OFF, F_P, F_N, F_D, F_SHAPE, F_MAT, F_DIST, F_TRI, F_S, F_EVENTS, F_LIT, F_ALB = range(14)
 #: The rows of the full frame (synthetic frames of tests and estimates).
 FULL = Layout.OFFSETS
 #: A stencil that holds every offset (``search``'s stencil arguments), for synthetic frames.
@@ -42,7 +43,7 @@ def cos_of_degrees(a):
 
 
 @nb.njit(inline="always", **JIT)
-def fires(f, fo, ja, jb, metric, pixel_angle, threshold, min_diff, cos_min, albedo_lum, emit_lum):
+def fires(f, fo, ja, jb, metric, pixel_angle, threshold, min_diff, cos_min, emit_lum):
     """True where candidates ja, jb of frame ``f`` (WIDTH, 1 + n_aux) of layout ``fo`` straddle a
     line (``cos_min``: cos(min_diff) for the normal metric)."""
     if metric == 7:
@@ -79,8 +80,8 @@ def fires(f, fo, ja, jb, metric, pixel_angle, threshold, min_diff, cos_min, albe
         ang = 0.0 if c >= 1.0 else math.degrees(math.acos(max(c, -1.0)))
         return ang >= threshold * dpx and ang >= min_diff
     if metric == 5:
-        m = fo[F_MAT]
-        diff = abs(albedo_lum[int(f[m, ja])] - albedo_lum[int(f[m, jb])])
+        a = fo[F_ALB]
+        diff = abs(f[a, ja] - f[a, jb])
     else:
         tr = fo[F_TRI]
         diff = abs(emit_lum[int(f[tr, ja])] - emit_lum[int(f[tr, jb])])
@@ -88,7 +89,7 @@ def fires(f, fo, ja, jb, metric, pixel_angle, threshold, min_diff, cos_min, albe
 
 
 @nb.njit(parallel=True, **JIT)
-def pair_fires(store, fo, refs, ja, jb, metric, pixel_angle, threshold, min_diff, albedo_lum, emit_lum):
+def pair_fires(store, fo, refs, ja, jb, metric, pixel_angle, threshold, min_diff, emit_lum):
     """(m, k) bool: does pair (ja[i, q], jb[i, q]) of frame store[refs[i]] (layout ``fo``)
     straddle a line of ``metric``."""
     m, k = ja.shape
@@ -97,7 +98,7 @@ def pair_fires(store, fo, refs, ja, jb, metric, pixel_angle, threshold, min_diff
     for i in nb.prange(m):
         f = store[refs[i]]
         for q in range(k):
-            out[i, q] = fires(f, fo, ja[i, q], jb[i, q], metric, pixel_angle, threshold, min_diff, cos_min, albedo_lum,
+            out[i, q] = fires(f, fo, ja[i, q], jb[i, q], metric, pixel_angle, threshold, min_diff, cos_min,
                               emit_lum)
     return out
 
@@ -127,7 +128,7 @@ def stencil_inside(x, y, kind, size, bound, prof_r, prof_w):
 
 @nb.njit(inline="always", **JIT)
 def search_row(f, fo, idx, u, i, c0, n_max, n_comp, west, metric, kind, size, bound, prof_r, prof_w, pixel_angle,
-               threshold, min_diff, cos_min, albedo_lum, emit_lum):
+               threshold, min_diff, cos_min, emit_lum):
     """The pair search of one line type at one frame ``f`` (WIDTH, 1 + N) of layout ``fo``, with
     the uniforms u[i, c0:c0 + 1 + 2 n_max] (the rounding of ``n_comp``, then a and b of each
     comparison) and ``idx`` (1 + N,) scratch: returns the line's distance (the path length to the
@@ -155,7 +156,7 @@ def search_row(f, fo, idx, u, i, c0, n_max, n_comp, west, metric, kind, size, bo
             if b >= a:
                 b += 1
         ja, jb = idx[a], idx[b]
-        if fires(f, fo, ja, jb, metric, pixel_angle, threshold, min_diff, cos_min, albedo_lum, emit_lum):
+        if fires(f, fo, ja, jb, metric, pixel_angle, threshold, min_diff, cos_min, emit_lum):
             return min(f[od, ja], f[od, jb])
     return np.inf
 
@@ -169,7 +170,7 @@ def _chunks(m):
 
 @nb.njit(parallel=True, **JIT)
 def search(store, fo, refs, kind, size, bound, prof_r, prof_w, u, n_comp, west, metric, pixel_angle, threshold,
-           min_diff, albedo_lum, emit_lum):
+           min_diff, emit_lum):
     """The pair search of one line type at m vertices (LLaT S1.4).
 
     store[refs] (m, WIDTH, 1 + N) frames of layout ``fo`` ; kind, size, bound, prof_r, prof_w: the
@@ -188,14 +189,14 @@ def search(store, fo, refs, kind, size, bound, prof_r, prof_w, u, n_comp, west, 
         idx = np.empty(store.shape[2], np.int64)
         for i in range(ch * m // n_ch, (ch + 1) * m // n_ch):
             dist[i] = search_row(store[refs[i]], fo, idx, u, i, 0, n_max, n_comp, west, metric, kind, size, bound,
-                                 prof_r, prof_w, pixel_angle, threshold, min_diff, cos_min, albedo_lum, emit_lum)
+                                 prof_r, prof_w, pixel_angle, threshold, min_diff, cos_min, emit_lum)
             fired[i] = dist[i] < np.inf
     return fired, dist
 
 
 @nb.njit(parallel=True, **JIT)
 def dictionary(store, fo, refs, u, active, barred, cols, n_max, n_comp, metric, threshold, min_diff, kind, size,
-               bound, prof_r, prof_w, prof_n, west, front_to_back, nearer, pixel_angle, albedo_lum, emit_lum):
+               bound, prof_r, prof_w, prof_n, west, front_to_back, nearer, pixel_angle, emit_lum):
     """A line dictionary of T types at m vertices in one pass over each frame (layout ``fo``): per
     type t (arrays of length T) its uniforms u[:, cols[t]:cols[t] + 1 + 2 n_max[t]], count
     ``n_comp``, metric, threshold, min difference and stencil (profile knots prof_r[t, :prof_n[t]],
@@ -222,7 +223,7 @@ def dictionary(store, fo, refs, u, active, barred, cols, n_max, n_comp, metric, 
                 k = prof_n[t]
                 dist = search_row(f, fo, idx, u, i, cols[t], n_max[t], n_comp[t], west, metric[t], kind[t], size[t],
                                   bound[t], prof_r[t, :k], prof_w[t, :k], pixel_angle, threshold[t], min_diff[t],
-                                  cos_min[t], albedo_lum, emit_lum)
+                                  cos_min[t], emit_lum)
                 if dist == np.inf:
                     continue
                 if not front_to_back:
@@ -235,14 +236,19 @@ def dictionary(store, fo, refs, u, active, barred, cols, n_max, n_comp, metric, 
 
 
 @nb.njit(parallel=True, **JIT)
-def write_aux_hits(out, fo, rows, cols, tri, u, v, t, d, dist0, geo):
+def write_aux_hits(out, fo, rows, cols, tri, u, v, t, d, dist0, geo, mats):
     """Write the vertices the auxiliary rays reached into frames ``out`` (m, WIDTH, 1 + N) of
     layout ``fo``: ray q goes to frame rows[q], candidate cols[q] (>= 1); tri, u, v, t (k,) its
     hit (tri -1: a miss), d (k, 3) its direction, dist0 (k,) the path length at its origin. The
     offsets stay as they are; every other field the layout holds is written (the point, the
     shading normal as the kernels' ``surface`` and two-sided flip give it, its tangent as
-    ``shading_basis`` gives it, ids, the path length)."""
+    ``shading_basis`` gives it, ids, the path length, the luminance of its albedo, textured where
+    its material is: ``mats``, kernels.bundles.Materials)."""
     tri_p, tri_n, tri_shape, tri_sphere, tri_flat = geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat
+    mat_albedo, tex = mats.albedo, mats.tex
+    mat_tex, tex_bind, tex_meta, tex_data = tex.mat_tex, tex.bind, tex.meta, tex.data
+    tri_uv, uv_kind, to_object = tex.tri_uv, tex.uv_kind, tex.to_object
+    oa = fo[F_ALB]
     shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
     shape_material, tri_emitter, mat_twosided = geo.shape_material, geo.tri_emitter, geo.mat_twosided
     tri_dpdu, shape_frame, shape_frame_origin = geo.tri_dpdu, geo.shape_frame, geo.shape_frame_origin
@@ -262,7 +268,7 @@ def write_aux_hits(out, fo, rows, cols, tri, u, v, t, d, dist0, geo):
                 if o >= 0:
                     for c in range(3):
                         out[i, o + c, j] = 0.0
-            for o in (osh, om, ot):
+            for o in (osh, om, ot, oa):
                 if o >= 0:
                     out[i, o, j] = -1.0
             out[i, odi, j] = np.inf
@@ -287,6 +293,13 @@ def write_aux_hits(out, fo, rows, cols, tri, u, v, t, d, dist0, geo):
             out[i, om, j] = m
         if ot >= 0:
             out[i, ot, j] = f
+        if oa >= 0:
+            if mat_tex[m, 1] > 0:
+                tu, tv = hit_uv(f, u[q], v[q], px, py, pz, sh, tri_uv, uv_kind, to_object)
+                ar, ag, ab = textured_albedo(m, tu, tv, mat_tex, tex_bind, tex_meta, tex_data, mat_albedo)
+            else:
+                ar, ag, ab = mat_albedo[m, 0], mat_albedo[m, 1], mat_albedo[m, 2]
+            out[i, oa, j] = LUM[0] * ar + LUM[1] * ag + LUM[2] * ab
         out[i, odi, j] = dist0[q] + t[q]
 
 
@@ -366,18 +379,19 @@ def first_frames(out, fo, keys, pix, salt, n_aux, radius, rows, cols, width, hei
 
 
 @nb.njit(parallel=True, **JIT)
-def write_base(out, fo, store, parents, first, rows, tri, t, p, frame, d, shape, mat, event):
+def write_base(out, fo, store, parents, first, rows, tri, t, p, frame, d, shape, mat, alb, event):
     """Frames (layout ``fo``) of the vertices ``rows`` of a batch into ``out`` (m, WIDTH, 1 + N):
     the parent nodes' offsets (with ``first``, at the camera: the offsets already in ``out``, path
-    length and events 0), the base vertex (interactions tri, t, p, frame, d, shape, mat of the
-    batch) in column 0 with the parent's event mask or'ed with ``event[i]`` (the kind of the event
-    that made row i's ray), and the auxiliary columns marked not reached (the caller traces
-    them)."""
+    length and events 0), the base vertex (interactions tri, t, p, frame, d, shape, mat and albedo
+    luminance ``alb`` of the batch; ``alb`` is read only when the layout holds it) in column 0
+    with the parent's event mask or'ed with ``event[i]`` (the kind of the event that made row i's
+    ray), and the auxiliary columns marked not reached (the caller traces them)."""
     m = rows.shape[0]
     n1 = out.shape[2]
     ov, oh, oo, op, on, od, osh, om, odi, ot, os_, oe = (fo[F_VALID], fo[F_HIT], fo[F_OFF], fo[F_P], fo[F_N], fo[F_D],
                                                          fo[F_SHAPE], fo[F_MAT], fo[F_DIST], fo[F_TRI], fo[F_S],
                                                          fo[F_EVENTS])
+    oa = fo[F_ALB]
     for i in nb.prange(m):
         par = store[parents[i]]
         r = rows[i]
@@ -405,6 +419,8 @@ def write_base(out, fo, store, parents, first, rows, tri, t, p, frame, d, shape,
             out[i, om, 0] = mat[r] if h else -1.0
         if ot >= 0:
             out[i, ot, 0] = tri[r] if h else -1.0
+        if oa >= 0:
+            out[i, oa, 0] = alb[r] if h else -1.0
         d0 = 0.0 if first else par[odi, 0]
         out[i, odi, 0] = d0 + (t[r] if h else np.inf)
         if oe >= 0:

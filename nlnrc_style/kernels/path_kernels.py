@@ -23,6 +23,7 @@ from . import JIT
 from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample, concentric_disk, sampled_lobe
 from .env_kernels import env_eval, env_pdf, env_sample
 from .rng_kernels import GOLDEN, mix64, uniform
+from .texture_kernels import hit_uv, textured_row
 
 EM_AREA, EM_CONSTANT, EM_POINT, EM_DIRECTIONAL, EM_SPOT, EM_ENVMAP = 0, 1, 2, 3, 4, 5
 FRAME_MESH, FRAME_SPHERE, FRAME_DISK = 0, 1, 2  # must match nlnrc_style.scene.model
@@ -733,10 +734,11 @@ def add_unoccluded_product(value, slot, sel, occluded, fw, le):
 # with (s, t, n) the shading frame, wl the local direction to the viewer, ng the geometric normal
 # and b the path throughput.
 @nb.njit(inline="always", **JIT)
-def light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count,
+def light_sample_into(k, base, m, r, vtx, j, em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count,
                       em_tris, em_cdf, env_img, env_cdf, env_meta, tri_p, tri_ng, mat_code, mat_prm, mat_smooth,
                       extent, n_shadow, so32, sd32, st32, s_idx, contrib):
-    """Light sampling at vertex ``vtx`` (material m) of the path with key k that adds to row j.
+    """Light sampling at vertex ``vtx`` (material m, parameters in row r of ``mat_prm``) of the
+    path with key k that adds to row j.
 
     A sample that can contribute is appended as shadow ray ``n_shadow`` (so32, sd32, st32 float32,
     s_idx = j, contrib = radiance added when unoccluded). Returns the new n_shadow."""
@@ -749,7 +751,7 @@ def light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area,
     if not ok:
         return n_shadow
     fr, fg, fb = nee_weight(dx, dy, dz, (vtx[6], vtx[7], vtx[8]), (vtx[9], vtx[10], vtx[11]), (vtx[3], vtx[4], vtx[5]),
-                            (vtx[12], vtx[13], vtx[14]), inv_pdf, delta, mat_code[m], mat_prm, m)
+                            (vtx[12], vtx[13], vtx[14]), inv_pdf, delta, mat_code[m], mat_prm, r)
     cr, cg, cb = vtx[18] * fr * lr, vtx[19] * fg * lg, vtx[20] * fb * lb
     if not (cr > 0.0 or cg > 0.0 or cb > 0.0):
         return n_shadow
@@ -764,15 +766,15 @@ def light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area,
 
 
 @nb.njit(inline="always", **JIT)
-def continue_into(k, base, m, vtx, j, r, ref, rr_active, mat_code, mat_prm, extent, n_alive, o32, d32, d, beta, eta,
-                  prev_pdf, prev_delta, key, idx, root, refs):
-    """BSDF sampling and Russian roulette at vertex ``vtx`` (material m) of the path with key k,
-    row j, tree root r, block reference ``ref``. A path that goes on is written as row ``n_alive``
-    of the compacted state (the arrays of :class:`~nlnrc_style.kernels.bundles.PathArrays`).
-    Returns the new n_alive."""
+def continue_into(k, base, m, pr, vtx, j, r, ref, rr_active, mat_code, mat_prm, extent, n_alive, o32, d32, d, beta,
+                  eta, prev_pdf, prev_delta, key, idx, root, refs):
+    """BSDF sampling and Russian roulette at vertex ``vtx`` (material m, parameters in row pr of
+    ``mat_prm``) of the path with key k, row j, tree root r, block reference ``ref``. A path that
+    goes on is written as row ``n_alive`` of the compacted state (the arrays of
+    :class:`~nlnrc_style.kernels.bundles.PathArrays`). Returns the new n_alive."""
     s, tt = (vtx[6], vtx[7], vtx[8]), (vtx[9], vtx[10], vtx[11])
     dx, dy, dz, br, bg, bb, et, pd, dl, ok, lb, ee = continue_path(
-        k, base, mat_code[m], mat_prm, m, vtx[12], vtx[13], vtx[14], s, tt, vtx[3], vtx[4], vtx[5], vtx[18],
+        k, base, mat_code[m], mat_prm, pr, vtx[12], vtx[13], vtx[14], s, tt, vtx[3], vtx[4], vtx[5], vtx[18],
         vtx[19], vtx[20], vtx[21], rr_active)
     if not ok:
         return n_alive
@@ -828,6 +830,10 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
     em_tris, em_cdf = lights.em_tris, lights.em_cdf
     env_img, env_cdf, env_meta = lights.env_img, lights.env_cdf, lights.env_meta
     mat_code, mat_prm, mat_smooth, mat_albedo = mats.code, mats.prm, mats.smooth, mats.albedo
+    tex = mats.tex
+    mat_tex, tex_bind, tex_meta, tex_data = tex.mat_tex, tex.bind, tex.meta, tex.data
+    tri_uv, uv_kind, to_object = tex.tri_uv, tex.uv_kind, tex.to_object
+    scratch = mat_code.shape[0]  # the scratch row of a textured hit (Materials.with_scratch)
     d, o32, d32, beta, eta = paths.d, paths.o32, paths.d32, paths.beta, paths.eta
     prev_pdf, prev_delta, key, idx, root, refs = (paths.prev_pdf, paths.prev_delta, paths.key, paths.idx, paths.root,
                                                   paths.ref)
@@ -877,9 +883,18 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
                 L[j, 2] += b2 * em_radiance[e, 2] * w
             if mat_twosided[m] and cos_o < 0.0:
                 nx, ny, nz = -nx, -ny, -nz
-            if write_aov:
+            r = m
+            if mat_tex[m, 1] > 0:
+                tu, tv = hit_uv(f, np.float64(u[i]), np.float64(v[i]), px, py, pz, sh, tri_uv, uv_kind, to_object)
+                ar, ag, ab = textured_row(m, tu, tv, mat_prm, mat_prm, scratch, mat_tex, tex_bind, tex_meta, tex_data,
+                                          mat_albedo)
+                r = scratch
+                if write_aov:
+                    aov_albedo[j, 0], aov_albedo[j, 1], aov_albedo[j, 2] = ar, ag, ab
+            elif write_aov:
                 for c in range(3):
                     aov_albedo[j, c] = mat_albedo[m, c]
+            if write_aov:
                 aov_normal[j, 0], aov_normal[j, 1], aov_normal[j, 2] = nx, ny, nz
                 aov_depth[j] = ((px - cam_origin[0]) * cam_forward[0] + (py - cam_origin[1]) * cam_forward[1]
                                 + (pz - cam_origin[2]) * cam_forward[2])
@@ -895,11 +910,11 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
             k = key[i]
             vtx = (px, py, pz, nx, ny, nz, s[0], s[1], s[2], tt[0], tt[1], tt[2], wlx, wly, wlz, tri_ng[f, 0],
                    tri_ng[f, 1], tri_ng[f, 2], b0, b1, b2, eta[i])
-            n_shadow = light_sample_into(k, base, m, vtx, j, em_type, em_radiance, em_pos, em_area, em_tri_start,
+            n_shadow = light_sample_into(k, base, m, r, vtx, j, em_type, em_radiance, em_pos, em_area, em_tri_start,
                                          em_tri_count, em_tris, em_cdf, env_img, env_cdf, env_meta, tri_p, tri_ng,
                                          mat_code, mat_prm, mat_smooth, extent, n_shadow, so32, sd32, st32, s_idx,
                                          contrib)
-            n_alive = continue_into(k, base, m, vtx, j, root[i], refs[i], rr_active, mat_code, mat_prm, extent,
+            n_alive = continue_into(k, base, m, r, vtx, j, root[i], refs[i], rr_active, mat_code, mat_prm, extent,
                                     n_alive, o32, d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root, refs)
         out[0], out[1], out[2] = n_alive, n_shadow, n_hit
     return out[0], out[1], out[2]
@@ -942,11 +957,12 @@ def child_bounce(rows, child, salt, depth, rr_active, p, ng, frame, wo_l, mat, l
             vtx = (p[v, 0], p[v, 1], p[v, 2], frame[v, 2, 0], frame[v, 2, 1], frame[v, 2, 2], frame[v, 0, 0],
                    frame[v, 0, 1], frame[v, 0, 2], frame[v, 1, 0], frame[v, 1, 1], frame[v, 1, 2], wo_l[v, 0],
                    wo_l[v, 1], wo_l[v, 2], ng[v, 0], ng[v, 1], ng[v, 2], 1.0, 1.0, 1.0, 1.0)
-            n_shadow = light_sample_into(k, base, m, vtx, i, em_type, em_radiance, em_pos, em_area, em_tri_start,
+            n_shadow = light_sample_into(k, base, m, m, vtx, i, em_type, em_radiance, em_pos, em_area, em_tri_start,
                                          em_tri_count, em_tris, em_cdf, env_img, env_cdf, env_meta, tri_p, tri_ng,
                                          mat_code, mat_prm, mat_smooth, extent, n_shadow, so32, sd32, st32, s_idx,
                                          contrib)
-            n_alive = continue_into(k, base, m, vtx, i, root_in[i], ref_in[i], rr_active, mat_code, mat_prm, extent,
-                                    n_alive, o32, d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root, refs)
+            n_alive = continue_into(k, base, m, m, vtx, i, root_in[i], ref_in[i], rr_active, mat_code, mat_prm,
+                                    extent, n_alive, o32, d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root,
+                                    refs)
         out[0], out[1] = n_alive, n_shadow
     return out[0], out[1]

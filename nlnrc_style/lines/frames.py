@@ -28,6 +28,7 @@ from ..integrators.batch import NO_BLOCK, BlockSpec
 from ..integrators.stats import Timer
 from ..kernels import line_kernels as LK
 from ..kernels import path_kernels as K
+from ..kernels.texture_kernels import LUM
 from .layout import AuxView, Layout
 from .shadows import write_lit
 from .stencil import strata_grid
@@ -85,7 +86,6 @@ class AuxFrames(BlockSpec):
             raise ConfigError("feature lines need a perspective or thinlens camera (their depth threshold is "
                               "scaled by the pixel angle; orthographic is not supported yet)", "sensor.type")
         self.pixel_angle = 2.0 * sc.camera.tan_x / sc.width
-        self.albedo_lum = sc.mat_albedo @ _LUM
         em = np.asarray(sc.lights.em_radiance).reshape(-1, 3) @ _LUM
         tri_em = np.asarray(sc.geo.tri_emitter)
         self.emit_lum = np.where(tri_em >= 0, em[np.maximum(tri_em, 0)] if len(em) else 0.0, 0.0)
@@ -128,8 +128,12 @@ class AuxFrames(BlockSpec):
                     f, L.offsets, batch.key[rows], cam.flat[batch.root[rows]] // cam.spp, SALT_AUX, N, self.radius,
                     self.grid[0], self.grid[1], sc.width, sc.height, c.tan_x, c.tan_y, c.R, c.origin, c.near_clip,
                     c.kernel_aperture, c.focus_distance)
+            alb = _NO_ALBEDO
+            if L.ALB >= 0:  # the luminance of each hit's albedo (its own row's when textured)
+                mats = v.mats or self.owner.scene.mats
+                alb = mats.albedo[np.maximum(v.rows_of(v.mat), 0)] @ _LUM
             LK.write_base(f, L.offsets, store, parents, first, rows, v.tri, v.t, v.p, v.frame, v.d, v.shape, v.mat,
-                          event_bits(None if first else batch.lobe[rows], m))
+                          alb, event_bits(None if first else batch.lobe[rows], m))
             # The auxiliary paths: one more edge each; those that do not go on are not valid here.
             if first:
                 ri, ci = np.repeat(np.arange(m), N), np.tile(np.arange(1, N + 1), m)
@@ -155,7 +159,7 @@ class AuxFrames(BlockSpec):
         """The frames of block references ``refs`` (m,) (all >= 0)."""
         if np.any(refs == NO_BLOCK):
             raise ValueError("feature lines: a vertex without an auxiliary frame was tested")
-        return AuxView(self.store(), refs, self.pixel_angle, self.albedo_lum, self.emit_lum, self.layout)
+        return AuxView(self.store(), refs, self.pixel_angle, self.emit_lum, self.layout)
 
     # -- the edges ------------------------------------------------------------------------------
     def _continue(self, batch, rows, parent):
@@ -163,7 +167,7 @@ class AuxFrames(BlockSpec):
         follow the base edge the rows ``rows`` of ``batch`` took from the parent frame's vertex."""
         L = self.layout
         sc = self.owner.scene
-        pview = AuxView(parent, None, self.pixel_angle, self.albedo_lum, self.emit_lum, L)
+        pview = AuxView(parent, None, self.pixel_angle, self.emit_lum, L)
         vec = pview.field
         p, n, dd = vec(L.P, 3), vec(L.N, 3), vec(L.D, 3)
         n_b, n_a = n[:, 0], n[:, 1:]
@@ -210,7 +214,9 @@ class AuxFrames(BlockSpec):
         owner.stats.rays["aux"] += len(o)
         with Timer(owner.stats, "aux_frames"):
             LK.write_aux_hits(f, self.layout.offsets, ri, ci, hits.tri, hits.u, hits.v, hits.t,
-                              np.ascontiguousarray(d if d64 is None else d64, np.float64), dist0, owner.scene.geo)
+                              np.ascontiguousarray(d if d64 is None else d64, np.float64), dist0, owner.scene.geo,
+                              owner.scene.mats)
 
 
-_LUM = np.array([0.2126, 0.7152, 0.0722])
+_LUM = np.array(LUM)
+_NO_ALBEDO = np.zeros(1)

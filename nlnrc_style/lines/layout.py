@@ -10,7 +10,7 @@ import numpy as np
 
 #: The fields a frame can hold, in storage order, and their widths (floats).
 FIELDS = (("valid", 1), ("hit", 1), ("off", 2), ("p", 3), ("n", 3), ("d", 3), ("shape", 1), ("mat", 1),
-          ("dist", 1), ("tri", 1), ("s", 3), ("events", 1), ("lit", 1))
+          ("dist", 1), ("tri", 1), ("s", 3), ("events", 1), ("lit", 1), ("alb", 1))
 #: What every frame holds: the pair search reads whether a candidate was reached and hit, its
 #: image offset (the stencil) and its path length (the line's distance, front to back).
 ALWAYS = frozenset({"valid", "hit", "off", "dist"})
@@ -18,7 +18,7 @@ ALWAYS = frozenset({"valid", "hit", "off", "dist"})
 #: ``shadow`` reads ``lit``, which connecting each candidate's vertex to the light needs the
 #: point, normal, shape and triangle for: lines.shadows).
 METRIC_FIELDS = {"depth": {"n", "d"}, "normal": {"n"}, "shape": {"shape"}, "material": {"mat"}, "hit": set(),
-                 "albedo": {"mat"}, "radiance": {"tri"}, "shadow": {"p", "n", "shape", "tri", "lit"}}
+                 "albedo": {"alb"}, "radiance": {"tri"}, "shadow": {"p", "n", "shape", "tri", "lit"}}
 #: What extending the auxiliary paths by one more edge reads (frames above the deepest
 #: detection depth): the vertex, its normal and incoming direction, the shape (pruning), the
 #: triangle (ray offsets), the material (anisotropy) and the base path's event kinds; ``s`` is
@@ -50,7 +50,8 @@ class Layout:
     base column only): the kinds of BSDF events the base path took to reach the vertex, a bit
     mask of EVENT_DIFFUSE, EVENT_GLOSSY, EVENT_DELTA ; lit : at the depths shadow lines detect
     at, 1 where the candidate's connection to the base's light sample is lit, 0 where not, -1
-    where it is no candidate (lines.shadows).
+    where it is no candidate (lines.shadows) ; alb : the luminance of the material's albedo at the
+    hit, textured where the material is (-1: miss).
 
     The class attributes (``Layout.P``, ``Layout.WIDTH``, ...) place every field (synthetic frames
     of tests and estimates use them). An instance, ``Layout(fields)``, holds only ``fields``
@@ -59,9 +60,9 @@ class Layout:
     width and ``offsets`` (13,) int64 the rows in :data:`FIELDS` order, as the compiled kernels
     take them."""
 
-    VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S, EVENTS, LIT = map(int, _FULL)
+    VALID, HIT, OFF, P, N, D, SHAPE, MAT, DIST, TRI, S, EVENTS, LIT, ALB = map(int, _FULL)
     WIDTH = _FULL_WIDTH
-    #: (13,) the rows of every field of the full frame.
+    #: (14,) the rows of every field of the full frame.
     OFFSETS = _FULL
     EVENT_DIFFUSE, EVENT_GLOSSY, EVENT_DELTA = 1, 2, 4
 
@@ -74,7 +75,7 @@ class Layout:
         self.fields = frozenset(fields)
         self.offsets, self.WIDTH = _offsets(fields)
         (self.VALID, self.HIT, self.OFF, self.P, self.N, self.D, self.SHAPE, self.MAT, self.DIST, self.TRI, self.S,
-         self.EVENTS, self.LIT) = (int(o) for o in self.offsets)
+         self.EVENTS, self.LIT, self.ALB) = (int(o) for o in self.offsets)
 
     @classmethod
     def for_lines(cls, metrics, continues: bool, anisotropic: bool) -> "Layout":
@@ -98,15 +99,14 @@ class AuxView:
 
     Indexing takes vertices (``view[idx]``); :attr:`data` gathers the m frames. ``pixel_angle``
     (radians per pixel) converts image offsets to angles for scale-aware depth thresholds;
-    ``albedo_lum`` (n_materials,) and ``emit_lum`` (n_triangles,) are the scene's albedo and
-    emitted-radiance luminances; ``layout`` places the fields (None: the full :class:`Layout`)."""
+    ``emit_lum`` (n_triangles,) is the luminance of the radiance each triangle emits; ``layout``
+    places the fields (None: the full :class:`Layout`)."""
 
-    def __init__(self, store: np.ndarray, refs: np.ndarray | None, pixel_angle: float, albedo_lum: np.ndarray,
-                 emit_lum: np.ndarray, layout: Layout | None = None):
+    def __init__(self, store: np.ndarray, refs: np.ndarray | None, pixel_angle: float, emit_lum: np.ndarray,
+                 layout: Layout | None = None):
         self.store = store
         self.refs = np.arange(len(store)) if refs is None else np.asarray(refs, np.int64)
         self.pixel_angle = pixel_angle
-        self.albedo_lum = albedo_lum
         self.emit_lum = emit_lum
         self.layout = Layout() if layout is None else layout
 
@@ -114,7 +114,7 @@ class AuxView:
         return len(self.refs)
 
     def __getitem__(self, idx) -> "AuxView":
-        return AuxView(self.store, self.refs[idx], self.pixel_angle, self.albedo_lum, self.emit_lum, self.layout)
+        return AuxView(self.store, self.refs[idx], self.pixel_angle, self.emit_lum, self.layout)
 
     @property
     def data(self) -> np.ndarray:

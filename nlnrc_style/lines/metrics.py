@@ -11,8 +11,8 @@ infinite gradient). The others compare a field f of the two vertices:
   the scene's units, the resolution or the field of view, and a plane never fires with
   ``threshold`` > 1);
 * ``normal``: the angle between shading normals, degrees per pixel of offset;
-* ``albedo`` / ``radiance``: the luminance of the material's albedo / of the radiance the hit
-  triangle's emitter gives, per pixel of offset;
+* ``albedo`` / ``radiance``: the luminance of the albedo at the hit (textured where its material
+  is) / of the radiance the hit triangle's emitter gives, per pixel of offset;
 * ``shadow``: one candidate's connection to the base's light sample is lit and the other's is
   not (a shadow edge; only candidates on the base's surface take part: lines.shadows).
 
@@ -44,4 +44,4 @@ def pair_fires(metric: str, view: AuxView, ja: np.ndarray, jb: np.ndarray, thres
     t = DEFAULT_THRESHOLD[metric] if threshold is None else threshold
     return LK.pair_fires(view.store, view.layout.offsets, view.refs, np.ascontiguousarray(ja, np.int64),
                          np.ascontiguousarray(jb, np.int64), LK.METRIC_CODES[metric], view.pixel_angle, float(t),
-                         float(min_difference), view.albedo_lum, view.emit_lum)
+                         float(min_difference), view.emit_lum)

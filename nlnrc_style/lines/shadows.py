@@ -39,8 +39,8 @@ def write_lit(spec, batch, rows: np.ndarray, v, f: np.ndarray) -> None:
     with Timer(st, "shadow_lines"):
         # The base's own light sample: next-event estimation's kernel, key and depth.
         _, _, ytri, y, so, sd, stmax, valid = K.light_terms(
-            batch.key[rows], batch.depth, v.p[rows], v.ng[rows], v.frame[rows], v.wo_l[rows], v.mat[rows],
-            np.ones((m, 3)), sc.mats, sc.lights, sc.geo, sc.extent)
+            batch.key[rows], batch.depth, v.p[rows], v.ng[rows], v.frame[rows], v.wo_l[rows], v.rows_of(v.mat)[rows],
+            np.ones((m, 3)), v.mats or sc.mats, sc.lights, sc.geo, sc.extent)
         vi = K.compact_index(valid)
         if not len(vi):
             return

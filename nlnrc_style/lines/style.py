@@ -250,7 +250,7 @@ class FeatureLines(Style):
         data[:, L.OFF:L.OFF + 2] = off.transpose(0, 2, 1)
         u = g.random((trials, 3))
         fired, _ = LK.search(data, LK.FULL, np.arange(trials), *t.table, u, 1.0, self.p.method == "west2021",
-                             LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1), np.zeros(1))
+                             LK.METRIC_CODES["hit"], 1.0, 0.0, 0.0, np.zeros(1))
         return float(np.clip(1.0 - fired.mean(), 1e-6, 1.0 - 1e-9))
 
     # -- the test --------------------------------------------------------------------------------
@@ -266,7 +266,7 @@ class FeatureLines(Style):
                                a["barred"], a["cols"], a["n_max"], a["n_comp"], a["metric"], a["threshold"],
                                a["min_diff"], a["kind"], a["size"], a["bound"], a["prof_r"], a["prof_w"], a["prof_n"],
                                self.p.method == "west2021", self.p.order == "front_to_back", NEARER,
-                               view.pixel_angle, view.albedo_lum, view.emit_lum)
+                               view.pixel_angle, view.emit_lum)
         end = np.zeros(m, bool)
         colour = np.zeros((m, 3))
         scale = None

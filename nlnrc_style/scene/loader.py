@@ -19,7 +19,10 @@ import yaml
 
 from ..bsdfs import BSDF_PLUGINS
 from ..errors import ConfigError
+from ..kernels import texture_kernels as TK
+from ..kernels.bsdf_kernels import MASK_SLOT
 from . import shapes as shp
+from . import textures as tex
 from .camera import Camera
 from .emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, EnvmapEmitter, PointEmitter, SpotEmitter
 from .images import read_image_linear, read_rgbe  # noqa: F401  (read_rgbe re-exported)
@@ -257,6 +260,9 @@ def sensor_child(sensor: dict, kind: str) -> dict:
     return sensor.setdefault(kind, {"type": default})
 
 
+_BARY_UV = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+
+
 class _Builder:
     def __init__(self, d: dict, base_dir: str):
         self.d = d
@@ -264,6 +270,9 @@ class _Builder:
         self.material_ids: dict[str, int] = {}
         self.material_defs: list[tuple[str, dict, bool]] = []  # (plugin, resolved row, twosided)
         self.material_opacity: list[float] = []  # a mask's opacity (1: no mask)
+        self.material_bindings: list[list[tex.Binding]] = []  # the textures of each material
+        self.material_masked: list[bool] = []  # inside a mask of opacity < 1 or a textured one
+        self.textures: dict[int, tex.Texture] = {}  # parsed textures by id() of their dict
         self.material_names: list[str] = []
         self.warnings: list[str] = []
 
@@ -308,18 +317,51 @@ class _Builder:
             if it == "ref":
                 idx = self.bsdf(inner, inner_key)
                 plugin, row, _ = self.material_defs[idx]
-                return self._add_material(name, plugin, row, True)
+                return self._add_material(name, plugin, row, True, bindings=self.material_bindings[idx])
             twosided = True
             t = it
         kind = BSDF_PLUGINS[t]
+        inner, textures = self._stand_ins(kind, inner, inner_key, t)
         values = parse_params(kind.params, inner, inner_key, t)
         row = kind.resolve(values, inner_key)
-        return self._add_material(name, t, row, twosided)
+        bindings = [b for p, t_ in textures for b in kind.bindings(p, t_, row)]
+        if any(p in ("alpha_u", "alpha_v") for p, _ in textures):
+            row["textured_aniso"] = True  # alpha_u and alpha_v differ at a hit: the frame has tangents
+        return self._add_material(name, t, row, twosided, bindings=bindings)
+
+    def texture(self, v: dict, key: str) -> tex.Texture | None:
+        """The texture a parameter value names (a texture dict or a ``ref`` to a top-level one),
+        parsed once per object; None when the value is not a texture."""
+        if isinstance(v, dict) and v.get("type") == "ref" and isinstance(self.d.get(v.get("id")), dict) \
+                and tex.is_texture(self.d[v["id"]]):
+            key, v = v["id"], self.d[v["id"]]
+        if not tex.is_texture(v):
+            return None
+        if id(v) not in self.textures:
+            self.textures[id(v)] = tex.parse_texture(v, key, self.base_dir)
+        return self.textures[id(v)]
+
+    def _stand_ins(self, kind, d: dict, key: str, plugin: str) -> tuple[dict, list]:
+        """Plugin dict ``d`` with each texture-valued parameter replaced by the texture's mean, and
+        the (parameter, texture) pairs; a texture where Mitsuba allows none fails naming the
+        parameters that take one."""
+        out, found = dict(d), []
+        for p, v in d.items():
+            t = self.texture(v, f"{key}.{p}")
+            if t is None:
+                continue
+            if p not in kind.textured:
+                can = ", ".join(kind.textured) or "none"
+                raise ConfigError(f"parameter {p!r} of {plugin!r} cannot take a texture (textured parameters: {can})",
+                                  f"{key}.{p}")
+            out[p] = tex.stand_in(t, kind.params[p], f"{key}.{p}")
+            found.append((p, t))
+        return out, found
 
     def _mask(self, d: dict, key: str, name: str) -> int:
         """A ``mask`` of constant opacity around one nested BSDF (Mitsuba's): a material of its
         own, the nested BSDF's with the opacity."""
-        objs, props = _nested_objects(d, key, "mask", {"BSDF": tuple(BSDF_PLUGINS) + BSDF_META},
+        objs, props = _nested_objects(d, key, "mask", {"BSDF": tuple(BSDF_PLUGINS) + BSDF_META}, ("opacity",),
                                       usual={"bsdf": "BSDF"})
         extra = set(props) - {"type", "id", "opacity"}
         if extra:
@@ -327,18 +369,28 @@ class _Builder:
                               key)
         if len(objs["BSDF"]) != 1:
             raise ConfigError("mask needs exactly one nested BSDF", key)
-        vals = parse_params({"opacity": ParamSpec("float", 0.5, lo=0.0, hi=1.0)},
-                            {k: v for k, v in props.items() if k != "id"}, key, "mask")
+        spec = ParamSpec("float", 0.5, lo=0.0, hi=1.0)
+        body = {k: v for k, v in props.items() if k != "id"}
+        op_tex = self.texture(body.get("opacity"), f"{key}.opacity")
+        if op_tex is not None:
+            body["opacity"] = tex.stand_in(op_tex, spec, f"{key}.opacity")
+        vals = parse_params({"opacity": spec}, body, key, "mask")
         ik, inner = objs["BSDF"][0]
         idx = self.bsdf(inner, f"{key}.{ik}")
-        if self.material_opacity[idx] < 1.0:
+        if self.material_opacity[idx] < 1.0 or self.material_masked[idx]:
             raise ConfigError("a mask inside a mask is not supported", f"{key}.{ik}")
         plugin, row, twosided = self.material_defs[idx]
-        return self._add_material(name, plugin, row, twosided, vals["opacity"])
+        bindings = list(self.material_bindings[idx])
+        if op_tex is not None:
+            bindings.append(tex.Binding(op_tex, MASK_SLOT, 1))
+        return self._add_material(name, plugin, row, twosided, vals["opacity"], bindings,
+                                  masked=vals["opacity"] < 1.0 or op_tex is not None)
 
-    def _add_material(self, name, plugin, row, twosided, opacity: float = 1.0) -> int:
+    def _add_material(self, name, plugin, row, twosided, opacity: float = 1.0, bindings=(), masked=False) -> int:
         idx = len(self.material_defs)
         self.material_defs.append((plugin, row, twosided))
+        self.material_bindings.append(list(bindings))
+        self.material_masked.append(bool(masked))
         self.material_opacity.append(float(opacity))
         self.material_names.append(name)
         self.material_ids[name] = idx
@@ -360,13 +412,15 @@ class _Builder:
         kinds = [BSDF_PLUGINS[p](rows[p]) for p in order]
         return MaterialTable(kinds, np.array(mat_kind, dtype=np.int64), np.array(mat_row, dtype=np.int64),
                              np.array([ts for _, _, ts in self.material_defs], dtype=bool),
-                             list(self.material_names), np.array(self.material_opacity, dtype=np.float64))
+                             list(self.material_names), np.array(self.material_opacity, dtype=np.float64),
+                             [list(b) for b in self.material_bindings], np.array(self.material_masked, dtype=bool))
 
     # -- shapes -----------------------------------------------------------------------------
-    def shape_mesh(self, d: dict, key: str, t: str) -> tuple[shp.TriMesh, bool, tuple]:
-        """The shape's world mesh, its flip_normals, and its tangent rule (kind, origin, axis):
+    def shape_mesh(self, d: dict, key: str, t: str) -> tuple[shp.TriMesh, bool, tuple, tuple]:
+        """The shape's world mesh, its flip_normals, its tangent rule (kind, origin, axis):
         FRAME_MESH (per-face dp/du), FRAME_SPHERE (dp/du = axis x (p - origin), Mitsuba's
-        longitude direction) or FRAME_DISK (radial, p - origin)."""
+        longitude direction) or FRAME_DISK (radial, p - origin), and its texture-coordinate rule
+        (kind, world-to-object map (12,)) of kernels.texture_kernels (UV_MESH: the mesh's own)."""
         for k in d:
             if k not in _SHAPE_KEYS and k not in ("type", "id"):
                 allowed = {"sphere": "center, radius", "rectangle": "", "cube": "", "disk": ""}.get(
@@ -376,6 +430,7 @@ class _Builder:
                                   f"{', ' + allowed if allowed else ''})", f"{key}.{k}")
         m = parse_transform(d.get("to_world"), key + ".to_world")
         frame = (FRAME_MESH, np.zeros(3), np.zeros(3))
+        uvmap = (TK.UV_MESH, np.zeros(12))
         if t in shp.MESH_FILE_TYPES:
             fn = d.get("filename")
             if not isinstance(fn, str):
@@ -398,22 +453,24 @@ class _Builder:
             c_world = transform_points(m, center[None])[0]
             r_world = float(radius) * float(sv[0])
             V, F = shp.icosphere()
-            uv = np.stack([0.5 + np.arctan2(V[:, 0], V[:, 2]) / (2 * np.pi),
-                           np.arccos(np.clip(V[:, 1], -1, 1)) / np.pi], -1)
-            mesh = shp.TriMesh(V * r_world + c_world, F, V.copy(), (c_world, r_world), uv)
+            mesh = shp.TriMesh(V * r_world + c_world, F, V.copy(), (c_world, r_world))
             axis = m[:3, :3] @ np.array([0.0, 0.0, 1.0])
             frame = (FRAME_SPHERE, c_world, axis / np.linalg.norm(axis))
+            obj = m @ np.array([[radius, 0, 0, center[0]], [0, radius, 0, center[1]], [0, 0, radius, center[2]],
+                                [0, 0, 0, 1.0]])
+            uvmap = (TK.UV_SPHERE, np.linalg.inv(obj)[:3].reshape(-1))
         else:
             local = {"rectangle": shp.rectangle, "cube": shp.cube, "disk": shp.disk}[t]()
             mesh = shp.to_world(local, m, key)
             if t == "disk":
                 frame = (FRAME_DISK, transform_points(m, np.zeros((1, 3)))[0], np.zeros(3))
+                uvmap = (TK.UV_DISK, np.linalg.inv(m)[:3].reshape(-1))
         flip = d.get("flip_normals", False)
         if not isinstance(flip, bool):
             raise ConfigError(f"expected true or false, got {flip!r}", key + ".flip_normals")
         if flip:
             mesh = shp.flip(mesh)
-        return mesh, flip, frame
+        return mesh, flip, frame, uvmap
 
     # -- everything -------------------------------------------------------------------------
     def build(self, source: str) -> Scene:
@@ -432,8 +489,8 @@ class _Builder:
             if not isinstance(v, dict) or "type" not in v:
                 raise ConfigError("expected a plugin object with a 'type'", k)
             t = v["type"]
-            if t in tuple(BSDF_PLUGINS) + ("twosided", "mask"):
-                continue
+            if t in tuple(BSDF_PLUGINS) + ("twosided", "mask") + tex.TEXTURE_PLUGINS:
+                continue  # BSDFs are built above, textures where a BSDF references them
             if t in SENSOR_PLUGINS:
                 if sensor_key is not None:
                     raise ConfigError(f"more than one sensor ({sensor_key!r} and {k!r})", k)
@@ -463,7 +520,7 @@ class _Builder:
                                                    "emitter": SHAPE_EMITTER_PLUGINS}, _SHAPE_KEYS,
                                       {"bsdf": "BSDF", "emitter": "emitter"})
             bsdf, emitter = _one(objs, "BSDF", k, t), _one(objs, "emitter", k, t)
-            mesh, flip, frame = self.shape_mesh(v, k, t)
+            mesh, flip, frame, uvmap = self.shape_mesh(v, k, t)
             mesh, nd = shp.clean(mesh, k)
             dropped += nd
             mat = self.bsdf(bsdf[1], f"{k}.{bsdf[0]}") if bsdf else self.default_material()
@@ -486,11 +543,12 @@ class _Builder:
                 em_idx = len(emitter_objs)
                 emitter_objs.append(AreaEmitter(si, vals["radiance"], np.arange(n_tri, n_tri + len(area)),
                                                 cdf, float(cdf[-1])))
-            infos.append(ShapeInfo(k, t, mat, em_idx, n_tri, len(area), mesh.sphere, flip, frame))
+            infos.append(ShapeInfo(k, t, mat, em_idx, n_tri, len(area), mesh.sphere, flip, frame, uvmap))
             tri_t.append(mesh.T if mesh.T is not None else shp.face_tangents(mesh.V, mesh.F, mesh.UV))
             tri_p.append(p)
             tri_n.append(nv)
-            tri_uv.append(mesh.UV[mesh.F] if mesh.UV is not None else np.zeros((len(area), 3, 2)))
+            # Without texture coordinates a triangle's uv is the barycentric (b1, b2), as in Mitsuba.
+            tri_uv.append(mesh.UV[mesh.F] if mesh.UV is not None else np.broadcast_to(_BARY_UV, (len(area), 3, 2)))
             sphere_flags.append(np.full(len(area), mesh.sphere is not None))
             tri_shape.append(np.full(len(area), si, dtype=np.int32))
             n_tri += len(area)

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .images import read_image_linear
+from .textures import TEXTURE_PLUGINS
 
 PLUGIN_TAGS = ("bsdf", "shape", "emitter", "sensor", "integrator", "sampler", "film", "rfilter", "texture",
                "medium", "phase", "volume")
@@ -285,7 +286,7 @@ class _Reader:
             v = ((c0 + c1) / 2).tolist()
         else:
             v = [0.5, 0.5, 0.5]
-        self.warn(node, f"texture {t!r} replaced by its mean colour {_fmt3(v)} (no textures yet)")
+        self.warn(node, f"texture {t!r} replaced by its mean colour {_fmt3(v)}")
         return v
 
     def _image_mean(self, node: _Node, filename: str | None, raw: bool) -> np.ndarray:
@@ -430,7 +431,7 @@ def _plugins_of(tag: str) -> tuple[str, ...]:
 
     return {"shape": L.SHAPE_PLUGINS, "bsdf": tuple(BSDF_PLUGINS) + ("twosided", "mask"), "emitter": L.EMITTER_PLUGINS,
             "sensor": L.SENSOR_PLUGINS, "integrator": L.INTEGRATOR_PLUGINS, "sampler": L.SAMPLER_PLUGINS,
-            "film": L.FILM_PLUGINS, "rfilter": L.RFILTER_PLUGINS}.get(tag, ())
+            "film": L.FILM_PLUGINS, "rfilter": L.RFILTER_PLUGINS, "texture": TEXTURE_PLUGINS}.get(tag, ())
 
 
 def _default_up(d: np.ndarray) -> list[float]:

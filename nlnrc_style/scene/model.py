@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..kernels.bundles import Geo, Lights, Materials
+from ..kernels.bundles import Geo, Lights, Materials, Textures
 from .camera import Camera
 from .emitters import AreaEmitter, ConstantEmitter, DirectionalEmitter, EnvmapEmitter, PointEmitter, SpotEmitter
 
@@ -34,6 +34,10 @@ class MaterialTable:
     names: list[str]
     #: (nm,) a ``mask``'s opacity per material (1: not masked).
     opacity: np.ndarray | None = None
+    #: Per material, the textures that drive its parameters (scene.textures.Binding lists).
+    bindings: list | None = None
+    #: (nm,) bool: inside a mask of opacity < 1 or of a textured opacity.
+    masked: np.ndarray | None = None
 
 
 #: ``max_depth: -1`` (unbounded) as a number of segments; paths end by Russian roulette long before.
@@ -55,6 +59,8 @@ class ShapeInfo:
     flip: bool = False
     #: (kind, origin (3,), axis (3,)) of the tangent rule, see FRAME_MESH / FRAME_SPHERE / FRAME_DISK.
     frame: tuple | None = None
+    #: (kind, world-to-object map (12,)) of the texture-coordinate rule (kernels.texture_kernels.UV_*).
+    uv: tuple | None = None
 
 
 @dataclass
@@ -142,7 +148,7 @@ class Scene:
             r = mt.mat_row[m]
             self.mat_code[m] = kind.code
             self.mat_prm[m] = kind.packed[r]
-            if mt.opacity is not None and mt.opacity[m] < 1.0:
+            if mt.opacity is not None and (mt.opacity[m] < 1.0 or (mt.masked is not None and mt.masked[m])):
                 self.mat_code[m] += MASKED
                 self.mat_prm[m, MASK_SLOT] = mt.opacity[m]
             self.mat_albedo[m] = kind.albedo_table[r]
@@ -203,7 +209,33 @@ class Scene:
                              em_type=self.em_type, em_radiance=self.emitter_radiance, em_pos=self.em_pos,
                              em_area=self.em_area, em_tri_start=self.em_tri_start, em_tri_count=self.em_tri_count,
                              em_tris=self.em_tris, em_cdf=self.em_cdf)
-        self.mats = Materials(code=self.mat_code, prm=self.mat_prm, smooth=self.mat_smooth, albedo=self.mat_albedo)
+        self.mats = Materials(code=self.mat_code, prm=self.mat_prm, smooth=self.mat_smooth, albedo=self.mat_albedo,
+                              tex=self._texture_tables())
+
+    def _texture_tables(self) -> Textures:
+        """The kernels' texture tables (kernels.texture_kernels); empty ones when nothing is textured."""
+        from .textures import pack
+
+        mt = self.materials
+        from ..kernels.bsdf_kernels import MASKED, NPARAM, ROW_USED
+
+        used = np.array([NPARAM if c >= MASKED else ROW_USED[int(c)] for c in self.mat_code], np.int64)
+        mat_tex, bind, meta, data = pack(mt.bindings if mt.bindings is not None else [[] for _ in mt.names], used)
+        nt = len(self.tri_shape)
+        if self.tri_uv is None:
+            self.tri_uv = np.broadcast_to(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), (nt, 3, 2))
+        self.tri_uv = np.ascontiguousarray(self.tri_uv, dtype=np.float64)
+        self.shape_uv_kind = np.array([s.uv[0] if s.uv else 0 for s in self.shapes], np.int64)
+        self.shape_to_object = np.array([s.uv[1] if s.uv else np.zeros(12) for s in self.shapes],
+                                        np.float64).reshape(-1, 12)
+        return Textures(mat_tex=mat_tex, bind=bind, meta=meta, data=data, tri_uv=self.tri_uv,
+                        uv_kind=self.shape_uv_kind, to_object=self.shape_to_object,
+                        tri_shape=np.ascontiguousarray(self.tri_shape, np.int64))
+
+    @property
+    def textured(self) -> bool:
+        """True when some material has a texture."""
+        return self.mats.textured
 
     @property
     def width(self) -> int:

@@ -61,6 +61,23 @@ def rectangle() -> TriMesh:
     return TriMesh(V, np.array([[0, 1, 2], [0, 2, 3]]), UV=(V[:, :2] + 1.0) / 2.0)
 
 
+def _cube_uv() -> dict:
+    """{(axis, sign): {corner: uv}} of Mitsuba 3's cube (its 24 vertices and texture coordinates,
+    read off ``mi.traverse`` of a ``cube``)."""
+    rows = [  # normal axis, sign, then 4 x (corner, uv)
+        (1, -1, [((1, -1, -1), (0, 1)), ((1, -1, 1), (1, 1)), ((-1, -1, 1), (1, 0)), ((-1, -1, -1), (0, 0))]),
+        (1, 1, [((1, 1, -1), (0, 1)), ((-1, 1, -1), (1, 1)), ((-1, 1, 1), (1, 0)), ((1, 1, 1), (0, 0))]),
+        (0, 1, [((1, -1, -1), (0, 1)), ((1, 1, -1), (1, 1)), ((1, 1, 1), (1, 0)), ((1, -1, 1), (0, 0))]),
+        (2, 1, [((1, -1, 1), (0, 1)), ((1, 1, 1), (1, 1)), ((-1, 1, 1), (1, 0)), ((-1, -1, 1), (0, 0))]),
+        (0, -1, [((-1, -1, 1), (0, 1)), ((-1, 1, 1), (1, 1)), ((-1, 1, -1), (1, 0)), ((-1, -1, -1), (0, 0))]),
+        (2, -1, [((1, 1, -1), (0, 1)), ((1, -1, -1), (1, 1)), ((-1, -1, -1), (1, 0)), ((-1, 1, -1), (0, 0))]),
+    ]
+    return {(a, s): dict(corners) for a, s, corners in rows}
+
+
+_CUBE_UV = _cube_uv()
+
+
 def cube() -> TriMesh:
     """[-1, 1]^3, outward normals, flat faces (4 vertices per face)."""
     Vs, Fs = [], []
@@ -78,7 +95,9 @@ def cube() -> TriMesh:
             Fs.append([[base, base + 1, base + 2], [base, base + 2, base + 3]] if sign > 0 else
                       [[base, base + 2, base + 1], [base, base + 3, base + 2]])
     V = np.concatenate(Vs)
-    uv = np.tile(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]), (6, 1))
+    # Texture coordinates of Mitsuba 3's cube: each face's corners as its mesh lists them.
+    uv = np.array([_CUBE_UV[(axis, sign)][tuple(int(c) for c in p)] for axis in range(3) for sign in (-1, 1)
+                   for p in V[len(V) // 6 * (2 * axis + (sign > 0)):][:4]], dtype=np.float64)
     # dp/du of Mitsuba 3's cube faces (read off its surface interactions), in face order
     # -x, +x, -y, +y, -z, +z, two triangles each.
     T = np.repeat(np.array([[0, 1, 0], [0, 1, 0], [0, 0, 1], [-1, 0, 0], [0, -1, 0], [0, 1, 0]], float), 2, axis=0)
@@ -143,7 +162,9 @@ def load_mesh_file(path: str, key: str) -> TriMesh:
     V = np.asarray(mesh.vertices, dtype=np.float64)
     F = np.asarray(mesh.faces, dtype=np.int64)
     uv = getattr(mesh.visual, "uv", None)
-    uv = np.asarray(uv, dtype=np.float64) if uv is not None and len(uv) == len(V) else None
+    uv = np.array(uv, dtype=np.float64) if uv is not None and len(uv) == len(V) else None
+    if uv is not None and ext == "obj":
+        uv[:, 1] = 1.0 - uv[:, 1]  # Mitsuba's OBJ reader flips v (image rows run down from v = 0)
     N = _file_normals(path, V, F)
     return TriMesh(V, F, N if N is not None else vertex_normals(V, F), UV=uv)
 
