@@ -591,9 +591,11 @@ def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, l
 def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mats, lights, geo, extent):
     """Next-event estimation with the emitted radiance kept apart: contribution = fw * Le.
 
-    Returns fw (n, 3) (beta f w_MIS / pdf, or beta f n_emitters / d^2 for point lights), Le (n, 3),
-    the sampled emitter triangle (n,) (-1 unless an area light), the sampled point (n, 3), shadow
-    origins, directions, tmax and ``valid``."""
+    Returns fw (n, 3) (beta f w_MIS / pdf; for point and spot lights beta f n_emitters / d^2, for
+    a directional light beta f n_emitters), Le (n, 3) (the radiance the sample brings: an
+    environment map's in the sampled direction, a spot's intensity times its falloff, a
+    directional light's irradiance), the sampled emitter triangle (n,) (-1 unless an area
+    light), the sampled point (n, 3), shadow origins, directions, tmax and ``valid``."""
     n = p.shape[0]
     em_type, em_radiance, em_pos, em_area = lights.em_type, lights.em_radiance, lights.em_pos, lights.em_area
     em_tri_start, em_tri_count = lights.em_tri_start, lights.em_tri_count
@@ -622,10 +624,18 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mats, lights, geo, ex
         fr, fg, fb = nee_factor(i, ok, dx, dy, dz, inv_pdf, delta, frame, wo_l, mat_code[m], mat_prm, m)
         if not (fr > 0.0 or fg > 0.0 or fb > 0.0):
             continue
-        ratio = ne / (dist * dist) if delta else inv_pdf
+        et = em_type[e]
+        if et == EM_DIRECTIONAL:
+            ratio = float(ne)
+        else:
+            ratio = ne / (dist * dist) if delta else inv_pdf
         fw[i, 0], fw[i, 1], fw[i, 2] = beta[i, 0] * fr * ratio, beta[i, 1] * fg * ratio, beta[i, 2] * fb * ratio
-        for c in range(3):
-            le[i, c] = em_radiance[e, c]
+        if et == EM_ENVMAP or et == EM_SPOT or et == EM_DIRECTIONAL:
+            # The sample's radiance varies (a map, a falloff) or has no 1 / d^2: Le/pdf / ratio.
+            le[i, 0], le[i, 1], le[i, 2] = lr / ratio, lg / ratio, lb / ratio
+        else:
+            for c in range(3):
+                le[i, c] = em_radiance[e, c]
         ytri[i] = f
         y[i, 0], y[i, 1], y[i, 2] = qx, qy, qz
         ox, oy, oz = _spawn(px, py, pz, ng[i, 0], ng[i, 1], ng[i, 2], dx, dy, dz, extent)
