@@ -1,8 +1,10 @@
 """Render every config in configs/ at a spp where it is clear and write the gallery PNGs.
 
 Plain scenes are shown beside Mitsuba 3 scalar_rgb's render of the same dict at the same spp
-(left ours, right Mitsuba; ``pip install mitsuba``); run configs are shown as rendered in exact
-mode. Writes ``docs/gallery/<config>.png`` and prints each image's mean and timing.
+(left ours, right Mitsuba; ``pip install mitsuba``); a Mitsuba XML scene of a folder of configs/
+(``configs/<folder>/<name>.xml``, shown as ``<name>``) beside Mitsuba's render of the file as
+Mitsuba's own loader reads it; run configs are shown as rendered in exact mode. Writes
+``docs/gallery/<config>.png`` and prints each image's mean and timing.
 
     python scripts/gallery.py [--spp 256] [--only glass dof] [--out docs/gallery]
 """
@@ -41,7 +43,7 @@ def label(img: np.ndarray, text: str) -> Image.Image:
 
 
 def render_ours(path: str, spp: int, tmp: str) -> np.ndarray:
-    out = os.path.join(tmp, os.path.basename(path)[:-5] + ".exr")
+    out = os.path.join(tmp, os.path.splitext(os.path.basename(path))[0] + ".exr")
     args = ["render", path, "--out", out, "--no-progress"] + (["--spp", str(spp)] if spp else [])
     if cli(args) != 0:
         raise SystemExit(f"render of {path} failed")
@@ -55,8 +57,21 @@ def render_mitsuba(path: str, spp: int) -> np.ndarray | None:
     except ImportError:
         return None
     mi = mitsuba_ref.mitsuba()
+    if path.endswith(".xml"):
+        return np.array(mi.render(mi.load_file(path), spp=spp))
     d = mitsuba_ref.to_mitsuba(read_config_file(path), os.path.dirname(os.path.abspath(path)))
     return np.array(mi.render(mi.load_dict(d), spp=spp))
+
+
+def configs() -> list[tuple[str, str]]:
+    """(name, path) of every config: configs/*.yaml and configs/<folder>/*.xml."""
+    root = os.path.join(REPO, "configs")
+    out = [(f[:-5], os.path.join(root, f)) for f in os.listdir(root) if f.endswith(".yaml")]
+    for d in os.listdir(root):
+        if os.path.isdir(os.path.join(root, d)):
+            out += [(f[:-4], os.path.join(root, d, f)) for f in os.listdir(os.path.join(root, d)) if f.endswith(".xml")
+                    and f != "room_walls.xml"]  # an include, not a scene
+    return sorted(out)
 
 
 def main(argv=None):
@@ -66,13 +81,11 @@ def main(argv=None):
     ap.add_argument("--out", default=os.path.join(REPO, "docs", "gallery"))
     a = ap.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
-    names = sorted(f[:-5] for f in os.listdir(os.path.join(REPO, "configs")) if f.endswith(".yaml"))
     with tempfile.TemporaryDirectory() as tmp:
-        for name in names:
+        for name, path in configs():
             if a.only and name not in a.only:
                 continue
-            path = os.path.join(REPO, "configs", name + ".yaml")
-            run = is_run_config(read_config_file(path))
+            run = not path.endswith(".xml") and is_run_config(read_config_file(path))
             t0 = time.perf_counter()
             ours = render_ours(path, 0 if run else a.spp, tmp)
             t1 = time.perf_counter()

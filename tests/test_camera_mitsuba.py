@@ -113,3 +113,42 @@ def test_orthographic_rays_are_parallel_from_the_scaled_near_plane_and_project_b
     np.testing.assert_allclose(cam.project(o + 3.0 * d), np.c_[fx * 40, fy * 20], atol=1e-9)
     with pytest.raises(Exception, match="unknown parameter 'fov' of plugin 'orthographic'"):
         load_scene_dict({"type": "scene", "cam": {"type": "orthographic", "fov": 30}, "ball": {"type": "sphere"}})
+
+
+@pytest.mark.parametrize("kind", ["perspective", "thinlens", "orthographic"])
+def test_a_crop_window_sees_the_full_films_rays(kind):
+    """A crop window's camera traces, through each of its film points, the full film's ray
+    through the same point (the image is the window's size), and projects points back to the
+    window's pixels."""
+    to_world = look_at([0.3, 1.0, 4.0], [0.0, 0.2, 0.0], [0.0, 1.0, 0.0])
+    kw = dict(aperture_radius=0.1, focus_distance=3.0) if kind == "thinlens" else {}
+    full = Camera(to_world, 64, 48, 40.0, "x", ortho=kind == "orthographic", **kw)
+    crop = Camera(to_world, 64, 48, 40.0, "x", ortho=kind == "orthographic", crop=(30, 8, 24, 16), **kw)
+    assert (crop.width, crop.height) == (24, 16)
+    rng = np.random.default_rng(4)
+    fx, fy = rng.random(50), rng.random(50)
+    lens = rng.random((50, 2))
+    o1, d1, _ = crop.generate_rays(fx, fy, lens)
+    o2, d2, _ = full.generate_rays((30 + fx * 24) / 64, (8 + fy * 16) / 48, lens)
+    np.testing.assert_allclose(d1, d2, atol=1e-12)
+    # The rays are the same lines (their starts on the near plane differ by up to near_clip x
+    # the crop's skew: see nlnrc_style.scene.camera).
+    dist = np.linalg.norm(np.cross(o1 - o2, d2), axis=1)
+    assert dist.max() < 1e-9
+    if kind != "thinlens":
+        p = o2 + 2.5 * d2
+        np.testing.assert_allclose(crop.project(p), np.stack([fx * 24, fy * 16], 1), atol=1e-9)
+
+
+@pytest.mark.parametrize("film, msg", [
+    ({"crop_offset_x": 60, "crop_width": 8}, r"film.crop_width: the crop window \(width 8 from 60\) leaves the film"),
+    ({"crop_offset_y": 50}, r"film.crop_offset_y: the crop window \(height 48 from 50\) leaves the film"),
+    ({"crop_width": 0}, r"film.crop_width: must be >= 1"),
+])
+def test_a_bad_crop_window_fails_in_one_line(film, msg):
+    from nlnrc_style.errors import ConfigError
+
+    d = {"type": "scene", "s": {"type": "sphere"},
+         "cam": {"type": "perspective", "film": {"type": "hdrfilm", "width": 64, "height": 48, **film}}}
+    with pytest.raises(ConfigError, match=msg):
+        load_scene_dict(d)

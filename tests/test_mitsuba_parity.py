@@ -317,6 +317,18 @@ def _sensor_cases():
 
     cases["sensor-orthographic"] = orthographic
     cases["sensor-orthographic_portrait"] = lambda: orthographic(20, 28)
+
+    # hdrfilm crop windows: a 24 x 16 window, off-centre, of a 64 x 48 film (the image is the
+    # window's), for the pinhole, the thin lens and the orthographic camera.
+    def crop(make):
+        d = make()
+        d["sensor"]["film"].update(width=64, height=48, crop_offset_x=30, crop_offset_y=8, crop_width=24,
+                                   crop_height=16)
+        return d
+
+    cases["sensor-perspective_crop"] = lambda: crop(lambda: _cornell_with(_sphere(BSDFS["plastic"]), boxes=True))
+    cases["sensor-thinlens_crop"] = lambda: crop(thinlens)
+    cases["sensor-orthographic_crop"] = lambda: crop(orthographic)
     return cases
 
 

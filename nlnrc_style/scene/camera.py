@@ -5,6 +5,14 @@ Camera space: +z looks at the target, +y is up, +x = up x z, so the image is not
 ``near_clip`` along their direction and end at ``far_clip`` (both measured along camera z).
 An orthographic camera's rays are parallel to camera z and start on the near plane at camera
 (x, y) in [-1, 1] x [-1/aspect, 1/aspect] (Mitsuba's; ``to_world`` scales the view).
+
+A crop window (``hdrfilm``'s ``crop_offset_x/y``, ``crop_width/height``, as Mitsuba's) renders the
+part of the full film it covers, as an image of its own size: the camera then has the crop's
+width and height and an off-axis view, the full film's frustum sheared (R becomes R S, S moving
+the image plane's centre to the crop's) or, orthographic, moved; every ray is the full film's
+ray through the same point. Near and far clip are then measured along the unsheared camera z of
+the crop's own view (a ray of the crop starts ``near_clip / cos`` away with cos the angle to the
+crop's axis, not the full film's: the same up to near_clip ~ 1e-2 of the scene's size).
 """
 
 from __future__ import annotations
@@ -28,11 +36,31 @@ class Camera:
     aperture_radius: float = 0.0
     focus_distance: float = 1.0
     ortho: bool = False
+    #: (offset x, offset y, width, height) of a crop window of the width x height film, or None.
+    crop: tuple | None = None
 
     def __post_init__(self):
         self.R = self.to_world[:3, :3]
         self.origin = self.to_world[:3, 3].copy()
         self.forward = self.R[:, 2] / np.linalg.norm(self.R[:, 2])
+        self._frustum()
+        if self.crop is not None:
+            self._crop(*self.crop)
+
+    def _crop(self, cx: int, cy: int, cw: int, ch: int) -> None:
+        """Make this camera the crop window's: its size, and the view of the part of the full
+        film it covers (see the module's docstring)."""
+        W, H = self.width, self.height
+        sx = self.tan_x * (1.0 - (2.0 * cx + cw) / W)  # the crop's centre on the image plane
+        sy = self.tan_y * (1.0 - (2.0 * cy + ch) / H)
+        self.tan_x, self.tan_y = self.tan_x * cw / W, self.tan_y * ch / H
+        self.width, self.height = cw, ch
+        if self.ortho:
+            self.origin = self.origin + self.R[:, 0] * sx + self.R[:, 1] * sy
+        else:
+            self.R = self.R @ np.array([[1.0, 0.0, sx], [0.0, 1.0, sy], [0.0, 0.0, 1.0]])
+
+    def _frustum(self) -> None:
         aspect = self.width / self.height
         if self.ortho:  # half extents of the view in camera units
             self.tan_x, self.tan_y = 1.0, 1.0 / aspect

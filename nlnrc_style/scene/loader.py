@@ -60,6 +60,10 @@ _FILM_SPECS = {
     "height": ParamSpec("int", 576, lo=1, hi=16384),
     "pixel_format": ParamSpec("str", "rgb", choices=("rgb", "rgba", "luminance")),
     "component_format": ParamSpec("str", "float16", choices=("float16", "float32", "uint32")),
+    "crop_offset_x": ParamSpec("int", 0, lo=0),
+    "crop_offset_y": ParamSpec("int", 0, lo=0),
+    "crop_width": ParamSpec("int", None, lo=1),
+    "crop_height": ParamSpec("int", None, lo=1),
 }
 _INTEGRATOR_SPECS = {
     "max_depth": ParamSpec("int", -1, lo=-1),
@@ -673,8 +677,18 @@ class _Builder:
         elif "aperture_radius" in vals:
             raise ConfigError("unknown parameter 'aperture_radius' of plugin 'perspective' (use thinlens)",
                               key + ".aperture_radius")
+        crop = None
+        cw, ch = fvals.get("crop_width", w), fvals.get("crop_height", h)
+        cx, cy = fvals["crop_offset_x"], fvals["crop_offset_y"]
+        for name, off, size, full in (("x", cx, cw, w), ("y", cy, ch, h)):
+            if off + size > full:
+                what = "width" if name == "x" else "height"
+                raise ConfigError(f"the crop window ({what} {size} from {off}) leaves the film ({what} {full})",
+                                  f"{fkey}.crop_{what}" if f"crop_{what}" in fvals else f"{fkey}.crop_offset_{name}")
+        if (cx, cy, cw, ch) != (0, 0, w, h):
+            crop = (cx, cy, cw, ch)
         cam = Camera(to_world, w, h, fov, vals["fov_axis"], vals["near_clip"], far, aperture, focus,
-                     ortho=t == "orthographic")
+                     ortho=t == "orthographic", crop=crop)
         return cam, svals["sample_count"]
 
 
