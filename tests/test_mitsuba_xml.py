@@ -260,7 +260,6 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     sc = load_scene_file(str(path), permissive=True)
     w = "\n".join(sc.warnings)
     for what in ("integrator 'volpath' replaced by 'path'",
-                 "texture 'bitmap' replaced by its mean",
                  "principled' replaced by roughplastic",
                  "floor.bsdf_1.bsdf_1.sheen: dropped"):
         assert what in w, what
@@ -272,6 +271,8 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     kind = sc.materials.kinds[sc.materials.mat_kind[ball]]
     assert kind.name == "roughplastic"
     np.testing.assert_allclose(kind.albedo_table[sc.materials.mat_row[ball]][[0, 2]], [1.0, 0.0], atol=1e-6)
+    # its base colour's bitmap is kept as the stand-in's diffuse texture (no mean-colour warning)
+    assert "replaced by its mean" not in w and sc.materials.bindings[ball][0].albedo
     spot = next(e for e in sc.emitters if type(e).__name__ == "SpotEmitter")  # supported: kept
     np.testing.assert_allclose(spot.position, [0, 3, 0], atol=1e-9)
     np.testing.assert_allclose(spot.axis, [0, -1, 0], atol=1e-9)

@@ -234,7 +234,11 @@ class _Reader:
             self.warn(node, f"bsdf {t!r} replaced by its {'first ' if t == 'blendbsdf' else ''}nested BSDF")
             return self.plugin(kids[0], key)
         if node.tag == "bsdf" and t in ("principled", "principledthin"):
-            base = self._value_of(node, "base_color", 0.5)
+            c = self._prop_node(node, "base_color")
+            if c is not None and c.tag == "texture" and self.attr(c, "type") in TEXTURE_PLUGINS:
+                base = self.plugin(c, f"{key}.diffuse_reflectance")  # a supported texture: kept
+            else:
+                base = self._value_of(node, "base_color", 0.5)
             rough = float(np.mean(self._value_of(node, "roughness", 0.5)))
             self.warn(node, f"bsdf {t!r} replaced by roughplastic (diffuse_reflectance = base_color, "
                             f"alpha = roughness^2); metallic, sheen, clearcoat and transmission are dropped")
