@@ -245,7 +245,7 @@ def _textured_cornell(cornell_dict, image, **kw):
 def test_textured_hits_agree_on_the_fused_and_general_routes(cornell_dict, image):
     """A cel-styled path tree over textured walls: its children traced in worker parts (the fused
     kernels' scratch row) and through the general route (textured rows of each batch) give the
-    same image, and the first-hit albedo AOV is the texture's."""
+    same image (the albedo AOV is checked by the next test)."""
     s = _textured_cornell(cornell_dict, image, width=6, height=5, spp=2, max_depth=5, rr_depth=2)
     assert s.textured
     styles = {"c": {"type": "cel"}}
