@@ -42,6 +42,16 @@ class FakeCache:
 
 
 def _prepare(config, overrides=None):
+    """The resolved run of ``config``, its film filter set to the pixel box: the renders were
+    saved before the gaussian filter became the default."""
+    from nlnrc_style.scene.rfilter import ReconstructionFilter
+
+    run = _resolve(config, overrides)
+    run.scene.camera.rfilter = ReconstructionFilter("box", 0.5, 0.0)
+    return run
+
+
+def _resolve(config, overrides=None):
     from nlnrc_style.render import RenderOptions, resolve_run
 
     opts = RenderOptions(spp=SPP, seed=SEED, overrides=dict(overrides or {}), **SIZE)

@@ -3,9 +3,9 @@
 ``to_mitsuba(d, base_dir)`` turns one of our (Mitsuba-vocabulary) scene dicts into a dict for
 ``mi.load_dict``: ``ref`` BSDFs are inlined, ``to_world`` forms become ``mi.ScalarTransform4f``
 built with Mitsuba's own chain (so our transform parser is checked, not reused), bare colours
-become ``{type: rgb}``, relative mesh filenames are resolved, the film gets a box filter, and
-parameters whose default differs between the two (the microfacet ``distribution``) are made
-explicit with our default.
+become ``{type: rgb}``, relative mesh filenames are resolved (the film's filter stays: both
+default to gaussian), and parameters whose default differs between the two (the microfacet
+``distribution``) are made explicit with our default.
 
 ``render_both(d, spp, reps)`` renders the scene ``reps`` times with independent seeds on each
 side and returns, per side, the mean image and the variance of that mean estimated from the
@@ -44,7 +44,7 @@ def mitsuba():
 
 _SHAPES = ("rectangle", "cube", "disk", "sphere", "obj", "ply", "stl", "gltf", "glb", "off")
 _SPECTRUM_KEYS = ("reflectance", "diffuse_reflectance", "specular_reflectance", "specular_transmittance",
-                  "radiance", "intensity", "eta", "k")
+                  "radiance", "intensity", "eta", "k", "base_color")
 
 
 # -- transforms ------------------------------------------------------------------------------
@@ -163,7 +163,7 @@ def to_mitsuba(d: dict, base_dir: str = ".") -> dict:
             if "to_world" in v:
                 v["to_world"] = _to_transform(v["to_world"])
             film = dict(v.get("film", {"type": "hdrfilm"}))
-            film["rfilter"] = {"type": "box"}
+            # The film's filter stays as given: Mitsuba's default (gaussian) is ours.
             film["pixel_format"] = "rgb"
             film["component_format"] = "float32"
             v["film"] = film
@@ -251,6 +251,11 @@ def render_mitsuba(d: dict, spp: int, reps: int, base_dir: str = ".", seed0: int
 #: Relative difference below which two noise-free values count as equal (float32 and colour
 #: conversion rounding).
 REL_FLOOR = 1e-5
+#: Difference, relative to the image's mean level, below which two blocks count as equal: a
+#: black block next to a lit one gets only the far tail of a wide filter, which Mitsuba's
+#: splatting adds to it from every sample (a smooth ~1e-6) and filter sampling from the rare
+#: sample that lands there (mostly exactly 0 in all seeds, a variance of 0).
+DARK_FLOOR = 1e-4
 
 
 def _blocks(x: np.ndarray, b: int) -> np.ndarray:
@@ -270,7 +275,7 @@ def compare(ours: Side, ref: Side, block: int = 4) -> Comparison:
     level = 0.5 * (ma + mb)
     # Noise-free blocks (an environment seen directly) still differ by rounding: Mitsuba's RGB
     # conversion returns 0.8 as 0.79999954. A relative floor of REL_FLOOR covers that.
-    sd = np.sqrt(va + vb + (REL_FLOOR * level) ** 2)
+    sd = np.sqrt(va + vb + (REL_FLOOR * level) ** 2 + (DARK_FLOOR * level.mean(axis=(0, 1))) ** 2)
     diff = ma - mb
     z = np.where(sd > 0, diff / np.where(sd > 0, sd, 1.0), 0.0)
     ga, gva = stats(ours, 0)

@@ -187,8 +187,8 @@ def test_camera_offset_moves_the_film_point_and_keeps_the_lens_sample(config):
     o, d, _, _, _, key = camera_rays(sc, flat, spp, 5, st, offset=off)
     assert np.array_equal(key, base[5])
     pix = flat // spp
-    fx = ((pix % sc.width) + rng.uniform(key, 0) + off[:, 0]) / sc.width
-    fy = ((pix // sc.width) + rng.uniform(key, 1) + off[:, 1]) / sc.height
+    s = cam.film_points(pix, rng.uniform(key, 0), rng.uniform(key, 1)) + off
+    fx, fy = s[:, 0] / sc.width, s[:, 1] / sc.height
     lens = np.stack([rng.uniform(key, 2), rng.uniform(key, 3)], axis=1)
     o_ref, d_ref, _ = cam.generate_rays(fx, fy, lens)
     assert np.allclose(d, d_ref, atol=1e-9) and np.allclose(o, o_ref, atol=1e-9)

@@ -257,7 +257,8 @@ def silhouette_distance(sc, centre, radius, spp_jitter=False):
     from nlnrc_style import rng
 
     key = cam(pix, np.zeros((w * h, 2)))[5]
-    centre_off = 0.5 - np.stack([rng.uniform(key, 0), rng.uniform(key, 1)], axis=1)
+    centre_off = (np.stack([pix % w, pix // w], axis=1) + 0.5
+                  - sc.camera.film_points(pix, rng.uniform(key, 0), rng.uniform(key, 1)))
 
     def dist(off):
         o, d = cam(pix, centre_off + off)[:2]
@@ -578,7 +579,8 @@ def shadow_distance(sc, light, centre, radius):
     pix = np.arange(w * h)
     cam = offset_camera(sc, pix, 1, 0, RenderStats())
     key = cam(pix, np.zeros((w * h, 2)))[5]
-    centre_off = 0.5 - np.stack([rng.uniform(key, 0), rng.uniform(key, 1)], axis=1)
+    centre_off = (np.stack([pix % w, pix // w], axis=1) + 0.5
+                  - sc.camera.film_points(pix, rng.uniform(key, 0), rng.uniform(key, 1)))
     light, centre = np.asarray(light, float), np.asarray(centre, float)
 
     def dist(off):

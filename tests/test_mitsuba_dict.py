@@ -85,11 +85,11 @@ def test_any_key_for_nested_bsdfs_emitters_and_film_parts():
         ball={"type": "sphere", "radius": 0.5, "paint": {"type": "ref", "id": "gold"}},
         gold={"type": "conductor", "material": "Au"})
     d["cam"]["film_a"] = {"type": "hdrfilm", "width": 12, "height": 10,
-                          "filter": {"type": "gaussian"}}
+                          "filter": {"type": "tent", "radius": 1.5}}
     d["cam"]["smp"] = {"type": "independent", "sample_count": 3}
     s = load_scene_dict(d)
     assert (s.width, s.height, s.spp) == (12, 10, 3)
-    assert s.warnings == ["cam.film_a.filter: 'gaussian' is rendered with a box filter"]
+    assert not s.warnings and (s.camera.rfilter.name, s.camera.rfilter.radius) == ("tent", 1.5)
     floor, ball = (next(sh for sh in s.shapes if sh.name == n) for n in ("floor", "ball"))
     assert s.materials.names[floor.material] == "floor.surface" and s.materials.twosided[floor.material]
     assert floor.emitter >= 0 and np.allclose(s.emitters[floor.emitter].radiance, 2.0)

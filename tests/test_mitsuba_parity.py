@@ -30,8 +30,8 @@ from nlnrc_style.bsdfs import BSDF_PLUGINS
 from nlnrc_style.render import BUILTIN_DIR
 from nlnrc_style.scene.loader import read_config_file
 
-REPS = 8
-SPP = 64  # per seed: 512 spp per side
+REPS = 16
+SPP = 32  # per seed: 512 spp per side (16 seeds: a better variance estimate than 8 x 64)
 MAX_OUTLIERS_FRAC = 0.02
 MAX_MEAN_Z2 = 2.0
 MESH_TORUS = os.path.join(REPO, "configs", "meshes", "torus.obj")  # has vertex normals
@@ -87,6 +87,12 @@ BSDFS = {
                                  "distribution": "beckmann"},
     "roughplastic_beckmann": {"type": "roughplastic", "diffuse_reflectance": [0.7, 0.3, 0.1], "alpha": 0.2,
                               "distribution": "beckmann"},
+    "principled": {"type": "principled", "base_color": [0.7, 0.25, 0.1], "roughness": 0.35},
+    "principled_metallic": {"type": "principled", "base_color": [0.9, 0.65, 0.3], "metallic": 0.85,
+                            "roughness": 0.3, "spec_tint": 0.4, "specular": 0.7},
+    "principled_sheen_clearcoat": {"type": "principled", "base_color": [0.2, 0.3, 0.8], "roughness": 0.6,
+                                   "sheen": 0.8, "sheen_tint": 0.5, "clearcoat": 1.0, "clearcoat_gloss": 0.7,
+                                   "flatness": 0.4},
 }
 
 
@@ -126,6 +132,10 @@ def _bsdf_cases():
                      "to_world": [{"translate": [0, -0.1, -0.5]}, {"rotate": {"axis": [0, 0, 1], "angle": turn}},
                                   {"scale": 0.6}]}
             cases[f"roughconductor_aniso_{dist}-panel_turned_{turn}"] = lambda panel=panel: _cornell_with(panel)
+    principled_aniso = {"type": "principled", "base_color": [0.8, 0.7, 0.3], "metallic": 1.0, "roughness": 0.4,
+                        "anisotropic": 0.8}
+    cases["principled_aniso-panel"] = lambda: _cornell_with(
+        {"type": "rectangle", "bsdf": principled_aniso, "to_world": [{"translate": [0, -0.1, -0.5]}, {"scale": 0.6}]})
     # mask: a constant-opacity cut-out around a glossy and around a diffuse BSDF (the null
     # interaction lets light and paths through; MIS sees the opacity-scaled pdf).
     for name, inner in (("roughconductor", BSDFS["roughconductor"]), ("twosided_diffuse", two)):
@@ -439,6 +449,11 @@ def _texture_cases():
         "texture_transmittance_roughdielectric-sky": lambda: _sky_ball(
             {"type": "roughdielectric", "int_ior": 1.5, "alpha": 0.1, "distribution": "ggx",
              "specular_transmittance": checker}),
+        # The principled BSDF with a textured base colour, roughness and metallic.
+        "texture_principled-sky": lambda: _sky_ball(
+            {"type": "principled", "base_color": bitmap(), "specular": 0.6,
+             "roughness": {"type": "checkerboard", "color0": 0.15, "color1": 0.6, "to_uv": {"scale": 3}},
+             "metallic": {"type": "checkerboard", "color0": 0.0, "color1": 0.9, "to_uv": {"scale": 2}}}),
         # An alpha cut-out: a mask whose opacity is a texture (its luminance).
         "texture_mask_opacity-sky": lambda: _sky_ball(
             {"type": "mask", "opacity": {"type": "checkerboard", "color0": 1.0, "color1": 0.0, "to_uv": {"scale": 4}},
@@ -446,14 +461,32 @@ def _texture_cases():
     }
 
 
+# -- reconstruction filters -------------------------------------------------------------------
+def _film_cases():
+    """Our sampled filters against Mitsuba's splatting, on the Cornell box with its two boxes
+    (sharp edges everywhere), compared per 2x2 block (see BLOCK)."""
+    cases = {}
+    for name, rf in {"gaussian": {"type": "gaussian"}, "gaussian_stddev_0.8": {"type": "gaussian", "stddev": 0.8},
+                     "tent_radius_1.5": {"type": "tent", "radius": 1.5}, "box": {"type": "box"}}.items():
+        def f(rf=rf):
+            d = _cornell(width=24, height=24)
+            d["sensor"]["film"]["rfilter"] = dict(rf)
+            return d
+        cases[f"film-{name}"] = f
+    return cases
+
+
 CASES = {**_bsdf_cases(), **_emitter_cases(), **_sensor_cases(), **_transform_cases(), **_rr_cases(),
-         **_texture_cases()}
+         **_texture_cases(), **_film_cases()}
+#: Pixel block size of the comparison per case (default 4): the filter cases look at 2x2 blocks,
+#: where a wrong filter width shows at every edge.
+BLOCK = {name: 2 for name in _film_cases()}
 
 
 def check(name: str, d: dict, reps: int = REPS, spp: int = SPP) -> mr.Comparison:
     # Seeds of their own per case: cases that share most of a scene (the Cornell box) would
     # otherwise share their noise too, and pass or fail together.
-    c = mr.render_both(d, spp, reps, seed0=zlib.crc32(name.encode()) % 100_000 * 64)
+    c = mr.render_both(d, spp, reps, block=BLOCK.get(name, 4), seed0=zlib.crc32(name.encode()) % 100_000 * 64)
     RESULTS[name] = c
     print(f"\n{name}: {c.summary()}; ours {c.info['seconds_ours']:.2f} s, mitsuba {c.info['seconds_ref']:.2f} s")
     n = c.z_blocks.size
@@ -501,4 +534,4 @@ def test_converter_resolves_refs_filenames_and_defaults(tmp_path):
     assert out["m"]["filename"] == os.path.join("/some/dir", "meshes/torus.obj")
     # Our default distribution, made explicit (Mitsuba's would apply otherwise).
     assert out["r"]["bsdf"]["distribution"] == BSDF_PLUGINS["roughconductor"].params["distribution"].default
-    assert out["sensor"]["film"]["rfilter"] == {"type": "box"}
+    assert out["sensor"]["film"]["rfilter"] == {"type": "gaussian"}

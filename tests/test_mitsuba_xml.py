@@ -177,6 +177,19 @@ def test_bad_files_fail_in_one_line_with_the_line_number(tmp_path, body, match):
     assert "\n" not in msg and msg.startswith(path)
 
 
+def test_principled_transmission_fails_strictly_and_is_dropped_permissively(tmp_path):
+    body = ('<shape type="sphere">\n<bsdf type="principled">\n<rgb name="base_color" value="0.8, 0.2, 0.1"/>\n'
+            '<float name="spec_trans" value="0.7"/>\n<float name="metallic" value="0.4"/>\n</bsdf>\n</shape>\n'
+            '<emitter type="constant"/>')
+    path = _write(tmp_path, CAM + "\n" + body)
+    with pytest.raises(ConfigError, match=r"line 7: shape_1.bsdf_1.spec_trans: unsupported: spec_trans = 0.7"):
+        load_scene_file(path)
+    sc = load_scene_file(path, permissive=True)
+    assert any("line 7: shape_1.bsdf_1.spec_trans: dropped (unsupported" in w for w in sc.warnings), sc.warnings
+    kind = sc.materials.kinds[sc.materials.mat_kind[0]]
+    assert kind.name == "principled" and np.isclose(kind.packed[0, 4], 0.4)  # the metallic stays
+
+
 def test_an_include_cycle_stops_with_a_message(tmp_path):
     _write(tmp_path, '<include filename="b.xml"/>', "a.xml")
     _write(tmp_path, '<include filename="a.xml"/>', "b.xml")
@@ -222,7 +235,7 @@ ARTIST = """<?xml version="1.0"?>
     </emitter>
     <emitter type="directional"><vector name="direction" value="0, -1, 0"/></emitter>
     <shape type="sphere" id="ball">
-        <bsdf type="principled">
+        <bsdf type="principledthin">
             <texture type="bitmap" name="base_color"><string name="filename" value="paint.png"/></texture>
             <float name="roughness" value="0.4"/><float name="metallic" value="0.3"/>
         </bsdf>
@@ -260,7 +273,7 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     sc = load_scene_file(str(path), permissive=True)
     w = "\n".join(sc.warnings)
     for what in ("integrator 'volpath' replaced by 'path'",
-                 "principled' replaced by roughplastic",
+                 "principledthin' replaced by roughplastic",
                  "floor.bsdf_1.bsdf_1.sheen: dropped"):
         assert what in w, what
     assert all(": line " in x for x in sc.warnings if "dropped" in x or "replaced" in x)

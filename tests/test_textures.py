@@ -271,7 +271,9 @@ def test_textured_exact_render_reproduces_the_plain_tracer(cornell_dict, image):
     mb, sb = _stats(lambda sd: it.render(32, sd).images()["rgb"], range(100, 106))
     z = (mb - ma) / np.sqrt(sa**2 + sb**2)
     assert abs(z.mean()) < 0.35 and np.mean(np.abs(z) > 4) < 0.02
-    assert np.allclose(mb.mean(axis=(0, 1)), ma.mean(axis=(0, 1)), rtol=0.02)
+    # The image means agree within 4 of their standard errors (from the per-pixel spreads).
+    se = np.sqrt((sa**2 + sb**2).sum(axis=(0, 1))) / (sa.shape[0] * sa.shape[1])
+    assert np.all(np.abs(mb.mean(axis=(0, 1)) - ma.mean(axis=(0, 1))) < 4 * se), (mb.mean((0, 1)), ma.mean((0, 1)), se)
     a = pt.render(4, 0).images()["albedo"]
     b = it.render(4, 0).images()["albedo"]
     assert np.allclose(a, b, atol=1e-6)

@@ -61,6 +61,8 @@ class BSDFKind:
     textured: ClassVar[dict[str, tuple[tuple[int, int], ...]]] = {}
     #: The textured parameter that is also the material's albedo (AOV, cache input), if any.
     albedo_param: ClassVar[str | None] = None
+    #: Parameters whose texture makes the lobe anisotropic at some hits (the frame needs tangents).
+    aniso_textures: ClassVar[tuple[str, ...]] = ("alpha_u", "alpha_v")
 
     def __init__(self, materials: list[dict[str, np.ndarray]]):
         self.count = len(materials)

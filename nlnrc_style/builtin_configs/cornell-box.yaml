@@ -1,6 +1,6 @@
-# The Cornell box of Mitsuba 3's `mitsuba.cornell_box()`: same geometry, materials, light and
-# camera, written in Mitsuba's scene-dictionary vocabulary. Only the film's reconstruction filter
-# differs (box instead of gaussian), which this renderer uses.
+# The Cornell box of Mitsuba 3's `mitsuba.cornell_box()`: same geometry, materials, light,
+# camera and film (its gaussian reconstruction filter), written in Mitsuba's scene-dictionary
+# vocabulary.
 type: scene
 integrator: {type: path, max_depth: 8}
 sensor:
@@ -16,7 +16,7 @@ sensor:
     type: hdrfilm
     width: 256
     height: 256
-    rfilter: {type: box}
+    rfilter: {type: gaussian}
     pixel_format: rgb
     component_format: float32
 white: {type: diffuse, reflectance: {type: rgb, value: [0.885809, 0.698859, 0.666422]}}

@@ -198,7 +198,8 @@ def camera_rays(sc, flat: np.ndarray, spp: int, seed: int, stats: RenderStats, o
         raise ValueError(f"camera offset: expected shape ({len(flat)}, 2), got {off.shape}")
     with Timer(stats, "camera"):
         return K.camera_rays(flat, spp, rng.seed_mix(seed), sc.width, sc.height, cam.tan_x, cam.tan_y, cam.R,
-                             cam.origin, cam.near_clip, cam.far_clip, cam.kernel_aperture, cam.focus_distance, off)
+                             cam.origin, cam.near_clip, cam.far_clip, cam.kernel_aperture, cam.focus_distance, off,
+                             cam.rfilter.table)
 
 
 class OffsetCamera:

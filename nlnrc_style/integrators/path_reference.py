@@ -80,8 +80,8 @@ def render_reference_paths(scene, tracer, flat: np.ndarray, spp: int, seed: int 
     for i, f in enumerate(flat):
         pixel = np.array([f // spp])
         key = rng.path_keys(seed, pixel, np.array([f % spp]))
-        fx = (pixel % scene.width + rng.uniform(key, rng.DIM_FILM_X)) / scene.width
-        fy = (pixel // scene.width + rng.uniform(key, rng.DIM_FILM_Y)) / scene.height
+        s = cam.film_points(pixel, rng.uniform(key, rng.DIM_FILM_X), rng.uniform(key, rng.DIM_FILM_Y))
+        fx, fy = s[:, 0] / scene.width, s[:, 1] / scene.height
         lens = rng.uniform2(key, rng.DIM_LENS_X) if cam.aperture_radius > 0 else None
         o, d, tmax = cam.generate_rays(fx, fy, lens)
         out[i] = _radiance(scene, tracer, o, d, tmax, key)

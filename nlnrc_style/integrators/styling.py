@@ -141,8 +141,7 @@ class StyleEval:
         if "lifted_s" in self.needs:
             tone = initial_state(n)
         if "pixel" in self.needs or tone is not None:
-            film = np.stack([(pixel % sc.width) + rng.uniform(key, rng.DIM_FILM_X),
-                             (pixel // sc.width) + rng.uniform(key, rng.DIM_FILM_Y)], axis=-1)
+            film = sc.camera.film_points(pixel, rng.uniform(key, rng.DIM_FILM_X), rng.uniform(key, rng.DIM_FILM_Y))
         return PathState(flags, occ, film, tone)
 
     # -- vertex tests ---------------------------------------------------------------------------

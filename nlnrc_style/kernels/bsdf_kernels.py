@@ -15,6 +15,11 @@ code plus a packed parameter row of ``NPARAM`` floats (row ``row`` of the table 
   i = 0..63 [16:80] (linearly interpolated, as Mitsuba's table)
 * THINDIELECTRIC: eta[0], reflectance[1:4], transmittance[4:7] (a thin sheet: light leaves it
   reflected or straight through, with the internal reflections summed as Mitsuba's)
+* PRINCIPLED: base_color[0:3], roughness[3], metallic[4], eta[5], spec_tint[6], anisotropic[7],
+  sheen[8], sheen_tint[9], clearcoat[10], clearcoat_gloss[11], flatness[12], the sampling rates of
+  the main specular[13], diffuse[14] and clearcoat[15] lobes (Mitsuba's ``principled`` without
+  its transmission lobe: every parameter a texture may drive is read raw, the GGX alphas and the
+  clearcoat's GTR1 alpha are derived at the hit)
 * any code + MASKED: the same, inside a ``mask`` of opacity [80] (Mitsuba's: eval and pdf times
   the opacity, a null interaction otherwise)
 """
@@ -29,14 +34,15 @@ import numpy as np
 from . import JIT
 
 NPARAM = 81
-DIFFUSE, CONDUCTOR, ROUGHCONDUCTOR, DIELECTRIC, ROUGHDIELECTRIC, PLASTIC, ROUGHPLASTIC, THINDIELECTRIC = range(8)
+(DIFFUSE, CONDUCTOR, ROUGHCONDUCTOR, DIELECTRIC, ROUGHDIELECTRIC, PLASTIC, ROUGHPLASTIC, THINDIELECTRIC,
+ PRINCIPLED) = range(9)
 #: A material's code is MASKED + its BSDF's code when a ``mask`` of constant opacity (row slot
 #: MASK_SLOT) wraps it: the opacity picks the BSDF, else the path passes straight through.
 MASKED, MASK_SLOT = 16, 80
 BECKMANN, GGX = 0, 1
 #: How many leading slots of its row each BSDF reads (a masked one also reads MASK_SLOT).
 ROW_USED = {DIFFUSE: 3, CONDUCTOR: 12, ROUGHCONDUCTOR: 12, DIELECTRIC: 10, ROUGHDIELECTRIC: 10, PLASTIC: 8,
-            ROUGHPLASTIC: 80, THINDIELECTRIC: 7}
+            ROUGHPLASTIC: 80, THINDIELECTRIC: 7, PRINCIPLED: 16}
 # Lobes a BSDF sample reports (exported events): none (failed sample), diffuse, glossy reflection
 # or transmission (a microfacet normal), delta reflection or transmission.
 LOBE_NONE, LOBE_DIFFUSE, LOBE_GLOSSY_R, LOBE_GLOSSY_T, LOBE_DELTA_R, LOBE_DELTA_T = -1, 0, 1, 2, 3, 4
@@ -659,6 +665,148 @@ def rough_coating_tables(ggx, alpha, eta, nodes_t, weights_t, nodes_r, weights_r
     return trans, 2.0 * rsum / TABLE_RES
 
 
+# -- principled (Mitsuba's, its reflection lobes; out of line) ------------------------------------
+@nb.njit(inline="always", **JIT)
+def schlick_weight(c):
+    m = min(max(1.0 - c, 0.0), 1.0)
+    return m * m * m * m * m
+
+
+@nb.njit(**JIT)
+def principled_alphas(prm, row):
+    """(ax, ay) of the main specular lobe's GGX: roughness^2 stretched by anisotropic (aspect
+    sqrt(1 - 0.9 anisotropic)), at least 1e-3 (Mitsuba's calc_dist_params)."""
+    r2 = prm[row, 3] * prm[row, 3]
+    aspect = math.sqrt(1.0 - 0.9 * prm[row, 7])
+    return max(1e-3, r2 / aspect), max(1e-3, r2 * aspect)
+
+
+@nb.njit(**JIT)
+def principled_probs(prm, row):
+    """Lobe selection probabilities (diffuse, clearcoat, main specular) of a front-side sample:
+    the rates times the lobes' weights (1 - metallic, clearcoat / 4, 1), normalised."""
+    pd = (1.0 - prm[row, 4]) * prm[row, 14]
+    pc = 0.25 * prm[row, 10] * prm[row, 15] if prm[row, 10] > 0.0 else 0.0
+    ps = prm[row, 13]
+    tot = pd + pc + ps
+    if tot <= 0.0:
+        return 0.0, 0.0, 0.0
+    return pd / tot, pc / tot, ps / tot
+
+
+@nb.njit(**JIT)
+def gtr1_D(mz, a):
+    """Burley's GTR1 distribution (clearcoat) at cos theta_m = mz, alpha a; 0 below 1e-20 / mz."""
+    a2 = a * a
+    d = (a2 - 1.0) / (math.pi * math.log(a2)) / ((a2 - 1.0) * mz * mz + 1.0)
+    return d if d * mz > 1e-20 else 0.0
+
+
+@nb.njit(inline="always", **JIT)
+def _clearcoat_g1(vx, vy, vz, hx, hy, hz):
+    """Smith G1 of an isotropic GGX of alpha 0.25 (the clearcoat's shadowing, as Mitsuba's)."""
+    if (vx * hx + vy * hy + vz * hz) * vz <= 0.0:
+        return 0.0
+    if vz == 1.0:
+        return 1.0
+    c2 = vz * vz
+    return 2.0 / (1.0 + math.sqrt(1.0 + 0.0625 * (1.0 - c2) / c2))
+
+
+@nb.njit(**JIT)
+def principled_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
+    """(fr, fg, fb, pdf) of the principled BSDF's reflection lobes: main specular (GGX, Fresnel
+    mixing the dielectric's with metallic and tinted Schlick terms), diffuse with Burley's retro-
+    reflection and the flatness blend, sheen and clearcoat, all as Mitsuba 3.9 evaluates them."""
+    if woz <= 0.0 or wiz <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    hx, hy, hz = wox + wix, woy + wiy, woz + wiz
+    ln = math.sqrt(hx * hx + hy * hy + hz * hz)
+    hx, hy, hz = hx / ln, hy / ln, hz / ln
+    c_vh = wox * hx + woy * hy + woz * hz
+    c_lh = wix * hx + wiy * hy + wiz * hz
+    br, bg, bb = prm[row, 0], prm[row, 1], prm[row, 2]
+    rough, met, eta, tint = prm[row, 3], prm[row, 4], prm[row, 5], prm[row, 6]
+    ax, ay = principled_alphas(prm, row)
+    fd = fresnel_dielectric(c_vh, eta)[0]
+    d = ggx_D(hx, hy, hz, ax, ay)
+    g = smith_g1(wox, woy, woz, hx, hy, hz, ax, ay) * smith_g1(wix, wiy, wiz, hx, hy, hz, ax, ay)
+    lum = 0.212671 * br + 0.715160 * bg + 0.072169 * bb
+    tr, tg, tb = (br / lum, bg / lum, bb / lum) if lum > 0.0 else (1.0, 1.0, 1.0)
+    w = schlick_weight(c_vh)
+    r0 = ((eta - 1.0) / (eta + 1.0)) ** 2
+    kd = (1.0 - met) * (1.0 - tint) * fd
+    kt = (1.0 - met) * tint
+    s = d * g / (4.0 * woz)
+    fr = (kd + met * (br + (1.0 - br) * w) + kt * (tr * r0 + (1.0 - tr * r0) * w)) * s
+    fg = (kd + met * (bg + (1.0 - bg) * w) + kt * (tg * r0 + (1.0 - tg * r0) * w)) * s
+    fb = (kd + met * (bb + (1.0 - bb) * w) + kt * (tb * r0 + (1.0 - tb * r0) * w)) * s
+    pd, pc, ps = principled_probs(prm, row)
+    pdf = 0.0
+    if c_lh > 0.0:
+        pdf = ps * pdf_visible(wox, woy, woz, hx, hy, hz, ax, ay) / (4.0 * c_lh)
+    brdf = 1.0 - met
+    if brdf > 0.0:
+        f_o, f_i = schlick_weight(wiz), schlick_weight(woz)
+        rr = 2.0 * rough * c_lh * c_lh
+        lobe = (1.0 - 0.5 * f_i) * (1.0 - 0.5 * f_o) + rr * (f_o + f_i + f_o * f_i * (rr - 1.0))
+        flat = prm[row, 12]
+        if flat > 0.0:
+            fss = (1.0 + (0.5 * rr - 1.0) * f_o) * (1.0 + (0.5 * rr - 1.0) * f_i)
+            lobe = (1.0 - flat) * lobe + flat * 1.25 * (fss * (1.0 / (wiz + woz) - 0.5) + 0.5)
+        c = brdf * wiz * INV_PI * lobe
+        fr, fg, fb = fr + br * c, fg + bg * c, fb + bb * c
+        sheen = prm[row, 8]
+        if sheen > 0.0:
+            st = prm[row, 9]
+            c = sheen * brdf * schlick_weight(abs(c_lh)) * wiz
+            fr, fg, fb = fr + c * (1.0 - st + st * tr), fg + c * (1.0 - st + st * tg), fb + c * (1.0 - st + st * tb)
+        pdf += pd * wiz * INV_PI
+    cc = prm[row, 10]
+    if cc > 0.0:
+        a = 0.1 + (0.001 - 0.1) * prm[row, 11]
+        dc = gtr1_D(hz, a)
+        fcc = 0.04 + 0.96 * schlick_weight(c_vh)
+        c = cc * 0.25 * fcc * dc * _clearcoat_g1(wox, woy, woz, hx, hy, hz) * _clearcoat_g1(wix, wiy, wiz, hx, hy, hz)
+        c *= wiz
+        fr, fg, fb = fr + c, fg + c, fb + c
+        if c_lh > 0.0:
+            pdf += pc * hz * dc / (4.0 * c_lh)
+    return fr, fg, fb, pdf
+
+
+@nb.njit(**JIT)
+def principled_sample(prm, row, wox, woy, woz, u_lobe, u1, u2):
+    """A lobe picked by u_lobe (:func:`principled_probs`), then cosine-weighted (diffuse), GTR1
+    normals (clearcoat) or GGX visible normals (main specular); the weight is the whole BSDF's
+    eval over its pdf (bsdf_sample's tuple)."""
+    if woz <= 0.0:
+        return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
+    pd, pc, ps = principled_probs(prm, row)
+    if u_lobe < pd:
+        wix, wiy, wiz = square_to_cosine_hemisphere(u1, u2)
+    else:
+        if u_lobe < pd + pc:
+            a2 = (0.1 + (0.001 - 0.1) * prm[row, 11]) ** 2
+            c2 = (math.exp((1.0 - u2) * math.log(a2)) - 1.0) / (a2 - 1.0)
+            st, ct = math.sqrt(max(0.0, 1.0 - c2)), math.sqrt(max(0.0, c2))
+            phi = 2.0 * math.pi * u1
+            mx, my, mz = math.cos(phi) * st, math.sin(phi) * st, ct
+        else:
+            ax, ay = principled_alphas(prm, row)
+            mx, my, mz = sample_visible(wox, woy, woz, ax, ay, u1, u2)
+        woh = wox * mx + woy * my + woz * mz
+        if woh <= 0.0:
+            return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
+        wix, wiy, wiz = 2.0 * woh * mx - wox, 2.0 * woh * my - woy, 2.0 * woh * mz - woz
+    if wiz <= 0.0:
+        return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, 1.0
+    fr, fg, fb, pdf = principled_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
+    if pdf <= 0.0:
+        return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, 1.0
+    return wix, wiy, wiz, fr / pdf, fg / pdf, fb / pdf, pdf, False, 1.0
+
+
 # -- sample -----------------------------------------------------------------------------------
 # Inlined into the shading loops, and given the whole parameter table ``prm`` (n_materials, NPARAM)
 # with the material's ``row``: a row view would have its reference count updated (atomically, on a
@@ -733,6 +881,8 @@ def _bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
         f_i = fresnel_dielectric(min(z, 1.0), eta)[0]
         s = (1.0 - f_o) * (1.0 - f_i) / (eta * eta * pd)
         return x, y, z, prm[row, 1] * s, prm[row, 2] * s, prm[row, 3] * s, pd * z * INV_PI, False, 1.0
+    if code == PRINCIPLED:
+        return principled_sample(prm, row, wox, woy, woz, u_lobe, u1, u2)
     # ROUGHPLASTIC
     return roughplastic_sample(prm, row, wox, woy, woz, u_lobe, u1, u2)
 
@@ -775,6 +925,8 @@ def _bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
         pd = pd / (ps + pd) if ps + pd > 0.0 else 0.0
         c = (1.0 - f_o) * (1.0 - f_i) * INV_PI * wiz / (eta * eta)
         return prm[row, 1] * c, prm[row, 2] * c, prm[row, 3] * c, pd * wiz * INV_PI
+    if code == PRINCIPLED:
+        return principled_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
     # ROUGHPLASTIC
     return roughplastic_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
 
@@ -801,6 +953,8 @@ def sampled_lobe(code, prm, row, woz, wiz, u_lobe, delta, ok):
         if u_lobe < roughplastic_specular_prob(prm, row, coating_transmittance(prm, row, woz)):
             return LOBE_GLOSSY_R
         return LOBE_DIFFUSE
+    if code == PRINCIPLED:
+        return LOBE_DIFFUSE if u_lobe < principled_probs(prm, row)[0] else LOBE_GLOSSY_R
     return LOBE_DIFFUSE
 
 # -- batch kernels (numpy-facing) ---------------------------------------------------------------

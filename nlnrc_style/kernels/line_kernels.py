@@ -338,7 +338,7 @@ def _disk(x, y):
 
 @nb.njit(parallel=True, **JIT)
 def first_frames(out, fo, keys, pix, salt, n_aux, radius, rows, cols, width, height, tan_x, tan_y, R, origin,
-                 near_clip, aperture, focus):
+                 near_clip, aperture, focus, ftab):
     """The auxiliary offsets of the frames (layout ``fo``) of m camera paths' first vertices into
     ``out`` (m, WIDTH, 1 + n_aux), and their camera rays: n_aux stratified offsets in the disk of
     ``radius`` pixels (column 0, the base, at offset 0). Offset j: cell (row, col) = divmod(j,
@@ -358,7 +358,8 @@ def first_frames(out, fo, keys, pix, salt, n_aux, radius, rows, cols, width, hei
     for i in nb.prange(m):
         key = keys[i]
         ka = child_key(key, 0, salt)
-        jx, jy, lx, ly = camera_sample(key, aperture)  # shared by the base ray and its neighbours
+        # The camera sample is shared by the base ray and its neighbours.
+        jx, jy, lx, ly = camera_sample(key, aperture, ftab, pix[i], width, height)
         out[i, oo, 0] = out[i, oo + 1, 0] = 0.0
         row = col = 0
         for j in range(n_aux):

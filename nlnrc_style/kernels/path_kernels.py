@@ -442,8 +442,10 @@ def compact_paths(keep, o, d, beta, eta, pdf, delta, idx, key):
 
 @nb.njit(parallel=True, **JIT)
 def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, near_clip, far_clip,
-                aperture, focus, offset):
-    """Primary rays and path keys of flat sample indices (pixel * spp + sample).
+                aperture, focus, offset, ftab):
+    """Primary rays and path keys of flat sample indices (pixel * spp + sample), each sample's
+    film point drawn from the reconstruction filter's inverse-CDF table ``ftab`` (see
+    :func:`film_jitter`).
 
     ``offset`` (n, 2) float64 moves sample i's film position by offset[i] pixels, keeping its key
     and its lens sample (an image-space neighbour of the same camera path); zeros for none.
@@ -462,7 +464,7 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
         k = mix64(mix64(seed_mix ^ (np.uint64(pix) * GOLDEN)) + np.uint64(smp))
         keys[i] = k
         px, py, pz, wx, wy, wz, z, near_t = camera_ray(k, pix, offset[i, 0], offset[i, 1], width, height, tan_x, tan_y,
-                                                       R, origin, near_clip, aperture, focus)
+                                                       R, origin, near_clip, aperture, focus, ftab)
         o[i, 0], o[i, 1], o[i, 2] = px, py, pz
         d[i, 0], d[i, 1], d[i, 2] = wx, wy, wz
         for c in range(3):
@@ -473,23 +475,64 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
 
 
 @nb.njit(inline="always", **JIT)
-def camera_ray(k, pix, off_x, off_y, width, height, tan_x, tan_y, R, origin, near_clip, aperture, focus):
+def camera_ray(k, pix, off_x, off_y, width, height, tan_x, tan_y, R, origin, near_clip, aperture, focus, ftab):
     """The camera ray of key k through pixel ``pix``, its film point moved by (off_x, off_y)
     pixels (the lens sample is the key's whatever the offset). Returns the origin (3), the unit
     direction (3), the camera-space z of the direction and the near-clip distance."""
-    jx, jy, lx, ly = camera_sample(k, aperture)
+    jx, jy, lx, ly = camera_sample(k, aperture, ftab, pix, width, height)
     return camera_ray_at(pix, jx, jy, lx, ly, off_x, off_y, width, height, tan_x, tan_y, R, origin, near_clip,
                          aperture, focus)
 
 
 @nb.njit(inline="always", **JIT)
-def camera_sample(k, aperture):
-    """The film jitter (jx, jy) and the unit-disk lens point (lx, ly) of key k (0 without an
-    aperture)."""
+def camera_sample(k, aperture, ftab, pix, width, height):
+    """The film jitter (jx, jy) of key k from the corner of pixel ``pix`` of a width x height
+    film (:func:`film_jitter` of table ``ftab``) and the unit-disk lens point (lx, ly) (0
+    without an aperture)."""
     lx = ly = 0.0
     if aperture > 0.0:
         lx, ly = concentric_disk(uniform(k, 2), uniform(k, 3))
-    return uniform(k, 0), uniform(k, 1), lx, ly
+    jx = film_jitter(uniform(k, 0), ftab, pix % width, width)
+    return jx, film_jitter(uniform(k, 1), ftab, pix // width, height), lx, ly
+
+
+@nb.njit(inline="always", **JIT)
+def _table_cdf(ftab, x):
+    """The probability (0..1) that the inverse-CDF table ``ftab`` (T,) puts below x."""
+    n = ftab.shape[0]
+    if x <= ftab[0]:
+        return 0.0
+    if x >= ftab[n - 1]:
+        return 1.0
+    lo, hi = 0, n - 1  # ftab[lo] <= x < ftab[hi]
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if ftab[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    return (lo + (x - ftab[lo]) / (ftab[hi] - ftab[lo])) / (n - 1)
+
+
+@nb.njit(inline="always", **JIT)
+def film_jitter(u, ftab, cell, size):
+    """A sample's film offset along one axis (pixels from the corner of its pixel, number
+    ``cell`` of ``size``) for uniform u: 1/2 plus the reconstruction filter's inverse CDF
+    ``ftab`` (T,) at u, linearly interpolated, with the filter cut to the film (as Mitsuba,
+    which splats only samples on the film: a pixel near the border weighs its filter over the
+    film alone). u itself for an empty table (the pixel box).
+    See :class:`nlnrc_style.scene.rfilter.ReconstructionFilter`."""
+    n = ftab.shape[0]
+    if n == 0:
+        return u
+    lo = -0.5 - cell  # the film's edges, from the pixel's centre
+    hi = size - 0.5 - cell
+    if lo > ftab[0] or hi < ftab[n - 1]:
+        a = _table_cdf(ftab, lo)
+        u = a + u * (_table_cdf(ftab, hi) - a)
+    t = u * (n - 1)
+    i = min(int(t), n - 2)
+    return 0.5 + ftab[i] + (ftab[i + 1] - ftab[i]) * (t - i)
 
 
 @nb.njit(inline="always", **JIT)

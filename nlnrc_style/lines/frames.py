@@ -127,7 +127,7 @@ class AuxFrames(BlockSpec):
                 d64, o, d = LK.first_frames(
                     f, L.offsets, batch.key[rows], cam.flat[batch.root[rows]] // cam.spp, SALT_AUX, N, self.radius,
                     self.grid[0], self.grid[1], sc.width, sc.height, c.tan_x, c.tan_y, c.R, c.origin, c.near_clip,
-                    c.kernel_aperture, c.focus_distance)
+                    c.kernel_aperture, c.focus_distance, c.rfilter.table)
             alb = _NO_ALBEDO
             if L.ALB >= 0:  # the luminance of each hit's albedo (its own row's when textured)
                 mats = v.mats or self.owner.scene.mats

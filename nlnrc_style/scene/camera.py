@@ -17,11 +17,12 @@ crop's axis, not the full film's: the same up to near_clip ~ 1e-2 of the scene's
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..warps import square_to_uniform_disk_concentric
+from .rfilter import ReconstructionFilter
 
 
 @dataclass
@@ -38,6 +39,8 @@ class Camera:
     ortho: bool = False
     #: (offset x, offset y, width, height) of a crop window of the width x height film, or None.
     crop: tuple | None = None
+    #: The film's reconstruction filter (Mitsuba's default: a gaussian of stddev 0.5 pixels).
+    rfilter: ReconstructionFilter = field(default_factory=ReconstructionFilter)
 
     def __post_init__(self):
         self.R = self.to_world[:3, :3]
@@ -106,6 +109,15 @@ class Camera:
         d /= np.linalg.norm(d, axis=-1, keepdims=True)
         o = o + d * near_t[:, None]
         return o, d, self.far_clip * inv_z - near_t
+
+    def film_points(self, pixel: np.ndarray, jx: np.ndarray, jy: np.ndarray) -> np.ndarray:
+        """Film positions (n, 2) in pixels of samples of flat pixel indices ``pixel`` (n,) with
+        film uniforms ``jx``, ``jy`` (n,): the pixel's corner plus the filter's jitter (as the
+        camera kernels place them)."""
+        pixel = np.asarray(pixel)
+        col, row = pixel % self.width, pixel // self.width
+        return np.stack([col + self.rfilter.jitter(jx, col, self.width),
+                         row + self.rfilter.jitter(jy, row, self.height)], axis=-1)
 
     def project(self, p: np.ndarray) -> np.ndarray:
         """Film positions (n, 2) in pixels (x right, y down) of world points p (n, 3) seen through

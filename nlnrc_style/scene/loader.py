@@ -29,6 +29,7 @@ from .images import read_image_linear, read_rgbe  # noqa: F401  (read_rgbe re-ex
 from .mitsuba_xml import line_of, locate, read_xml_scene, warnings_of
 from .model import FRAME_DISK, FRAME_MESH, FRAME_SPHERE, IntegratorSettings, MaterialTable, Scene, ShapeInfo
 from .params import REQUIRED, ParamSpec, parse_params, parse_rgb, parse_vec3
+from .rfilter import parse_rfilter
 from .transforms import parse_transform, transform_points
 
 SHAPE_PLUGINS = ("rectangle", "cube", "disk", "sphere") + shp.MESH_FILE_TYPES
@@ -329,8 +330,8 @@ class _Builder:
         values = parse_params(kind.params, inner, inner_key, t)
         row = kind.resolve(values, inner_key)
         bindings = [b for p, t_ in textures for b in kind.bindings(p, t_, row)]
-        if any(p in ("alpha_u", "alpha_v") for p, _ in textures):
-            row["textured_aniso"] = True  # alpha_u and alpha_v differ at a hit: the frame has tangents
+        if any(p in kind.aniso_textures for p, _ in textures):
+            row["textured_aniso"] = True  # the lobe is anisotropic at some hits: the frame has tangents
         return self._add_material(name, t, row, twosided, bindings=bindings)
 
     def texture(self, v: dict, key: str) -> tex.Texture | None:
@@ -649,10 +650,8 @@ class _Builder:
         fobjs, fbody = _nested_objects(film, fkey, film["type"], {"reconstruction filter": RFILTER_PLUGINS},
                                        set(_FILM_SPECS), {"rfilter": "reconstruction filter"})
         fvals = parse_params(_FILM_SPECS, fbody, fkey, film["type"])
-        rk, rf = _one(fobjs, "reconstruction filter", fkey, film["type"]) or ("rfilter", {"type": "box"})
-        rt = rf["type"]
-        if rt != "box":
-            self.warnings.append(f"{fkey}.{rk}: {rt!r} is rendered with a box filter")
+        rk, rf = _one(fobjs, "reconstruction filter", fkey, film["type"]) or ("rfilter", {"type": "gaussian"})
+        rfilter = parse_rfilter(rf, f"{fkey}.{rk}", self.warnings)
         sk, sampler = _one(objs, "sampler", key, t) or ("sampler", {"type": "independent"})
         svals = parse_params({"sample_count": ParamSpec("int", 4, lo=1), "seed": ParamSpec("int", None)},
                              sampler, f"{key}.{sk}", sampler["type"])
@@ -688,7 +687,7 @@ class _Builder:
         if (cx, cy, cw, ch) != (0, 0, w, h):
             crop = (cx, cy, cw, ch)
         cam = Camera(to_world, w, h, fov, vals["fov_axis"], vals["near_clip"], far, aperture, focus,
-                     ortho=t == "orthographic", crop=crop)
+                     ortho=t == "orthographic", crop=crop, rfilter=rfilter)
         return cam, svals["sample_count"]
 
 
@@ -754,8 +753,10 @@ def load_scene_dict(d: dict, source: str = "<dict>", base_dir: str = ".") -> Sce
             scene = _Builder(d, base_dir).build(source)
             break
         except ConfigError as e:
-            # A Mitsuba XML scene read permissively: drop a parameter the loader does not know and retry.
-            if permissive is not None and e.problem.startswith("unknown parameter") and _drop_key(d, e.key):
+            # A Mitsuba XML scene read permissively: drop a parameter the loader does not know (or
+            # whose value it cannot render) and retry.
+            if (permissive is not None and e.problem.startswith(("unknown parameter", "unsupported:"))
+                    and _drop_key(d, e.key)):
                 where = line_of(source, e.key)
                 notes.append(f"{os.path.basename(where[0])}: line {where[1]}: {e.key}: dropped ({e.problem})"
                              if where else f"{e.key}: dropped ({e.problem})")
