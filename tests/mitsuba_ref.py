@@ -118,6 +118,11 @@ def _bsdf(v, top, base_dir="."):
     v.pop("id", None)
     if v["type"] == "twosided":
         return {"type": "twosided", "bsdf": _bsdf(v["bsdf"], top, base_dir)}
+    if v["type"] == "blendbsdf":
+        kids = {k: _bsdf(x, top, base_dir) for k, x in v.items()
+                if isinstance(x, dict) and "type" in x and _texture(x, top) is None}
+        w = _texture(v.get("weight"), top, base_dir)
+        return {"type": "blendbsdf", "weight": w if w is not None else float(v["weight"]), **kids}
     if v["type"] == "mask":
         inner = next(x for k, x in v.items() if isinstance(x, dict) and "type" in x and _texture(x, top) is None)
         op = _texture(v.get("opacity"), top, base_dir)

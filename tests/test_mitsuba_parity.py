@@ -87,6 +87,12 @@ BSDFS = {
                                  "distribution": "beckmann"},
     "roughplastic_beckmann": {"type": "roughplastic", "diffuse_reflectance": [0.7, 0.3, 0.1], "alpha": 0.2,
                               "distribution": "beckmann"},
+    # Two nested BSDFs of the same sampling density: Mitsuba's blend is unbiased only then (it
+    # gives MIS the picked BSDF's pdf; tests/test_blend.py checks ours against the linear mix).
+    "blendbsdf": {"type": "blendbsdf", "weight": 0.4,
+                  "a": {"type": "roughconductor", "material": "Cu", "alpha": 0.15, "distribution": "ggx"},
+                  "b": {"type": "roughconductor", "material": "Au", "alpha": 0.15, "distribution": "ggx",
+                        "specular_reflectance": [0.9, 0.8, 1.0]}},
     "principled": {"type": "principled", "base_color": [0.7, 0.25, 0.1], "roughness": 0.35},
     "principled_metallic": {"type": "principled", "base_color": [0.9, 0.65, 0.3], "metallic": 0.85,
                             "roughness": 0.3, "spec_tint": 0.4, "specular": 0.7},
@@ -142,6 +148,9 @@ def _bsdf_cases():
         m = {"type": "mask", "opacity": 0.35, "bsdf": inner}
         cases[f"mask_{name}-sphere"] = lambda m=m: _cornell_with(_sphere(m))
         cases[f"mask_{name}-sky"] = lambda m=m: _sky_ball(m)
+    cases["mask_blendbsdf-sky"] = lambda: _sky_ball({"type": "mask", "opacity": 0.6, "bsdf": BSDFS["blendbsdf"]})
+    two_blend = {"type": "twosided", "bsdf": BSDFS["blendbsdf"]}
+    cases["twosided_blendbsdf-mesh"] = lambda: _cornell_with(dict(_mesh(two_blend), flip_normals=True))
     two_rc = {"type": "twosided", "bsdf": BSDFS["roughconductor"]}
     cases["twosided_roughconductor-mesh"] = lambda: _cornell_with(dict(_mesh(two_rc), flip_normals=True))
     return cases
@@ -454,6 +463,11 @@ def _texture_cases():
             {"type": "principled", "base_color": bitmap(), "specular": 0.6,
              "roughness": {"type": "checkerboard", "color0": 0.15, "color1": 0.6, "to_uv": {"scale": 3}},
              "metallic": {"type": "checkerboard", "color0": 0.0, "color1": 0.9, "to_uv": {"scale": 2}}}),
+        # A blend of two diffuse BSDFs whose weight is a bitmap (its luminance; see BSDFS["blendbsdf"]).
+        "texture_blend_weight-sky": lambda: _sky_ball(
+            {"type": "blendbsdf", "weight": bitmap(),
+             "a": {"type": "diffuse", "reflectance": [0.1, 0.3, 0.7]},
+             "b": {"type": "diffuse", "reflectance": [0.8, 0.5, 0.1]}}),
         # An alpha cut-out: a mask whose opacity is a texture (its luminance).
         "texture_mask_opacity-sky": lambda: _sky_ball(
             {"type": "mask", "opacity": {"type": "checkerboard", "color0": 1.0, "color1": 0.0, "to_uv": {"scale": 4}},

@@ -190,6 +190,23 @@ def test_principled_transmission_fails_strictly_and_is_dropped_permissively(tmp_
     assert kind.name == "principled" and np.isclose(kind.packed[0, 4], 0.4)  # the metallic stays
 
 
+def test_a_blend_is_built_and_one_it_cannot_build_stands_in_permissively(tmp_path):
+    blend = ('<shape type="sphere">\n<bsdf type="blendbsdf">\n<float name="weight" value="0.3"/>\n'
+             '<bsdf type="diffuse"/>\n<bsdf type="diffuse">\n'
+             '<texture type="checkerboard" name="reflectance"/>\n</bsdf>\n</bsdf>\n</shape>\n'
+             '<emitter type="constant"/>')
+    path = _write(tmp_path, CAM + "\n" + blend)
+    with pytest.raises(ConfigError, match=r"line 8: shape_1.bsdf_1.bsdf_2: a textured BSDF inside a blendbsdf"):
+        load_scene_file(path)
+    sc = load_scene_file(path, permissive=True)
+    assert any("line 5: shape_1.bsdf_1: blendbsdf replaced by its first nested BSDF" in w for w in sc.warnings)
+    plain = _write(tmp_path, CAM + "\n" + blend.replace('<texture type="checkerboard" name="reflectance"/>', ""),
+                   "plain.xml")
+    sc = load_scene_file(plain)
+    kind = sc.materials.kinds[sc.materials.mat_kind[sc.materials.names.index("shape_1.bsdf_1")]]
+    assert kind.name == "blendbsdf" and not sc.warnings
+
+
 def test_an_include_cycle_stops_with_a_message(tmp_path):
     _write(tmp_path, '<include filename="b.xml"/>', "a.xml")
     _write(tmp_path, '<include filename="a.xml"/>', "b.xml")

@@ -35,12 +35,19 @@ def test_halftone_through_mirror_and_glass_uses_every_inversion_route():
     assert img["tone_closed_form"].mean() > 0.05
     rep = it.styling.lifter.report()
     assert rep["methods"].get("closed_form", 0) > 0 and rep["methods"].get("mls_linear", 0) > 0
-    # the coordinate of a directly seen styled vertex is its own film position (pinhole): the
-    # mean lifted x over pixels fully inverted in closed form lies inside that pixel
+    # the coordinate of a directly seen styled vertex is its own film position (pinhole): over
+    # pixels fully inverted in closed form, the mean lifted x is the mean film x of the pixel's
+    # samples (the reconstruction filter's jitter of each camera key)
+    from nlnrc_style import rng
+
     full = img["tone_closed_form"] == 1.0
-    xs = np.broadcast_to(np.arange(img["rgb"].shape[1]) + 0.5, full.shape)
+    sc, spp = run.scene, 2
+    pix = np.repeat(np.arange(sc.width * sc.height), spp)
+    key = rng.path_keys(run.seed, pix, np.tile(np.arange(spp), sc.width * sc.height))
+    fx = sc.camera.film_points(pix, rng.uniform(key, rng.DIM_FILM_X), rng.uniform(key, rng.DIM_FILM_Y))[:, 0]
+    xs = fx.reshape(sc.height, sc.width, spp).mean(-1)
     assert full.sum() > 50
-    assert np.abs(img["tone_s_x"][full] - xs[full]).max() < 0.5
+    assert np.abs(img["tone_s_x"][full] - xs[full]).max() < 1e-3
 
 
 def test_tone_changes_the_styled_objects_and_not_the_sky():

@@ -1,6 +1,7 @@
 """BSDF plugins, registered by Mitsuba plugin name. See :mod:`.base` for the conventions."""
 
 from .base import BSDFKind, BSDFSample
+from .blend import BlendBSDF
 from .conductor import Conductor, RoughConductor
 from .dielectric import Dielectric, RoughDielectric, ThinDielectric
 from .diffuse import Diffuse
@@ -10,7 +11,7 @@ from .principled import Principled
 #: plugin name -> kind class. ``twosided`` and ``ref`` are handled by the scene loader.
 BSDF_PLUGINS: dict[str, type[BSDFKind]] = {
     k.name: k for k in (Diffuse, Conductor, RoughConductor, Dielectric, RoughDielectric, ThinDielectric, Plastic,
-                       RoughPlastic, Principled)
+                       RoughPlastic, Principled, BlendBSDF)
 }
 
 __all__ = ["BSDFKind", "BSDFSample", "BSDF_PLUGINS"]

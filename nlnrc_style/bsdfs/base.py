@@ -70,6 +70,9 @@ class BSDFKind:
         self.albedo_table = np.stack([np.clip(np.asarray(m["albedo_aov"], np.float64), 0.0, 1.0)
                                       for m in materials])
         self.roughness_table = np.array([float(self.roughness_of(m)) for m in materials])
+        # Per material (a blend's depend on its nested BSDFs): has a non-delta lobe; a delta coat.
+        self.smooth_table = np.array([bool(m.get("has_smooth", self.has_smooth)) for m in materials])
+        self.delta_coat_table = np.array([bool(m.get("delta_coat", self.delta_coat)) for m in materials])
         # Anisotropic rows (alpha_u != alpha_v) need the shape's tangent frame; others are
         # invariant under a rotation about the normal.
         self.anisotropic_table = np.array([bool(m.get("textured_aniso") or "au" in m and "av" in m

@@ -43,7 +43,7 @@ def _radiance(scene, tracer, o, d, tmax, key) -> np.ndarray:
         if depth + 1 >= max_depth:
             break
         kind = scene.materials.kinds[si.kind[0]]
-        if n_em and kind.has_smooth:
+        if n_em and kind.smooth_table[si.row[0]]:
             ls = sample_lights(scene, si.p, rng.uniform(key, rng.bounce_dim(depth, rng.OFF_LIGHT_SELECT)),
                                rng.uniform2(key, rng.bounce_dim(depth, rng.OFF_LIGHT_U)))
             wl = si.frame.to_local(ls.wi)

@@ -20,6 +20,9 @@ code plus a packed parameter row of ``NPARAM`` floats (row ``row`` of the table 
   the main specular[13], diffuse[14] and clearcoat[15] lobes (Mitsuba's ``principled`` without
   its transmission lobe: every parameter a texture may drive is read raw, the GGX alphas and the
   clearcoat's GTR1 alpha are derived at the hit)
+* BLEND: weight[0], then the code[1] and table row[2] of the first nested BSDF and those of the
+  second [3], [4] (Mitsuba's ``blendbsdf``: (1 - weight) first + weight second; the nested rows
+  are other rows of the same table, never a BLEND or MASKED one)
 * any code + MASKED: the same, inside a ``mask`` of opacity [80] (Mitsuba's: eval and pdf times
   the opacity, a null interaction otherwise)
 """
@@ -35,14 +38,14 @@ from . import JIT
 
 NPARAM = 81
 (DIFFUSE, CONDUCTOR, ROUGHCONDUCTOR, DIELECTRIC, ROUGHDIELECTRIC, PLASTIC, ROUGHPLASTIC, THINDIELECTRIC,
- PRINCIPLED) = range(9)
+ PRINCIPLED, BLEND) = range(10)
 #: A material's code is MASKED + its BSDF's code when a ``mask`` of constant opacity (row slot
 #: MASK_SLOT) wraps it: the opacity picks the BSDF, else the path passes straight through.
 MASKED, MASK_SLOT = 16, 80
 BECKMANN, GGX = 0, 1
 #: How many leading slots of its row each BSDF reads (a masked one also reads MASK_SLOT).
 ROW_USED = {DIFFUSE: 3, CONDUCTOR: 12, ROUGHCONDUCTOR: 12, DIELECTRIC: 10, ROUGHDIELECTRIC: 10, PLASTIC: 8,
-            ROUGHPLASTIC: 80, THINDIELECTRIC: 7, PRINCIPLED: 16}
+            ROUGHPLASTIC: 80, THINDIELECTRIC: 7, PRINCIPLED: 16, BLEND: 5}
 # Lobes a BSDF sample reports (exported events): none (failed sample), diffuse, glossy reflection
 # or transmission (a microfacet normal), delta reflection or transmission.
 LOBE_NONE, LOBE_DIFFUSE, LOBE_GLOSSY_R, LOBE_GLOSSY_T, LOBE_DELTA_R, LOBE_DELTA_T = -1, 0, 1, 2, 3, 4
@@ -820,9 +823,53 @@ def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
         a = prm[row, MASK_SLOT]
         if u_lobe >= a:
             return -wox, -woy, -woz, 1.0, 1.0, 1.0, 1.0, True, 1.0
-        r = _bsdf_sample(code - MASKED, prm, row, wox, woy, woz, u_lobe / a, u1, u2)
+        r = _any_sample(code - MASKED, prm, row, wox, woy, woz, u_lobe / a, u1, u2)
         return r[0], r[1], r[2], r[3], r[4], r[5], r[6] if r[7] else r[6] * a, r[7], r[8]
+    return _any_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2)
+
+
+@nb.njit(inline="always", **JIT)
+def _any_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
+    """:func:`bsdf_sample` of an unmasked BSDF, a blend included."""
+    if code == BLEND:
+        return blend_sample(prm, row, wox, woy, woz, u_lobe, u1, u2)
     return _bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2)
+
+
+@nb.njit(inline="always", **JIT)
+def blend_pick(prm, row, u_lobe):
+    """The nested BSDF a blend's lobe number u_lobe picks (the second when u_lobe < weight, as
+    Mitsuba's) and u_lobe rescaled to it: (code, row, u)."""
+    w = min(max(prm[row, 0], 0.0), 1.0)  # a texture's value, clamped as Mitsuba's
+    if u_lobe < w:
+        return int(prm[row, 3]), int(prm[row, 4]), u_lobe / w
+    return int(prm[row, 1]), int(prm[row, 2]), (u_lobe - w) / (1.0 - w)
+
+
+@nb.njit(**JIT)
+def blend_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
+    """(fr, fg, fb, pdf) of a blend: its nested BSDFs' mixed by the weight."""
+    w = min(max(prm[row, 0], 0.0), 1.0)
+    a = _bsdf_eval_pdf(int(prm[row, 1]), prm, int(prm[row, 2]), wox, woy, woz, wix, wiy, wiz)
+    b = _bsdf_eval_pdf(int(prm[row, 3]), prm, int(prm[row, 4]), wox, woy, woz, wix, wiy, wiz)
+    v = 1.0 - w
+    return v * a[0] + w * b[0], v * a[1] + w * b[1], v * a[2] + w * b[2], v * a[3] + w * b[3]
+
+
+@nb.njit(**JIT)
+def blend_sample(prm, row, wox, woy, woz, u_lobe, u1, u2):
+    """A blend's sample: the picked BSDF's direction; a delta lobe keeps its weight (the blend's
+    delta part is the picked BSDF's times its probability), a non-delta one gets the blend's
+    whole eval over its whole pdf (unlike Mitsuba, which returns the picked BSDF's own weight and
+    pdf: with MIS against light sampling that is biased where the nested pdfs differ)."""
+    c, r, u = blend_pick(prm, row, u_lobe)
+    s = _bsdf_sample(c, prm, r, wox, woy, woz, u, u1, u2)
+    if s[7] or s[6] <= 0.0 or (s[3] == 0.0 and s[4] == 0.0 and s[5] == 0.0):
+        return s
+    fr, fg, fb, pdf = blend_eval_pdf(prm, row, wox, woy, woz, s[0], s[1], s[2])
+    if pdf <= 0.0:
+        return s[0], s[1], s[2], 0.0, 0.0, 0.0, 0.0, False, 1.0
+    return s[0], s[1], s[2], fr / pdf, fg / pdf, fb / pdf, pdf, False, s[8]
 
 
 @nb.njit(inline="always", **JIT)
@@ -894,8 +941,16 @@ def bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
     material's, times its opacity)."""
     if code >= MASKED:
         a = prm[row, MASK_SLOT]
-        fr, fg, fb, pdf = _bsdf_eval_pdf(code - MASKED, prm, row, wox, woy, woz, wix, wiy, wiz)
+        fr, fg, fb, pdf = _any_eval_pdf(code - MASKED, prm, row, wox, woy, woz, wix, wiy, wiz)
         return fr * a, fg * a, fb * a, pdf * a
+    return _any_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz)
+
+
+@nb.njit(inline="always", **JIT)
+def _any_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
+    """:func:`bsdf_eval_pdf` of an unmasked BSDF, a blend included."""
+    if code == BLEND:
+        return blend_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
     return _bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz)
 
 
@@ -945,6 +1000,8 @@ def sampled_lobe(code, prm, row, woz, wiz, u_lobe, delta, ok):
     if code >= MASKED:
         code -= MASKED
         u_lobe = u_lobe / prm[row, MASK_SLOT]
+    if code == BLEND:
+        code, row, u_lobe = blend_pick(prm, row, u_lobe)
     if code == ROUGHCONDUCTOR:
         return LOBE_GLOSSY_R
     if code == ROUGHDIELECTRIC:

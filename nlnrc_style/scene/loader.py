@@ -269,9 +269,11 @@ _BARY_UV = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
 
 
 class _Builder:
-    def __init__(self, d: dict, base_dir: str):
+    def __init__(self, d: dict, base_dir: str, permissive: bool = False):
         self.d = d
         self.base_dir = base_dir
+        #: A Mitsuba XML scene read with ``--permissive``: what cannot be built gets a stand-in.
+        self.permissive = permissive
         self.material_ids: dict[str, int] = {}
         self.material_defs: list[tuple[str, dict, bool]] = []  # (plugin, resolved row, twosided)
         self.material_opacity: list[float] = []  # a mask's opacity (1: no mask)
@@ -302,6 +304,8 @@ class _Builder:
             return self.material_ids[name]
         if t == "mask":
             return self._mask(d, key, name)
+        if t == "blendbsdf":
+            return self._blend(d, key, name, False)
         twosided = False
         inner, inner_key = d, key
         if t == "twosided":
@@ -325,6 +329,8 @@ class _Builder:
                 return self._add_material(name, plugin, row, True, bindings=self.material_bindings[idx])
             twosided = True
             t = it
+            if t == "blendbsdf":
+                return self._blend(inner, inner_key, name, True)
         kind = BSDF_PLUGINS[t]
         inner, textures = self._stand_ins(kind, inner, inner_key, t)
         values = parse_params(kind.params, inner, inner_key, t)
@@ -362,6 +368,58 @@ class _Builder:
             out[p] = tex.stand_in(t, kind.params[p], f"{key}.{p}")
             found.append((p, t))
         return out, found
+
+    def _blend(self, d: dict, key: str, name: str, twosided: bool) -> int:
+        """A ``blendbsdf`` of two nested BSDFs (materials of their own, see
+        :mod:`nlnrc_style.bsdfs.blend`), its weight a constant or a texture."""
+        from ..bsdfs.blend import BlendBSDF
+
+        objs, props = _nested_objects(d, key, "blendbsdf", {"BSDF": tuple(BSDF_PLUGINS) + BSDF_META}, ("weight",),
+                                      usual={"bsdf": "BSDF"})
+        extra = set(props) - {"type", "id", "weight"}
+        if extra:
+            raise ConfigError(f"unknown parameter {sorted(extra)[0]!r} of 'blendbsdf' (allowed: weight, two nested "
+                              "BSDFs)", f"{key}.{sorted(extra)[0]}")
+        if len(objs["BSDF"]) != 2:
+            raise ConfigError(f"blendbsdf needs exactly two nested BSDFs, got {len(objs['BSDF'])}", key)
+        body = {k: v for k, v in props.items() if k != "id"}
+        w_tex = self.texture(body.get("weight"), f"{key}.weight")
+        if w_tex is not None:
+            body["weight"] = tex.stand_in(w_tex, BlendBSDF.params["weight"], f"{key}.weight")
+        vals = parse_params(BlendBSDF.params, body, key, "blendbsdf")
+        children, sides, ids, problem = [], [], [], None
+        for k, child in objs["BSDF"]:
+            ck = f"{key}.{k}"
+            idx = self.bsdf(child, ck)
+            ids.append(idx)
+            plugin, row, two = self.material_defs[idx]
+            if plugin == "blendbsdf":
+                problem = problem or ("a blendbsdf inside a blendbsdf is not supported", ck)
+            elif self.material_opacity[idx] < 1.0 or self.material_masked[idx]:
+                problem = problem or ("a mask inside a blendbsdf is not supported (put the mask around the blend)",
+                                      ck)
+            elif self.material_bindings[idx]:
+                problem = problem or ("a textured BSDF inside a blendbsdf is not supported (the weight may be a "
+                                      "texture)", ck)
+            kind = BSDF_PLUGINS[plugin]
+            children.append((kind.code, idx, row, kind))
+            sides.append(two)
+        if problem is None and sides[0] != sides[1]:
+            problem = ("the nested BSDFs of a blendbsdf must both be twosided or neither", key)
+        if problem is not None:
+            if not self.permissive:
+                raise ConfigError(*problem)
+            # Permissive: the first nested BSDF stands in for the blend (as before blends were built).
+            where = line_of(getattr(self, "source", None), key)
+            self.warnings.append((f"{os.path.basename(where[0])}: line {where[1]}: " if where else "")
+                                 + f"{key}: blendbsdf replaced by its first nested BSDF ({problem[0]})")
+            idx = ids[0]
+            plugin, row, two = self.material_defs[idx]
+            return self._add_material(name, plugin, row, twosided or two, self.material_opacity[idx],
+                                      self.material_bindings[idx], masked=self.material_masked[idx])
+        row = BlendBSDF.resolve_blend(vals["weight"], children)
+        bindings = [] if w_tex is None else BlendBSDF.bindings("weight", w_tex, row)
+        return self._add_material(name, "blendbsdf", row, twosided or sides[0], bindings=bindings)
 
     def _mask(self, d: dict, key: str, name: str) -> int:
         """A ``mask`` of constant opacity around one nested BSDF (Mitsuba's): a material of its
@@ -479,6 +537,7 @@ class _Builder:
 
     # -- everything -------------------------------------------------------------------------
     def build(self, source: str) -> Scene:
+        self.source = source
         d = self.d
         if d.get("type") != "scene":
             raise ConfigError(f"top-level 'type' must be 'scene', got {d.get('type')!r}", "type")
@@ -750,7 +809,7 @@ def load_scene_dict(d: dict, source: str = "<dict>", base_dir: str = ".") -> Sce
     notes = list(permissive or ())
     while True:
         try:
-            scene = _Builder(d, base_dir).build(source)
+            scene = _Builder(d, base_dir, permissive is not None).build(source)
             break
         except ConfigError as e:
             # A Mitsuba XML scene read permissively: drop a parameter the loader does not know (or

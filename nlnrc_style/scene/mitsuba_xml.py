@@ -230,8 +230,8 @@ class _Reader:
         kids = [c for c in node.children if c.tag == "bsdf"]
         if node.tag == "texture":
             return self.texture_mean(node, t)
-        if node.tag == "bsdf" and t in ("bumpmap", "normalmap", "blendbsdf") and kids:
-            self.warn(node, f"bsdf {t!r} replaced by its {'first ' if t == 'blendbsdf' else ''}nested BSDF")
+        if node.tag == "bsdf" and t in ("bumpmap", "normalmap") and kids:
+            self.warn(node, f"bsdf {t!r} replaced by its nested BSDF")
             return self.plugin(kids[0], key)
         if node.tag == "bsdf" and t in ("principled", "principledthin"):
             c = self._prop_node(node, "base_color")

@@ -153,8 +153,8 @@ class Scene:
                 self.mat_prm[m, MASK_SLOT] = mt.opacity[m]
             self.mat_albedo[m] = kind.albedo_table[r]
             self.mat_roughness[m] = kind.roughness_table[r]
-            self.mat_smooth[m] = kind.has_smooth
-            self.mat_delta_coat[m] = kind.delta_coat
+            self.mat_smooth[m] = kind.smooth_table[r]
+            self.mat_delta_coat[m] = kind.delta_coat_table[r]
             self.mat_aniso[m] = kind.anisotropic_table[r]
         ne = len(self.emitters)
         self.em_type = np.zeros(ne, np.int64)

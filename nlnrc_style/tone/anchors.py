@@ -106,6 +106,12 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
     if len(code):
         # a thin sheet and a mask's null interaction: straight through
         mat_eta[(code == BK.THINDIELECTRIC) | (code >= BK.MASKED)] = 1.0
+        # a blend: transmissive through a nested dielectric, with its eta
+        for m in np.nonzero(code % BK.MASKED == BK.BLEND)[0]:
+            kids = [int(sc.mat_prm[m, 2]), int(sc.mat_prm[m, 4])]
+            through = [c for c in kids if transmissive[c]]
+            transmissive[m] = transmissive[m] or bool(through)
+            mat_eta[m] = 1.0 if code[m] >= BK.MASKED or not through else mat_eta[through[0]]
     if not len(transmissive):
         transmissive = np.zeros(1, bool)
     keep_shape = np.ones(n_shapes, bool) if keep is None else np.ascontiguousarray(keep, bool)
