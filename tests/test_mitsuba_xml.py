@@ -177,17 +177,14 @@ def test_bad_files_fail_in_one_line_with_the_line_number(tmp_path, body, match):
     assert "\n" not in msg and msg.startswith(path)
 
 
-def test_principled_transmission_fails_strictly_and_is_dropped_permissively(tmp_path):
+def test_principled_with_transmission_loads_as_principled(tmp_path):
     body = ('<shape type="sphere">\n<bsdf type="principled">\n<rgb name="base_color" value="0.8, 0.2, 0.1"/>\n'
             '<float name="spec_trans" value="0.7"/>\n<float name="metallic" value="0.4"/>\n</bsdf>\n</shape>\n'
             '<emitter type="constant"/>')
-    path = _write(tmp_path, CAM + "\n" + body)
-    with pytest.raises(ConfigError, match=r"line 7: shape_1.bsdf_1.spec_trans: unsupported: spec_trans = 0.7"):
-        load_scene_file(path)
-    sc = load_scene_file(path, permissive=True)
-    assert any("line 7: shape_1.bsdf_1.spec_trans: dropped (unsupported" in w for w in sc.warnings), sc.warnings
+    sc = load_scene_file(_write(tmp_path, CAM + "\n" + body))
     kind = sc.materials.kinds[sc.materials.mat_kind[0]]
-    assert kind.name == "principled" and np.isclose(kind.packed[0, 4], 0.4)  # the metallic stays
+    assert kind.name == "principled" and not sc.warnings
+    assert np.isclose(kind.packed[0, 4], 0.4) and np.isclose(kind.packed[0, 16], 0.7)
 
 
 def test_a_blend_is_built_and_one_it_cannot_build_stands_in_permissively(tmp_path):

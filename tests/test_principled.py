@@ -21,6 +21,11 @@ CASES = {
     "aniso": {"base_color": [0.7, 0.7, 0.2], "anisotropic": 0.6, "roughness": 0.4, "metallic": 0.5},
     "eta": {"base_color": [0.7, 0.7, 0.2], "eta": 1.33, "roughness": 0.1},
     "glossy_metal": {"base_color": [0.95, 0.9, 0.85], "metallic": 1.0, "roughness": 0.05},
+    "glass": {"base_color": [0.9, 0.95, 1.0], "spec_trans": 1.0, "roughness": 0.2, "eta": 1.5},
+    "frosted_tinted": {"base_color": [0.6, 0.9, 0.7], "spec_trans": 0.7, "roughness": 0.5, "specular": 0.6,
+                       "spec_tint": 0.3, "sheen": 0.4, "clearcoat": 0.5},
+    "metal_glass": {"base_color": [0.8, 0.6, 0.4], "spec_trans": 0.8, "metallic": 0.4, "roughness": 0.3,
+                    "anisotropic": 0.5},
     "everything": {"base_color": [0.3, 0.5, 0.7], "metallic": 0.3, "roughness": 0.45, "spec_tint": 0.5,
                    "anisotropic": 0.3, "sheen": 0.5, "sheen_tint": 0.5, "clearcoat": 0.5, "clearcoat_gloss": 0.3,
                    "flatness": 0.3, "specular": 0.3},
@@ -47,8 +52,8 @@ def test_eval_is_mitsubas(name):
     ref = mi.load_dict(d)
     rng = np.random.default_rng(len(name))
     wo, wi = _dirs(400, rng), _dirs(400, rng)
-    wi[:40] = _dirs(40, rng, lower=True)  # below the surface: black
-    wo[40:50] = _dirs(10, rng, lower=True)  # seen from behind: black (one-sided, as Mitsuba)
+    wi[:100] = _dirs(100, rng, lower=True)  # below the surface: black, or refracted
+    wo[50:150] = _dirs(100, rng, lower=True)  # from behind: black (one-sided), or from inside
     ours, pdf = _kind(p).eval_pdf(np.zeros(400, np.int64), wo, wi)
     ctx = mi.BSDFContext()
     want = np.zeros((400, 3))
@@ -57,9 +62,13 @@ def test_eval_is_mitsubas(name):
         si.wi = mi.Vector3f(*wo[j])
         si.sh_frame = mi.Frame3f(mi.Normal3f(0, 0, 1))
         want[j] = np.array(ref.eval(ctx, si, mi.Vector3f(*wi[j])))
-    assert np.all(ours[:50] == 0.0) and np.all(pdf[:50] == 0.0)
     assert np.allclose(ours, want, rtol=2e-4, atol=1e-6), np.abs(ours - want).max()
-    assert np.all(pdf[50:] > 0.0)
+    side = (wo[:, 2] > 0) & (wi[:, 2] > 0)  # both above: every lobe
+    if not p.get("spec_trans"):
+        assert np.all(ours[~side] == 0.0) and np.all(pdf[~side] == 0.0)
+    else:  # refraction both ways, and reflection inside
+        assert np.count_nonzero(ours[~side].max(1) > 0) > 0.2 * np.count_nonzero(~side)
+    assert np.all(pdf[side] > 0.0) and np.all(pdf[ours.max(1) > 0] > 0.0)
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
@@ -70,19 +79,21 @@ def test_sampling_matches_its_pdf_and_eval(name):
     k = _kind(CASES[name])
     rng = np.random.default_rng(3)
     n = 400_000
-    wo = np.tile(_dirs(1, rng), (n, 1))
+    wo = np.tile(_dirs(1, rng, lower=bool(CASES[name].get("spec_trans")) and name != "glass"), (n, 1))
     s = k.sample(np.zeros(n, np.int64), wo, rng.random(n), rng.random((n, 2)))
     ok = s.pdf > 0
     f, pdf = k.eval_pdf(np.zeros(n, np.int64)[ok], wo[ok], s.wi[ok])
     assert np.allclose(pdf, s.pdf[ok], rtol=1e-9) and np.allclose(f / pdf[:, None], s.weight[ok], rtol=1e-9)
     assert not s.delta.any() and np.all(s.weight[~ok] == 0.0)
     # The integrals of pdf and eval, estimated with directions drawn half uniformly on the
-    # hemisphere, half from the sampler (a failed sample adds 0): density q = 1 / (4 pi) + pdf / 2,
+    # sphere, half from the sampler (a failed sample adds 0): density q = 1 / (8 pi) + pdf / 2,
     # bounded weights even for a sharp lobe.
-    u = np.where(np.arange(n)[:, None] % 2 == 0, _dirs(n, rng), s.wi)
+    sphere = rng.normal(size=(n, 3))
+    sphere /= np.linalg.norm(sphere, axis=1, keepdims=True)
+    u = np.where(np.arange(n)[:, None] % 2 == 0, sphere, s.wi)
     valid = (np.arange(n) % 2 == 0) | ok
     fu, pu = k.eval_pdf(np.zeros(n, np.int64), wo, u)
-    q = 1.0 / (4.0 * np.pi) + 0.5 * pu
+    q = 1.0 / (8.0 * np.pi) + 0.5 * pu
     integral_pdf = np.mean(np.where(valid, pu / q, 0.0))
     assert abs(integral_pdf - ok.mean()) < 0.01, (integral_pdf, ok.mean())
     albedo_mix = np.mean(np.where(valid[:, None], fu / q[:, None], 0.0), 0)
@@ -92,7 +103,7 @@ def test_sampling_matches_its_pdf_and_eval(name):
 
 @pytest.mark.parametrize("p,match", [
     ({"eta": 1.5, "specular": 0.5}, "either 'eta' or 'specular'"),
-    ({"spec_trans": 0.5}, r"b\.spec_trans.*unsupported: spec_trans = 0.5 \(the principled BSDF's transmission"),
+    ({"spec_trans": 1.5}, r"b\.spec_trans"),
     ({"roughness": 1.5}, r"b\.roughness"),
     ({"eta": 0.8}, r"b\.eta"),
     ({"main_specular_sampling_rate": 0.0, "diffuse_reflectance_sampling_rate": 0.0}, "no lobe to sample"),

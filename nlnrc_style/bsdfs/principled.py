@@ -1,12 +1,12 @@
-"""``principled``: Mitsuba 3's Disney-style principled BSDF (Burley 2012, 2015), its reflection
-lobes: the main specular lobe (anisotropic GGX; its Fresnel mixes the dielectric's of ``eta``
-with a metallic Schlick term of the base colour and a tinted one), the diffuse lobe with
+"""``principled``: Mitsuba 3's Disney-style principled BSDF (Burley 2012, 2015): the main
+specular lobe (anisotropic GGX; its Fresnel mixes the dielectric's of ``eta`` with a metallic
+Schlick term of the base colour and a tinted one), its transmission (``spec_trans``: a rough
+dielectric of ``eta`` tinted by the square root of the base colour), the diffuse lobe with
 retro-reflection and the ``flatness`` blend toward a fake subsurface term, sheen and the
-clearcoat (GTR1). The eval matches Mitsuba 3.9's to float32 rounding (tests/test_principled.py).
-
-Not supported: the transmission lobe (``spec_trans`` > 0 fails; ``--permissive`` reading of an
-XML file drops it with a warning). Like Mitsuba's, the BSDF is one-sided: seen from behind, it is
-black unless wrapped in ``twosided``.
+clearcoat (GTR1). The eval matches Mitsuba 3.9's to float32 rounding on both sides
+(tests/test_principled.py). Like Mitsuba's, without transmission the BSDF is one-sided: seen
+from behind it is black unless wrapped in ``twosided``; from inside a transmissive one only the
+dielectric's reflection and refraction remain.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ class Principled(BSDFKind):
         "clearcoat": _unit("weight of the clearcoat lobe"),
         "clearcoat_gloss": _unit("clearcoat alpha from 0.1 (0) to 0.001 (1)"),
         "flatness": _unit("blend of the diffuse lobe toward the fake subsurface term"),
-        "spec_trans": _unit("weight of the transmission lobe: only 0 is supported"),
+        "spec_trans": _unit("weight of the (rough dielectric) transmission lobe"),
         "main_specular_sampling_rate": ParamSpec("float", 1.0, lo=0.0, doc="relative rate of the specular lobe"),
         "diffuse_reflectance_sampling_rate": ParamSpec("float", 1.0, lo=0.0, doc="relative rate of the diffuse lobe"),
         "clearcoat_sampling_rate": ParamSpec("float", 1.0, lo=0.0, doc="relative rate of the clearcoat lobe"),
@@ -47,21 +47,24 @@ class Principled(BSDFKind):
     #: Each parameter a texture may drive in Mitsuba's principled, and its slot.
     textured = {"base_color": ((0, 3),), "roughness": ((3, 1),), "metallic": ((4, 1),), "spec_tint": ((6, 1),),
                 "anisotropic": ((7, 1),), "sheen": ((8, 1),), "sheen_tint": ((9, 1),), "clearcoat": ((10, 1),),
-                "clearcoat_gloss": ((11, 1),), "flatness": ((12, 1),)}
+                "clearcoat_gloss": ((11, 1),), "flatness": ((12, 1),), "spec_trans": ((16, 1),)}
     albedo_param = "base_color"
     aniso_textures = ("anisotropic",)
 
     @classmethod
     def resolve(cls, values, key):
-        if values["spec_trans"] > 0.0:
-            raise ConfigError(f"unsupported: spec_trans = {values['spec_trans']:g} (the principled BSDF's "
-                              "transmission lobe; give 0, or use roughdielectric)", key + ".spec_trans")
         if "eta" in values and "specular" in values:
             raise ConfigError("give either 'eta' or 'specular', not both (one sets the other)", key)
+        trans = values["spec_trans"] > 0.0
         if "eta" in values:
             eta = float(values["eta"])
+            if trans and eta == 1.0:
+                eta = 1.001  # as Mitsuba: no refraction at eta 1
         else:
-            eta = 2.0 / (1.0 - np.sqrt(0.08 * float(values.get("specular", 0.5)))) - 1.0
+            spec = float(values.get("specular", 0.5))
+            if trans and spec == 0.0:
+                spec = 1e-3
+            eta = 2.0 / (1.0 - np.sqrt(0.08 * spec)) - 1.0
         rates = [float(values[k]) for k in ("main_specular_sampling_rate", "diffuse_reflectance_sampling_rate",
                                              "clearcoat_sampling_rate")]
         if rates[0] + rates[1] * (1.0 - values["metallic"]) + rates[2] * values["clearcoat"] <= 0.0:
@@ -75,6 +78,7 @@ class Principled(BSDFKind):
                 "sheen": np.float64(values["sheen"]), "sheen_tint": np.float64(values["sheen_tint"]),
                 "clearcoat": np.float64(values["clearcoat"]), "clearcoat_gloss": np.float64(values["clearcoat_gloss"]),
                 "flatness": np.float64(values["flatness"]), "rates": np.array(rates),
+                "spec_trans": np.float64(values["spec_trans"]),
                 "au": np.float64(max(1e-3, r2 / aspect)), "av": np.float64(max(1e-3, r2 * aspect)),
                 "albedo_aov": bc}
 
@@ -82,7 +86,7 @@ class Principled(BSDFKind):
     def pack(cls, row):
         return _row(row["base_color"], row["roughness"], row["metallic"], row["eta"], row["spec_tint"],
                     row["anisotropic"], row["sheen"], row["sheen_tint"], row["clearcoat"], row["clearcoat_gloss"],
-                    row["flatness"], row["rates"])
+                    row["flatness"], row["rates"], row["spec_trans"])
 
     @classmethod
     def roughness_of(cls, row):

@@ -17,8 +17,8 @@ code plus a packed parameter row of ``NPARAM`` floats (row ``row`` of the table 
   reflected or straight through, with the internal reflections summed as Mitsuba's)
 * PRINCIPLED: base_color[0:3], roughness[3], metallic[4], eta[5], spec_tint[6], anisotropic[7],
   sheen[8], sheen_tint[9], clearcoat[10], clearcoat_gloss[11], flatness[12], the sampling rates of
-  the main specular[13], diffuse[14] and clearcoat[15] lobes (Mitsuba's ``principled`` without
-  its transmission lobe: every parameter a texture may drive is read raw, the GGX alphas and the
+  the main specular[13], diffuse[14] and clearcoat[15] lobes, spec_trans[16] (Mitsuba's
+  ``principled``: every parameter a texture may drive is read raw, the GGX alphas and the
   clearcoat's GTR1 alpha are derived at the hit)
 * BLEND: weight[0], then the code[1] and table row[2] of the first nested BSDF and those of the
   second [3], [4] (Mitsuba's ``blendbsdf``: (1 - weight) first + weight second; the nested rows
@@ -45,7 +45,7 @@ MASKED, MASK_SLOT = 16, 80
 BECKMANN, GGX = 0, 1
 #: How many leading slots of its row each BSDF reads (a masked one also reads MASK_SLOT).
 ROW_USED = {DIFFUSE: 3, CONDUCTOR: 12, ROUGHCONDUCTOR: 12, DIELECTRIC: 10, ROUGHDIELECTRIC: 10, PLASTIC: 8,
-            ROUGHPLASTIC: 80, THINDIELECTRIC: 7, PRINCIPLED: 16, BLEND: 5}
+            ROUGHPLASTIC: 80, THINDIELECTRIC: 7, PRINCIPLED: 17, BLEND: 5}
 # Lobes a BSDF sample reports (exported events): none (failed sample), diffuse, glossy reflection
 # or transmission (a microfacet normal), delta reflection or transmission.
 LOBE_NONE, LOBE_DIFFUSE, LOBE_GLOSSY_R, LOBE_GLOSSY_T, LOBE_DELTA_R, LOBE_DELTA_T = -1, 0, 1, 2, 3, 4
@@ -687,14 +687,29 @@ def principled_alphas(prm, row):
 @nb.njit(**JIT)
 def principled_probs(prm, row):
     """Lobe selection probabilities (diffuse, clearcoat, main specular) of a front-side sample:
-    the rates times the lobes' weights (1 - metallic, clearcoat / 4, 1), normalised."""
-    pd = (1.0 - prm[row, 4]) * prm[row, 14]
+    the rates times the lobes' weights (1 - metallic times 1 - spec_trans, clearcoat / 4, 1),
+    normalised. The main specular share splits into reflection and transmission by the
+    dielectric Fresnel term at the microfacet (:func:`principled_split`)."""
+    pd = (1.0 - prm[row, 4]) * (1.0 - prm[row, 16]) * prm[row, 14]
     pc = 0.25 * prm[row, 10] * prm[row, 15] if prm[row, 10] > 0.0 else 0.0
     ps = prm[row, 13]
     tot = pd + pc + ps
     if tot <= 0.0:
         return 0.0, 0.0, 0.0
     return pd / tot, pc / tot, ps / tot
+
+
+@nb.njit(inline="always", **JIT)
+def principled_split(prm, row, front, f):
+    """(reflection, transmission) probabilities of the main specular lobe's microfacet sample
+    with dielectric Fresnel f: front side, of its share, 1 - t (1 - f) and t (1 - f) with t the
+    transmission weight (1 - metallic) spec_trans; from inside, f and 1 - f of everything."""
+    t = (1.0 - prm[row, 4]) * prm[row, 16]
+    if front:
+        return 1.0 - t * (1.0 - f), t * (1.0 - f)
+    if t <= 0.0:
+        return 0.0, 0.0
+    return f, 1.0 - f
 
 
 @nb.njit(**JIT)
@@ -718,37 +733,71 @@ def _clearcoat_g1(vx, vy, vz, hx, hy, hz):
 
 @nb.njit(**JIT)
 def principled_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
-    """(fr, fg, fb, pdf) of the principled BSDF's reflection lobes: main specular (GGX, Fresnel
-    mixing the dielectric's with metallic and tinted Schlick terms), diffuse with Burley's retro-
-    reflection and the flatness blend, sheen and clearcoat, all as Mitsuba 3.9 evaluates them."""
-    if woz <= 0.0 or wiz <= 0.0:
+    """(fr, fg, fb, pdf) of the principled BSDF: main specular reflection (GGX, Fresnel mixing
+    the dielectric's with metallic and tinted Schlick terms) and transmission (rough dielectric
+    of eta, tinted by sqrt(base colour)), diffuse with Burley's retro-reflection and the flatness
+    blend, sheen and clearcoat, all as Mitsuba 3.9 evaluates them. Seen from inside (woz < 0)
+    only the dielectric's reflection and transmission remain, and only with spec_trans > 0."""
+    if woz == 0.0:
         return 0.0, 0.0, 0.0, 0.0
-    hx, hy, hz = wox + wix, woy + wiy, woz + wiz
+    front = woz > 0.0
+    trans_w = (1.0 - prm[row, 4]) * prm[row, 16]
+    if not front and trans_w <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    refl = woz * wiz > 0.0
+    if not refl and (wiz == 0.0 or trans_w <= 0.0):
+        return 0.0, 0.0, 0.0, 0.0
+    eta = prm[row, 5]
+    eta_path = eta if front else 1.0 / eta
+    k = 1.0 if refl else eta_path
+    hx, hy, hz = wox + wix * k, woy + wiy * k, woz + wiz * k
     ln = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if ln <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    if hz < 0.0:
+        ln = -ln
     hx, hy, hz = hx / ln, hy / ln, hz / ln
     c_vh = wox * hx + woy * hy + woz * hz
     c_lh = wix * hx + wiy * hy + wiz * hz
+    # the microfacet must face the view from its side, and the light from its side (refraction: the other)
+    sgn = 1.0 if front else -1.0
+    if c_vh * sgn <= 0.0 or (c_lh * sgn <= 0.0 if refl else c_lh * sgn >= 0.0):
+        return 0.0, 0.0, 0.0, 0.0
     br, bg, bb = prm[row, 0], prm[row, 1], prm[row, 2]
-    rough, met, eta, tint = prm[row, 3], prm[row, 4], prm[row, 5], prm[row, 6]
+    rough, met, tint = prm[row, 3], prm[row, 4], prm[row, 6]
     ax, ay = principled_alphas(prm, row)
     fd = fresnel_dielectric(c_vh, eta)[0]
     d = ggx_D(hx, hy, hz, ax, ay)
     g = smith_g1(wox, woy, woz, hx, hy, hz, ax, ay) * smith_g1(wix, wiy, wiz, hx, hy, hz, ax, ay)
-    lum = 0.212671 * br + 0.715160 * bg + 0.072169 * bb
-    tr, tg, tb = (br / lum, bg / lum, bb / lum) if lum > 0.0 else (1.0, 1.0, 1.0)
-    w = schlick_weight(c_vh)
-    r0 = ((eta - 1.0) / (eta + 1.0)) ** 2
-    kd = (1.0 - met) * (1.0 - tint) * fd
-    kt = (1.0 - met) * tint
-    s = d * g / (4.0 * woz)
-    fr = (kd + met * (br + (1.0 - br) * w) + kt * (tr * r0 + (1.0 - tr * r0) * w)) * s
-    fg = (kd + met * (bg + (1.0 - bg) * w) + kt * (tg * r0 + (1.0 - tg * r0) * w)) * s
-    fb = (kd + met * (bb + (1.0 - bb) * w) + kt * (tb * r0 + (1.0 - tb * r0) * w)) * s
+    # visible-normal density of h seen from the view (flipped to the upper side when inside)
+    d_vis = d * smith_g1(sgn * wox, sgn * woy, sgn * woz, hx, hy, hz, ax, ay) * abs(c_vh) / abs(woz)
     pd, pc, ps = principled_probs(prm, row)
-    pdf = 0.0
-    if c_lh > 0.0:
-        pdf = ps * pdf_visible(wox, woy, woz, hx, hy, hz, ax, ay) / (4.0 * c_lh)
-    brdf = 1.0 - met
+    if not front:
+        pd = pc = 0.0
+        ps = 1.0
+    p_refl, p_trans = principled_split(prm, row, front, fd)
+    if not refl:
+        den = c_vh + eta_path * c_lh
+        c = abs((1.0 - fd) * d * g * c_vh * c_lh / (woz * den * den)) * trans_w
+        pdf = ps * p_trans * d_vis * abs(eta_path * eta_path * c_lh / (den * den))
+        return math.sqrt(br) * c, math.sqrt(bg) * c, math.sqrt(bb) * c, pdf
+    s = d * g / (4.0 * abs(woz))
+    if front:
+        lum = 0.212671 * br + 0.715160 * bg + 0.072169 * bb
+        tr, tg, tb = (br / lum, bg / lum, bb / lum) if lum > 0.0 else (1.0, 1.0, 1.0)
+        w = schlick_weight(c_vh)
+        r0 = ((eta - 1.0) / (eta + 1.0)) ** 2
+        kd = (1.0 - met) * (1.0 - tint) * fd
+        kt = (1.0 - met) * tint
+        fr = (kd + met * (br + (1.0 - br) * w) + kt * (tr * r0 + (1.0 - tr * r0) * w)) * s
+        fg = (kd + met * (bg + (1.0 - bg) * w) + kt * (tg * r0 + (1.0 - tg * r0) * w)) * s
+        fb = (kd + met * (bb + (1.0 - bb) * w) + kt * (tb * r0 + (1.0 - tb * r0) * w)) * s
+    else:  # from inside: the dielectric's reflection alone
+        fr = fg = fb = trans_w * fd * s
+    pdf = ps * p_refl * d_vis / (4.0 * abs(c_lh))
+    if not front:
+        return fr, fg, fb, pdf
+    brdf = (1.0 - met) * (1.0 - prm[row, 16])
     if brdf > 0.0:
         f_o, f_i = schlick_weight(wiz), schlick_weight(woz)
         rr = 2.0 * rough * c_lh * c_lh
@@ -762,9 +811,9 @@ def principled_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
         sheen = prm[row, 8]
         if sheen > 0.0:
             st = prm[row, 9]
-            c = sheen * brdf * schlick_weight(abs(c_lh)) * wiz
+            c = sheen * (1.0 - met) * schlick_weight(abs(c_lh)) * wiz
             fr, fg, fb = fr + c * (1.0 - st + st * tr), fg + c * (1.0 - st + st * tg), fb + c * (1.0 - st + st * tb)
-        pdf += pd * wiz * INV_PI
+    pdf += pd * wiz * INV_PI
     cc = prm[row, 10]
     if cc > 0.0:
         a = 0.1 + (0.001 - 0.1) * prm[row, 11]
@@ -773,41 +822,59 @@ def principled_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
         c = cc * 0.25 * fcc * dc * _clearcoat_g1(wox, woy, woz, hx, hy, hz) * _clearcoat_g1(wix, wiy, wiz, hx, hy, hz)
         c *= wiz
         fr, fg, fb = fr + c, fg + c, fb + c
-        if c_lh > 0.0:
-            pdf += pc * hz * dc / (4.0 * c_lh)
+        pdf += pc * hz * dc / (4.0 * c_lh)
     return fr, fg, fb, pdf
 
 
 @nb.njit(**JIT)
 def principled_sample(prm, row, wox, woy, woz, u_lobe, u1, u2):
-    """A lobe picked by u_lobe (:func:`principled_probs`), then cosine-weighted (diffuse), GTR1
-    normals (clearcoat) or GGX visible normals (main specular); the weight is the whole BSDF's
-    eval over its pdf (bsdf_sample's tuple)."""
-    if woz <= 0.0:
+    """A lobe picked by u_lobe (:func:`principled_probs`, then :func:`principled_split`), then
+    cosine-weighted (diffuse), GTR1 normals (clearcoat) or GGX visible normals (main specular,
+    reflected or refracted); the weight is the whole BSDF's eval over its pdf (bsdf_sample's
+    tuple)."""
+    front = woz > 0.0
+    if woz == 0.0 or (not front and (1.0 - prm[row, 4]) * prm[row, 16] <= 0.0):
         return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
     pd, pc, ps = principled_probs(prm, row)
+    if not front:
+        pd = pc = 0.0
+        ps = 1.0
+    eta_out = 1.0
+    refracted = False
     if u_lobe < pd:
         wix, wiy, wiz = square_to_cosine_hemisphere(u1, u2)
-    else:
-        if u_lobe < pd + pc:
-            a2 = (0.1 + (0.001 - 0.1) * prm[row, 11]) ** 2
-            c2 = (math.exp((1.0 - u2) * math.log(a2)) - 1.0) / (a2 - 1.0)
-            st, ct = math.sqrt(max(0.0, 1.0 - c2)), math.sqrt(max(0.0, c2))
-            phi = 2.0 * math.pi * u1
-            mx, my, mz = math.cos(phi) * st, math.sin(phi) * st, ct
-        else:
-            ax, ay = principled_alphas(prm, row)
-            mx, my, mz = sample_visible(wox, woy, woz, ax, ay, u1, u2)
+    elif u_lobe < pd + pc:
+        a2 = (0.1 + (0.001 - 0.1) * prm[row, 11]) ** 2
+        c2 = (math.exp((1.0 - u2) * math.log(a2)) - 1.0) / (a2 - 1.0)
+        st, ct = math.sqrt(max(0.0, 1.0 - c2)), math.sqrt(max(0.0, c2))
+        phi = 2.0 * math.pi * u1
+        mx, my, mz = math.cos(phi) * st, math.sin(phi) * st, ct
         woh = wox * mx + woy * my + woz * mz
         if woh <= 0.0:
             return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
         wix, wiy, wiz = 2.0 * woh * mx - wox, 2.0 * woh * my - woy, 2.0 * woh * mz - woz
-    if wiz <= 0.0:
+    else:
+        ax, ay = principled_alphas(prm, row)
+        sgn = 1.0 if front else -1.0
+        mx, my, mz = sample_visible(sgn * wox, sgn * woy, sgn * woz, ax, ay, u1, u2)
+        woh = wox * mx + woy * my + woz * mz
+        if woh * sgn <= 0.0:
+            return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
+        f, cos_t, eta_it, eta_ti = fresnel_dielectric(woh, prm[row, 5])
+        p_refl, p_trans = principled_split(prm, row, front, f)
+        if (u_lobe - pd - pc) < ps * p_refl:
+            wix, wiy, wiz = 2.0 * woh * mx - wox, 2.0 * woh * my - woy, 2.0 * woh * mz - woz
+        else:
+            c = woh * eta_ti + cos_t
+            wix, wiy, wiz = mx * c - wox * eta_ti, my * c - woy * eta_ti, mz * c - woz * eta_ti
+            eta_out = eta_it
+            refracted = True
+    if (wiz * woz > 0.0) == refracted or wiz == 0.0:
         return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, 1.0
     fr, fg, fb, pdf = principled_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
     if pdf <= 0.0:
         return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, 1.0
-    return wix, wiy, wiz, fr / pdf, fg / pdf, fb / pdf, pdf, False, 1.0
+    return wix, wiy, wiz, fr / pdf, fg / pdf, fb / pdf, pdf, False, eta_out
 
 
 # -- sample -----------------------------------------------------------------------------------
@@ -1011,7 +1078,9 @@ def sampled_lobe(code, prm, row, woz, wiz, u_lobe, delta, ok):
             return LOBE_GLOSSY_R
         return LOBE_DIFFUSE
     if code == PRINCIPLED:
-        return LOBE_DIFFUSE if u_lobe < principled_probs(prm, row)[0] else LOBE_GLOSSY_R
+        if not refl:
+            return LOBE_GLOSSY_T
+        return LOBE_DIFFUSE if woz > 0.0 and u_lobe < principled_probs(prm, row)[0] else LOBE_GLOSSY_R
     return LOBE_DIFFUSE
 
 # -- batch kernels (numpy-facing) ---------------------------------------------------------------

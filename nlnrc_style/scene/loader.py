@@ -812,10 +812,8 @@ def load_scene_dict(d: dict, source: str = "<dict>", base_dir: str = ".") -> Sce
             scene = _Builder(d, base_dir, permissive is not None).build(source)
             break
         except ConfigError as e:
-            # A Mitsuba XML scene read permissively: drop a parameter the loader does not know (or
-            # whose value it cannot render) and retry.
-            if (permissive is not None and e.problem.startswith(("unknown parameter", "unsupported:"))
-                    and _drop_key(d, e.key)):
+            # A Mitsuba XML scene read permissively: drop a parameter the loader does not know and retry.
+            if permissive is not None and e.problem.startswith("unknown parameter") and _drop_key(d, e.key):
                 where = line_of(source, e.key)
                 notes.append(f"{os.path.basename(where[0])}: line {where[1]}: {e.key}: dropped ({e.problem})"
                              if where else f"{e.key}: dropped ({e.problem})")
