@@ -119,3 +119,32 @@ def test_specular_sets_eta_as_mitsuba():
     k = _kind({"specular": 0.5})
     assert np.isclose(k.packed[0, 5], 2.0 / (1.0 - np.sqrt(0.04)) - 1.0)
     assert np.isclose(_kind({"eta": 1.7}).packed[0, 5], 1.7)
+
+
+@pytest.mark.parametrize("p", [
+    {"roughness": 0.0, "metallic": 1.0},  # alpha at its floor 1e-3: a near mirror
+    {"roughness": 0.0, "spec_trans": 1.0, "eta": 1.001},  # near-index-matched glass
+    {"roughness": 1.0, "spec_trans": 1.0, "eta": 9.0, "anisotropic": 1.0},
+    {"roughness": 0.02, "clearcoat": 1.0, "clearcoat_gloss": 1.0, "sheen": 1.0, "flatness": 1.0},
+    {"base_color": [0.0, 0.0, 0.0], "spec_tint": 1.0, "sheen": 1.0, "sheen_tint": 1.0},
+], ids=["mirror", "matched_glass", "rough_dense_glass", "gloss_everything", "black_tinted"])
+def test_hard_parameters_stay_finite_and_bounded(p):
+    """Extreme parameters and grazing directions (cos theta down to 1e-9, both sides): eval, pdf
+    and sample weights stay finite and non-negative, and bounded: by 1 for the metal (its
+    Schlick Fresnel times G1), by eta^2 (radiance leaving a dense medium) times Mitsuba's
+    unnormalised clearcoat and sheen otherwise."""
+    k = _kind(p)
+    rng = np.random.default_rng(5)
+    n = 200_000
+    z = np.concatenate([10.0 ** rng.uniform(-9, 0, n // 2), rng.uniform(-1, 1, n - n // 2)])
+    phi = rng.uniform(0, 2 * np.pi, n)
+    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    wo = np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
+    m = np.zeros(n, np.int64)
+    s = k.sample(m, wo, rng.random(n), rng.random((n, 2)))
+    f, pdf = k.eval_pdf(m, wo, _dirs(n, rng) * np.where(rng.random(n) < 0.5, 1.0, -1.0)[:, None])
+    for x in (s.weight, s.pdf, f, pdf):
+        assert np.all(np.isfinite(x)) and np.all(x >= 0.0)
+    if p.get("metallic") == 1.0:
+        assert s.weight.max() <= 1.0 + 1e-9
+    assert s.weight.max() < 10.0 * max(1.0, p.get("eta", 1.0) ** 2)
