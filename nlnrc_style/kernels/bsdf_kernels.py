@@ -485,6 +485,26 @@ def roughdielectric_sample(prm, row, wox, woy, woz, u_lobe, u1, u2):
     return wix, wiy, wiz, r * g1, g_ * g1, b * g1, pdf, False, e
 
 
+@nb.njit(inline="always", **JIT)
+def generalized_half(wox, woy, woz, wix, wiy, wiz, eta):
+    """The microfacet normal h (upper side) taking wo to wi: by reflection when they lie on one
+    side, else by refraction through relative IOR eta (int / ext), wo + eta_path wi normalised.
+    Returns (ok, hx, hy, hz, wo.h, wi.h, eta_path); ok is False where no microfacet faces wo from
+    wo's side and wi from wi's."""
+    eta_path = eta if woz > 0.0 else 1.0 / eta
+    s = 1.0 if woz * wiz > 0.0 else eta_path
+    hx, hy, hz = wox + wix * s, woy + wiy * s, woz + wiz * s
+    ln = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if ln <= 0.0:
+        return False, 0.0, 0.0, 1.0, 0.0, 0.0, eta_path
+    if hz < 0.0:
+        ln = -ln
+    hx, hy, hz = hx / ln, hy / ln, hz / ln
+    woh = wox * hx + woy * hy + woz * hz
+    wih = wix * hx + wiy * hy + wiz * hz
+    return woh * woz > 0.0 and wih * wiz > 0.0, hx, hy, hz, woh, wih, eta_path
+
+
 @nb.njit(**JIT)
 def roughdielectric_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
     """(fr, fg, fb, pdf) of the rough dielectric (reflection or refraction by the sides of wo, wi)."""
@@ -492,18 +512,8 @@ def roughdielectric_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
     if woz == 0.0 or wiz == 0.0:
         return 0.0, 0.0, 0.0, 0.0
     is_r = woz * wiz > 0.0
-    eta_ = eta if woz > 0.0 else 1.0 / eta
-    s = 1.0 if is_r else eta_
-    hx, hy, hz = wox + wix * s, woy + wiy * s, woz + wiz * s
-    ln = math.sqrt(hx * hx + hy * hy + hz * hz)
-    if ln <= 0.0:
-        return 0.0, 0.0, 0.0, 0.0
-    if hz < 0.0:
-        ln = -ln
-    hx, hy, hz = hx / ln, hy / ln, hz / ln
-    woh = wox * hx + woy * hy + woz * hz
-    wih = wix * hx + wiy * hy + wiz * hz
-    if woh * woz <= 0.0 or wih * wiz <= 0.0:
+    ok, hx, hy, hz, woh, wih, eta_ = generalized_half(wox, woy, woz, wix, wiy, wiz, eta)
+    if not ok:
         return 0.0, 0.0, 0.0, 0.0
     f = fresnel_dielectric(woh, eta)[0]
     d = mf_D(ggx, hx, hy, hz, au, av)
@@ -748,21 +758,10 @@ def principled_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
     if not refl and (wiz == 0.0 or trans_w <= 0.0):
         return 0.0, 0.0, 0.0, 0.0
     eta = prm[row, 5]
-    eta_path = eta if front else 1.0 / eta
-    k = 1.0 if refl else eta_path
-    hx, hy, hz = wox + wix * k, woy + wiy * k, woz + wiz * k
-    ln = math.sqrt(hx * hx + hy * hy + hz * hz)
-    if ln <= 0.0:
+    ok, hx, hy, hz, c_vh, c_lh, eta_path = generalized_half(wox, woy, woz, wix, wiy, wiz, eta)
+    if not ok:
         return 0.0, 0.0, 0.0, 0.0
-    if hz < 0.0:
-        ln = -ln
-    hx, hy, hz = hx / ln, hy / ln, hz / ln
-    c_vh = wox * hx + woy * hy + woz * hz
-    c_lh = wix * hx + wiy * hy + wiz * hz
-    # the microfacet must face the view from its side, and the light from its side (refraction: the other)
     sgn = 1.0 if front else -1.0
-    if c_vh * sgn <= 0.0 or (c_lh * sgn <= 0.0 if refl else c_lh * sgn >= 0.0):
-        return 0.0, 0.0, 0.0, 0.0
     br, bg, bb = prm[row, 0], prm[row, 1], prm[row, 2]
     rough, met, tint = prm[row, 3], prm[row, 4], prm[row, 6]
     ax, ay = principled_alphas(prm, row)

@@ -274,6 +274,7 @@ class _Builder:
         self.base_dir = base_dir
         #: A Mitsuba XML scene read with ``--permissive``: what cannot be built gets a stand-in.
         self.permissive = permissive
+        self.source = "<dict>"  # set by build()
         self.material_ids: dict[str, int] = {}
         self.material_defs: list[tuple[str, dict, bool]] = []  # (plugin, resolved row, twosided)
         self.material_opacity: list[float] = []  # a mask's opacity (1: no mask)
@@ -410,7 +411,7 @@ class _Builder:
             if not self.permissive:
                 raise ConfigError(*problem)
             # Permissive: the first nested BSDF stands in for the blend (as before blends were built).
-            where = line_of(getattr(self, "source", None), key)
+            where = line_of(self.source, key)
             self.warnings.append((f"{os.path.basename(where[0])}: line {where[1]}: " if where else "")
                                  + f"{key}: blendbsdf replaced by its first nested BSDF ({problem[0]})")
             idx = ids[0]

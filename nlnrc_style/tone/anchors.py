@@ -107,9 +107,9 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
         # a thin sheet and a mask's null interaction: straight through
         mat_eta[(code == BK.THINDIELECTRIC) | (code >= BK.MASKED)] = 1.0
         # a principled BSDF with transmission: its eta sits in slot 5
-        pr = (code % BK.MASKED == BK.PRINCIPLED) & (sc.mat_prm[:, 16] > 0.0)
-        transmissive |= pr & (code < BK.MASKED)
-        mat_eta[pr & (code < BK.MASKED)] = sc.mat_prm[pr & (code < BK.MASKED), 5]
+        pr = (code == BK.PRINCIPLED) & (sc.mat_prm[:, 16] > 0.0)  # a masked one passes straight through
+        transmissive |= pr
+        mat_eta[pr] = sc.mat_prm[pr, 5]
         # a blend: transmissive through a nested dielectric, with its eta
         for m in np.nonzero(code % BK.MASKED == BK.BLEND)[0]:
             kids = [int(sc.mat_prm[m, 2]), int(sc.mat_prm[m, 4])]
