@@ -4,8 +4,9 @@ Renders the built-in Cornell box (256x256, 64 spp, max_depth 8) as it is, with i
 textured (a 1024x1024 8-bit bitmap, bilinear, on the wall's reflectance: the target, textured at
 >= 0.9x the untextured speed), and, as a harder case, with the back wall, floor and ceiling
 textured and the texture tiled 4 x 4 by ``to_uv`` (most hits textured, each pixel spanning ~16
-texels, so lookups miss the caches), alternating the three; prints the best time of each and
-the speed ratios.
+texels, so lookups miss the caches), and with the back wall's textured diffuse under a normal
+map (a second bitmap lookup and the perturbed frame at every hit), alternating the four; prints
+the best time of each and the speed ratios.
 
     python benchmarks/bench_textures.py [--spp 64] [--size 256] [--repeat 5]
 """
@@ -51,6 +52,14 @@ def textured(d: dict, tex_path: str, walls=("back",), tiles: int = 1) -> dict:
     return d
 
 
+def normal_mapped(d: dict, tex_path: str) -> dict:
+    """The Cornell box with its back wall textured and under a normal map (the same bitmap, raw)."""
+    d = textured(d, tex_path)
+    d["white_tex"] = {"type": "normalmap", "bsdf": d["white_tex"],
+                      "normalmap": {"type": "bitmap", "filename": tex_path, "raw": True}}
+    return d
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spp", type=int, default=64)
@@ -64,7 +73,8 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         tex = texture_file(tmp)
         scenes = {"untextured": load_scene_dict(d), "back wall": load_scene_dict(textured(d, tex)),
-                  "3 walls, 4x4 tiles": load_scene_dict(textured(d, tex, ("back", "floor", "ceiling"), 4))}
+                  "3 walls, 4x4 tiles": load_scene_dict(textured(d, tex, ("back", "floor", "ceiling"), 4)),
+                  "back wall, normal-mapped": load_scene_dict(normal_mapped(d, tex))}
     tracers = {k: PathTracer(s, tracing.EmbreeTracer(s)) for k, s in scenes.items()}
     for pt in tracers.values():
         pt.render(1, 1)  # compile kernels / warm caches outside the timing

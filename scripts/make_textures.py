@@ -1,6 +1,8 @@
 """Write the procedural textures of ``configs/textures/`` (made here, so they are ours to license
 with the repository): ``tiles.png``, terracotta floor tiles with grout and per-tile variation,
-and ``marble.png``, a veined stone for a plastic ball.
+``marble.png``, a veined stone for a plastic ball, and a hammered-metal surface of round dents
+as ``hammered-heights.png`` (a bump map's heights) and ``hammered-normals.png`` (the same
+surface's normal map, x -> (x + 1) / 2 in the shading frame: s along u, t along v).
 
     python scripts/make_textures.py
 """
@@ -48,9 +50,31 @@ def marble(size: int = 256) -> np.ndarray:
     return np.clip(img, 0, 1)
 
 
+def hammered(size: int = 256, dents: int = 90, tilt: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
+    """Heights (size, size) in [0, 1] of round dents scattered periodically over the unit square,
+    and the normals (size, size, 3) of those heights (their uv slope times ``tilt``) encoded as
+    colours."""
+    rng = np.random.default_rng(4)
+    y, x = np.mgrid[0:size, 0:size] / size
+    h = np.zeros((size, size))
+    for cx, cy in rng.random((dents, 2)):
+        r = 0.04 + 0.05 * rng.random()
+        for ox in (-1, 0, 1):
+            for oy in (-1, 0, 1):
+                d2 = ((x - cx - ox) ** 2 + (y - cy - oy) ** 2) / r ** 2
+                h -= np.where(d2 < 1, (1 - d2) ** 2, 0) * r
+    gu = (np.roll(h, -1, 1) - np.roll(h, 1, 1)) * size / 2  # rows run along v
+    gv = (np.roll(h, -1, 0) - np.roll(h, 1, 0)) * size / 2
+    n = np.stack([-tilt * gu, -tilt * gv, np.ones_like(h)], -1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return (h - h.min()) / (h.max() - h.min()), (n + 1.0) / 2.0
+
+
 def main() -> None:
     os.makedirs(OUT, exist_ok=True)
-    for name, img in (("tiles.png", tiles()), ("marble.png", marble())):
+    heights, normals = hammered()
+    for name, img in (("tiles.png", tiles()), ("marble.png", marble()), ("hammered-heights.png", heights),
+                      ("hammered-normals.png", normals)):
         Image.fromarray((img * 255 + 0.5).astype(np.uint8)).save(os.path.join(OUT, name))
         print(os.path.join(OUT, name))
 

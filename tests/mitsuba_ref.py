@@ -128,6 +128,18 @@ def _bsdf(v, top, base_dir="."):
         op = _texture(v.get("opacity"), top, base_dir)
         return {"type": "mask", "opacity": op if op is not None else float(v.get("opacity", 0.5)),
                 "bsdf": _bsdf(inner, top, base_dir)}
+    if v["type"] in ("normalmap", "bumpmap"):
+        out = {k: x for k, x in v.items() if k in ("type", "flip_invalid_normals", "use_shadowing_function", "scale")}
+        for k, x in v.items():
+            t = _texture(x, top, base_dir)
+            if t is not None:
+                out[k] = t
+            elif k == "normalmap":
+                out[k] = {"type": "srgb", "color": list(np.broadcast_to(np.asarray(x, float), (3,)))} \
+                    if not isinstance(x, dict) else _spectrum(x)
+            elif isinstance(x, dict) and "type" in x:
+                out[k] = _bsdf(x, top, base_dir)
+        return out
     for k in list(v):
         t = _texture(v[k], top, base_dir)
         if t is not None:
@@ -147,7 +159,7 @@ def to_mitsuba(d: dict, base_dir: str = ".") -> dict:
         if key == "type":
             continue
         t = v["type"]
-        if t in BSDF_PLUGINS or t in ("twosided", "mask", "bitmap", "checkerboard"):
+        if t in BSDF_PLUGINS or t in ("twosided", "mask", "normalmap", "bumpmap", "bitmap", "checkerboard"):
             continue  # inlined where referenced
         v = copy.deepcopy(v)
         v.pop("id", None)
@@ -161,7 +173,9 @@ def to_mitsuba(d: dict, base_dir: str = ".") -> dict:
             else:
                 v["bsdf"] = {"type": "diffuse"}
             if "emitter" in v:
-                v["emitter"] = {"type": "area", "radiance": _spectrum(v["emitter"]["radiance"])}
+                rad = v["emitter"]["radiance"]
+                t_rad = _texture(rad, d, base_dir)
+                v["emitter"] = {"type": "area", "radiance": t_rad if t_rad is not None else _spectrum(rad)}
             if "center" in v:
                 v["center"] = [float(x) for x in v["center"]]
         elif t in ("perspective", "thinlens", "orthographic"):

@@ -163,7 +163,8 @@ def test_a_textured_weight_is_a_binding_of_the_weight_slot(tmp_path):
     ({"type": "blendbsdf", "weight": 0.5, "a": {"type": "diffuse"},
       "b": {"type": "mask", "opacity": 0.5, "bsdf": {"type": "diffuse"}}}, r"ball\.bsdf\.b: a mask inside"),
     ({"type": "blendbsdf", "weight": 0.5, "a": {"type": "diffuse"},
-      "b": {"type": "diffuse", "reflectance": {"type": "checkerboard"}}}, r"ball\.bsdf\.b: a textured BSDF inside"),
+      "b": {"type": "normalmap", "normalmap": [0.5, 0.5, 1.0], "bsdf": {"type": "diffuse"}}},
+     r"ball\.bsdf\.b: a bump or normal map inside a blendbsdf"),
     ({"type": "blendbsdf", "weight": 0.5, "a": {"type": "diffuse"},
       "b": {"type": "twosided", "bsdf": {"type": "diffuse"}}}, "both be twosided or neither"),
     ({"type": "blendbsdf", "weight": 0.5, "a": {"type": "diffuse"}, "b": {"type": "diffuse"}, "tint": 1.0},
@@ -173,3 +174,42 @@ def test_bad_blends_fail_in_one_line(bsdf, match):
     with pytest.raises(ConfigError, match=match) as e:
         load_scene_dict(_scene(bsdf))
     assert "\n" not in str(e.value)
+
+
+def test_textured_nested_bsdfs_get_rows_of_their_own_at_each_hit():
+    """A blend of textured BSDFs: at a hit, rows r + 1 and r + 2 are its nested BSDFs' own
+    textured rows (as they are where they stand alone), the blend's row names them, and its
+    albedo is theirs mixed by the (textured) weight."""
+    from nlnrc_style.kernels import bsdf_kernels as K
+    from nlnrc_style.kernels import texture_kernels as TK
+
+    a = {"type": "roughplastic", "alpha": 0.2, "diffuse_reflectance": {"type": "checkerboard", "to_uv": {"scale": 3}}}
+    b = {"type": "roughconductor", "material": "Cu", "alpha": {"type": "checkerboard", "color0": 0.05,
+                                                             "color1": 0.4, "to_uv": {"scale": 5}}}
+    w = {"type": "checkerboard", "color0": 0.2, "color1": 0.9, "to_uv": {"scale": 2}}
+    sc = load_scene_dict({**_scene({"type": "blendbsdf", "weight": w, "a": a, "b": b}), "pa": {
+        "type": "sphere", "center": [5, 0, 0], "bsdf": copy.deepcopy(a)}, "pb": {
+        "type": "sphere", "center": [-5, 0, 0], "bsdf": copy.deepcopy(b)}})
+    names = sc.materials.names
+    m, ma, mb = names.index("ball.bsdf"), names.index("pa.bsdf"), names.index("pb.bsdf")
+    tx = sc.mats.tex
+    assert tx.mat_tex[m, 3] == 3
+    rng = np.random.default_rng(2)
+    for u, v in rng.random((40, 2)):
+        out = np.zeros((3, K.NPARAM))
+        alb = TK.textured_row(m, u, v, sc.mat_prm, out, 0, tx.mat_tex, tx.bind, tx.meta, tx.data, sc.mat_albedo)
+        assert out[0, 2] == 1 and out[0, 4] == 2 and out[0, 1] == K.ROUGHPLASTIC and out[0, 3] == K.ROUGHCONDUCTOR
+        for k, mk in ((1, ma), (2, mb)):
+            own = np.zeros((1, K.NPARAM))
+            ak = TK.textured_row(mk, u, v, sc.mat_prm, own, 0, tx.mat_tex, tx.bind, tx.meta, tx.data, sc.mat_albedo)
+            n = tx.mat_tex[mk, 2]
+            np.testing.assert_array_equal(out[k, :n], own[0, :n])
+            if k == 1:
+                a1 = np.array(ak)
+            else:
+                a2 = np.array(ak)
+        wt = out[0, 0]
+        assert wt in (pytest.approx(0.2), pytest.approx(0.9))
+        np.testing.assert_allclose(alb, (1 - wt) * a1 + wt * a2, rtol=1e-12)
+        assert TK.textured_albedo(m, u, v, tx.mat_tex, tx.bind, tx.meta, tx.data, sc.mat_albedo,
+                                  sc.mat_prm) == pytest.approx(alb)

@@ -103,6 +103,10 @@ BSDFS = {
     "principled_sheen_clearcoat": {"type": "principled", "base_color": [0.2, 0.3, 0.8], "roughness": 0.6,
                                    "sheen": 0.8, "sheen_tint": 0.5, "clearcoat": 1.0, "clearcoat_gloss": 0.7,
                                    "flatness": 0.4},
+    "principledthin": {"type": "principledthin", "base_color": [0.8, 0.5, 0.3], "spec_trans": 0.5, "roughness": 0.3,
+                       "diff_trans": 0.6, "sheen": 0.5, "spec_tint": 0.3},
+    "principledthin_leaf": {"type": "principledthin", "base_color": [0.25, 0.6, 0.15], "roughness": 0.6,
+                            "diff_trans": 1.2, "flatness": 0.3},
 }
 
 
@@ -432,6 +436,27 @@ def _texture_png() -> str:
     return os.path.join(_TEX_DIR[0], "blobs.png")
 
 
+def _normal_png() -> str:
+    """A 40 x 40 8-bit PNG normal map (x -> (x + 1) / 2) of a bumpy height field (once per session)."""
+    path = os.path.join(os.path.dirname(_texture_png()), "normals.png")
+    if not os.path.isfile(path):
+        from PIL import Image
+
+        y, x = np.mgrid[0:40, 0:40] / 40.0
+        gx = 2.4 * np.cos(6 * np.pi * x) * np.sin(4 * np.pi * y)
+        gy = 1.6 * np.sin(6 * np.pi * x) * np.cos(4 * np.pi * y)
+        n = np.stack([-gx, -gy, np.ones_like(x)], -1)
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        Image.fromarray(np.round((n + 1.0) * 127.5).astype(np.uint8)).save(path)
+    return path
+
+
+def _textured_light(d: dict, key: str, radiance: dict) -> dict:
+    """Scene ``d`` with the area light of shape ``key`` given the radiance texture ``radiance``."""
+    d[key]["emitter"] = {"type": "area", "radiance": radiance}
+    return d
+
+
 def _texture_cases():
     checker = {"type": "checkerboard", "color0": [0.8, 0.7, 0.1], "color1": [0.1, 0.2, 0.6], "to_uv": {"scale": 4}}
 
@@ -472,6 +497,42 @@ def _texture_cases():
             {"type": "blendbsdf", "weight": bitmap(),
              "a": {"type": "diffuse", "reflectance": [0.1, 0.3, 0.7]},
              "b": {"type": "diffuse", "reflectance": [0.8, 0.5, 0.1]}}),
+        # Normal maps: a bitmap of normals on the back wall (a rectangle's frame) under rough
+        # plastic, and a constant tilt on a sphere, twosided around the map; bump maps of the
+        # blobs' luminance on an analytic sphere (its dp/du, dp/dv) and on a mesh with vertex
+        # normals (its face uv: barycentric), the latter inside a twosided with the default
+        # shadowing off.
+        "normalmap_bitmap_roughplastic-cornell_back_wall": lambda: back_wall(
+            {"type": "normalmap", "normalmap": bitmap(filename=_normal_png(), raw=True, to_uv={"scale": [2, 2, 1]}),
+             "bsdf": {"type": "roughplastic", "alpha": 0.15, "distribution": "ggx",
+                      "diffuse_reflectance": [0.6, 0.55, 0.4]}}),
+        "normalmap_twosided_roughconductor-sky": lambda: _sky_ball(
+            {"type": "twosided", "bsdf": {"type": "normalmap", "normalmap": [0.62, 0.41, 0.9],
+                                          "bsdf": {"type": "roughconductor", "material": "Au", "alpha": 0.2,
+                                                   "distribution": "ggx"}}}),
+        "bumpmap_roughconductor-sky_sphere": lambda: _sky_ball(
+            {"type": "bumpmap", "scale": 0.1, "h": bitmap(raw=True), "bsdf": BSDFS["roughconductor"]}),
+        "bumpmap_plastic_twosided-mesh": lambda: _cornell_with(_mesh(
+            {"type": "bumpmap", "scale": 0.2, "use_shadowing_function": False, "h": bitmap(raw=True),
+             "bsdf": {"type": "twosided", "bsdf": {"type": "plastic", "diffuse_reflectance": [0.2, 0.5, 0.8]}}})),
+        # Textured area lights (Mitsuba's radiance looked up at the point's uv): the Cornell box's
+        # back wall (a rectangle) lit by a bitmap beside the box's own light, and an emissive
+        # sphere with a checkerboard, both seen directly and through light sampling.
+        "texture_area_radiance_bitmap-cornell_back_wall": lambda: _textured_light(_cornell(), "back", bitmap()),
+        "texture_area_radiance_checker-sphere": lambda: _textured_light(
+            _cornell_with({"type": "sphere", "center": [0.1, -0.3, 0.2], "radius": 0.3}), "object",
+            {"type": "checkerboard", "color0": [0.9, 0.8, 0.3], "color1": [0.1, 0.3, 0.8],
+             "to_uv": {"scale": [2, 1, 1]}}),
+        # A blend of two textured diffuse BSDFs (their rows written per hit) under a textured
+        # weight, on the sky ball and on the Cornell box's back wall.
+        "texture_blend_children-sky": lambda: _sky_ball(
+            {"type": "blendbsdf", "weight": checker,
+             "a": {"type": "diffuse", "reflectance": bitmap()},
+             "b": {"type": "diffuse", "reflectance": {"type": "checkerboard", "color0": [0.9, 0.9, 0.9],
+                                                      "color1": [0.05, 0.05, 0.3], "to_uv": {"scale": [8, 4, 1]}}}}),
+        "texture_blend_children-cornell_back_wall": lambda: back_wall(
+            {"type": "blendbsdf", "weight": 0.35, "a": {"type": "diffuse", "reflectance": bitmap()},
+             "b": {"type": "diffuse", "reflectance": checker}}),
         # An alpha cut-out: a mask whose opacity is a texture (its luminance).
         "texture_mask_opacity-sky": lambda: _sky_ball(
             {"type": "mask", "opacity": {"type": "checkerboard", "color0": 1.0, "color1": 0.0, "to_uv": {"scale": 4}},

@@ -188,20 +188,50 @@ def test_principled_with_transmission_loads_as_principled(tmp_path):
 
 
 def test_a_blend_is_built_and_one_it_cannot_build_stands_in_permissively(tmp_path):
+    """A mask inside a blend fails at its line (a stand-in with --permissive); a textured nested
+    BSDF is built."""
     blend = ('<shape type="sphere">\n<bsdf type="blendbsdf">\n<float name="weight" value="0.3"/>\n'
-             '<bsdf type="diffuse"/>\n<bsdf type="diffuse">\n'
-             '<texture type="checkerboard" name="reflectance"/>\n</bsdf>\n</bsdf>\n</shape>\n'
+             '<bsdf type="diffuse"/>\n<bsdf type="mask">\n'
+             '<float name="opacity" value="0.5"/>\n<bsdf type="diffuse"/>\n</bsdf>\n</bsdf>\n</shape>\n'
              '<emitter type="constant"/>')
     path = _write(tmp_path, CAM + "\n" + blend)
-    with pytest.raises(ConfigError, match=r"line 8: shape_1.bsdf_1.bsdf_2: a textured BSDF inside a blendbsdf"):
+    with pytest.raises(ConfigError, match=r"line 8: shape_1.bsdf_1.bsdf_2: a mask inside a blendbsdf"):
         load_scene_file(path)
     sc = load_scene_file(path, permissive=True)
     assert any("line 5: shape_1.bsdf_1: blendbsdf replaced by its first nested BSDF" in w for w in sc.warnings)
-    plain = _write(tmp_path, CAM + "\n" + blend.replace('<texture type="checkerboard" name="reflectance"/>', ""),
+    plain = _write(tmp_path, CAM + "\n" + blend.replace('<bsdf type="mask">\n<float name="opacity" value="0.5"/>\n'
+                                                        '<bsdf type="diffuse"/>\n</bsdf>', '<bsdf type="diffuse">\n'
+                                                        '<texture type="checkerboard" name="reflectance"/>\n</bsdf>'),
                    "plain.xml")
     sc = load_scene_file(plain)
     kind = sc.materials.kinds[sc.materials.mat_kind[sc.materials.names.index("shape_1.bsdf_1")]]
     assert kind.name == "blendbsdf" and not sc.warnings
+
+
+def test_normal_and_bump_maps_load_from_xml(mi, tmp_path):
+    """Mitsuba's XML spelling of both maps (the normal map a named texture, the bump map's heights
+    an unnamed nested one) loads as the perturbed materials, and Mitsuba loads the same file."""
+    from PIL import Image
+
+    from nlnrc_style.kernels import bsdf_kernels as K
+
+    Image.fromarray(np.full((4, 4, 3), [128, 150, 255], np.uint8)).save(tmp_path / "n.png")
+    Image.fromarray((np.arange(16).reshape(4, 4) * 16).astype(np.uint8)).save(tmp_path / "h.png")
+    body = ('<shape type="sphere" id="a">\n<bsdf type="normalmap">\n<texture type="bitmap" name="normalmap">\n'
+            '<string name="filename" value="n.png"/>\n<boolean name="raw" value="true"/>\n</texture>\n'
+            '<boolean name="use_shadowing_function" value="false"/>\n<bsdf type="diffuse"/>\n</bsdf>\n</shape>\n'
+            '<shape type="sphere" id="b">\n<bsdf type="twosided">\n<bsdf type="bumpmap">\n'
+            '<float name="scale" value="0.5"/>\n<texture type="bitmap">\n<string name="filename" value="h.png"/>\n'
+            '</texture>\n<bsdf type="roughplastic"/>\n</bsdf>\n</bsdf>\n</shape>\n<emitter type="constant"/>')
+    path = _write(tmp_path, CAM + "\n" + body)
+    sc = load_scene_file(path)
+    assert not sc.warnings
+    a, b = sc.materials.names.index("a.bsdf_1"), sc.materials.names.index("b.bsdf_1")
+    assert sc.mat_code[a] == K.PERTURBED + K.DIFFUSE and int(sc.mat_prm[a, K.PFLAG_SLOT]) == K.PFLAG_FLIP
+    assert sc.mat_code[b] == K.PERTURBED + K.ROUGHPLASTIC and sc.materials.twosided[b]
+    assert int(sc.mat_prm[b, K.PFLAG_SLOT]) == K.PFLAG_FLIP | K.PFLAG_SHADOW | K.PFLAG_BUMP
+    assert sc.mats.tex.bind[sc.mats.tex.mat_tex[b, 0], 4] == 0.5  # the scale
+    mi.load_file(path)  # Mitsuba reads the same file
 
 
 def test_an_include_cycle_stops_with_a_message(tmp_path):
@@ -266,6 +296,7 @@ ARTIST = """<?xml version="1.0"?>
             </bsdf>
         </bsdf>
     </shape>
+    <shape type="sphere" id="cup"><bsdf type="pplastic"/></shape>
     <shape type="disk" id="pane"><bsdf type="thindielectric"><float name="int_ior" value="1.5"/>
         <spectrum name="specular_transmittance" value="400:0.2, 500:0.4, 600:0.6"/></bsdf></shape>
 </scene>
@@ -287,7 +318,8 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     sc = load_scene_file(str(path), permissive=True)
     w = "\n".join(sc.warnings)
     for what in ("integrator 'volpath' replaced by 'path'",
-                 "principledthin' replaced by roughplastic",
+                 "bsdf 'pplastic' replaced by 'plastic'",
+                 "ball.bsdf_1.metallic: dropped",
                  "floor.bsdf_1.bsdf_1.sheen: dropped"):
         assert what in w, what
     assert all(": line " in x for x in sc.warnings if "dropped" in x or "replaced" in x)
@@ -296,9 +328,9 @@ def test_permissive_reading_replaces_what_it_cannot_load_and_says_so(tmp_path):
     np.testing.assert_allclose(sc.env.radiance, [0.5, 1.0, 2.0], rtol=1e-6)
     ball = sc.materials.names.index("ball.bsdf_1")
     kind = sc.materials.kinds[sc.materials.mat_kind[ball]]
-    assert kind.name == "roughplastic"
+    assert kind.name == "principledthin"  # supported: kept, its unknown 'metallic' dropped
     np.testing.assert_allclose(kind.albedo_table[sc.materials.mat_row[ball]][[0, 2]], [1.0, 0.0], atol=1e-6)
-    # its base colour's bitmap is kept as the stand-in's diffuse texture (no mean-colour warning)
+    # its base colour's bitmap is kept as its texture (no mean-colour warning)
     assert "replaced by its mean" not in w and sc.materials.bindings[ball][0].albedo
     spot = next(e for e in sc.emitters if type(e).__name__ == "SpotEmitter")  # supported: kept
     np.testing.assert_allclose(spot.position, [0, 3, 0], atol=1e-9)

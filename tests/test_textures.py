@@ -107,6 +107,14 @@ def _write_uv_meshes(tmp_path):
     return str(obj), str(ply)
 
 
+def _texture_rows(sc, tri, b1, b2, p):
+    """TK.texture_rows of hits on material 0 (no perturbed materials: any frame will do)."""
+    n = len(tri)
+    frame = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    return TK.texture_rows(tri, b1, b2, p, np.zeros(n, np.int64), sc.mats, frame, np.tile([0.0, 0.0, 1.0], (n, 1)),
+                           np.zeros(n, bool), sc.geo.tri_p)
+
+
 def test_hit_texture_coordinates_match_mitsuba(tmp_path):
     """uv at ray hits: meshes with and without uv (OBJ's v is flipped, as Mitsuba reads it), the
     analytic sphere (rotated, scaled and moved), the disk, the rectangle and the cube."""
@@ -163,7 +171,7 @@ def test_textured_rows_follow_the_texture(image):
     b2 = np.array([0.2, 0.3, 0.05])
     P = sc.tri_p[0]
     p = (1 - b1 - b2)[:, None] * P[0] + b1[:, None] * P[1] + b2[:, None] * P[2]
-    row, code, prm, smooth, albedo = TK.texture_rows(tri, b1, b2, p, np.zeros(3, np.int64), sc.mats)
+    row, code, prm, smooth, albedo = _texture_rows(sc, tri, b1, b2, p)
     assert list(row) == [nm, nm + 1, nm + 2]
     uv = (p[:, :2] + 1.0) / 2.0
     texel = img[np.minimum((uv[:, 1] * 5).astype(int), 4), np.minimum((uv[:, 0] * 7).astype(int), 6)]
@@ -177,7 +185,7 @@ def test_textured_rows_follow_the_texture(image):
     np.testing.assert_allclose(sw, 1.0 / (mean.mean() + 1.0), rtol=1e-6)
     # Untextured: the material's own row.
     sc2 = load_scene_dict(_uv_scene({"type": "rectangle", "bsdf": {"type": "plastic"}}))
-    row2, *_ = TK.texture_rows(tri, b1, b2, p, np.zeros(3, np.int64), sc2.mats)
+    row2, *_ = _texture_rows(sc2, tri, b1, b2, p)
     assert list(row2) == [0, 0, 0]
 
 
@@ -319,3 +327,32 @@ def test_albedo_lines_follow_the_edges_of_a_checkerboard(tmp_path):
     assert got[inside & (dist < 1.0)].mean() > 0.6
     assert got[inside & (dist > 3.0)].mean() < 0.02
     assert sc.textured
+
+
+def test_textured_area_light_looks_its_radiance_up_at_the_point(image):
+    """An area light whose radiance is a texture: the scene keeps the texture (em_pos[e, 0] its
+    index, the radiance its mean), and light sampling brings the texture's value at the sampled
+    point's uv (a rectangle's (x + 1) / 2, (y + 1) / 2), as does a hit seen directly."""
+    from nlnrc_style.kernels import path_kernels as K
+    from nlnrc_style.scene.textures import parse_texture
+
+    tex = {"type": "bitmap", "filename": image}
+    d = _uv_scene({"type": "rectangle", "emitter": {"type": "area", "radiance": tex}})
+    sc = load_scene_dict(d)
+    t = int(sc.em_pos[0, 0])
+    assert t >= 0 and np.allclose(sc.emitter_radiance[0], parse_texture(tex, "t", ".").mean())
+    n = 64
+    p = np.tile([0.0, 0.0, 2.0], (n, 1))
+    frame = np.broadcast_to(np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]]), (n, 3, 3)).copy()
+    wo_l = np.tile([0.0, 0.0, 1.0], (n, 1))
+    lit = load_scene_dict({**d, "floor": {"type": "rectangle", "to_world": {"translate": [0, 0, 2]},
+                                          "bsdf": {"type": "diffuse"}}})
+    key = np.arange(n, dtype=np.uint64) * np.uint64(7919)
+    mat = np.full(n, lit.shape_material[1], np.int64)  # the floor above the light, facing it
+    fw, le, ytri, y, *_, valid = K.light_terms(key, 0, p, frame[:, 2].copy(), frame, wo_l, mat, np.ones((n, 3)),
+                                               lit.mats, lit.lights, lit.geo, lit.extent)
+    assert valid.sum() > n // 2
+    uv = (y[valid, :2] + 1.0) / 2.0
+    want = TK.eval_textures(np.full(valid.sum(), t), uv[:, 0], uv[:, 1], lit.mats.tex.meta, lit.mats.tex.data)
+    np.testing.assert_allclose(le[valid], want, rtol=1e-9)
+    assert np.ptp(le[valid], axis=0).max() > 0.1  # the texture varies over the light

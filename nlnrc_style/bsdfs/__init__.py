@@ -6,12 +6,12 @@ from .conductor import Conductor, RoughConductor
 from .dielectric import Dielectric, RoughDielectric, ThinDielectric
 from .diffuse import Diffuse
 from .plastic import Plastic, RoughPlastic
-from .principled import Principled
+from .principled import Principled, PrincipledThin
 
 #: plugin name -> kind class. ``twosided`` and ``ref`` are handled by the scene loader.
 BSDF_PLUGINS: dict[str, type[BSDFKind]] = {
     k.name: k for k in (Diffuse, Conductor, RoughConductor, Dielectric, RoughDielectric, ThinDielectric, Plastic,
-                       RoughPlastic, Principled, BlendBSDF)
+                       RoughPlastic, Principled, PrincipledThin, BlendBSDF)
 }
 
 __all__ = ["BSDFKind", "BSDFSample", "BSDF_PLUGINS"]

@@ -6,8 +6,9 @@ are materials of their own whose table rows the blend's row names; see the BLEND
 :mod:`..kernels.bsdf_kernels`. Sampling picks a nested BSDF by the weight; a non-delta sample
 carries the blend's whole eval and pdf (Mitsuba returns the picked BSDF's, which MIS against
 light sampling turns into a bias where the nested pdfs differ; the expected images agree
-otherwise). Supported inside: any BSDF but a blend, a mask or a textured one; both nested BSDFs
-twosided or neither.
+otherwise). Supported inside: any BSDF but a blend, a mask or a bump or normal map, textured
+ones included (a textured hit writes their rows after its own, see
+kernels.texture_kernels.textured_row); both nested BSDFs twosided or neither.
 """
 
 from __future__ import annotations

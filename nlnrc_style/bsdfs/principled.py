@@ -93,3 +93,65 @@ class Principled(BSDFKind):
         """The diffuse part counts as 1, the metallic part as its alpha: (1 - m) + m min(1, r^2)."""
         m = float(row["metallic"])
         return (1.0 - m) + m * min(1.0, float(row["roughness"]) ** 2)
+
+
+class PrincipledThin(BSDFKind):
+    """``principledthin``: Mitsuba 3's thin-sheet principled BSDF, the same on both sides: GGX
+    specular reflection and a thin specular transmission (the reflected ray mirrored through
+    the sheet, roughness scaled by 0.65 eta - 0.35, tinted by the base colour), both weighted by
+    ``spec_trans`` (as Mitsuba's, without transmission there is no specular lobe); the diffuse
+    lobe with retro-reflection, flatness and sheen; Lambertian diffuse transmission
+    (``diff_trans`` in [0, 2], 2: all of the diffuse energy transmitted)."""
+
+    name = "principledthin"
+    code = K.PRINCIPLEDTHIN
+    params = {
+        "base_color": ParamSpec("rgb", np.full(3, 0.5), lo=0.0, hi=1.0, doc="albedo"),
+        "roughness": _unit("of the specular lobes (alpha = roughness^2)", 0.5),
+        "anisotropic": _unit("aspect of the specular lobes"),
+        "spec_trans": _unit("weight of the specular lobes against the diffuse ones"),
+        "eta": ParamSpec("float", 1.5, lo=0.0, hi=10.0, lo_open=True, doc="the sheet's relative IOR"),
+        "spec_tint": _unit("tint of the specular reflection toward the base colour"),
+        "sheen": _unit("weight of the sheen lobe"),
+        "sheen_tint": _unit("tint of the sheen toward the base colour"),
+        "flatness": _unit("blend of the diffuse lobe toward the fake subsurface term"),
+        "diff_trans": ParamSpec("float", 0.0, lo=0.0, hi=2.0, doc="diffuse transmission (0: none, 2: all)"),
+        "specular_reflectance_sampling_rate": ParamSpec("float", 1.0, lo=0.0, doc="rate of the specular reflection"),
+        "specular_transmittance_sampling_rate": ParamSpec("float", 1.0, lo=0.0,
+                                                          doc="rate of the specular transmission"),
+        "diffuse_reflectance_sampling_rate": ParamSpec("float", 1.0, lo=0.0, doc="rate of the diffuse reflection"),
+        "diffuse_transmittance_sampling_rate": ParamSpec("float", 1.0, lo=0.0,
+                                                         doc="rate of the diffuse transmission"),
+    }
+    textured = {"base_color": ((0, 3),), "roughness": ((3, 1),), "anisotropic": ((4, 1),), "eta": ((5, 1),),
+                "spec_tint": ((6, 1),), "sheen": ((7, 1),), "sheen_tint": ((8, 1),), "flatness": ((9, 1),),
+                "spec_trans": ((10, 1),), "diff_trans": ((11, 1),)}
+    albedo_param = "base_color"
+    aniso_textures = ("anisotropic",)
+    _RATES = ("specular_reflectance_sampling_rate", "specular_transmittance_sampling_rate",
+              "diffuse_reflectance_sampling_rate", "diffuse_transmittance_sampling_rate")
+    _SCALARS = ("roughness", "anisotropic", "eta", "spec_tint", "sheen", "sheen_tint", "flatness", "spec_trans",
+                "diff_trans")
+
+    @classmethod
+    def resolve(cls, values, key):
+        rates = np.array([float(values[k]) for k in cls._RATES])
+        st, dt = values["spec_trans"], values["diff_trans"] / 2.0
+        if (st * (rates[0] + rates[1]) / 2.0 + (1.0 - st) * ((1.0 - dt) * rates[2] + dt * rates[3])) <= 0.0:
+            raise ConfigError("the sampling rates leave no lobe to sample", key)
+        bc = np.asarray(values["base_color"], np.float64)
+        r2 = values["roughness"] ** 2
+        aspect = np.sqrt(1.0 - 0.9 * values["anisotropic"])
+        return {"base_color": bc, **{k: np.float64(values[k]) for k in cls._SCALARS}, "rates": rates,
+                "au": np.float64(max(1e-3, r2 / aspect)), "av": np.float64(max(1e-3, r2 * aspect)),
+                "albedo_aov": bc}
+
+    @classmethod
+    def pack(cls, row):
+        return _row(row["base_color"], *(row[k] for k in cls._SCALARS), row["rates"])
+
+    @classmethod
+    def roughness_of(cls, row):
+        """The diffuse part counts as 1, the specular part as its alpha."""
+        s = float(row["spec_trans"])
+        return (1.0 - s) + s * min(1.0, float(row["roughness"]) ** 2)

@@ -74,7 +74,9 @@ class VertexStep:
         """Give the textured hits of ``v`` rows of their own (Vertices.row, .mats) and, with
         ``aov``, their textured albedo in the AOV rows ``root``."""
         sc = self.scene
-        row, code, prm, smooth, albedo = TK.texture_rows(v.tri, v.u, v.v, v.p, v.mat, sc.mats)
+        back = K.back_hits(v.tri, v.u, v.v, v.d, sc.geo) if sc.perturbed else np.zeros(len(v.tri), bool)
+        row, code, prm, smooth, albedo = TK.texture_rows(v.tri, v.u, v.v, v.p, v.mat, sc.mats, v.frame, v.ng, back,
+                                                         sc.geo.tri_p)
         v.row, v.mats = row, Materials(code, prm, smooth, albedo, sc.mats.tex)
         if aov is not None:
             t = np.nonzero(row >= len(sc.mats.code))[0]

@@ -20,11 +20,24 @@ code plus a packed parameter row of ``NPARAM`` floats (row ``row`` of the table 
   the main specular[13], diffuse[14] and clearcoat[15] lobes, spec_trans[16] (Mitsuba's
   ``principled``: every parameter a texture may drive is read raw, the GGX alphas and the
   clearcoat's GTR1 alpha are derived at the hit)
+* PRINCIPLEDTHIN: base_color[0:3], roughness[3], anisotropic[4], eta[5], spec_tint[6], sheen[7],
+  sheen_tint[8], flatness[9], spec_trans[10], diff_trans[11] (Mitsuba's 0..2), the sampling
+  rates of the specular reflection[12], specular transmission[13], diffuse reflection[14] and
+  diffuse transmission[15] lobes (Mitsuba's ``principledthin``, a two-sided thin sheet)
 * BLEND: weight[0], then the code[1] and table row[2] of the first nested BSDF and those of the
   second [3], [4] (Mitsuba's ``blendbsdf``: (1 - weight) first + weight second; the nested rows
   are other rows of the same table, never a BLEND or MASKED one)
 * any code + MASKED: the same, inside a ``mask`` of opacity [80] (Mitsuba's: eval and pdf times
   the opacity, a null interaction otherwise)
+* any code + PERTURBED (with or without MASKED): the same, under a ``normalmap`` or ``bumpmap``
+  (Mitsuba's): the perturbed normal in the local frame of the unperturbed shading frame [81:84],
+  written at each hit (:func:`nlnrc_style.kernels.texture_kernels.perturb_row`), the flags
+  [84] (PFLAG_*) and a tangent hint [85:88] in the same frame. The nested BSDF is evaluated in
+  the frame of that normal whose s is the hint made orthogonal to it; a direction must lie on
+  the same side in both frames; with PFLAG_SHADOW the value is times Conty Estevez et al.'s
+  (2019) terminator-softening shadowing term; with PFLAG_FLIP a normal that faces away from the
+  viewer is mirrored about the unperturbed one (x, y negated), as Mitsuba's
+  ``flip_invalid_normals``.
 """
 
 from __future__ import annotations
@@ -36,16 +49,21 @@ import numpy as np
 
 from . import JIT
 
-NPARAM = 81
+NPARAM = 88
 (DIFFUSE, CONDUCTOR, ROUGHCONDUCTOR, DIELECTRIC, ROUGHDIELECTRIC, PLASTIC, ROUGHPLASTIC, THINDIELECTRIC,
- PRINCIPLED, BLEND) = range(10)
+ PRINCIPLED, BLEND, PRINCIPLEDTHIN) = range(11)
 #: A material's code is MASKED + its BSDF's code when a ``mask`` of constant opacity (row slot
 #: MASK_SLOT) wraps it: the opacity picks the BSDF, else the path passes straight through.
 MASKED, MASK_SLOT = 16, 80
+#: A material's code has PERTURBED added when a ``normalmap`` or ``bumpmap`` wraps its BSDF.
+PERTURBED, PN_SLOT, PFLAG_SLOT, PTAN_SLOT = 32, 81, 84, 85
+#: Perturbation flags (row slot PFLAG_SLOT): flip_invalid_normals, use_shadowing_function, a bump
+#: map (the hit writes the height gradient, then the normal), a ``twosided`` inside the map.
+PFLAG_FLIP, PFLAG_SHADOW, PFLAG_BUMP, PFLAG_TWOSIDED_IN = 1, 2, 4, 8
 BECKMANN, GGX = 0, 1
 #: How many leading slots of its row each BSDF reads (a masked one also reads MASK_SLOT).
 ROW_USED = {DIFFUSE: 3, CONDUCTOR: 12, ROUGHCONDUCTOR: 12, DIELECTRIC: 10, ROUGHDIELECTRIC: 10, PLASTIC: 8,
-            ROUGHPLASTIC: 80, THINDIELECTRIC: 7, PRINCIPLED: 17, BLEND: 5}
+            ROUGHPLASTIC: 80, THINDIELECTRIC: 7, PRINCIPLED: 17, BLEND: 5, PRINCIPLEDTHIN: 16}
 # Lobes a BSDF sample reports (exported events): none (failed sample), diffuse, glossy reflection
 # or transmission (a microfacet normal), delta reflection or transmission.
 LOBE_NONE, LOBE_DIFFUSE, LOBE_GLOSSY_R, LOBE_GLOSSY_T, LOBE_DELTA_R, LOBE_DELTA_T = -1, 0, 1, 2, 3, 4
@@ -876,6 +894,157 @@ def principled_sample(prm, row, wox, woy, woz, u_lobe, u1, u2):
     return wix, wiy, wiz, fr / pdf, fg / pdf, fb / pdf, pdf, False, eta_out
 
 
+# -- principledthin (Mitsuba's thin sheet; out of line) --------------------------------------------
+@nb.njit(**JIT)
+def _thin_alphas(prm, row, rough):
+    """GGX (ax, ay) of a principledthin lobe of roughness ``rough`` (Mitsuba's calc_dist_params)."""
+    r2 = rough * rough
+    aspect = math.sqrt(1.0 - 0.9 * prm[row, 4])
+    return max(1e-3, r2 / aspect), max(1e-3, r2 * aspect)
+
+
+@nb.njit(**JIT)
+def principledthin_probs(prm, row):
+    """Lobe probabilities (specular reflection, specular transmission, diffuse reflection,
+    diffuse transmission) of a principledthin sample: the rates times spec_trans / 2, spec_trans
+    / 2, (1 - spec_trans)(1 - d) and (1 - spec_trans) d with d = diff_trans / 2, normalised."""
+    st, dt = prm[row, 10], 0.5 * prm[row, 11]
+    a = st * prm[row, 12] * 0.5
+    b = st * prm[row, 13] * 0.5
+    c = prm[row, 14] * (1.0 - st) * (1.0 - dt)
+    d = prm[row, 15] * (1.0 - st) * dt
+    tot = a + b + c + d
+    if not tot > 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    return a / tot, b / tot, c / tot, d / tot
+
+
+@nb.njit(inline="always", **JIT)
+def _thin_schlick(r0, c, eta):
+    """Mitsuba's calc_schlick: R0 + (1 - R0) w with w the Schlick weight of cos theta (of the
+    refracted cos theta when the sheet's eta < 1)."""
+    if eta > 1.0:
+        return r0 + (1.0 - r0) * schlick_weight(abs(c))
+    ct2 = 1.0 - (1.0 - c * c) / (eta * eta)  # 0 past the critical angle (Mitsuba's safe_sqrt)
+    return r0 + (1.0 - r0) * schlick_weight(math.sqrt(max(ct2, 0.0)))
+
+
+@nb.njit(**JIT)
+def principledthin_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz):
+    """(fr, fg, fb, pdf) of Mitsuba 3.9's principledthin: both sides alike (the view turned to
+    the front), GGX specular reflection and a thin specular transmission (the reflected direction
+    mirrored through the sheet, its roughness scaled by 0.65 eta - 0.35), both weighted by
+    spec_trans; diffuse reflection with retro-reflection, the flatness blend and sheen; Lambertian
+    diffuse transmission (diff_trans)."""
+    if woz == 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    sg = 1.0 if woz > 0.0 else -1.0
+    vx, vy, vz = sg * wox, sg * woy, sg * woz
+    lx, ly, lz = sg * wix, sg * wiy, sg * wiz
+    refl, refr = lz > 0.0, lz < 0.0
+    hx, hy, hz = vx + lx, vy + ly, vz + abs(lz)
+    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if not hn > 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    hx, hy, hz = hx / hn, hy / hn, hz / hn
+    vh = vx * hx + vy * hy + vz * hz
+    lh = lx * hx + ly * hy + lz * hz
+    compat_r = vh > 0.0 and lh > 0.0
+    compat_t = vh > 0.0 and lh < 0.0
+    br, bg, bb = prm[row, 0], prm[row, 1], prm[row, 2]
+    rough, eta, st, dt = prm[row, 3], prm[row, 5], prm[row, 10], 0.5 * prm[row, 11]
+    fr = fg = fb = 0.0
+    pr, pt, pdr, pdt = principledthin_probs(prm, row)
+    pdf = 0.0
+    ax, ay = _thin_alphas(prm, row, rough)
+    tx, ty = _thin_alphas(prm, row, (0.65 * eta - 0.35) * rough)
+    fd = fresnel_dielectric(vh, eta)[0]
+    lum = 0.212671 * br + 0.715160 * bg + 0.072169 * bb
+    cr, cg, cb = (br / lum, bg / lum, bb / lum) if lum > 0.0 else (1.0, 1.0, 1.0)
+    if st > 0.0 and refl and compat_r:
+        d = ggx_D(hx, hy, hz, ax, ay)
+        g = smith_g1(vx, vy, vz, hx, hy, hz, ax, ay) * smith_g1(lx, ly, lz, hx, hy, hz, ax, ay)
+        tint = prm[row, 6]
+        r0 = ((eta - 1.0) / (eta + 1.0)) ** 2
+        k = st * d * g / (4.0 * vz)
+        fr += k * ((1.0 - tint) * fd + tint * _thin_schlick(cr * r0, vh, eta))
+        fg += k * ((1.0 - tint) * fd + tint * _thin_schlick(cg * r0, vh, eta))
+        fb += k * ((1.0 - tint) * fd + tint * _thin_schlick(cb * r0, vh, eta))
+    if st > 0.0 and refr and compat_t:
+        d = ggx_D(hx, hy, hz, tx, ty)
+        g = smith_g1(vx, vy, vz, hx, hy, hz, tx, ty) * smith_g1(lx, ly, lz, hx, hy, hz, tx, ty)
+        k = st * (1.0 - fd) * d * g / (4.0 * vz)
+        fr, fg, fb = fr + k * br, fg + k * bg, fb + k * bb
+    if refl and st < 1.0 and dt < 1.0:
+        f_o, f_i = schlick_weight(abs(lz)), schlick_weight(vz)
+        cd = hx * lx + hy * ly + hz * lz
+        rr = 2.0 * rough * cd * cd
+        lobe = (1.0 - 0.5 * f_i) * (1.0 - 0.5 * f_o) + rr * (f_o + f_i + f_o * f_i * (rr - 1.0))
+        flat = prm[row, 9]
+        if flat > 0.0:
+            fss = (1.0 + (0.5 * rr - 1.0) * f_o) * (1.0 + (0.5 * rr - 1.0) * f_i)
+            lobe = (1.0 - flat) * lobe + flat * 1.25 * (fss * (1.0 / (abs(lz) + vz) - 0.5) + 0.5)
+        k = (1.0 - st) * lz * INV_PI * (1.0 - dt) * lobe
+        fr, fg, fb = fr + k * br, fg + k * bg, fb + k * bb
+        sheen = prm[row, 7]
+        if sheen > 0.0:
+            s_t = prm[row, 8]
+            k = sheen * (1.0 - st) * schlick_weight(abs(cd)) * (1.0 - dt) * abs(lz)
+            fr += k * (1.0 - s_t + s_t * cr)
+            fg += k * (1.0 - s_t + s_t * cg)
+            fb += k * (1.0 - s_t + s_t * cb)
+    if refr and st < 1.0 and dt > 0.0:
+        k = (1.0 - st) * dt * INV_PI * abs(lz)
+        fr, fg, fb = fr + k * br, fg + k * bg, fb + k * bb
+    # pdf: the specular lobes through their shared half-vector (|d h / d l| = 1 / (4 |l_r . h|))
+    lrh = lx * hx + ly * hy + abs(lz) * hz
+    jac = abs(1.0 / (4.0 * lrh)) if lrh != 0.0 else 0.0
+    if compat_r and refl and pr > 0.0:
+        pdf += pr * pdf_visible(vx, vy, vz, hx, hy, hz, ax, ay) * jac
+    if compat_t and refr and pt > 0.0:
+        pdf += pt * pdf_visible(vx, vy, vz, hx, hy, hz, tx, ty) * jac
+    if refl:
+        pdf += pdr * lz * INV_PI
+    if refr:
+        pdf += pdt * (-lz) * INV_PI
+    return fr, fg, fb, pdf
+
+
+@nb.njit(**JIT)
+def principledthin_sample(prm, row, wox, woy, woz, u_lobe, u1, u2):
+    """A lobe picked by u_lobe (:func:`principledthin_probs`): GGX visible normals reflected
+    (specular reflection) or reflected and mirrored through the sheet (specular transmission),
+    or cosine-weighted on either side; the weight is the whole BSDF's eval over its pdf."""
+    if woz == 0.0:
+        return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
+    sg = 1.0 if woz > 0.0 else -1.0
+    vx, vy, vz = sg * wox, sg * woy, sg * woz
+    pr, pt, pdr, pdt = principledthin_probs(prm, row)
+    if u_lobe < pr + pt:
+        rough = prm[row, 3] if u_lobe < pr else (0.65 * prm[row, 5] - 0.35) * prm[row, 3]
+        ax, ay = _thin_alphas(prm, row, rough)
+        mx, my, mz = sample_visible(vx, vy, vz, ax, ay, u1, u2)
+        vm = vx * mx + vy * my + vz * mz
+        lx, ly, lz = 2.0 * vm * mx - vx, 2.0 * vm * my - vy, 2.0 * vm * mz - vz
+        lm = lx * mx + ly * my + lz * mz
+        if u_lobe >= pr:
+            lz = -lz
+            lm = lx * mx + ly * my + lz * mz
+            if not (vm > 0.0 and -lm > 0.0 and lz < 0.0):
+                return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
+        elif not (vm > 0.0 and lm > 0.0 and lz > 0.0):
+            return 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, False, 1.0
+    else:
+        lx, ly, lz = square_to_cosine_hemisphere(u1, u2)
+        if u_lobe >= pr + pt + pdr:
+            lx, ly, lz = -lx, -ly, -lz
+    wix, wiy, wiz = sg * lx, sg * ly, sg * lz
+    fr, fg, fb, pdf = principledthin_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
+    if not pdf > 0.0:
+        return wix, wiy, wiz, 0.0, 0.0, 0.0, 0.0, False, 1.0
+    return wix, wiy, wiz, fr / pdf, fg / pdf, fb / pdf, pdf, False, 1.0
+
+
 # -- sample -----------------------------------------------------------------------------------
 # Inlined into the shading loops, and given the whole parameter table ``prm`` (n_materials, NPARAM)
 # with the material's ``row``: a row view would have its reference count updated (atomically, on a
@@ -883,15 +1052,78 @@ def principled_sample(prm, row, wox, woy, woz, u_lobe, u1, u2):
 @nb.njit(inline="always", **JIT)
 def bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
     """Returns (wix, wiy, wiz, wr, wg, wb, pdf, delta, eta); weight 0 marks a failed sample. A
-    masked material (code >= MASKED) passes the path straight through (a delta event of weight
-    1) with probability 1 - opacity, else samples its BSDF with the pdf times the opacity."""
+    masked material (MASKED in code) passes the path straight through (a delta event of weight
+    1) with probability 1 - opacity, else samples its BSDF with the pdf times the opacity; a
+    perturbed one (PERTURBED) samples its BSDF in the perturbed frame."""
     if code >= MASKED:
-        a = prm[row, MASK_SLOT]
-        if u_lobe >= a:
-            return -wox, -woy, -woz, 1.0, 1.0, 1.0, 1.0, True, 1.0
-        r = _any_sample(code - MASKED, prm, row, wox, woy, woz, u_lobe / a, u1, u2)
-        return r[0], r[1], r[2], r[3], r[4], r[5], r[6] if r[7] else r[6] * a, r[7], r[8]
+        if code & MASKED:
+            a = prm[row, MASK_SLOT]
+            if u_lobe >= a:
+                return -wox, -woy, -woz, 1.0, 1.0, 1.0, 1.0, True, 1.0
+            c = code - MASKED
+            if c >= PERTURBED:
+                r = perturbed_sample(c - PERTURBED, prm, row, wox, woy, woz, u_lobe / a, u1, u2)
+            else:
+                r = _any_sample(c, prm, row, wox, woy, woz, u_lobe / a, u1, u2)
+            return r[0], r[1], r[2], r[3], r[4], r[5], r[6] if r[7] else r[6] * a, r[7], r[8]
+        return perturbed_sample(code - PERTURBED, prm, row, wox, woy, woz, u_lobe, u1, u2)
     return _any_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2)
+
+
+@nb.njit(**JIT)  # not inlined: numba's parfor analysis rejects it inside the shading loops
+def perturbed_frame(prm, row, wox, woy, woz):
+    """The perturbed shading frame (s, t, n) of a PERTURBED material's row, in the local frame of
+    the unperturbed one, for local wo (see the module's docstring)."""
+    nx, ny, nz = prm[row, PN_SLOT], prm[row, PN_SLOT + 1], prm[row, PN_SLOT + 2]
+    if int(prm[row, PFLAG_SLOT]) & PFLAG_FLIP and woz * (wox * nx + woy * ny + woz * nz) <= 0.0:
+        nx, ny = -nx, -ny
+    ln = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if not ln > 0.0:
+        nx, ny, nz, ln = 0.0, 0.0, 1.0, 1.0
+    nx, ny, nz = nx / ln, ny / ln, nz / ln
+    # The tangent hint (PTAN_SLOT..+3; (1, 0, 0): the unperturbed s) made orthogonal to n.
+    hx, hy, hz = prm[row, PTAN_SLOT], prm[row, PTAN_SLOT + 1], prm[row, PTAN_SLOT + 2]
+    d = nx * hx + ny * hy + nz * hz
+    sx, sy, sz = hx - nx * d, hy - ny * d, hz - nz * d
+    ls = math.sqrt(sx * sx + sy * sy + sz * sz)
+    if not ls > 1e-12:  # n along the unperturbed s: its t made orthogonal to n instead
+        sx, sy, sz = -ny * nx, 1.0 - ny * ny, -ny * nz
+        ls = math.sqrt(sx * sx + sy * sy + sz * sz)
+    sx, sy, sz = sx / ls, sy / ls, sz / ls
+    return (sx, sy, sz), (ny * sz - nz * sy, nz * sx - nx * sz, nx * sy - ny * sx), (nx, ny, nz)
+
+
+@nb.njit(inline="always", **JIT)
+def terminator_shadowing(nz, wz):
+    """Conty Estevez et al.'s (2019) shadowing of direction w (cos theta wz) on a surface whose
+    normal is tilted by cos theta nz from the unperturbed one (Mitsuba's bump / normal maps)."""
+    n2 = nz * nz
+    if wz == 0.0:
+        return 0.0
+    a2 = min(0.125 * (1.0 - n2) / n2, 1.0) if n2 > 0.0 else 1.0
+    w2 = wz * wz
+    return 2.0 / (1.0 + math.sqrt(1.0 + a2 * max(1.0 - w2, 0.0) / w2))
+
+
+@nb.njit(**JIT)
+def perturbed_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
+    """:func:`bsdf_sample` of an unmasked BSDF under a bump or normal map: sampled in the
+    perturbed frame, the direction brought back and kept only where it lies on the same side of
+    both frames."""
+    s, t, n = perturbed_frame(prm, row, wox, woy, woz)
+    px = wox * s[0] + woy * s[1] + woz * s[2]
+    py = wox * t[0] + woy * t[1] + woz * t[2]
+    pz = wox * n[0] + woy * n[1] + woz * n[2]
+    r = _any_sample(code, prm, row, px, py, pz, u_lobe, u1, u2)
+    if r[3] == 0.0 and r[4] == 0.0 and r[5] == 0.0:
+        return r
+    wx = r[0] * s[0] + r[1] * t[0] + r[2] * n[0]
+    wy = r[0] * s[1] + r[1] * t[1] + r[2] * n[1]
+    wz = r[0] * s[2] + r[1] * t[2] + r[2] * n[2]
+    if not r[2] * wz > 0.0:
+        return wx, wy, wz, 0.0, 0.0, 0.0, 0.0, r[7], r[8]
+    g = terminator_shadowing(n[2], wz) if int(prm[row, PFLAG_SLOT]) & PFLAG_SHADOW else 1.0
+    return wx, wy, wz, r[3] * g, r[4] * g, r[5] * g, r[6], r[7], r[8]
 
 
 @nb.njit(inline="always", **JIT)
@@ -996,6 +1228,8 @@ def _bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
         return x, y, z, prm[row, 1] * s, prm[row, 2] * s, prm[row, 3] * s, pd * z * INV_PI, False, 1.0
     if code == PRINCIPLED:
         return principled_sample(prm, row, wox, woy, woz, u_lobe, u1, u2)
+    if code == PRINCIPLEDTHIN:
+        return principledthin_sample(prm, row, wox, woy, woz, u_lobe, u1, u2)
     # ROUGHPLASTIC
     return roughplastic_sample(prm, row, wox, woy, woz, u_lobe, u1, u2)
 
@@ -1004,12 +1238,34 @@ def _bsdf_sample(code, prm, row, wox, woy, woz, u_lobe, u1, u2):
 @nb.njit(inline="always", **JIT)
 def bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
     """Non-delta part: returns (fr, fg, fb, pdf) with f including |cos theta_i| (a masked
-    material's, times its opacity)."""
+    material's, times its opacity; a perturbed one's, in its perturbed frame)."""
     if code >= MASKED:
-        a = prm[row, MASK_SLOT]
-        fr, fg, fb, pdf = _any_eval_pdf(code - MASKED, prm, row, wox, woy, woz, wix, wiy, wiz)
-        return fr * a, fg * a, fb * a, pdf * a
+        if code & MASKED:
+            a = prm[row, MASK_SLOT]
+            c = code - MASKED
+            if c >= PERTURBED:
+                fr, fg, fb, pdf = perturbed_eval_pdf(c - PERTURBED, prm, row, wox, woy, woz, wix, wiy, wiz)
+            else:
+                fr, fg, fb, pdf = _any_eval_pdf(c, prm, row, wox, woy, woz, wix, wiy, wiz)
+            return fr * a, fg * a, fb * a, pdf * a
+        return perturbed_eval_pdf(code - PERTURBED, prm, row, wox, woy, woz, wix, wiy, wiz)
     return _any_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz)
+
+
+@nb.njit(**JIT)
+def perturbed_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
+    """:func:`bsdf_eval_pdf` of an unmasked BSDF under a bump or normal map."""
+    s, t, n = perturbed_frame(prm, row, wox, woy, woz)
+    qz = wix * n[0] + wiy * n[1] + wiz * n[2]
+    if not wiz * qz > 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    fr, fg, fb, pdf = _any_eval_pdf(code, prm, row, wox * s[0] + woy * s[1] + woz * s[2],
+                                    wox * t[0] + woy * t[1] + woz * t[2], wox * n[0] + woy * n[1] + woz * n[2],
+                                    wix * s[0] + wiy * s[1] + wiz * s[2], wix * t[0] + wiy * t[1] + wiz * t[2], qz)
+    if int(prm[row, PFLAG_SLOT]) & PFLAG_SHADOW:
+        g = terminator_shadowing(n[2], wiz)
+        fr, fg, fb = fr * g, fg * g, fb * g
+    return fr, fg, fb, pdf
 
 
 @nb.njit(inline="always", **JIT)
@@ -1048,24 +1304,33 @@ def _bsdf_eval_pdf(code, prm, row, wox, woy, woz, wix, wiy, wiz):
         return prm[row, 1] * c, prm[row, 2] * c, prm[row, 3] * c, pd * wiz * INV_PI
     if code == PRINCIPLED:
         return principled_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
+    if code == PRINCIPLEDTHIN:
+        return principledthin_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
     # ROUGHPLASTIC
     return roughplastic_eval_pdf(prm, row, wox, woy, woz, wix, wiy, wiz)
 
 
 @nb.njit(inline="always", **JIT)
-def sampled_lobe(code, prm, row, woz, wiz, u_lobe, delta, ok):
-    """The lobe (LOBE_*) that :func:`bsdf_sample` picked for local wo, wi (z components given)
-    with lobe number ``u_lobe``; ``ok``: the sample has a non-zero weight. Reflection or
-    transmission is the side of wi; of roughplastic's two non-delta lobes, the specular one is
-    picked when u_lobe < its probability (as in :func:`roughplastic_sample`)."""
+def sampled_lobe(code, prm, row, wox, woy, woz, wix, wiy, wiz, u_lobe, delta, ok):
+    """The lobe (LOBE_*) that :func:`bsdf_sample` picked for local wo, wi with lobe number
+    ``u_lobe``; ``ok``: the sample has a non-zero weight. Reflection or transmission is the side
+    of wi; of roughplastic's two non-delta lobes, the specular one is picked when u_lobe < its
+    probability (as in :func:`roughplastic_sample`)."""
     if not ok:
         return LOBE_NONE
     refl = wiz * woz > 0.0
     if delta:  # a mask's null interaction included
         return LOBE_DELTA_R if refl else LOBE_DELTA_T
-    if code >= MASKED:
+    if code >= MASKED and code & MASKED:
         code -= MASKED
         u_lobe = u_lobe / prm[row, MASK_SLOT]
+    if code >= PERTURBED:  # the nested BSDF saw wo in the perturbed frame
+        code -= PERTURBED
+        _, _, pn = perturbed_frame(prm, row, wox, woy, woz)
+        pnx, pny, pnz = pn
+        woz = wox * pnx + woy * pny + woz * pnz
+        wiz = wix * pnx + wiy * pny + wiz * pnz
+        refl = wiz * woz > 0.0
     if code == BLEND:
         code, row, u_lobe = blend_pick(prm, row, u_lobe)
     if code == ROUGHCONDUCTOR:
@@ -1080,6 +1345,9 @@ def sampled_lobe(code, prm, row, woz, wiz, u_lobe, delta, ok):
         if not refl:
             return LOBE_GLOSSY_T
         return LOBE_DIFFUSE if woz > 0.0 and u_lobe < principled_probs(prm, row)[0] else LOBE_GLOSSY_R
+    if code == PRINCIPLEDTHIN:
+        pr, pt, _, _ = principledthin_probs(prm, row)
+        return LOBE_GLOSSY_R if u_lobe < pr else LOBE_GLOSSY_T if u_lobe < pr + pt else LOBE_DIFFUSE
     return LOBE_DIFFUSE
 
 # -- batch kernels (numpy-facing) ---------------------------------------------------------------

@@ -45,11 +45,12 @@ class Geo(NamedTuple):
 
 class Lights(NamedTuple):
     """Emitters for light sampling: em_type (E,) EM_* code ; em_radiance (E, 3) radiance or point
-    intensity ; em_pos (E, 10): a point or spot light's position [0:3] (a directional light's unit
-    direction towards it), a spot's unit axis [3:6], cos cutoff [6], cos beam width [7], cutoff
-    [8] (radians) and 1 / (cutoff - beam width) [9] ; em_area (E,) ; em_tri_start, em_tri_count (E,) range
-    of an area emitter's triangles in em_tris (all area emitters' triangles) with em_cdf their
-    normalised area CDF."""
+    intensity (an area light's mean when textured) ; em_pos (E, 10): an area light's radiance
+    texture [0] (-1: none; an index of the Textures tables), a point or spot light's position
+    [0:3] (a directional light's unit direction towards it), a spot's unit axis [3:6], cos
+    cutoff [6], cos beam width [7], cutoff [8] (radians) and 1 / (cutoff - beam width) [9] ;
+    em_area (E,) ; em_tri_start, em_tri_count (E,) range of an area emitter's triangles in
+    em_tris (all area emitters' triangles) with em_cdf their normalised area CDF."""
 
     em_type: np.ndarray
     em_radiance: np.ndarray
@@ -64,11 +65,14 @@ class Lights(NamedTuple):
     env_img: np.ndarray
     env_cdf: np.ndarray
     env_meta: np.ndarray
+    #: (meta, data, tri_uv, uv_kind, to_object, tri_shape) of the Textures tables, for the area
+    #: lights with a radiance texture (texture_kernels.emitted).
+    etex: tuple
 
 
 class Textures(NamedTuple):
-    """The scene's textures and what reads them (layouts in kernels.texture_kernels): mat_tex (M, 2)
-    each material's range of ``bind`` ; bind (B, BIND) textured parameters ; meta (X, META) ;
+    """The scene's textures and what reads them (layouts in kernels.texture_kernels): mat_tex (M, 4)
+    each material's range of ``bind`` and more ; bind (B, BIND) textured parameters ; meta (X, META) ;
     data float32 texels ; tri_uv (T, 3, 2) vertex texture coordinates ; uv_kind (S,) UV_* rule ;
     to_object (S, 12) world-to-object maps ; tri_shape (T,)."""
 
@@ -104,11 +108,12 @@ class Materials(NamedTuple):
         return len(self.tex.bind) > 0
 
     def with_scratch(self) -> "Materials":
-        """These tables with one more (scratch) row of ``prm``, for a fused kernel that writes a
-        textured hit's row there (one per thread: the fused kernels run serially). Always a new,
+        """These tables with three more (scratch) rows of ``prm``, for a fused kernel that writes a
+        textured hit's row there, and a blend's textured nested rows after it (one set per
+        thread: the fused kernels run serially). Always a new,
         writable ``prm``, so the kernel compiles the same whether the scene's tables are
         writable or not (arrays a Ray worker receives are read-only)."""
-        return self._replace(prm=np.concatenate([self.prm, self.prm[:1]]))
+        return self._replace(prm=np.concatenate([self.prm, np.zeros((3, self.prm.shape[1]))]))
 
 
 class RawHits(NamedTuple):

@@ -245,7 +245,7 @@ def write_aux_hits(out, fo, rows, cols, tri, u, v, t, d, dist0, geo, mats):
     ``shading_basis`` gives it, ids, the path length, the luminance of its albedo, textured where
     its material is: ``mats``, kernels.bundles.Materials)."""
     tri_p, tri_n, tri_shape, tri_sphere, tri_flat = geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat
-    mat_albedo, tex = mats.albedo, mats.tex
+    mat_albedo, mat_prm, tex = mats.albedo, mats.prm, mats.tex
     mat_tex, tex_bind, tex_meta, tex_data = tex.mat_tex, tex.bind, tex.meta, tex.data
     tri_uv, uv_kind, to_object = tex.tri_uv, tex.uv_kind, tex.to_object
     oa = fo[F_ALB]
@@ -296,7 +296,7 @@ def write_aux_hits(out, fo, rows, cols, tri, u, v, t, d, dist0, geo, mats):
         if oa >= 0:
             if mat_tex[m, 1] > 0:
                 tu, tv = hit_uv(f, u[q], v[q], px, py, pz, sh, tri_uv, uv_kind, to_object)
-                ar, ag, ab = textured_albedo(m, tu, tv, mat_tex, tex_bind, tex_meta, tex_data, mat_albedo)
+                ar, ag, ab = textured_albedo(m, tu, tv, mat_tex, tex_bind, tex_meta, tex_data, mat_albedo, mat_prm)
             else:
                 ar, ag, ab = mat_albedo[m, 0], mat_albedo[m, 1], mat_albedo[m, 2]
             out[i, oa, j] = LUM[0] * ar + LUM[1] * ag + LUM[2] * ab

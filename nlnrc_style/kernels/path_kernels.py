@@ -20,10 +20,10 @@ import numba as nb
 import numpy as np
 
 from . import JIT
-from .bsdf_kernels import bsdf_eval_pdf, bsdf_sample, concentric_disk, sampled_lobe
+from .bsdf_kernels import PERTURBED, bsdf_eval_pdf, bsdf_sample, concentric_disk, sampled_lobe
 from .env_kernels import env_eval, env_pdf, env_sample
 from .rng_kernels import GOLDEN, mix64, uniform
-from .texture_kernels import hit_uv, textured_row
+from .texture_kernels import emitted, hit_uv, perturb_row, textured_row
 
 EM_AREA, EM_CONSTANT, EM_POINT, EM_DIRECTIONAL, EM_SPOT, EM_ENVMAP = 0, 1, 2, 3, 4, 5
 FRAME_MESH, FRAME_SPHERE, FRAME_DISK = 0, 1, 2  # must match nlnrc_style.scene.model
@@ -164,8 +164,10 @@ def _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent):
 
 @nb.njit(inline="always", **JIT)
 def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, env_img,
-                   env_cdf, env_meta, k, base, px, py, pz, tri_p, tri_ng, extent):
-    """Pick an emitter uniformly and sample it from point p (arrays of the ``lights`` bundle).
+                   env_cdf, env_meta, k, base, px, py, pz, tri_p, tri_ng, extent, etex):
+    """Pick an emitter uniformly and sample it from point p (arrays of the ``lights`` bundle; an
+    area light with a radiance texture, em_pos[e, 0] >= 0, looks it up through ``etex``, see
+    texture_kernels.emitted).
 
     Returns (ok, dx, dy, dz, Le/pdf (3), 1/pdf, dist, delta, emitter, triangle, qx, qy, qz): direction
     to the light, shadow-ray length, inverse solid-angle pdf (0 for delta lights) and the sampled
@@ -214,6 +216,9 @@ def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_c
         # reach the light's own triangle and count as occluded: an emissive sphere lit the walls
         # of a box around it 2-30 % too dark).
         margin = (4.0 * offset_scale(qx, qy, qz, extent) + 2.0 * offset_scale(px, py, pz, extent)) / cos_l
+        if em_pos[e, 0] >= 0.0:
+            lr, lg, lb = emitted(int(em_pos[e, 0]), f, b1, b2, qx, qy, qz, etex)
+            return True, dx, dy, dz, lr * g, lg * g, lb * g, g, dd - margin, False, e, f, qx, qy, qz
         return (True, dx, dy, dz, em_radiance[e, 0] * g, em_radiance[e, 1] * g, em_radiance[e, 2] * g,
                 g, dd - margin, False, e, f, qx, qy, qz)
     if et == EM_CONSTANT:
@@ -312,7 +317,7 @@ def continue_path(k, base, code, prm, row, wlx, wly, wlz, s, tt, nx, ny, nz, br,
             br, bg, bb = br / q, bg / q, bb / q
         else:
             ok = False
-    lobe = sampled_lobe(code, prm, row, wlz, wz, ul, r[7], r[3] > 0.0 or r[4] > 0.0 or r[5] > 0.0)
+    lobe = sampled_lobe(code, prm, row, wlx, wly, wlz, wx, wy, wz, ul, r[7], r[3] > 0.0 or r[4] > 0.0 or r[5] > 0.0)
     return dx, dy, dz, br, bg, bb, et, r[6], r[7], ok, lobe, r[8]
 
 
@@ -600,7 +605,7 @@ def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, l
     tri_emitter, tri_flat = geo.tri_emitter, geo.tri_flat
     tri_dpdu, shape_frame, shape_frame_origin = geo.tri_dpdu, geo.shape_frame, geo.shape_frame_origin
     shape_frame_axis, mat_aniso = geo.shape_frame_axis, geo.mat_aniso
-    em_radiance, em_area = lights.em_radiance, lights.em_area
+    em_radiance, em_area, em_pos, etex = lights.em_radiance, lights.em_area, lights.em_pos, lights.etex
     n_emitters = max(lights.em_type.shape[0], 1)
     aov_albedo, aov_normal, aov_depth, aov_shape = aov.albedo, aov.normal, aov.depth, aov.shape
     for i in nb.prange(n):
@@ -612,8 +617,12 @@ def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, l
             tri_emitter, f, u[i], v[i], d[i, 0], d[i, 1], d[i, 2])
         if count_emission and e >= 0 and cos_o > 0.0:
             w_b[i] = emission_mis(prev_delta[i], prev_pdf[i], t[i], cos_o, em_area[e], n_emitters)
-            for c in range(3):
-                le[i, c] = em_radiance[e, c]
+            if em_pos[e, 0] >= 0.0:
+                le[i, 0], le[i, 1], le[i, 2] = emitted(int(em_pos[e, 0]), f, np.float64(u[i]), np.float64(v[i]), px,
+                                                       py, pz, etex)
+            else:
+                for c in range(3):
+                    le[i, c] = em_radiance[e, c]
             emit[i] = e
         nx, ny, nz = store_vertex(i, tri_ng, mat_twosided, f, px, py, pz, nx, ny, nz, cos_o, m, d, p, ng, frame, wo_l,
                                   sh, tri_dpdu, shape_frame, shape_frame_origin, shape_frame_axis, mat_aniso)
@@ -643,7 +652,7 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mats, lights, geo, ex
     em_type, em_radiance, em_pos, em_area = lights.em_type, lights.em_radiance, lights.em_pos, lights.em_area
     em_tri_start, em_tri_count = lights.em_tri_start, lights.em_tri_count
     em_tris, em_cdf = lights.em_tris, lights.em_cdf
-    env_img, env_cdf, env_meta = lights.env_img, lights.env_cdf, lights.env_meta
+    env_img, env_cdf, env_meta, etex = lights.env_img, lights.env_cdf, lights.env_meta, lights.etex
     mat_code, mat_prm, mat_smooth = mats.code, mats.prm, mats.smooth
     tri_p, tri_ng = geo.tri_p, geo.tri_ng
     ne = em_type.shape[0]
@@ -663,7 +672,7 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mats, lights, geo, ex
         px, py, pz = p[i, 0], p[i, 1], p[i, 2]
         ok, dx, dy, dz, lr, lg, lb, inv_pdf, dist, delta, e, f, qx, qy, qz = sample_emitter(
             em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, env_img, env_cdf,
-            env_meta, key[i], base, px, py, pz, tri_p, tri_ng, extent)
+            env_meta, key[i], base, px, py, pz, tri_p, tri_ng, extent, etex)
         fr, fg, fb = nee_factor(i, ok, dx, dy, dz, inv_pdf, delta, frame, wo_l, mat_code[m], mat_prm, m)
         if not (fr > 0.0 or fg > 0.0 or fb > 0.0):
             continue
@@ -673,8 +682,8 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mats, lights, geo, ex
         else:
             ratio = ne / (dist * dist) if delta else inv_pdf
         fw[i, 0], fw[i, 1], fw[i, 2] = beta[i, 0] * fr * ratio, beta[i, 1] * fg * ratio, beta[i, 2] * fb * ratio
-        if et == EM_ENVMAP or et == EM_SPOT or et == EM_DIRECTIONAL:
-            # The sample's radiance varies (a map, a falloff) or has no 1 / d^2: Le/pdf / ratio.
+        if et == EM_ENVMAP or et == EM_SPOT or et == EM_DIRECTIONAL or (et == EM_AREA and em_pos[e, 0] >= 0.0):
+            # The sample's radiance varies (a map, a falloff, a texture) or has no 1 / d^2: Le/pdf / ratio.
             le[i, 0], le[i, 1], le[i, 2] = lr / ratio, lg / ratio, lb / ratio
         else:
             for c in range(3):
@@ -706,6 +715,23 @@ def shading_normals(tri, b1, b2, d, geo):
         if mat_twosided[m] and cos_o < 0.0:
             nx, ny, nz = -nx, -ny, -nz
         out[i, 0], out[i, 1], out[i, 2] = nx, ny, nz
+    return out
+
+
+@nb.njit(**JIT)
+def back_hits(tri, b1, b2, d, geo):
+    """(n,) bool: the hits (triangles ``tri``, barycentrics (b1, b2), seen along ``d``; -1: a miss)
+    on a twosided material from its back, whose stored shading frame ``store_vertex`` flipped."""
+    n = tri.shape[0]
+    out = np.zeros(n, np.bool_)
+    mat_twosided = geo.mat_twosided
+    for i in range(n):
+        if tri[i] < 0:
+            continue
+        r = surface(geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat, geo.shape_center,
+                    geo.shape_radius, geo.shape_flip, geo.shape_material, geo.tri_emitter, tri[i], b1[i], b2[i],
+                    d[i, 0], d[i, 1], d[i, 2])
+        out[i] = mat_twosided[r[8]] and r[6] < 0.0
     return out
 
 
@@ -789,7 +815,7 @@ def add_unoccluded_product(value, slot, sel, occluded, fw, le):
 @nb.njit(inline="always", **JIT)
 def light_sample_into(k, base, m, r, vtx, j, em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count,
                       em_tris, em_cdf, env_img, env_cdf, env_meta, tri_p, tri_ng, mat_code, mat_prm, mat_smooth,
-                      extent, n_shadow, so32, sd32, st32, s_idx, contrib):
+                      extent, n_shadow, so32, sd32, st32, s_idx, contrib, etex):
     """Light sampling at vertex ``vtx`` (material m, parameters in row r of ``mat_prm``) of the
     path with key k that adds to row j.
 
@@ -800,7 +826,7 @@ def light_sample_into(k, base, m, r, vtx, j, em_type, em_radiance, em_pos, em_ar
     px, py, pz = vtx[0], vtx[1], vtx[2]
     ok, dx, dy, dz, lr, lg, lb, inv_pdf, dist, delta, ei, fi, qx, qy, qz = sample_emitter(
         em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, env_img, env_cdf,
-        env_meta, k, base, px, py, pz, tri_p, tri_ng, extent)
+        env_meta, k, base, px, py, pz, tri_p, tri_ng, extent, etex)
     if not ok:
         return n_shadow
     fr, fg, fb = nee_weight(dx, dy, dz, (vtx[6], vtx[7], vtx[8]), (vtx[9], vtx[10], vtx[11]), (vtx[3], vtx[4], vtx[5]),
@@ -881,7 +907,7 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
     em_type, em_radiance, em_pos, em_area = lights.em_type, lights.em_radiance, lights.em_pos, lights.em_area
     em_tri_start, em_tri_count = lights.em_tri_start, lights.em_tri_count
     em_tris, em_cdf = lights.em_tris, lights.em_cdf
-    env_img, env_cdf, env_meta = lights.env_img, lights.env_cdf, lights.env_meta
+    env_img, env_cdf, env_meta, etex = lights.env_img, lights.env_cdf, lights.env_meta, lights.etex
     mat_code, mat_prm, mat_smooth, mat_albedo = mats.code, mats.prm, mats.smooth, mats.albedo
     tex = mats.tex
     mat_tex, tex_bind, tex_meta, tex_data = tex.mat_tex, tex.bind, tex.meta, tex.data
@@ -931,10 +957,17 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
                 tri_emitter, f, np.float64(u[i]), np.float64(v[i]), dix, diy, diz)
             if count_emission and e >= 0 and cos_o > 0.0:
                 w = emission_mis(prev_delta[i], prev_pdf[i], np.float64(t[i]), cos_o, em_area[e], n_em)
-                L[j, 0] += b0 * em_radiance[e, 0] * w
-                L[j, 1] += b1 * em_radiance[e, 1] * w
-                L[j, 2] += b2 * em_radiance[e, 2] * w
-            if mat_twosided[m] and cos_o < 0.0:
+                if em_pos[e, 0] >= 0.0:
+                    er, eg, eb = emitted(int(em_pos[e, 0]), f, np.float64(u[i]), np.float64(v[i]), px, py, pz, etex)
+                    L[j, 0] += b0 * er * w
+                    L[j, 1] += b1 * eg * w
+                    L[j, 2] += b2 * eb * w
+                else:
+                    L[j, 0] += b0 * em_radiance[e, 0] * w
+                    L[j, 1] += b1 * em_radiance[e, 1] * w
+                    L[j, 2] += b2 * em_radiance[e, 2] * w
+            back = mat_twosided[m] and cos_o < 0.0
+            if back:
                 nx, ny, nz = -nx, -ny, -nz
             r = m
             if mat_tex[m, 1] > 0:
@@ -956,6 +989,9 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
                 continue
             s, tt = shading_basis(nx, ny, nz, mat_aniso[m], f, sh, px, py, pz, tri_dpdu, shape_frame,
                                   shape_frame_origin, shape_frame_axis)
+            if mat_code[m] & PERTURBED:  # a bump or normal map (always textured: r is the scratch row)
+                perturb_row(mat_prm, r, back, f, sh, px, py, pz, s, tt, (nx, ny, nz),
+                            (tri_ng[f, 0], tri_ng[f, 1], tri_ng[f, 2]), tri_p, tri_uv, uv_kind, to_object)
             wox, woy, woz = -dix, -diy, -diz
             wlx = wox * s[0] + woy * s[1] + woz * s[2]
             wly = wox * tt[0] + woy * tt[1] + woz * tt[2]
@@ -966,7 +1002,7 @@ def shade(hits, tri_offset, paths, L, depth, count_emission, do_continue, rr_act
             n_shadow = light_sample_into(k, base, m, r, vtx, j, em_type, em_radiance, em_pos, em_area, em_tri_start,
                                          em_tri_count, em_tris, em_cdf, env_img, env_cdf, env_meta, tri_p, tri_ng,
                                          mat_code, mat_prm, mat_smooth, extent, n_shadow, so32, sd32, st32, s_idx,
-                                         contrib)
+                                         contrib, etex)
             n_alive = continue_into(k, base, m, r, vtx, j, root[i], refs[i], rr_active, mat_code, mat_prm, extent,
                                     n_alive, o32, d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root, refs)
         out[0], out[1], out[2] = n_alive, n_shadow, n_hit
@@ -990,7 +1026,7 @@ def child_bounce(rows, child, salt, depth, rr_active, p, ng, frame, wo_l, mat, l
     em_type, em_radiance, em_pos, em_area = lights.em_type, lights.em_radiance, lights.em_pos, lights.em_area
     em_tri_start, em_tri_count = lights.em_tri_start, lights.em_tri_count
     em_tris, em_cdf = lights.em_tris, lights.em_cdf
-    env_img, env_cdf, env_meta = lights.env_img, lights.env_cdf, lights.env_meta
+    env_img, env_cdf, env_meta, etex = lights.env_img, lights.env_cdf, lights.env_meta, lights.etex
     mat_code, mat_prm, mat_smooth = mats.code, mats.prm, mats.smooth
     tri_p, tri_ng = geo.tri_p, geo.tri_ng
     d, o32, d32, beta, eta = paths.d, paths.o32, paths.d32, paths.beta, paths.eta
@@ -1013,7 +1049,7 @@ def child_bounce(rows, child, salt, depth, rr_active, p, ng, frame, wo_l, mat, l
             n_shadow = light_sample_into(k, base, m, m, vtx, i, em_type, em_radiance, em_pos, em_area, em_tri_start,
                                          em_tri_count, em_tris, em_cdf, env_img, env_cdf, env_meta, tri_p, tri_ng,
                                          mat_code, mat_prm, mat_smooth, extent, n_shadow, so32, sd32, st32, s_idx,
-                                         contrib)
+                                         contrib, etex)
             n_alive = continue_into(k, base, m, m, vtx, i, root_in[i], ref_in[i], rr_active, mat_code, mat_prm,
                                     extent, n_alive, o32, d32, d, beta, eta, prev_pdf, prev_delta, key, idx, root,
                                     refs)

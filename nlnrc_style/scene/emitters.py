@@ -17,7 +17,9 @@ from ..warps import INV_FOUR_PI, square_to_uniform_sphere, square_to_uniform_tri
 
 @dataclass
 class AreaEmitter:
-    """Area light on shape ``shape``; ``tris`` are its global triangle indices."""
+    """Area light on shape ``shape``; ``tris`` are its global triangle indices; with ``texture``
+    (a scene.textures.Texture) its radiance at a point is the texture's value at the point's uv,
+    and ``radiance`` is the texture's mean."""
 
     shape: int
     radiance: np.ndarray  # (3,)
@@ -25,6 +27,7 @@ class AreaEmitter:
     cdf: np.ndarray  # (k,) cumulative area, last = total
     area: float
     kind: str = "area"
+    texture: object | None = None
 
 
 @dataclass

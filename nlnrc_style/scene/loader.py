@@ -9,6 +9,7 @@ parameters fail with the dotted key and the allowed names (:class:`~.errors.Conf
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import os
 import re
@@ -40,7 +41,9 @@ SAMPLER_PLUGINS = ("independent", "stratified", "multijitter", "orthogonal", "ld
 FILM_PLUGINS = ("hdrfilm",)
 RFILTER_PLUGINS = ("box", "gaussian", "tent", "mitchell", "catmullrom", "lanczos")
 SHAPE_EMITTER_PLUGINS = ("area",)
-BSDF_META = ("twosided", "mask", "ref")
+#: Plugins that wrap one nested BSDF (a material of their own, the nested BSDF's with their effect).
+BSDF_ADAPTERS = ("twosided", "mask", "normalmap", "bumpmap")
+BSDF_META = BSDF_ADAPTERS + ("ref",)
 # Largest emitted radiance / intensity accepted: path throughputs and 1/pdf factors multiply it,
 # and the film is float32 (max 3.4e38), so larger values end as Inf pixels.
 MAX_RADIANCE = 1e30
@@ -222,7 +225,7 @@ _TOP_LEVEL_KINDS = (
     (("integrator",), "integrator", INTEGRATOR_PLUGINS),
     (("light", "emitter", "sky", "env", "lamp", "sun", "spot"), "emitter", ("constant", "envmap", "point",
                                                                            "directional", "spot", "area on a shape")),
-    (("bsdf", "material"), "BSDF", tuple(BSDF_PLUGINS) + ("twosided", "mask")),
+    (("bsdf", "material"), "BSDF", tuple(BSDF_PLUGINS) + BSDF_ADAPTERS),
 )
 
 
@@ -237,7 +240,7 @@ def _unknown_top_level(key: str, t) -> str:
         if any(k.startswith(w) for k in words_of_key for w in words):
             return f"unknown {kind} plugin {t!r} ({kind} plugins: {', '.join(plugins)})"
     known = SHAPE_PLUGINS + ("constant", "envmap", "point", "directional", "spot") + SENSOR_PLUGINS \
-        + INTEGRATOR_PLUGINS + tuple(BSDF_PLUGINS) + ("twosided", "mask")
+        + INTEGRATOR_PLUGINS + tuple(BSDF_PLUGINS) + BSDF_ADAPTERS
     close = difflib.get_close_matches(str(t), known, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
     return (f"unknown plugin {t!r} (a top-level object is a shape, an emitter, the sensor, the integrator or a "
@@ -280,6 +283,7 @@ class _Builder:
         self.material_opacity: list[float] = []  # a mask's opacity (1: no mask)
         self.material_bindings: list[list[tex.Binding]] = []  # the textures of each material
         self.material_masked: list[bool] = []  # inside a mask of opacity < 1 or a textured one
+        self.material_perturb: list[int] = []  # a bump or normal map's flags (PFLAG_*), -1: none
         self.textures: dict[int, tex.Texture] = {}  # parsed textures by id() of their dict
         self.material_names: list[str] = []
         self.warnings: list[str] = []
@@ -294,7 +298,7 @@ class _Builder:
             ref = d.get("id")
             if ref not in self.material_ids:
                 top = self.d.get(ref) if isinstance(ref, str) else None
-                if isinstance(top, dict) and top.get("type") in tuple(BSDF_PLUGINS) + ("twosided", "mask"):
+                if isinstance(top, dict) and top.get("type") in tuple(BSDF_PLUGINS) + BSDF_ADAPTERS:
                     return self.bsdf(top, ref, ref)
                 known = ", ".join(sorted(self.material_ids)) or "none"
                 raise ConfigError(f"reference to unknown BSDF id {ref!r} (known: {known})", key)
@@ -305,12 +309,14 @@ class _Builder:
             return self.material_ids[name]
         if t == "mask":
             return self._mask(d, key, name)
+        if t in ("normalmap", "bumpmap"):
+            return self._perturbed(d, key, name, t)
         if t == "blendbsdf":
             return self._blend(d, key, name, False)
         twosided = False
         inner, inner_key = d, key
         if t == "twosided":
-            objs, props = _nested_objects(d, key, "twosided", {"BSDF": tuple(BSDF_PLUGINS) + ("ref",)},
+            objs, props = _nested_objects(d, key, "twosided", {"BSDF": tuple(BSDF_PLUGINS) + BSDF_META},
                                           usual={"bsdf": "BSDF"})
             extra = set(props) - {"type", "id"}
             if extra:
@@ -323,11 +329,11 @@ class _Builder:
                                   f"{key}.{objs['BSDF'][1][0]}")
             ik, inner = objs["BSDF"][0]
             inner_key = f"{key}.{ik}"
-            it = _type_of(inner, inner_key, tuple(BSDF_PLUGINS) + ("ref",), "BSDF")
-            if it == "ref":
-                idx = self.bsdf(inner, inner_key)
-                plugin, row, _ = self.material_defs[idx]
-                return self._add_material(name, plugin, row, True, bindings=self.material_bindings[idx])
+            it = _type_of(inner, inner_key, tuple(BSDF_PLUGINS) + BSDF_META, "BSDF")
+            if it == "twosided":
+                raise ConfigError("a twosided inside a twosided is not supported", inner_key)
+            if it in BSDF_META:  # a reference or another adapter: that material, two-sided
+                return self._variant(name, self.bsdf(inner, inner_key), twosided=True)
             twosided = True
             t = it
             if t == "blendbsdf":
@@ -396,12 +402,12 @@ class _Builder:
             plugin, row, two = self.material_defs[idx]
             if plugin == "blendbsdf":
                 problem = problem or ("a blendbsdf inside a blendbsdf is not supported", ck)
+            elif self.material_perturb[idx] >= 0:
+                problem = problem or ("a bump or normal map inside a blendbsdf is not supported (put the map around "
+                                      "the blend)", ck)
             elif self.material_opacity[idx] < 1.0 or self.material_masked[idx]:
                 problem = problem or ("a mask inside a blendbsdf is not supported (put the mask around the blend)",
                                       ck)
-            elif self.material_bindings[idx]:
-                problem = problem or ("a textured BSDF inside a blendbsdf is not supported (the weight may be a "
-                                      "texture)", ck)
             kind = BSDF_PLUGINS[plugin]
             children.append((kind.code, idx, row, kind))
             sides.append(two)
@@ -415,11 +421,12 @@ class _Builder:
             self.warnings.append((f"{os.path.basename(where[0])}: line {where[1]}: " if where else "")
                                  + f"{key}: blendbsdf replaced by its first nested BSDF ({problem[0]})")
             idx = ids[0]
-            plugin, row, two = self.material_defs[idx]
-            return self._add_material(name, plugin, row, twosided or two, self.material_opacity[idx],
-                                      self.material_bindings[idx], masked=self.material_masked[idx])
+            return self._variant(name, idx, twosided=twosided or self.material_defs[idx][2])
         row = BlendBSDF.resolve_blend(vals["weight"], children)
         bindings = [] if w_tex is None else BlendBSDF.bindings("weight", w_tex, row)
+        # A textured nested BSDF: its textures write the k-th extra row of the blend's hit.
+        bindings += [dataclasses.replace(b, sub=k + 1, albedo=b.albedo) for k, idx in enumerate(ids)
+                     for b in self.material_bindings[idx]]
         return self._add_material(name, "blendbsdf", row, twosided or sides[0], bindings=bindings)
 
     def _mask(self, d: dict, key: str, name: str) -> int:
@@ -443,18 +450,86 @@ class _Builder:
         idx = self.bsdf(inner, f"{key}.{ik}")
         if self.material_opacity[idx] < 1.0 or self.material_masked[idx]:
             raise ConfigError("a mask inside a mask is not supported", f"{key}.{ik}")
-        plugin, row, twosided = self.material_defs[idx]
         bindings = list(self.material_bindings[idx])
         if op_tex is not None:
             bindings.append(tex.Binding(op_tex, MASK_SLOT, 1))
-        return self._add_material(name, plugin, row, twosided, vals["opacity"], bindings,
-                                  masked=vals["opacity"] < 1.0 or op_tex is not None)
+        return self._variant(name, idx, opacity=vals["opacity"], bindings=bindings,
+                             masked=vals["opacity"] < 1.0 or op_tex is not None)
 
-    def _add_material(self, name, plugin, row, twosided, opacity: float = 1.0, bindings=(), masked=False) -> int:
+    def _perturbed(self, d: dict, key: str, name: str, t: str) -> int:
+        """A ``normalmap`` (its ``normalmap`` a texture or a constant colour) or a ``bumpmap`` (a
+        nested bitmap of heights, times ``scale``) around one nested BSDF, as Mitsuba 3.9's: a
+        material of its own, the nested BSDF's under the perturbed shading frame
+        (kernels.bsdf_kernels, PERTURBED)."""
+        from ..kernels import bsdf_kernels as BK
+
+        normal = t == "normalmap"
+        kinds = {"BSDF": tuple(BSDF_PLUGINS) + BSDF_META}
+        if not normal:
+            kinds["texture"] = tex.TEXTURE_PLUGINS
+        objs, props = _nested_objects(d, key, t, kinds, ("normalmap",) if normal else (), usual={"bsdf": "BSDF"})
+        allowed = {"flip_invalid_normals", "use_shadowing_function"} | ({"normalmap"} if normal else {"scale"})
+        extra = set(props) - {"type", "id"} - allowed
+        if extra:
+            what = "a nested BSDF" if normal else "a nested texture and a nested BSDF"
+            raise ConfigError(f"unknown parameter {sorted(extra)[0]!r} of {t!r} (allowed: "
+                              f"{', '.join(sorted(allowed))}, {what})", f"{key}.{sorted(extra)[0]}")
+        if len(objs["BSDF"]) != 1:
+            raise ConfigError(f"{t} needs exactly one nested BSDF, got {len(objs['BSDF'])}", key)
+        specs = {"flip_invalid_normals": ParamSpec("bool", True), "use_shadowing_function": ParamSpec("bool", True)}
+        if not normal:
+            specs["scale"] = ParamSpec("float", 1.0)
+        body = {k: v for k, v in props.items() if k in specs}
+        vals = parse_params(specs, body, key, t)
+        flags = (BK.PFLAG_FLIP if vals["flip_invalid_normals"] else 0) \
+            | (BK.PFLAG_SHADOW if vals["use_shadowing_function"] else 0)
+        if normal:
+            if "normalmap" not in props:
+                raise ConfigError("normalmap needs its 'normalmap' (a texture of normals, or a colour)", key)
+            nk = f"{key}.normalmap"
+            m_tex = self.texture(props["normalmap"], nk)
+            if m_tex is None:  # a constant normal
+                rgb = parse_params({"normalmap": ParamSpec("rgb", REQUIRED)}, {"normalmap": props["normalmap"]},
+                                   key, t)["normalmap"]
+                m_tex = tex.constant_texture(rgb, nk)
+            binding = tex.Binding(m_tex, BK.PN_SLOT, 3, TK.MODE_NORMAL)
+        else:
+            if len(objs["texture"]) != 1:
+                raise ConfigError(f"bumpmap needs exactly one nested texture (its heights), got "
+                                  f"{len(objs['texture'])}", key)
+            tk, tv = objs["texture"][0]
+            h_tex = self.texture(tv, f"{key}.{tk}")
+            if h_tex.kind != TK.TEX_BITMAP:
+                raise ConfigError(f"the heights of a bumpmap must be a bitmap (Mitsuba has no gradient of a "
+                                  f"{tv['type']!r})", f"{key}.{tk}")
+            binding = tex.Binding(h_tex, BK.PN_SLOT, 1, TK.MODE_GRAD, vals["scale"])
+            flags |= BK.PFLAG_BUMP
+        ik, inner = objs["BSDF"][0]
+        ikey = f"{key}.{ik}"
+        twosided_in = isinstance(inner, dict) and inner.get("type") == "twosided"
+        idx = self.bsdf(inner, ikey)
+        if self.material_perturb[idx] >= 0:
+            raise ConfigError(f"a bump or normal map inside a {t} is not supported", ikey)
+        if self.material_defs[idx][0] == "blendbsdf" and twosided_in:
+            twosided_in = False  # a twosided blend flips its frame once, as one outside the map
+        if twosided_in:
+            flags |= BK.PFLAG_TWOSIDED_IN
+        return self._variant(name, idx, bindings=[*self.material_bindings[idx], binding], perturb=flags)
+
+    def _variant(self, name: str, idx: int, **changes) -> int:
+        """A new material ``name``: material idx with some of ``_add_material``'s arguments changed."""
+        plugin, row, twosided = self.material_defs[idx]
+        args = {"twosided": twosided, "opacity": self.material_opacity[idx], "bindings": self.material_bindings[idx],
+                "masked": self.material_masked[idx], "perturb": self.material_perturb[idx], **changes}
+        return self._add_material(name, plugin, row, **args)
+
+    def _add_material(self, name, plugin, row, twosided, opacity: float = 1.0, bindings=(), masked=False,
+                      perturb: int = -1) -> int:
         idx = len(self.material_defs)
         self.material_defs.append((plugin, row, twosided))
         self.material_bindings.append(list(bindings))
         self.material_masked.append(bool(masked))
+        self.material_perturb.append(int(perturb))
         self.material_opacity.append(float(opacity))
         self.material_names.append(name)
         self.material_ids[name] = idx
@@ -477,7 +552,8 @@ class _Builder:
         return MaterialTable(kinds, np.array(mat_kind, dtype=np.int64), np.array(mat_row, dtype=np.int64),
                              np.array([ts for _, _, ts in self.material_defs], dtype=bool),
                              list(self.material_names), np.array(self.material_opacity, dtype=np.float64),
-                             [list(b) for b in self.material_bindings], np.array(self.material_masked, dtype=bool))
+                             [list(b) for b in self.material_bindings], np.array(self.material_masked, dtype=bool),
+                             np.array(self.material_perturb, dtype=np.int64))
 
     # -- shapes -----------------------------------------------------------------------------
     def shape_mesh(self, d: dict, key: str, t: str) -> tuple[shp.TriMesh, bool, tuple, tuple]:
@@ -544,7 +620,7 @@ class _Builder:
             raise ConfigError(f"top-level 'type' must be 'scene', got {d.get('type')!r}", "type")
         # Top-level BSDFs first, so references resolve in any order.
         for k, v in d.items():
-            if isinstance(v, dict) and v.get("type") in tuple(BSDF_PLUGINS) + ("twosided", "mask"):
+            if isinstance(v, dict) and v.get("type") in tuple(BSDF_PLUGINS) + BSDF_ADAPTERS:
                 self.bsdf(v, k, v.get("id", k))
         sensor_key = integrator_key = None
         shapes_in, emitters, env = [], [], None
@@ -554,7 +630,7 @@ class _Builder:
             if not isinstance(v, dict) or "type" not in v:
                 raise ConfigError("expected a plugin object with a 'type'", k)
             t = v["type"]
-            if t in tuple(BSDF_PLUGINS) + ("twosided", "mask") + tex.TEXTURE_PLUGINS:
+            if t in tuple(BSDF_PLUGINS) + BSDF_ADAPTERS + tex.TEXTURE_PLUGINS:
                 continue  # BSDFs are built above, textures where a BSDF references them
             if t in SENSOR_PLUGINS:
                 if sensor_key is not None:
@@ -603,11 +679,15 @@ class _Builder:
             if emitter:
                 ek, e = f"{k}.{emitter[0]}", emitter[1]
                 et = e["type"]
-                vals = parse_params({"radiance": ParamSpec("rgb", REQUIRED, lo=0.0, hi=MAX_RADIANCE)}, e, ek, et)
+                spec = ParamSpec("rgb", REQUIRED, lo=0.0, hi=MAX_RADIANCE)
+                e_tex = self.texture(e.get("radiance"), f"{ek}.radiance")
+                if e_tex is not None:  # Mitsuba's textured radiance, looked up at the point's uv
+                    e = {**e, "radiance": tex.stand_in(e_tex, spec, f"{ek}.radiance")}
+                vals = parse_params({"radiance": spec}, e, ek, et)
                 cdf = np.cumsum(area)
                 em_idx = len(emitter_objs)
                 emitter_objs.append(AreaEmitter(si, vals["radiance"], np.arange(n_tri, n_tri + len(area)),
-                                                cdf, float(cdf[-1])))
+                                                cdf, float(cdf[-1]), texture=e_tex))
             infos.append(ShapeInfo(k, t, mat, em_idx, n_tri, len(area), mesh.sphere, flip, frame, uvmap))
             tri_t.append(mesh.T if mesh.T is not None else shp.face_tangents(mesh.V, mesh.F, mesh.UV))
             tri_p.append(p)

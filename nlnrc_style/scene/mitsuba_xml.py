@@ -227,23 +227,8 @@ class _Reader:
     # ---- permissive reading ------------------------------------------------------------------------
     def substitute(self, node: _Node, key: str, t: str, allowed: tuple[str, ...]):
         """The nearest supported stand-in for an unsupported plugin, with a warning."""
-        kids = [c for c in node.children if c.tag == "bsdf"]
         if node.tag == "texture":
             return self.texture_mean(node, t)
-        if node.tag == "bsdf" and t in ("bumpmap", "normalmap") and kids:
-            self.warn(node, f"bsdf {t!r} replaced by its nested BSDF")
-            return self.plugin(kids[0], key)
-        if node.tag == "bsdf" and t in ("principled", "principledthin"):
-            c = self._prop_node(node, "base_color")
-            if c is not None and c.tag == "texture" and self.attr(c, "type") in TEXTURE_PLUGINS:
-                base = self.plugin(c, f"{key}.diffuse_reflectance")  # a supported texture: kept
-            else:
-                base = self._value_of(node, "base_color", 0.5)
-            rough = float(np.mean(self._value_of(node, "roughness", 0.5)))
-            self.warn(node, f"bsdf {t!r} replaced by roughplastic (diffuse_reflectance = base_color, "
-                            f"alpha = roughness^2); metallic, sheen, clearcoat and transmission are dropped")
-            return {"type": "roughplastic", "diffuse_reflectance": base, "alpha": max(rough * rough, 1e-3),
-                    "distribution": "ggx"}
         if node.tag in ("integrator", "sampler", "rfilter", "film") or (node.tag == "bsdf" and allowed):
             default = {"integrator": "path", "sampler": "independent", "rfilter": "box", "film": "hdrfilm",
                        "bsdf": "diffuse"}[node.tag]
@@ -433,7 +418,7 @@ def _plugins_of(tag: str) -> tuple[str, ...]:
     from ..bsdfs import BSDF_PLUGINS
     from . import loader as L
 
-    return {"shape": L.SHAPE_PLUGINS, "bsdf": tuple(BSDF_PLUGINS) + ("twosided", "mask"), "emitter": L.EMITTER_PLUGINS,
+    return {"shape": L.SHAPE_PLUGINS, "bsdf": tuple(BSDF_PLUGINS) + L.BSDF_ADAPTERS, "emitter": L.EMITTER_PLUGINS,
             "sensor": L.SENSOR_PLUGINS, "integrator": L.INTEGRATOR_PLUGINS, "sampler": L.SAMPLER_PLUGINS,
             "film": L.FILM_PLUGINS, "rfilter": L.RFILTER_PLUGINS, "texture": TEXTURE_PLUGINS}.get(tag, ())
 

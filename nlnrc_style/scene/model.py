@@ -38,6 +38,9 @@ class MaterialTable:
     bindings: list | None = None
     #: (nm,) bool: inside a mask of opacity < 1 or of a textured opacity.
     masked: np.ndarray | None = None
+    #: (nm,) int: the flags (kernels.bsdf_kernels.PFLAG_*) of a bump or normal map over the
+    #: material's BSDF, -1 where there is none.
+    perturb: np.ndarray | None = None
 
 
 #: ``max_depth: -1`` (unbounded) as a number of segments; paths end by Russian roulette long before.
@@ -134,7 +137,7 @@ class Scene:
         """Flat per-material and per-emitter tables for the compiled kernels."""
         mt = self.materials
         nm = len(mt.names)
-        from ..kernels.bsdf_kernels import MASK_SLOT, MASKED, NPARAM
+        from ..kernels.bsdf_kernels import MASK_SLOT, MASKED, NPARAM, PERTURBED, PFLAG_SLOT
 
         self.mat_code = np.zeros(nm, np.int64)
         self.mat_prm = np.zeros((nm, NPARAM))
@@ -151,11 +154,15 @@ class Scene:
             if mt.opacity is not None and (mt.opacity[m] < 1.0 or (mt.masked is not None and mt.masked[m])):
                 self.mat_code[m] += MASKED
                 self.mat_prm[m, MASK_SLOT] = mt.opacity[m]
+            if mt.perturb is not None and mt.perturb[m] >= 0:
+                self.mat_code[m] += PERTURBED
+                self.mat_prm[m, PFLAG_SLOT] = mt.perturb[m]
             self.mat_albedo[m] = kind.albedo_table[r]
             self.mat_roughness[m] = kind.roughness_table[r]
             self.mat_smooth[m] = kind.smooth_table[r]
             self.mat_delta_coat[m] = kind.delta_coat_table[r]
-            self.mat_aniso[m] = kind.anisotropic_table[r]
+            # A map's normal is given in Mitsuba's shading frame, whose s follows dp/du.
+            self.mat_aniso[m] = kind.anisotropic_table[r] or self.mat_code[m] & PERTURBED
         ne = len(self.emitters)
         self.em_type = np.zeros(ne, np.int64)
         self.em_pos = np.zeros((ne, 10))
@@ -202,15 +209,17 @@ class Scene:
                        tri_emitter=self.tri_emitter, tri_flat=self.tri_flat, tri_dpdu=self.tri_dpdu,
                        shape_frame=self.shape_frame, shape_frame_origin=self.shape_frame_origin,
                        shape_frame_axis=self.shape_frame_axis, mat_aniso=self.mat_aniso)
+        tex = self._texture_tables()
         env = self.env if isinstance(self.env, EnvmapEmitter) else None
         self.lights = Lights(env_img=np.zeros((3, 3, 3)) if env is None else env.img,
                              env_cdf=np.zeros(1) if env is None else env.cdf,
                              env_meta=np.zeros(20) if env is None else env.meta,
                              em_type=self.em_type, em_radiance=self.emitter_radiance, em_pos=self.em_pos,
                              em_area=self.em_area, em_tri_start=self.em_tri_start, em_tri_count=self.em_tri_count,
-                             em_tris=self.em_tris, em_cdf=self.em_cdf)
+                             em_tris=self.em_tris, em_cdf=self.em_cdf,
+                             etex=(tex.meta, tex.data, tex.tri_uv, tex.uv_kind, tex.to_object, tex.tri_shape))
         self.mats = Materials(code=self.mat_code, prm=self.mat_prm, smooth=self.mat_smooth, albedo=self.mat_albedo,
-                              tex=self._texture_tables())
+                              tex=tex)
 
     def _texture_tables(self) -> Textures:
         """The kernels' texture tables (kernels.texture_kernels); empty ones when nothing is textured."""
@@ -220,7 +229,13 @@ class Scene:
         from ..kernels.bsdf_kernels import MASKED, NPARAM, ROW_USED
 
         used = np.array([NPARAM if c >= MASKED else ROW_USED[int(c)] for c in self.mat_code], np.int64)
-        mat_tex, bind, meta, data = pack(mt.bindings if mt.bindings is not None else [[] for _ in mt.names], used)
+        # An area light's radiance texture goes in the same tables, its index in its em_pos[0].
+        em_tex = [e.texture if isinstance(e, AreaEmitter) else None for e in self.emitters]
+        mat_tex, bind, meta, data, em_idx = pack(mt.bindings if mt.bindings is not None else [[] for _ in mt.names],
+                                                 used, em_tex)
+        for i, e in enumerate(self.emitters):
+            if isinstance(e, AreaEmitter):
+                self.em_pos[i, 0] = em_idx[i]
         nt = len(self.tri_shape)
         if self.tri_uv is None:
             self.tri_uv = np.broadcast_to(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), (nt, 3, 2))
@@ -236,6 +251,13 @@ class Scene:
     def textured(self) -> bool:
         """True when some material has a texture."""
         return self.mats.textured
+
+    @property
+    def perturbed(self) -> bool:
+        """True when some material is under a bump or normal map."""
+        from ..kernels.bsdf_kernels import PERTURBED
+
+        return bool(np.any(self.mat_code & PERTURBED))
 
     @property
     def width(self) -> int:

@@ -64,6 +64,14 @@ class Texture:
         return row
 
 
+def constant_texture(rgb, name: str) -> Texture:
+    """A texture of one colour ``rgb`` (3,) everywhere (a checkerboard of two equal colours), for a
+    parameter the kernels read per hit that was given as a constant."""
+    c = np.asarray(rgb, np.float64).reshape(3)
+    return Texture(TK.TEX_CHECKER, name, to_uv=np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]), color0=c.copy(),
+                   color1=c.copy())
+
+
 def is_texture(value) -> bool:
     return isinstance(value, dict) and value.get("type") in TEXTURE_PLUGINS
 
@@ -114,6 +122,8 @@ class Binding:
     mode: int = TK.MODE_DIRECT
     k: float = 0.0
     albedo: bool = False
+    #: The row it writes at a hit: 0 the material's own, 1 or 2 a blend's first or second nested BSDF's.
+    sub: int = 0
 
 
 def stand_in(tex: Texture, spec: ParamSpec, key: str):
@@ -127,17 +137,18 @@ def stand_in(tex: Texture, spec: ParamSpec, key: str):
     return parse_value(spec, float(np.dot(TK.LUM, mean)), key)
 
 
-def pack(material_bindings: list[list[Binding]], row_used: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Kernel tables (mat_tex (M, 3), bind (B, BIND), meta (X, META), data float32) of the
+def pack(material_bindings: list[list[Binding]], row_used: np.ndarray,
+         others: list[Texture | None] = ()) -> tuple[np.ndarray, ...]:
+    """Kernel tables (mat_tex (M, 4), bind (B, BIND), meta (X, META), data float32) of the
     bindings of each material, whose BSDF reads the first ``row_used[m]`` slots of its row
-    (kernels.texture_kernels)."""
+    (kernels.texture_kernels), and the index (-1: None) of each of ``others`` in them (an
+    emitter's radiance texture)."""
     textures: list[Texture] = []
     index: dict[int, int] = {}
-    for bs in material_bindings:
-        for b in bs:
-            if id(b.texture) not in index:
-                index[id(b.texture)] = len(textures)
-                textures.append(b.texture)
+    for t in [b.texture for bs in material_bindings for b in bs] + [t for t in others if t is not None]:
+        if id(t) not in index:
+            index[id(t)] = len(textures)
+            textures.append(t)
     meta = np.zeros((max(len(textures), 1), TK.META))
     chunks, off = [np.zeros(1, np.float32)], 0
     for i, t in enumerate(textures):
@@ -146,11 +157,12 @@ def pack(material_bindings: list[list[Binding]], row_used: np.ndarray) -> tuple[
             chunks.append(t.img.reshape(-1))
             off += t.img.size
     data = np.concatenate(chunks[1:] + [chunks[0]]).astype(np.float32)
-    mat_tex = np.zeros((len(material_bindings), 3), np.int64)
+    mat_tex = np.zeros((len(material_bindings), 4), np.int64)
     rows = []
     for m, bs in enumerate(material_bindings):
-        mat_tex[m] = len(rows), len(bs), row_used[m]
+        kids = int(any(b.sub == 1 for b in bs)) | 2 * int(any(b.sub == 2 for b in bs))
+        mat_tex[m] = len(rows), len(bs), row_used[m], kids
         for b in bs:
-            rows.append([index[id(b.texture)], b.slot, b.nch, b.mode, b.k, float(b.albedo)])
+            rows.append([index[id(b.texture)], b.slot, b.nch, b.mode, b.k, float(b.albedo), b.sub])
     bind = np.array(rows, np.float64).reshape(-1, TK.BIND)
-    return mat_tex, bind, meta, data
+    return mat_tex, bind, meta, data, np.array([-1 if t is None else index[id(t)] for t in others], np.int64)

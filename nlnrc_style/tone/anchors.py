@@ -100,7 +100,8 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
     o, d, tmax = cam.generate_rays(s[:, 0] / W, s[:, 1] / H, None)
     node = np.full(len(s), ROOT, np.int64)
     n_shapes = max(len(sc.shapes), 1)
-    code = np.asarray(sc.mat_code)
+    # The BSDF's own code (a bump or normal map does not change which way a path goes) and the mask.
+    code = np.asarray(sc.mat_code) & ~BK.PERTURBED
     transmissive = np.isin(code, (BK.DIELECTRIC, BK.ROUGHDIELECTRIC, BK.THINDIELECTRIC)) | (code >= BK.MASKED)
     mat_eta = np.array(sc.mat_prm[:, 0], dtype=np.float64) if len(code) else np.ones(1)
     if len(code):
