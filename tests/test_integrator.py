@@ -149,3 +149,14 @@ def test_glass_ball_in_white_furnace_is_invisible(shape, tmp_path):
     flat = np.arange(0, 8 * 8 * 16, 37)
     ref = render_reference_paths(s, tr, flat, 16, 0)
     assert abs(ref.mean() - 1.0) < 0.02 and ref.min() > 0.5
+
+
+def test_one_path_reference_refuses_textured_scenes():
+    """The reference tracer reads constant material rows: a textured scene would be silently wrong."""
+    d = {"type": "scene", "c": {"type": "perspective", "film": {"type": "hdrfilm", "width": 4, "height": 4}},
+         "l": {"type": "constant"},
+         "s": {"type": "sphere", "bsdf": {"type": "normalmap", "normalmap": [0.5, 0.5, 1.0],
+                                          "bsdf": {"type": "diffuse"}}}}
+    s = load_scene_dict(d)
+    with pytest.raises(ValueError, match="does not look textures up"):
+        render_reference_paths(s, EmbreeTracer(s), np.arange(4), 1)

@@ -74,7 +74,11 @@ def _radiance(scene, tracer, o, d, tmax, key) -> np.ndarray:
 
 
 def render_reference_paths(scene, tracer, flat: np.ndarray, spp: int, seed: int = 0) -> np.ndarray:
-    """Radiance (n, 3) of the camera paths with flat sample indices ``flat`` (pixel * spp + sample)."""
+    """Radiance (n, 3) of the camera paths with flat sample indices ``flat`` (pixel * spp + sample).
+    Untextured scenes only: it evaluates each material's constant row."""
+    if scene.textured or scene.perturbed or np.any(scene.em_pos[scene.em_type == 0, 0] >= 0):
+        raise ValueError("the one-path reference tracer does not look textures up (a textured material, "
+                         "a bump or normal map or a textured area light)")
     cam = scene.camera
     out = np.zeros((len(flat), 3))
     for i, f in enumerate(flat):
