@@ -282,3 +282,29 @@ def test_bad_maps_fail_in_one_line(bsdf, msg):
     with pytest.raises(ConfigError) as e:
         load_scene_dict(_scene(bsdf))
     assert msg in str(e.value) and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("normal", [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0),
+                                    (1e-300, 0.0, 1e-300), (3e10, -2e10, 1.0), (0.6, 0.8, 1e-12)])
+@pytest.mark.parametrize("inner", ["roughplastic", "roughconductor"])
+def test_degenerate_normals_stay_finite(normal, inner):
+    """A texel of (0.5, 0.5, 0.5) (a zero normal), a normal along the unperturbed tangent or
+    against the surface, tiny and huge ones, with grazing and exactly tangent directions: eval,
+    pdf and samples are finite (Mitsuba would give NaN for the zero normal; we keep the
+    unperturbed frame)."""
+    sc = load_scene_dict(_scene({"type": "normalmap", "normalmap": [0.5, 0.5, 1.0], "bsdf": INNER[inner]}))
+    m, code, prm = _material(sc)
+    _perturbed(prm, list(normal))
+    if normal == (0.0, -1.0, 0.0):
+        prm[0, K.PTAN_SLOT:K.PTAN_SLOT + 3] = 0.0  # a bump map's zero dp/du as the tangent hint
+    rng = np.random.default_rng(1)
+    n = 2000
+    wo, wi = _dirs(n, rng), _dirs(n, rng)
+    wo[:100, 2] = 0.0  # tangent views
+    wi[100:200, 2] = 1e-9  # grazing lights
+    wo /= np.linalg.norm(wo, axis=1, keepdims=True)
+    codes, prms = np.full(n, code), np.repeat(prm, n, axis=0)
+    f, p = K.eval_pdf_batch(codes, prms, wo, wi)
+    assert np.all(np.isfinite(f)) and np.all(np.isfinite(p)) and np.all(f >= 0.0) and np.all(p >= 0.0)
+    w, wt, pdf, _, _ = K.sample_batch(codes, prms, wo, rng.random(n), rng.random((n, 2)))
+    assert np.all(np.isfinite(w)) and np.all(np.isfinite(wt)) and np.all(np.isfinite(pdf))

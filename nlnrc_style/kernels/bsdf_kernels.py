@@ -1086,9 +1086,12 @@ def perturbed_frame(prm, row, wox, woy, woz):
     d = nx * hx + ny * hy + nz * hz
     sx, sy, sz = hx - nx * d, hy - ny * d, hz - nz * d
     ls = math.sqrt(sx * sx + sy * sy + sz * sz)
-    if not ls > 1e-12:  # n along the unperturbed s: its t made orthogonal to n instead
-        sx, sy, sz = -ny * nx, 1.0 - ny * ny, -ny * nz
+    if not ls > 1e-12:  # the hint along n (or zero): the unperturbed s, else t, made orthogonal to n
+        sx, sy, sz = 1.0 - nx * nx, -nx * ny, -nx * nz
         ls = math.sqrt(sx * sx + sy * sy + sz * sz)
+        if not ls > 1e-12:
+            sx, sy, sz = -ny * nx, 1.0 - ny * ny, -ny * nz
+            ls = math.sqrt(sx * sx + sy * sy + sz * sz)
     sx, sy, sz = sx / ls, sy / ls, sz / ls
     return (sx, sy, sz), (ny * sz - nz * sy, nz * sx - nx * sz, nx * sy - ny * sx), (nx, ny, nz)
 
