@@ -260,6 +260,12 @@ def test_loader_builds_both_maps_and_wrappers(tmp_path):
     m = sc.materials.names.index("s.bsdf")
     assert sc.mats.tex.mat_tex[m, 1] == 2  # the checkerboard and the normal
     assert not load_scene_dict(_scene({"type": "diffuse"})).perturbed
+    # a twosided reached through a reference is inside the map too
+    d = _scene({"type": "normalmap", "normalmap": [0.5, 0.5, 1.0], "bsdf": {"type": "ref", "id": "paper"}})
+    d["paper"] = {"type": "twosided", "bsdf": {"type": "diffuse"}}
+    sc = load_scene_dict(d)
+    m = sc.materials.names.index("s.bsdf")
+    assert int(sc.mat_prm[m, K.PFLAG_SLOT]) & K.PFLAG_TWOSIDED_IN and sc.materials.twosided[m]
 
 
 @pytest.mark.parametrize("bsdf, msg", [

@@ -425,7 +425,7 @@ class _Builder:
         row = BlendBSDF.resolve_blend(vals["weight"], children)
         bindings = [] if w_tex is None else BlendBSDF.bindings("weight", w_tex, row)
         # A textured nested BSDF: its textures write the k-th extra row of the blend's hit.
-        bindings += [dataclasses.replace(b, sub=k + 1, albedo=b.albedo) for k, idx in enumerate(ids)
+        bindings += [dataclasses.replace(b, sub=k + 1) for k, idx in enumerate(ids)
                      for b in self.material_bindings[idx]]
         return self._add_material(name, "blendbsdf", row, twosided or sides[0], bindings=bindings)
 
@@ -506,13 +506,10 @@ class _Builder:
             flags |= BK.PFLAG_BUMP
         ik, inner = objs["BSDF"][0]
         ikey = f"{key}.{ik}"
-        twosided_in = isinstance(inner, dict) and inner.get("type") == "twosided"
         idx = self.bsdf(inner, ikey)
         if self.material_perturb[idx] >= 0:
             raise ConfigError(f"a bump or normal map inside a {t} is not supported", ikey)
-        if self.material_defs[idx][0] == "blendbsdf" and twosided_in:
-            twosided_in = False  # a twosided blend flips its frame once, as one outside the map
-        if twosided_in:
+        if self.material_defs[idx][2]:  # the nested material is twosided: the twosided is inside the map
             flags |= BK.PFLAG_TWOSIDED_IN
         return self._variant(name, idx, bindings=[*self.material_bindings[idx], binding], perturb=flags)
 
