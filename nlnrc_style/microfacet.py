@@ -17,9 +17,19 @@ def fresnel_dielectric_reflectance(cos_i: np.ndarray, eta: float) -> np.ndarray:
 
 
 def fresnel_diffuse_reflectance(eta: float) -> float:
-    """Cosine-weighted hemispherical average of the Fresnel reflectance (midpoint quadrature).
+    """Cosine-weighted hemispherical average of the Fresnel reflectance at relative IOR ``eta``,
+    by the polynomial fits Mitsuba 3 evaluates (d'Eon and Irving's for eta < 1, Egan and
+    Hilgeman's otherwise), within 0.1 % of the integral; used by the smooth plastic's internal
+    reflection, so its eval is Mitsuba's (an exact integral made it 0.12 % dimmer at eta 1.5)."""
+    eta = float(eta)
+    if eta < 1.0:
+        return -1.4399 * eta * eta + 0.7099 * eta + 0.6681 + 0.0636 / eta
+    x = 1.0 / eta
+    return 0.919317 + x * (-3.4793 + x * (6.75335 + x * (-7.80989 + x * (4.98554 - 1.36881 * x))))
 
-    Used by the plastic model's internal-reflection term; ``eta`` is the relative IOR."""
+
+def fresnel_diffuse_reflectance_integral(eta: float) -> float:
+    """The same average by midpoint quadrature (4096 cosines), for checking the fit."""
     n = 4096
     mu = (np.arange(n) + 0.5) / n
     return float(np.sum(fresnel_dielectric_reflectance(mu, eta) * 2.0 * mu) / n)

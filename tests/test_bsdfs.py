@@ -517,7 +517,24 @@ MITSUBA_CASES = [
                       "nonlinear": True}, "upper"),
     ("roughplastic", {"diffuse_reflectance": 0.6, "specular_reflectance": [1.0, 0.5, 0.2], "alpha": 0.4,
                       "int_ior": "bk7", **GGX}, "upper"),
+    # The smooth plastic's diffuse lobe: its internal reflection by Mitsuba's fit of it.
+    ("plastic", {"diffuse_reflectance": [0.5, 0.3, 0.2]}, "upper"),
+    ("plastic", {"diffuse_reflectance": [0.8, 0.6, 0.4], "int_ior": 1.9, "nonlinear": True}, "upper"),
 ]
+
+
+def test_fresnel_diffuse_reflectance_is_mitsubas_fit():
+    """Both branches of the fit equal Mitsuba's fresnel_diffuse_reflectance (float32) and stay
+    within 3 % of the exact average (0.3 % for eta in [0.5, 2.5])."""
+    mi = pytest.importorskip("mitsuba")
+    mi.set_variant("scalar_rgb")
+    from nlnrc_style.microfacet import fresnel_diffuse_reflectance, fresnel_diffuse_reflectance_integral
+
+    for eta in np.concatenate([np.linspace(0.3, 0.99, 12), np.linspace(1.01, 3.0, 12)]):
+        f = fresnel_diffuse_reflectance(eta)
+        assert f == pytest.approx(mi.fresnel_diffuse_reflectance(float(eta)), rel=2e-6, abs=1e-6)  # float32 sums
+        tol = 0.003 if 0.5 <= eta <= 2.5 else 0.03
+        assert f == pytest.approx(fresnel_diffuse_reflectance_integral(eta), abs=tol)
 
 
 def _mitsuba_dict(name, params):
@@ -557,7 +574,7 @@ def test_eval_and_pdf_match_mitsuba(name, params, hemi):
     assert np.mean(np.any(mf > 0, axis=1)) > 0.4
     scale = np.max(mf)
     np.testing.assert_allclose(f, mf, rtol=2e-5, atol=1e-6 * scale)
-    beckmann = params.get("distribution", "beckmann") == "beckmann"
+    beckmann = name.startswith("rough") and params.get("distribution", "beckmann") == "beckmann"
     np.testing.assert_allclose(pdf, mpdf, rtol=3.6e-3 if beckmann else 2e-5, atol=1e-6 * np.max(mpdf))
     if beckmann:
         assert np.max(np.abs(pdf - mpdf) / np.maximum(mpdf, 1e-3)) > 1e-4  # the G1 forms do differ
