@@ -8,11 +8,11 @@ base path tracer renders the same scene with 16x the samples (about the ray coun
 between the path tree's runs (its time is the best of those runs). Each path-tree time is the
 best of 3 runs.
 
-Target: path-tree rays/s >= 80 % of the base tracer's, compared at an equal ray budget. At the
-table's spp N = 1 and N = 4 trace 11x and 4.6x fewer rays than the base run (0.1-0.3 s), so
-their rays/s there weighs each render's fixed costs and the machine's noise far more than the
-base's; the ratio lines therefore also time N = 1 and 4 at 16x and 4x the spp (within 15 % of
-the base's rays) and print both.
+Target: path-tree rays/s >= 80 % of the base tracer's. The ratio lines time each N right after
+a base run, three pairs, at about the base run's ray budget (N = 4 at 4x the spp: at the table's
+spp it traces 4.6x fewer rays than the base run, 0.15-0.3 s, so its rays/s there weighs the
+fixed costs of a render and the machine's noise more); the median pair counts. They also print
+the older figure: the best of each N's table runs over the best of all base runs.
 
     python benchmarks/bench_path_tree.py [--size 128] [--spp 4]
 """
@@ -81,19 +81,21 @@ def main(argv=None):
         print(f"{n:>4} {rays:>11,} {t:>8.2f} {rays / t / 1e6:>8.2f} {img['tree_nodes'].mean():>9.1f} {mae:>11.5f}")
         _, tb, rays_b = run(base, args.spp * 16, repeat=2)
         t_b = tb if t_b is None else min(t_b, tb)
-    # N = 1 and 4 again at an equal ray budget (the base's), interleaved with the base again.
-    equal = {16: rates[16], 64: rates[64]}
-    for n, k in ((1, 16), (4, 4)):
-        _, t, rays = run(tree(n), args.spp * k, repeat=3)
-        equal[n] = rays / t
-        _, tb, rays_b = run(base, args.spp * 16, repeat=2)
-        t_b = min(t_b, tb)
-        print(f"N = {n:>2} at {args.spp * k} spp: {rays:,} rays in {t:.2f} s = {rays / t / 1e6:.2f} Mrays/s")
     rate_b = rays_b / t_b
     print(f"base path tracer: {rays_b:,} rays in {t_b:.2f} s = {rate_b / 1e6:.2f} Mrays/s")
+    # The ratios: each N against the base run right before it, at about the base's ray budget
+    # (N = 4 at 4x the spp), three pairs each; the median pair counts.
     for n in (4, 16, 64):
-        print(f"path tree N = {n:>2}: rays/s / base rays/s = {equal[n] / rate_b:.2f} at an equal ray budget "
-              f"(target >= 0.80); {rates[n] / rate_b:.2f} at {args.spp} spp")
+        spp_n = args.spp * (4 if n == 4 else 1)
+        it = tree(n)
+        pairs = []
+        for _ in range(3):
+            _, tb, rb = run(base, args.spp * 16)
+            _, t, rays = run(it, spp_n)
+            pairs.append((rays / t) / (rb / tb))
+        print(f"path tree N = {n:>2} at {spp_n} spp ({rays:,} rays): rays/s / base rays/s = {np.median(pairs):.2f} "
+              f"(target >= 0.80; pairs {', '.join(f'{q:.2f}' for q in pairs)}); best of each at {args.spp} spp: "
+              f"{rates[n] / rate_b:.2f}")
     return 0
 
 
