@@ -266,6 +266,13 @@ def test_loader_builds_both_maps_and_wrappers(tmp_path):
     sc = load_scene_dict(d)
     m = sc.materials.names.index("s.bsdf")
     assert int(sc.mat_prm[m, K.PFLAG_SLOT]) & K.PFLAG_TWOSIDED_IN and sc.materials.twosided[m]
+    # a bump map's heights by reference to a top-level texture (as Mitsuba's XML <ref id=.../>)
+    d, _ = _bump_scene(tmp_path, "diffuse", 0.5)
+    d["heights"] = d["s"]["bsdf"].pop("heights")
+    d["s"]["bsdf"]["h"] = {"type": "ref", "id": "heights"}
+    sc = load_scene_dict(d)
+    m = sc.materials.names.index("s.bsdf")
+    assert sc.mat_code[m] == K.PERTURBED + K.DIFFUSE and sc.mats.tex.bind[sc.mats.tex.mat_tex[m, 0], 3] == TK.MODE_GRAD
 
 
 @pytest.mark.parametrize("bsdf, msg", [

@@ -467,7 +467,16 @@ class _Builder:
         kinds = {"BSDF": tuple(BSDF_PLUGINS) + BSDF_META}
         if not normal:
             kinds["texture"] = tex.TEXTURE_PLUGINS
-        objs, props = _nested_objects(d, key, t, kinds, ("normalmap",) if normal else (), usual={"bsdf": "BSDF"})
+        # A reference to a top-level texture (the heights) is a texture, not a nested BSDF.
+        tex_refs = [(k, v) for k, v in d.items() if isinstance(v, dict) and v.get("type") == "ref"
+                    and tex.is_texture(self.d.get(v.get("id"))) and not (normal and k == "normalmap")]
+        objs, props = _nested_objects({k: v for k, v in d.items() if (k, v) not in tex_refs}, key, t, kinds,
+                                      ("normalmap",) if normal else (), usual={"bsdf": "BSDF"})
+        if not normal:
+            objs["texture"] += tex_refs
+        elif tex_refs:
+            raise ConfigError(f"a normalmap takes its texture as the parameter 'normalmap', not as "
+                              f"{tex_refs[0][0]!r}", f"{key}.{tex_refs[0][0]}")
         allowed = {"flip_invalid_normals", "use_shadowing_function"} | ({"normalmap"} if normal else {"scale"})
         extra = set(props) - {"type", "id"} - allowed
         if extra:
@@ -500,8 +509,8 @@ class _Builder:
             tk, tv = objs["texture"][0]
             h_tex = self.texture(tv, f"{key}.{tk}")
             if h_tex.kind != TK.TEX_BITMAP:
-                raise ConfigError(f"the heights of a bumpmap must be a bitmap (Mitsuba has no gradient of a "
-                                  f"{tv['type']!r})", f"{key}.{tk}")
+                raise ConfigError("the heights of a bumpmap must be a bitmap (Mitsuba has no gradient of a "
+                                  "checkerboard)", f"{key}.{tk}")
             binding = tex.Binding(h_tex, BK.PN_SLOT, 1, TK.MODE_GRAD, vals["scale"])
             flags |= BK.PFLAG_BUMP
         ik, inner = objs["BSDF"][0]
