@@ -170,8 +170,7 @@ def to_mitsuba(d: dict, base_dir: str = ".") -> dict:
                 v["filename"] = os.path.join(base_dir, v["filename"])
             if "bsdf" in v:
                 v["bsdf"] = _bsdf(v["bsdf"], d, base_dir)
-            else:
-                v["bsdf"] = {"type": "diffuse"}
+            # else Mitsuba's own default: diffuse 0.5, black on an area light (ours are the same)
             if "emitter" in v:
                 rad = v["emitter"]["radiance"]
                 t_rad = _texture(rad, d, base_dir)

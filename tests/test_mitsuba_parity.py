@@ -215,6 +215,18 @@ def _sky_ball(bsdf):
 def _emitter_cases():
     cases = {}
 
+    def bare_light():
+        # An area light given no BSDF (Mitsuba makes it black, other shapes grey): a wide panel
+        # close over the floor, so a grey light would reflect the floor's light back down.
+        d = _cornell()
+        del d["small-box"], d["large-box"]
+        d["light"] = {"type": "rectangle", "emitter": {"type": "area", "radiance": [3.0, 2.6, 2.2]},
+                      "to_world": [{"translate": [0.0, -0.3, 0.0]}, {"rotate": {"axis": [1, 0, 0], "angle": 90}},
+                                   {"scale": 0.8}]}
+        return d
+
+    cases["area_light_without_bsdf-cornell"] = bare_light
+
     def point():
         d = _cornell_with(_sphere(BSDFS["plastic"]), boxes=False)
         d["light"].pop("emitter")

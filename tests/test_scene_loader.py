@@ -148,3 +148,15 @@ def test_flat_triangles_are_marked_for_the_kernels():
     assert not per_shape["torus"].any() and not per_shape["ball"].any()
     n0 = s.tri_n[s.tri_flat, 0]
     assert np.allclose(np.linalg.norm(n0, axis=1), 1.0, atol=1e-12)
+
+
+def test_shapes_without_a_bsdf_get_mitsubas_defaults():
+    """A shape given no BSDF is diffuse 0.5, an area light given none is black (Mitsuba 3.9's
+    ``shape.bsdf()``: a grey light reflects its surroundings' light, 1.35 % in a test scene)."""
+    from nlnrc_style.scene.loader import load_scene_dict
+
+    sc = load_scene_dict({"type": "scene", "c": {"type": "perspective"}, "a": {"type": "sphere"},
+                          "l": {"type": "rectangle", "emitter": {"type": "area", "radiance": 1.0}}})
+    a, light = (sc.shape_material[i] for i in range(2))
+    assert sc.materials.names[a] == "__default_diffuse" and np.allclose(sc.mat_prm[a, :3], 0.5)
+    assert sc.materials.names[light] == "__default_emitter" and np.allclose(sc.mat_prm[light, :3], 0.0)

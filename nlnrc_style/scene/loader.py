@@ -541,10 +541,13 @@ class _Builder:
         self.material_ids[name] = idx
         return idx
 
-    def default_material(self) -> int:
-        if "__default_diffuse" not in self.material_ids:
-            self.bsdf({"type": "diffuse"}, "__default_diffuse")
-        return self.material_ids["__default_diffuse"]
+    def default_material(self, emitter: bool = False) -> int:
+        """The material of a shape given no BSDF, as Mitsuba 3's: a diffuse of reflectance 0.5, but
+        a black one on an area light (checked against Mitsuba's ``shape.bsdf()``)."""
+        name = "__default_emitter" if emitter else "__default_diffuse"
+        if name not in self.material_ids:
+            self.bsdf({"type": "diffuse", "reflectance": 0.0} if emitter else {"type": "diffuse"}, name)
+        return self.material_ids[name]
 
     def material_table(self) -> MaterialTable:
         kinds, mat_kind, mat_row = [], [], []
@@ -670,7 +673,7 @@ class _Builder:
             mesh, flip, frame, uvmap = self.shape_mesh(v, k, t)
             mesh, nd = shp.clean(mesh, k)
             dropped += nd
-            mat = self.bsdf(bsdf[1], f"{k}.{bsdf[0]}") if bsdf else self.default_material()
+            mat = self.bsdf(bsdf[1], f"{k}.{bsdf[0]}") if bsdf else self.default_material(emitter is not None)
             p = mesh.V[mesh.F]
             ng = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
             area = 0.5 * np.linalg.norm(ng, axis=1)
