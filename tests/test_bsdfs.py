@@ -517,24 +517,47 @@ MITSUBA_CASES = [
                       "nonlinear": True}, "upper"),
     ("roughplastic", {"diffuse_reflectance": 0.6, "specular_reflectance": [1.0, 0.5, 0.2], "alpha": 0.4,
                       "int_ior": "bk7", **GGX}, "upper"),
-    # The smooth plastic's diffuse lobe: its internal reflection by Mitsuba's fit of it.
-    ("plastic", {"diffuse_reflectance": [0.5, 0.3, 0.2]}, "upper"),
-    ("plastic", {"diffuse_reflectance": [0.8, 0.6, 0.4], "int_ior": 1.9, "nonlinear": True}, "upper"),
 ]
 
 
 def test_fresnel_diffuse_reflectance_is_mitsubas_fit():
-    """Both branches of the fit equal Mitsuba's fresnel_diffuse_reflectance (float32) and stay
-    within 3 % of the exact average (0.3 % for eta in [0.5, 2.5])."""
+    """Mitsuba's fit, as we write it, equals Mitsuba's fresnel_diffuse_reflectance (float32), and
+    it stays within 3 % of the integral we use (0.3 % for eta in [0.5, 2.5])."""
     mi = pytest.importorskip("mitsuba")
     mi.set_variant("scalar_rgb")
-    from nlnrc_style.microfacet import fresnel_diffuse_reflectance, fresnel_diffuse_reflectance_integral
+    from nlnrc_style.microfacet import fresnel_diffuse_reflectance, fresnel_diffuse_reflectance_mitsuba
 
     for eta in np.concatenate([np.linspace(0.3, 0.99, 12), np.linspace(1.01, 3.0, 12)]):
-        f = fresnel_diffuse_reflectance(eta)
+        f = fresnel_diffuse_reflectance_mitsuba(eta)
         assert f == pytest.approx(mi.fresnel_diffuse_reflectance(float(eta)), rel=2e-6, abs=1e-6)  # float32 sums
         tol = 0.003 if 0.5 <= eta <= 2.5 else 0.03
-        assert f == pytest.approx(fresnel_diffuse_reflectance_integral(eta), abs=tol)
+        assert f == pytest.approx(fresnel_diffuse_reflectance(eta), abs=tol)
+
+
+@pytest.mark.parametrize("eta", [1.5, 1.9, 1.2])
+def test_plastic_eval_is_mitsubas_up_to_the_diffuse_fresnel_integral(eta):
+    """The smooth plastic's eval is Mitsuba's times (1 - fit) / (1 - integral) of its internal
+    diffuse reflectance, to float32 rounding: nothing else differs (we keep the exact integral,
+    which conserves energy in the white furnace where Mitsuba's fit gains 0.11 %)."""
+    mi = pytest.importorskip("mitsuba")
+    mi.set_variant("scalar_rgb")
+    from nlnrc_style.microfacet import fresnel_diffuse_reflectance, fresnel_diffuse_reflectance_mitsuba
+
+    d = [0.5, 0.3, 0.2]
+    bsdf = mi.load_dict({"type": "plastic", "int_ior": eta, "diffuse_reflectance": {"type": "rgb", "value": d}})
+    kind = make("plastic", diffuse_reflectance=d, int_ior=eta)
+    rng = np.random.default_rng(5)
+    n = 200
+    wo, wi = random_dirs(n, rng, "upper"), random_dirs(n, rng, "upper")
+    f = kind.eval(rows(n), wo, wi)
+    mf = np.zeros((n, 3))
+    for j in range(n):
+        si = mi.SurfaceInteraction3f()
+        si.wi = mi.Vector3f(*wo[j])
+        mf[j] = np.array(bsdf.eval(mi.BSDFContext(), si, mi.Vector3f(*wi[j])))
+    k = (1.0 - fresnel_diffuse_reflectance_mitsuba(1.0 / eta)) / (1.0 - fresnel_diffuse_reflectance(1.0 / eta))
+    assert abs(k - 1.0) > 1e-4  # the two do differ
+    np.testing.assert_allclose(f, mf * k, rtol=2e-5, atol=1e-7)
 
 
 def _mitsuba_dict(name, params):
@@ -574,7 +597,7 @@ def test_eval_and_pdf_match_mitsuba(name, params, hemi):
     assert np.mean(np.any(mf > 0, axis=1)) > 0.4
     scale = np.max(mf)
     np.testing.assert_allclose(f, mf, rtol=2e-5, atol=1e-6 * scale)
-    beckmann = name.startswith("rough") and params.get("distribution", "beckmann") == "beckmann"
+    beckmann = params.get("distribution", "beckmann") == "beckmann"
     np.testing.assert_allclose(pdf, mpdf, rtol=3.6e-3 if beckmann else 2e-5, atol=1e-6 * np.max(mpdf))
     if beckmann:
         assert np.max(np.abs(pdf - mpdf) / np.maximum(mpdf, 1e-3)) > 1e-4  # the G1 forms do differ
