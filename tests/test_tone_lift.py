@@ -182,3 +182,22 @@ def test_anchor_region_limits_the_prepass(plane):
     sc, tr, _ = plane
     a = build_anchors(sc, tr, ToneConfig(anchor_region=(0.0, 0.0, 0.5, 1.0)))
     assert len(a) and a.s[:, 0].max() < W / 2
+
+
+@pytest.mark.parametrize("sensor", [{"type": "perspective", "fov": 45},
+                                    {"type": "thinlens", "fov": 30, "aperture_radius": 0.2, "focus_distance": 3.0},
+                                    {"type": "orthographic"}])
+def test_projection_paths_start_on_the_cameras_lens_centre_rays(sensor):
+    """The prepass's compiled camera (kernels.anchor_kernels.lens_centre_rays) gives the rays of
+    Camera.generate_rays without a lens sample, for pinhole, thin-lens and orthographic cameras."""
+    from nlnrc_style.kernels import anchor_kernels as AK
+
+    d = scene_with(PLANE)
+    d["sensor"] = {**{k: v for k, v in d["sensor"].items() if k != "fov"}, **sensor}
+    cam = load_scene_dict(d).camera
+    s = np.random.default_rng(0).uniform(0, 1, (500, 2)) * [W, H]
+    want = cam.generate_rays(s[:, 0] / W, s[:, 1] / H, None)
+    got = AK.lens_centre_rays(s, W, H, cam.tan_x, cam.tan_y, cam.R, cam.origin, cam.near_clip, cam.far_clip,
+                              cam.kernel_aperture, cam.focus_distance)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-10, atol=1e-12)

@@ -36,9 +36,42 @@ def cache():
     recs = _anchor_sets(rng)
     pos, prev, s, node, row = (np.concatenate(c) for c in zip(*recs, strict=True))
     child = np.full((5, 1), -1, np.int64)
-    a = _assemble(pos, prev, s, node, row, child, np.array([-1, 0, 0, 0, 0]), ToneConfig(leaf_size=8), 320, 240,
+    # prefix nodes of depth 1 (depth-0 nodes are not searched when closed forms are on: see below)
+    a = _assemble(pos, prev, s, node, row, child, np.array([-1, 1, 1, 1, 1]), ToneConfig(leaf_size=8), 320, 240,
                   0.0, 0)
     return a, recs
+
+
+def test_depth_zero_nodes_get_one_leaf_only_when_closed_forms_invert_them():
+    """Vertices seen from the camera invert in closed form, so the prepass builds no kd tree for
+    the prefix nodes of depth 0 then; without closed forms they are searched and get full trees,
+    and either way a search over them returns the brute-force nearest."""
+    rng = np.random.default_rng(3)
+    recs = _anchor_sets(rng)
+    pos, prev, s, node, row = (np.concatenate(c) for c in zip(*recs, strict=True))
+    child = np.full((5, 1), -1, np.int64)
+    depth = np.array([-1, 0, 0, 1, 1])
+    on = _assemble(pos, prev, s, node, row, child, depth, ToneConfig(leaf_size=8), 320, 240, 0.0, 0)
+    off = _assemble(pos, prev, s, node, row, child, depth, ToneConfig(leaf_size=8, closed_form=False), 320, 240,
+                    0.0, 0)
+    assert on.tree_leaves[1] == on.tree_leaves[2] == 1
+    assert off.tree_leaves[1] > 1 and off.tree_leaves[2] > 1
+    np.testing.assert_array_equal(on.tree_leaves[3:], off.tree_leaves[3:])
+    m, k, r_px = 200, 12, 90.0
+    q_node = rng.integers(1, 3, m).astype(np.int64)
+    x = np.where(q_node[:, None] == 1, 0.0, 1.0) * [0, 0, 3] + rng.normal(size=(m, 3)) * [1.5, 1.5, 0.2]
+    xp = x + rng.normal(size=(m, 3)) + [0, 0, 4]
+    s0 = rng.uniform(0, 320, (m, 2))
+    for a in (on, off):
+        idx = np.zeros((m, k), np.int64)
+        cnt = np.zeros(m, np.int64)
+        TK.select_candidates(q_node, x, xp, xp, s0, r_px, k, TK.ANGULAR, a.pos, a.prev, a.s, a.node_start,
+                             a.node_count, a.tree_base, a.tree_leaves, a.center, a.radius, a.smin, a.smax, idx, cnt)
+        for q in range(m):
+            want, key, rows = _brute(a, q_node[q], x[q], xp[q], xp[q], s0[q], r_px, k, TK.ANGULAR)
+            lookup = dict(zip(rows.tolist(), key.tolist(), strict=True))
+            assert cnt[q] == len(want)
+            np.testing.assert_allclose([lookup[i] for i in idx[q, :cnt[q]]], want, rtol=1e-9, atol=1e-12)
 
 
 def _brute(a, node, x, xp, nrm, s0, r_px, k, metric):

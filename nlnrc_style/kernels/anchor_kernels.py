@@ -16,61 +16,63 @@ import numba as nb
 import numpy as np
 
 from . import JIT
-from .path_kernels import _spawn, surface
-
-#: Row flags of :func:`project_hits`.
-MISS, MIRROR, BOTH = 0, 1, 2
+from .path_kernels import _spawn, camera_ray_at, surface
 
 
 @nb.njit(parallel=True, **JIT)
-def project_hits(tri, b1, b2, d, geo, transmissive, mat_eta, refract, extent, p, ro, rd, to, td, flag):
-    """Geometry of one depth of projection paths, row by row.
+def lens_centre_rays(s, width, height, tan_x, tan_y, R, origin, near_clip, far_clip, aperture, focus):
+    """The rays of projection paths: through film positions s (n, 2) in pixels and the lens
+    centre (the camera kernels' :func:`~.path_kernels.camera_ray_at` with a zero lens sample;
+    ``aperture`` < 0 orthographic). Returns o, d (n, 3) float64 and tmax (n,) float64."""
+    n = s.shape[0]
+    o = np.empty((n, 3))
+    d = np.empty((n, 3))
+    tmax = np.empty(n)
+    for i in nb.prange(n):
+        px, py, pz, wx, wy, wz, z, near_t = camera_ray_at(0, s[i, 0], s[i, 1], 0.0, 0.0, 0.0, 0.0, width, height,
+                                                          tan_x, tan_y, R, origin, near_clip, aperture, focus)
+        o[i, 0], o[i, 1], o[i, 2] = px, py, pz
+        d[i, 0], d[i, 1], d[i, 2] = wx, wy, wz
+        tmax[i] = far_clip / z - near_t
+    return o, d, tmax
 
-    tri (m,) global triangle or -1, b1, b2 (m,) barycentrics, d (m, 3) unit ray directions ;
-    transmissive (M,) bool (materials with a refraction branch), mat_eta (M,) int/ext index ;
-    refract : follow the refraction branch at all. Writes the hit point p (m, 3), the spawned
-    mirror ray (ro, rd) and refraction ray (to, td) (m, 3) and flag (m,) int8: MISS, MIRROR (no
-    refraction ray) or BOTH. Same normals, spawn and refraction as the path tracer's kernels."""
-    tri_p, tri_n, tri_shape, tri_sphere, tri_flat = geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat
-    shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
-    shape_material, tri_emitter, mat_twosided, tri_ng = geo.shape_material, geo.tri_emitter, geo.mat_twosided, \
-        geo.tri_ng
-    for i in nb.prange(len(tri)):
-        f = tri[i]
-        if f < 0:
-            flag[i] = MISS
-            continue
-        dx, dy, dz = d[i, 0], d[i, 1], d[i, 2]
-        px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(
-            tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
-            tri_emitter, f, b1[i], b2[i], dx, dy, dz)
-        if m >= 0 and mat_twosided[m] and cos_o < 0.0:
-            nx, ny, nz = -nx, -ny, -nz
-        p[i, 0], p[i, 1], p[i, 2] = px, py, pz
-        gx, gy, gz = tri_ng[f, 0], tri_ng[f, 1], tri_ng[f, 2]
-        dn = dx * nx + dy * ny + dz * nz
-        rx, ry, rz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
-        rd[i, 0], rd[i, 1], rd[i, 2] = rx, ry, rz
-        ro[i, 0], ro[i, 1], ro[i, 2] = _spawn(px, py, pz, gx, gy, gz, rx, ry, rz, extent)
-        flag[i] = MIRROR
-        if not (refract and m >= 0 and transmissive[m]):
-            continue
-        c = -dn
-        eta = mat_eta[m]
-        ratio, sx, sy, sz = 1.0 / eta, nx, ny, nz
-        if c <= 0.0:  # leaving the medium
-            ratio, sx, sy, sz = eta, -nx, -ny, -nz
-        c = abs(c)
-        k = 1.0 - ratio * ratio * (1.0 - c * c)
-        if k <= 0.0:  # total internal reflection: the mirror branch only
-            continue
-        a = ratio * c - math.sqrt(k)
-        tx, ty, tz = ratio * dx + a * sx, ratio * dy + a * sy, ratio * dz + a * sz
-        ln = math.sqrt(tx * tx + ty * ty + tz * tz)
-        tx, ty, tz = tx / ln, ty / ln, tz / ln
-        td[i, 0], td[i, 1], td[i, 2] = tx, ty, tz
-        to[i, 0], to[i, 1], to[i, 2] = _spawn(px, py, pz, gx, gy, gz, tx, ty, tz, extent)
-        flag[i] = BOTH
+
+@nb.njit(inline="always", **JIT)
+def _project(f, b1, b2, dx, dy, dz, geo, transmissive, mat_eta, refract, extent):
+    """The projection-path vertex of a ray with unit direction d hitting triangle f at
+    barycentrics (b1, b2): the hit point, the spawned mirror ray and, on a transmissive material
+    (``refract``), the spawned refraction ray unless totally internally reflected. Same
+    normals, spawn and refraction as the path tracer's kernels.
+
+    Returns (p (3), mirror origin (3), mirror direction (3), both, refraction origin (3),
+    refraction direction (3)); ``both`` False: no refraction ray (its values are zeros)."""
+    px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(
+        geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat, geo.shape_center, geo.shape_radius,
+        geo.shape_flip, geo.shape_material, geo.tri_emitter, f, b1, b2, dx, dy, dz)
+    if m >= 0 and geo.mat_twosided[m] and cos_o < 0.0:
+        nx, ny, nz = -nx, -ny, -nz
+    gx, gy, gz = geo.tri_ng[f, 0], geo.tri_ng[f, 1], geo.tri_ng[f, 2]
+    dn = dx * nx + dy * ny + dz * nz
+    rx, ry, rz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
+    ox, oy, oz = _spawn(px, py, pz, gx, gy, gz, rx, ry, rz, extent)
+    none = (px, py, pz, ox, oy, oz, rx, ry, rz, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if not (refract and m >= 0 and transmissive[m]):
+        return none
+    c = -dn
+    eta = mat_eta[m]
+    ratio, sx, sy, sz = 1.0 / eta, nx, ny, nz
+    if c <= 0.0:  # leaving the medium
+        ratio, sx, sy, sz = eta, -nx, -ny, -nz
+    c = abs(c)
+    k = 1.0 - ratio * ratio * (1.0 - c * c)
+    if k <= 0.0:  # total internal reflection: the mirror branch only
+        return none
+    a = ratio * c - math.sqrt(k)
+    tx, ty, tz = ratio * dx + a * sx, ratio * dy + a * sy, ratio * dz + a * sz
+    ln = math.sqrt(tx * tx + ty * ty + tz * tz)
+    tx, ty, tz = tx / ln, ty / ln, tz / ln
+    qx, qy, qz = _spawn(px, py, pz, gx, gy, gz, tx, ty, tz, extent)
+    return px, py, pz, ox, oy, oz, rx, ry, rz, True, qx, qy, qz, tx, ty, tz
 
 
 @nb.njit(inline="always", **JIT)
@@ -112,45 +114,58 @@ def rehash(tab_key, tab_val, new_key, new_val):
         new_key[h], new_val[h] = key, tab_val[j]
 
 
-@nb.njit(**JIT)
-def record_step(flag, tri, tri_shape, o, s, node, p, ro, rd, to, td, depth, n_shapes, more, keep, tab_key,
-                tab_val, n_nodes, node_parent, node_shape, node_depth, rec_pos, rec_prev, rec_s, rec_node, nxt_o,
-                nxt_d, nxt_s, nxt_node):
-    """Compact one depth: the anchor records of the hit rows on shapes with ``keep`` (S,) bool
-    (rec_* (<= h, ...), h hits: position, previous vertex ``o``, film position, prefix node) and,
-    when ``more``, the continuation rays of every hit (nxt_* (<= 2 h, ...)). Prefix nodes are
-    found or added in the hash table (capacity at least twice the nodes after this step).
-    Returns (anchors recorded, continuation rays)."""
-    nh = 0
-    nn = 0
-    for i in range(len(flag)):
-        if flag[i] == MISS:
-            continue
-        sh = tri_shape[tri[i]]
-        c = _child(tab_key, tab_val, node[i] * n_shapes + sh, n_nodes, node_parent, node_shape, node_depth, node[i],
-                   sh, depth)
-        if keep[sh]:
-            for a in range(3):
-                rec_pos[nh, a] = p[i, a]
-                rec_prev[nh, a] = o[i, a]
-            rec_s[nh, 0], rec_s[nh, 1] = s[i, 0], s[i, 1]
-            rec_node[nh] = c
-            nh += 1
-        if not more:
-            continue
-        nn = _continue(nn, i, c, ro, rd, s, nxt_o, nxt_d, nxt_s, nxt_node)
-        if flag[i] == BOTH:
-            nn = _continue(nn, i, c, to, td, s, nxt_o, nxt_d, nxt_s, nxt_node)
-    return nh, nn
+@nb.njit(parallel=True, **JIT)
+def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refract, extent, depth, n_shapes, more,
+                    keep, tab_key, tab_val, n_nodes, node_parent, node_shape, node_depth, rec_pos, rec_prev, rec_s,
+                    rec_node, nxt_o, nxt_d, nxt_s, nxt_node):
+    """One depth of projection paths, compacted in one pass (serial: the prefix nodes are
+    numbered in row order). Rays o, d (m, 3) of film positions s (m, 2) and prefix nodes node
+    (m,) hit triangles tri (m,) (-1: a miss) at barycentrics b1, b2; transmissive (M,) bool and
+    mat_eta (M,) as :func:`_project` takes them.
+
+    Writes the anchor records of the hits on shapes with ``keep`` (S,) bool (rec_* (<= h, ...), h
+    hits: position, previous vertex o, film position, prefix node) and, when ``more``, the
+    continuation rays of every hit (nxt_* (<= 2 h, ...): mirror, then refraction). Prefix nodes
+    are found or added in the hash table (capacity at least twice the nodes after this step).
+    Returns (anchors recorded, continuation rays).
+
+    The serial loop sits in a one-iteration ``prange``, as in path_kernels.shade: compiled as a
+    separate function it ran 4x faster here than a plain loop."""
+    tri_shape = geo.tri_shape
+    out = np.zeros(2, np.int64)
+    for _ in nb.prange(1):  # one iteration: see the docstring
+        nh = 0
+        nn = 0
+        for i in range(len(tri)):
+            f = tri[i]
+            if f < 0:
+                continue
+            px, py, pz, ox, oy, oz, rx, ry, rz, both, qx, qy, qz, tx, ty, tz = _project(
+                f, b1[i], b2[i], d[i, 0], d[i, 1], d[i, 2], geo, transmissive, mat_eta, refract, extent)
+            sh = tri_shape[f]
+            c = _child(tab_key, tab_val, node[i] * n_shapes + sh, n_nodes, node_parent, node_shape, node_depth,
+                       node[i], sh, depth)
+            if keep[sh]:
+                rec_pos[nh, 0], rec_pos[nh, 1], rec_pos[nh, 2] = px, py, pz
+                rec_prev[nh, 0], rec_prev[nh, 1], rec_prev[nh, 2] = o[i, 0], o[i, 1], o[i, 2]
+                rec_s[nh, 0], rec_s[nh, 1] = s[i, 0], s[i, 1]
+                rec_node[nh] = c
+                nh += 1
+            if not more:
+                continue
+            nn = _continue(nn, i, c, ox, oy, oz, rx, ry, rz, s, nxt_o, nxt_d, nxt_s, nxt_node)
+            if both:
+                nn = _continue(nn, i, c, qx, qy, qz, tx, ty, tz, s, nxt_o, nxt_d, nxt_s, nxt_node)
+        out[0], out[1] = nh, nn
+    return out[0], out[1]
 
 
 @nb.njit(inline="always", **JIT)
-def _continue(nn, i, c, o, d, s, nxt_o, nxt_d, nxt_s, nxt_node):
+def _continue(nn, i, c, ox, oy, oz, dx, dy, dz, s, nxt_o, nxt_d, nxt_s, nxt_node):
     """Write row i's continuation ray (o, d) with its film position and prefix node c as row nn
     of the next depth; returns nn + 1."""
-    for a in range(3):
-        nxt_o[nn, a] = o[i, a]
-        nxt_d[nn, a] = d[i, a]
+    nxt_o[nn, 0], nxt_o[nn, 1], nxt_o[nn, 2] = ox, oy, oz
+    nxt_d[nn, 0], nxt_d[nn, 1], nxt_d[nn, 2] = dx, dy, dz
     nxt_s[nn, 0], nxt_s[nn, 1] = s[i, 0], s[i, 1]
     nxt_node[nn] = c
     return nn + 1

@@ -87,17 +87,20 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
     ``keep`` (S,) bool: store only the anchors on these shapes (None: all); the paths still go
     through every shape, so the prefix tree is the same.
 
-    Per depth: the tracer's closest hits, then two compiled stages (kernels.anchor_kernels):
-    the geometry of the hits (parallel) and their compaction into anchor records and
-    continuation rays, which numbers new prefix nodes as it meets them."""
+    Per depth: the tracer's closest hits, then one compiled pass (kernels.anchor_kernels
+    .projection_step) from the hits straight to the compacted anchor records and continuation
+    rays, numbering new prefix nodes as it meets them (no per-row intermediate arrays: the
+    prepass is bound by memory traffic more than by arithmetic)."""
     del seed
     t0 = time.perf_counter()
     sc, cam = scene, scene.camera
     W, H = sc.width, sc.height
     s = film_positions(W, H, cfg.anchors_per_pixel)
     x0, y0, x1, y1 = cfg.anchor_region
-    s = s[(s[:, 0] >= x0 * W) & (s[:, 0] < x1 * W) & (s[:, 1] >= y0 * H) & (s[:, 1] < y1 * H)]
-    o, d, tmax = cam.generate_rays(s[:, 0] / W, s[:, 1] / H, None)
+    if (x0, y0, x1, y1) != (0.0, 0.0, 1.0, 1.0):
+        s = s[(s[:, 0] >= x0 * W) & (s[:, 0] < x1 * W) & (s[:, 1] >= y0 * H) & (s[:, 1] < y1 * H)]
+    o, d, tmax = AK.lens_centre_rays(s, W, H, cam.tan_x, cam.tan_y, cam.R, cam.origin, cam.near_clip, cam.far_clip,
+                                     cam.kernel_aperture, cam.focus_distance)
     node = np.full(len(s), ROOT, np.int64)
     n_shapes = max(len(sc.shapes), 1)
     # The BSDF's own code (a bump or normal map does not change which way a path goes) and the mask.
@@ -130,12 +133,7 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
             break
         hits = tracer.intersect(o, d, tmax)
         rays += len(o)
-        m = len(o)
-        p, ro, rd, to, td = (np.empty((m, 3)) for _ in range(5))
-        flag = np.empty(m, np.int8)
-        AK.project_hits(hits.tri, hits.u, hits.v, d, sc.geo, transmissive, mat_eta, cfg.refraction, sc.extent,
-                        p, ro, rd, to, td, flag)
-        nh = int(np.count_nonzero(flag))
+        nh = int(np.count_nonzero(hits.tri >= 0))
         if not nh:
             break
         more = depth + 1 < cfg.max_depth
@@ -143,9 +141,9 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
         rec = (np.empty((nh, 3)), np.empty((nh, 3)), np.empty((nh, 2)), np.empty(nh, np.int64))
         nr = 2 * nh if more else 0
         nxt = (np.empty((nr, 3)), np.empty((nr, 3)), np.empty((nr, 2)), np.empty(nr, np.int64))
-        nk, nn = AK.record_step(flag, hits.tri, sc.tri_shape, o, s, node, p, ro, rd, to, td, depth, n_shapes, more,
-                                keep_shape, tree.key, tree.val, tree.count, tree.parent, tree.shape, tree.depth,
-                                *rec, *nxt)
+        nk, nn = AK.projection_step(hits.tri, hits.u, hits.v, o, d, s, node, sc.geo, transmissive, mat_eta,
+                                    cfg.refraction, sc.extent, depth, n_shapes, more, keep_shape, tree.key, tree.val,
+                                    tree.count, tree.parent, tree.shape, tree.depth, *rec, *nxt)
         recs.append(tuple(a[:nk] for a in rec) + (np.full(nk, depth, np.int64),))
         o, d, s, node = (a[:nn] for a in nxt)
         tmax = None
@@ -200,6 +198,10 @@ def _assemble(pos, prev, s, node, depth, child, node_depth, cfg, W, H, seconds, 
     order = AK.group_by_node(np.ascontiguousarray(node, np.int64), count, start)
     # L = the largest power of two <= count / leaf_size: leaves hold leaf_size to 2 leaf_size anchors.
     per = np.maximum(1, count // cfg.leaf_size)
+    if cfg.closed_form:
+        # Vertices seen from the camera invert in closed form (tone.lift), so no query searches
+        # the nodes of depth 0: one leaf each, no kd order (their anchors stay, unsearched).
+        per[np.asarray(node_depth) == 0] = 1
     leaves = (1 << np.floor(np.log2(per)).astype(np.int64)).astype(np.int64)
     pos, prev, s = (np.ascontiguousarray(a, np.float64) for a in (pos, prev, s))
     nodes = TK.balanced_nodes(count)
