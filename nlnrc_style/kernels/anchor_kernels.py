@@ -18,6 +18,9 @@ import numpy as np
 from . import JIT
 from .path_kernels import _spawn, camera_ray_at, surface
 
+#: Rows per block of :func:`projection_step`.
+_BLOCK = 256
+
 
 @nb.njit(parallel=True, **JIT)
 def lens_centre_rays(s, width, height, tan_x, tan_y, R, origin, near_clip, far_clip, aperture, focus):
@@ -38,26 +41,29 @@ def lens_centre_rays(s, width, height, tan_x, tan_y, R, origin, near_clip, far_c
 
 
 @nb.njit(inline="always", **JIT)
-def _project(f, b1, b2, dx, dy, dz, geo, transmissive, mat_eta, refract, extent):
+def _project_into(buf, both, j, f, b1, b2, dx, dy, dz, tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center,
+                  shape_radius, shape_flip, shape_material, tri_emitter, mat_twosided, tri_ng, transmissive, mat_eta,
+                  refract, extent):
     """The projection-path vertex of a ray with unit direction d hitting triangle f at
-    barycentrics (b1, b2): the hit point, the spawned mirror ray and, on a transmissive material
-    (``refract``), the spawned refraction ray unless totally internally reflected. Same
-    normals, spawn and refraction as the path tracer's kernels.
-
-    Returns (p (3), mirror origin (3), mirror direction (3), both, refraction origin (3),
-    refraction direction (3)); ``both`` False: no refraction ray (its values are zeros)."""
+    barycentrics (b1, b2) (arrays of the ``geo`` bundle), into row j of the scratch block: the
+    hit point buf[j, 0:3], the spawned mirror ray (origin 3:6, direction 6:9) and, on a
+    transmissive material (``refract``) unless totally internally reflected, the spawned
+    refraction ray (origin 9:12, direction 12:15) with both[j] True. Same normals, spawn and
+    refraction as the path tracer's kernels."""
     px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(
-        geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat, geo.shape_center, geo.shape_radius,
-        geo.shape_flip, geo.shape_material, geo.tri_emitter, f, b1, b2, dx, dy, dz)
-    if m >= 0 and geo.mat_twosided[m] and cos_o < 0.0:
+        tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
+        tri_emitter, f, b1, b2, dx, dy, dz)
+    if m >= 0 and mat_twosided[m] and cos_o < 0.0:
         nx, ny, nz = -nx, -ny, -nz
-    gx, gy, gz = geo.tri_ng[f, 0], geo.tri_ng[f, 1], geo.tri_ng[f, 2]
+    buf[j, 0], buf[j, 1], buf[j, 2] = px, py, pz
+    gx, gy, gz = tri_ng[f, 0], tri_ng[f, 1], tri_ng[f, 2]
     dn = dx * nx + dy * ny + dz * nz
     rx, ry, rz = dx - 2.0 * dn * nx, dy - 2.0 * dn * ny, dz - 2.0 * dn * nz
-    ox, oy, oz = _spawn(px, py, pz, gx, gy, gz, rx, ry, rz, extent)
-    none = (px, py, pz, ox, oy, oz, rx, ry, rz, False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    buf[j, 6], buf[j, 7], buf[j, 8] = rx, ry, rz
+    buf[j, 3], buf[j, 4], buf[j, 5] = _spawn(px, py, pz, gx, gy, gz, rx, ry, rz, extent)
+    both[j] = False
     if not (refract and m >= 0 and transmissive[m]):
-        return none
+        return
     c = -dn
     eta = mat_eta[m]
     ratio, sx, sy, sz = 1.0 / eta, nx, ny, nz
@@ -66,13 +72,14 @@ def _project(f, b1, b2, dx, dy, dz, geo, transmissive, mat_eta, refract, extent)
     c = abs(c)
     k = 1.0 - ratio * ratio * (1.0 - c * c)
     if k <= 0.0:  # total internal reflection: the mirror branch only
-        return none
+        return
     a = ratio * c - math.sqrt(k)
     tx, ty, tz = ratio * dx + a * sx, ratio * dy + a * sy, ratio * dz + a * sz
     ln = math.sqrt(tx * tx + ty * ty + tz * tz)
     tx, ty, tz = tx / ln, ty / ln, tz / ln
-    qx, qy, qz = _spawn(px, py, pz, gx, gy, gz, tx, ty, tz, extent)
-    return px, py, pz, ox, oy, oz, rx, ry, rz, True, qx, qy, qz, tx, ty, tz
+    buf[j, 12], buf[j, 13], buf[j, 14] = tx, ty, tz
+    buf[j, 9], buf[j, 10], buf[j, 11] = _spawn(px, py, pz, gx, gy, gz, tx, ty, tz, extent)
+    both[j] = True
 
 
 @nb.njit(inline="always", **JIT)
@@ -121,7 +128,7 @@ def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refr
     """One depth of projection paths, compacted in one pass (serial: the prefix nodes are
     numbered in row order). Rays o, d (m, 3) of film positions s (m, 2) and prefix nodes node
     (m,) hit triangles tri (m,) (-1: a miss) at barycentrics b1, b2; transmissive (M,) bool and
-    mat_eta (M,) as :func:`_project` takes them.
+    mat_eta (M,) as :func:`_project_into` takes them.
 
     Writes the anchor records of the hits on shapes with ``keep`` (S,) bool (rec_* (<= h, ...), h
     hits: position, previous vertex o, film position, prefix node) and, when ``more``, the
@@ -129,43 +136,59 @@ def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refr
     are found or added in the hash table (capacity at least twice the nodes after this step).
     Returns (anchors recorded, continuation rays).
 
-    The serial loop sits in a one-iteration ``prange``, as in path_kernels.shade: compiled as a
-    separate function it ran 4x faster here than a plain loop."""
-    tri_shape = geo.tri_shape
+    Rows go in blocks of ``_BLOCK``: the geometry of a block first (independent rows, so the
+    processor overlaps their chains of square roots and divisions) into a scratch block that
+    stays in cache, then the serial numbering and compaction. Geometry and numbering in one
+    loop ran 3x slower. The loops sit in a one-iteration ``prange``, as in path_kernels.shade."""
+    tri_p, tri_n, tri_shape, tri_sphere, tri_flat = geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat
+    shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
+    shape_material, tri_emitter, mat_twosided, tri_ng = geo.shape_material, geo.tri_emitter, geo.mat_twosided, \
+        geo.tri_ng
     out = np.zeros(2, np.int64)
     for _ in nb.prange(1):  # one iteration: see the docstring
+        buf = np.empty((_BLOCK, 15))
+        both = np.empty(_BLOCK, np.bool_)
         nh = 0
         nn = 0
-        for i in range(len(tri)):
-            f = tri[i]
-            if f < 0:
-                continue
-            px, py, pz, ox, oy, oz, rx, ry, rz, both, qx, qy, qz, tx, ty, tz = _project(
-                f, b1[i], b2[i], d[i, 0], d[i, 1], d[i, 2], geo, transmissive, mat_eta, refract, extent)
-            sh = tri_shape[f]
-            c = _child(tab_key, tab_val, node[i] * n_shapes + sh, n_nodes, node_parent, node_shape, node_depth,
-                       node[i], sh, depth)
-            if keep[sh]:
-                rec_pos[nh, 0], rec_pos[nh, 1], rec_pos[nh, 2] = px, py, pz
-                rec_prev[nh, 0], rec_prev[nh, 1], rec_prev[nh, 2] = o[i, 0], o[i, 1], o[i, 2]
-                rec_s[nh, 0], rec_s[nh, 1] = s[i, 0], s[i, 1]
-                rec_node[nh] = c
-                nh += 1
-            if not more:
-                continue
-            nn = _continue(nn, i, c, ox, oy, oz, rx, ry, rz, s, nxt_o, nxt_d, nxt_s, nxt_node)
-            if both:
-                nn = _continue(nn, i, c, qx, qy, qz, tx, ty, tz, s, nxt_o, nxt_d, nxt_s, nxt_node)
+        for a0 in range(0, len(tri), _BLOCK):
+            a1 = min(len(tri), a0 + _BLOCK)
+            for i in range(a0, a1):
+                f = tri[i]
+                if f < 0:
+                    continue
+                _project_into(buf, both, i - a0, f, b1[i], b2[i], d[i, 0], d[i, 1], d[i, 2], tri_p, tri_n,
+                              tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
+                              tri_emitter, mat_twosided, tri_ng, transmissive, mat_eta, refract, extent)
+            for i in range(a0, a1):
+                f = tri[i]
+                if f < 0:
+                    continue
+                j = i - a0
+                sh = tri_shape[f]
+                c = _child(tab_key, tab_val, node[i] * n_shapes + sh, n_nodes, node_parent, node_shape, node_depth,
+                           node[i], sh, depth)
+                if keep[sh]:
+                    rec_pos[nh, 0], rec_pos[nh, 1], rec_pos[nh, 2] = buf[j, 0], buf[j, 1], buf[j, 2]
+                    rec_prev[nh, 0], rec_prev[nh, 1], rec_prev[nh, 2] = o[i, 0], o[i, 1], o[i, 2]
+                    rec_s[nh, 0], rec_s[nh, 1] = s[i, 0], s[i, 1]
+                    rec_node[nh] = c
+                    nh += 1
+                if not more:
+                    continue
+                nn = _continue(nn, i, c, buf, j, 3, s, nxt_o, nxt_d, nxt_s, nxt_node)
+                if both[j]:
+                    nn = _continue(nn, i, c, buf, j, 9, s, nxt_o, nxt_d, nxt_s, nxt_node)
         out[0], out[1] = nh, nn
     return out[0], out[1]
 
 
 @nb.njit(inline="always", **JIT)
-def _continue(nn, i, c, ox, oy, oz, dx, dy, dz, s, nxt_o, nxt_d, nxt_s, nxt_node):
-    """Write row i's continuation ray (o, d) with its film position and prefix node c as row nn
-    of the next depth; returns nn + 1."""
-    nxt_o[nn, 0], nxt_o[nn, 1], nxt_o[nn, 2] = ox, oy, oz
-    nxt_d[nn, 0], nxt_d[nn, 1], nxt_d[nn, 2] = dx, dy, dz
+def _continue(nn, i, c, buf, j, k, s, nxt_o, nxt_d, nxt_s, nxt_node):
+    """Write row i's continuation ray (origin buf[j, k:k + 3], direction buf[j, k + 3:k + 6])
+    with its film position and prefix node c as row nn of the next depth; returns nn + 1."""
+    for a in range(3):
+        nxt_o[nn, a] = buf[j, k + a]
+        nxt_d[nn, a] = buf[j, k + 3 + a]
     nxt_s[nn, 0], nxt_s[nn, 1] = s[i, 0], s[i, 1]
     nxt_node[nn] = c
     return nn + 1
