@@ -240,18 +240,26 @@ def _nearest(metric, kmax, x, u, xp, sx, sy, r2, pos, s, st, cnt, b, L, center, 
     least 2 L entries): tree nodes are opened in the order of their lower bound and the walk
     stops when the next bound is no better than the k-th best, so it opens only the nodes an
     exact search must (half of those a nearest-child-first depth-first walk opened on the
-    GGX-sweep queries). Fills best_d/best_i ascending, returns the count.
+    GGX-sweep queries). Of an opened node's two children the nearer is opened at once when no
+    queued node is nearer, so only the other goes through the queue. Fills best_d/best_i
+    ascending, returns the count.
 
     A leaf budget (stopping after a few leaves) was measured and rejected: on the spherical
     mirror of tests/test_tone_lift.py, 16 leaves made 73 % of the fits extrapolate and the median
     error 0.65 px instead of 0.02 px."""
-    size = _push(hk, hv, 0, 0.0, 1)
+    size = 0
     found = 0
-    while size > 0:
-        bound, hh = hk[0], hv[0]
-        size = _pop(hk, hv, size)
-        if found == kmax and bound >= best_d[kmax - 1]:
-            break
+    cur = 1  # the tree node being opened (the root first); -1: take the next from the queue
+    while True:
+        if cur < 0:
+            if size == 0:
+                break
+            bound, cur = hk[0], hv[0]
+            size = _pop(hk, hv, size)
+            if found == kmax and bound >= best_d[kmax - 1]:
+                break
+        hh = cur
+        cur = -1
         if hh >= L:
             j = hh - L
             lo, hi = st + j * cnt // L, st + (j + 1) * cnt // L
@@ -267,14 +275,25 @@ def _nearest(metric, kmax, x, u, xp, sx, sy, r2, pos, s, st, cnt, b, L, center, 
                     continue
                 found = _insert(best_d, best_i, found, kmax, _anchor_distance(metric, pos, i, x, u, xp), i)
             continue
-        for c in (2 * hh, 2 * hh + 1):
-            h = b + c
-            if radius[h] < 0.0 or _box_far(smin, smax, h, sx, sy, r2):
-                continue
-            bc = _bound(metric, center, radius, h, x, u, xp)
-            if found == kmax and bc >= best_d[kmax - 1]:
-                continue
-            size = _push(hk, hv, size, bc, c)
+        # The children's bounds (inf: pruned); the nearer is opened next unless the queue holds
+        # a better node, the other is queued: half the queue traffic of queueing both.
+        b0 = b1 = np.inf
+        h = b + 2 * hh
+        if not (radius[h] < 0.0 or _box_far(smin, smax, h, sx, sy, r2)):
+            b0 = _bound(metric, center, radius, h, x, u, xp)
+        if not (radius[h + 1] < 0.0 or _box_far(smin, smax, h + 1, sx, sy, r2)):
+            b1 = _bound(metric, center, radius, h + 1, x, u, xp)
+        near, bn, far, bf = 2 * hh, b0, 2 * hh + 1, b1
+        if b1 < b0:
+            near, bn, far, bf = far, bf, near, bn
+        kth = best_d[kmax - 1] if found == kmax else np.inf
+        if bf < kth:
+            size = _push(hk, hv, size, bf, far)
+        if bn < kth:
+            if size > 0 and hk[0] < bn:
+                size = _push(hk, hv, size, bn, near)
+            else:
+                cur = near
     return found
 
 
