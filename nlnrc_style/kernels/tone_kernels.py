@@ -149,7 +149,7 @@ def _box_far(smin, smax, h, sx, sy, r2):
     return dx * dx + dy * dy > r2
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def _bound(metric, center, radius, h, x, u, xp):
     """Lower bound of the traversal key from query x to any anchor under tree node h: for
     ANGULAR the key is 1 - cos of the angle at xp from direction u (monotone in d_L, no acos),
@@ -172,7 +172,7 @@ def _bound(metric, center, radius, h, x, u, xp):
     return max(0.0, d - r)
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def _anchor_distance(metric, pos, i, x, u, xp):
     """The traversal key of anchor i (see :func:`_bound`)."""
     if metric == ANGULAR:
