@@ -199,5 +199,10 @@ def test_projection_paths_start_on_the_cameras_lens_centre_rays(sensor):
     want = cam.generate_rays(s[:, 0] / W, s[:, 1] / H, None)
     got = AK.lens_centre_rays(s, W, H, cam.tan_x, cam.tan_y, cam.R, cam.origin, cam.near_clip, cam.far_clip,
                               cam.kernel_aperture, cam.focus_distance)
-    for g, w in zip(got, want, strict=True):
-        np.testing.assert_allclose(g, w, rtol=1e-10, atol=1e-12)
+    o, d, o32, d32, tmax = got
+    np.testing.assert_allclose(o, want[0], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(d, want[1], rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(o32, o.astype(np.float32))
+    np.testing.assert_array_equal(d32, d.astype(np.float32))
+    assert tmax.dtype == np.float32
+    np.testing.assert_allclose(tmax, want[2], rtol=1e-6)

@@ -26,18 +26,24 @@ _BLOCK = 256
 def lens_centre_rays(s, width, height, tan_x, tan_y, R, origin, near_clip, far_clip, aperture, focus):
     """The rays of projection paths: through film positions s (n, 2) in pixels and the lens
     centre (the camera kernels' :func:`~.path_kernels.camera_ray_at` with a zero lens sample;
-    ``aperture`` < 0 orthographic). Returns o, d (n, 3) float64 and tmax (n,) float64."""
+    ``aperture`` < 0 orthographic). Returns o, d (n, 3) float64, their float32 copies and tmax
+    (n,) float32."""
     n = s.shape[0]
     o = np.empty((n, 3))
     d = np.empty((n, 3))
-    tmax = np.empty(n)
+    o32 = np.empty((n, 3), np.float32)
+    d32 = np.empty((n, 3), np.float32)
+    tmax = np.empty(n, np.float32)
     for i in nb.prange(n):
         px, py, pz, wx, wy, wz, z, near_t = camera_ray_at(0, s[i, 0], s[i, 1], 0.0, 0.0, 0.0, 0.0, width, height,
                                                           tan_x, tan_y, R, origin, near_clip, aperture, focus)
         o[i, 0], o[i, 1], o[i, 2] = px, py, pz
         d[i, 0], d[i, 1], d[i, 2] = wx, wy, wz
+        for c in range(3):
+            o32[i, c] = o[i, c]
+            d32[i, c] = d[i, c]
         tmax[i] = far_clip / z - near_t
-    return o, d, tmax
+    return o, d, o32, d32, tmax
 
 
 @nb.njit(inline="always", **JIT)
@@ -124,7 +130,7 @@ def rehash(tab_key, tab_val, new_key, new_val):
 @nb.njit(parallel=True, **JIT)
 def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refract, extent, depth, n_shapes, more,
                     keep, tab_key, tab_val, n_nodes, node_parent, node_shape, node_depth, rec_pos, rec_prev, rec_s,
-                    rec_node, nxt_o, nxt_d, nxt_s, nxt_node):
+                    rec_node, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32):
     """One depth of projection paths, compacted in one pass (serial: the prefix nodes are
     numbered in row order). Rays o, d (m, 3) of film positions s (m, 2) and prefix nodes node
     (m,) hit triangles tri (m,) (-1: a miss) at barycentrics b1, b2; transmissive (M,) bool and
@@ -132,7 +138,8 @@ def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refr
 
     Writes the anchor records of the hits on shapes with ``keep`` (S,) bool (rec_* (<= h, ...), h
     hits: position, previous vertex o, film position, prefix node) and, when ``more``, the
-    continuation rays of every hit (nxt_* (<= 2 h, ...): mirror, then refraction). Prefix nodes
+    continuation rays of every hit (nxt_* (<= 2 h, ...): mirror, then refraction; nxt_o32 and
+    nxt_d32 their float32 copies, what the tracer takes). Prefix nodes
     are found or added in the hash table (capacity at least twice the nodes after this step).
     Returns (anchors recorded, continuation rays).
 
@@ -175,20 +182,21 @@ def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refr
                     nh += 1
                 if not more:
                     continue
-                nn = _continue(nn, i, c, buf, j, 3, s, nxt_o, nxt_d, nxt_s, nxt_node)
+                nn = _continue(nn, i, c, buf, j, 3, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
                 if both[j]:
-                    nn = _continue(nn, i, c, buf, j, 9, s, nxt_o, nxt_d, nxt_s, nxt_node)
+                    nn = _continue(nn, i, c, buf, j, 9, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
         out[0], out[1] = nh, nn
     return out[0], out[1]
 
 
 @nb.njit(inline="always", **JIT)
-def _continue(nn, i, c, buf, j, k, s, nxt_o, nxt_d, nxt_s, nxt_node):
-    """Write row i's continuation ray (origin buf[j, k:k + 3], direction buf[j, k + 3:k + 6])
-    with its film position and prefix node c as row nn of the next depth; returns nn + 1."""
+def _continue(nn, i, c, buf, j, k, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32):
+    """Write row i's continuation ray (origin buf[j, k:k + 3], direction buf[j, k + 3:k + 6],
+    and their float32 copies) with its film position and prefix node c as row nn of the next
+    depth; returns nn + 1."""
     for a in range(3):
-        nxt_o[nn, a] = buf[j, k + a]
-        nxt_d[nn, a] = buf[j, k + 3 + a]
+        nxt_o[nn, a] = nxt_o32[nn, a] = buf[j, k + a]
+        nxt_d[nn, a] = nxt_d32[nn, a] = buf[j, k + 3 + a]
     nxt_s[nn, 0], nxt_s[nn, 1] = s[i, 0], s[i, 1]
     nxt_node[nn] = c
     return nn + 1

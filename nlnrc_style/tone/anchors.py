@@ -99,8 +99,8 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
     x0, y0, x1, y1 = cfg.anchor_region
     if (x0, y0, x1, y1) != (0.0, 0.0, 1.0, 1.0):
         s = s[(s[:, 0] >= x0 * W) & (s[:, 0] < x1 * W) & (s[:, 1] >= y0 * H) & (s[:, 1] < y1 * H)]
-    o, d, tmax = AK.lens_centre_rays(s, W, H, cam.tan_x, cam.tan_y, cam.R, cam.origin, cam.near_clip, cam.far_clip,
-                                     cam.kernel_aperture, cam.focus_distance)
+    o, d, o32, d32, tmax = AK.lens_centre_rays(s, W, H, cam.tan_x, cam.tan_y, cam.R, cam.origin, cam.near_clip,
+                                               cam.far_clip, cam.kernel_aperture, cam.focus_distance)
     node = np.full(len(s), ROOT, np.int64)
     n_shapes = max(len(sc.shapes), 1)
     # The BSDF's own code (a bump or normal map does not change which way a path goes) and the mask.
@@ -131,7 +131,7 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
     for depth in range(cfg.max_depth):
         if not len(o):
             break
-        hits = tracer.intersect(o, d, tmax)
+        hits = tracer.intersect(o32, d32, tmax)
         rays += len(o)
         nh = int(np.count_nonzero(hits.tri >= 0))
         if not nh:
@@ -140,12 +140,13 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
         tree.reserve(nh)
         rec = (np.empty((nh, 3)), np.empty((nh, 3)), np.empty((nh, 2)), np.empty(nh, np.int64))
         nr = 2 * nh if more else 0
-        nxt = (np.empty((nr, 3)), np.empty((nr, 3)), np.empty((nr, 2)), np.empty(nr, np.int64))
+        nxt = (np.empty((nr, 3)), np.empty((nr, 3)), np.empty((nr, 2)), np.empty(nr, np.int64),
+               np.empty((nr, 3), np.float32), np.empty((nr, 3), np.float32))
         nk, nn = AK.projection_step(hits.tri, hits.u, hits.v, o, d, s, node, sc.geo, transmissive, mat_eta,
                                     cfg.refraction, sc.extent, depth, n_shapes, more, keep_shape, tree.key, tree.val,
                                     tree.count, tree.parent, tree.shape, tree.depth, *rec, *nxt)
         recs.append(tuple(a[:nk] for a in rec) + (np.full(nk, depth, np.int64),))
-        o, d, s, node = (a[:nn] for a in nxt)
+        o, d, s, node, o32, d32 = (a[:nn] for a in nxt)
         tmax = None
     n_nodes = int(tree.count[0])
     child = np.full((n_nodes, n_shapes), -1, np.int64)
