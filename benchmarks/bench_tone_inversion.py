@@ -6,8 +6,8 @@ renderer lifts (positions, directions, tone states, pixels), then replays those 
 ``Lifter.lift`` with numba on one thread: the queries are the ones a render makes (closed-form
 vertices included, counted separately). It prints queries/s over the vertices that needed a
 search, the mix of inversion methods, and the prepass time next to a 1 spp plain render of the
-same scene, and the rays each traced (the prepass's projection paths against the plain
-sample's camera, bounce and shadow rays). Targets: >= 200k queries/s on one core; prepass <= one
+same scene (the two alternate; the ratio is the median of the pairs'), and the rays each traced
+(the prepass's projection paths against the plain sample's camera, bounce and shadow rays). Targets: >= 200k queries/s on one core; prepass <= one
 plain sample per pixel.
 
     python benchmarks/bench_tone_inversion.py [configs ...] [--width 320]
@@ -38,7 +38,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("configs", nargs="*", default=DEFAULT)
     ap.add_argument("--width", type=int, default=None, help="film width (height scaled); default: the config's")
-    ap.add_argument("--repeat", type=int, default=5, help="runs of each timing (the best is kept)")
+    ap.add_argument("--repeat", type=int, default=9,
+                    help="runs of each timing (the best is kept; prepass and plain alternate)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a run-config key, e.g. tone.candidates=8")
     args = ap.parse_args(argv)
@@ -50,19 +51,20 @@ def main(argv=None):
         sc = run.scene
         keep = run.styleset.lifted_shapes()  # as the renderer calls it: anchors on tone-styled shapes only
         anchors = build_anchors(sc, run.tracer, run.cfg.tone, keep=keep)  # compiles the kernels
-        t_pre = np.inf
+        plain = PathTracer(sc, run.tracer)
+        plain.warm_up()
+        # Prepass and plain sample alternate, so each pair sees the same machine: the ratio is the
+        # median of the pairs' ratios, the seconds the best of each.
+        t_pre, t_plain, pairs = np.inf, np.inf, []
         for _ in range(args.repeat):
             t0 = time.perf_counter()
             anchors = build_anchors(sc, run.tracer, run.cfg.tone, keep=keep)
-            t_pre = min(t_pre, time.perf_counter() - t0)
-        plain = PathTracer(sc, run.tracer)
-        plain.warm_up()
-        t_plain = np.inf
-        for _ in range(args.repeat):
+            t1 = time.perf_counter()
             st = RenderStats()
-            t0 = time.perf_counter()
             plain.render(1, 0, stats=st)
-            t_plain = min(t_plain, time.perf_counter() - t0)
+            t2 = time.perf_counter()
+            t_pre, t_plain = min(t_pre, t1 - t0), min(t_plain, t2 - t1)
+            pairs.append((t1 - t0) / (t2 - t1))
         plain_rays = sum(st.rays.values())
         run.styleset.bind_prepass({run.styleset._anchor_key(): anchors})
         calls = []
@@ -95,7 +97,7 @@ def main(argv=None):
         mix = ", ".join(f"{TF.METHOD_NAMES[i]} {c / max(n, 1):.0%}" for i, c in enumerate(lifter.counts) if c)
         name = os.path.basename(path)
         print(f"{name:32s} {sc.width:4d}x{sc.height:<4d} {n:9d} {searched:9d} {searched / best / 1e3:11.0f} "
-              f"{t_pre:9.3f} {t_plain:12.3f} {t_pre / t_plain:6.2f} {anchors.rays / plain_rays:14.2f}  {mix}")
+              f"{t_pre:9.3f} {t_plain:12.3f} {np.median(pairs):6.2f} {anchors.rays / plain_rays:14.2f}  {mix}")
 
 
 if __name__ == "__main__":

@@ -131,62 +131,76 @@ def rehash(tab_key, tab_val, new_key, new_val):
 def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refract, extent, depth, n_shapes, more,
                     keep, tab_key, tab_val, n_nodes, node_parent, node_shape, node_depth, rec_pos, rec_prev, rec_s,
                     rec_node, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32):
-    """One depth of projection paths, compacted in one pass (serial: the prefix nodes are
-    numbered in row order). Rays o, d (m, 3) of film positions s (m, 2) and prefix nodes node
-    (m,) hit triangles tri (m,) (-1: a miss) at barycentrics b1, b2; transmissive (M,) bool and
-    mat_eta (M,) as :func:`_project_into` takes them.
+    """One depth of projection paths, compacted. Rays o, d (m, 3) of film positions s (m, 2) and
+    prefix nodes node (m,) hit triangles tri (m,) (-1: a miss) at barycentrics b1, b2;
+    transmissive (M,) bool and mat_eta (M,) as :func:`_project_into` takes them.
 
     Writes the anchor records of the hits on shapes with ``keep`` (S,) bool (rec_* (<= h, ...), h
     hits: position, previous vertex o, film position, prefix node) and, when ``more``, the
     continuation rays of every hit (nxt_* (<= 2 h, ...): mirror, then refraction; nxt_o32 and
-    nxt_d32 their float32 copies, what the tracer takes). Prefix nodes
-    are found or added in the hash table (capacity at least twice the nodes after this step).
-    Returns (anchors recorded, continuation rays).
+    nxt_d32 their float32 copies, what the tracer takes), both in row order. Prefix nodes are
+    found or added in the hash table (capacity at least twice the nodes after this step),
+    numbered in row order. Returns (anchors recorded, continuation rays).
 
-    Rows go in blocks of ``_BLOCK``: the geometry of a block first (independent rows, so the
-    processor overlaps their chains of square roots and divisions) into a scratch block that
-    stays in cache, then the serial numbering and compaction. Geometry and numbering in one
-    loop ran 3x slower. The loops sit in a one-iteration ``prange``, as in path_kernels.shade."""
+    Three passes over blocks of ``_BLOCK`` rows: the geometry of every hit (parallel, into an
+    (m, 15) scratch array), the prefix nodes and each block's output offsets (serial: a hash
+    lookup and two counts per row), then the records and rays written at those offsets
+    (parallel). The serial pass sits in a one-iteration ``prange``, as in path_kernels.shade."""
     tri_p, tri_n, tri_shape, tri_sphere, tri_flat = geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat
     shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
     shape_material, tri_emitter, mat_twosided, tri_ng = geo.shape_material, geo.tri_emitter, geo.mat_twosided, \
         geo.tri_ng
-    out = np.zeros(2, np.int64)
+    m = len(tri)
+    n_blocks = (m + _BLOCK - 1) // _BLOCK
+    buf = np.empty((m, 15))
+    both = np.zeros(m, np.bool_)
+    child = np.empty(m, np.int64)
+    rec_at = np.zeros(n_blocks + 1, np.int64)
+    nxt_at = np.zeros(n_blocks + 1, np.int64)
+    for b in nb.prange(n_blocks):
+        for i in range(b * _BLOCK, min(m, (b + 1) * _BLOCK)):
+            f = tri[i]
+            if f >= 0:
+                _project_into(buf, both, i, f, b1[i], b2[i], d[i, 0], d[i, 1], d[i, 2], tri_p, tri_n, tri_shape,
+                              tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
+                              tri_emitter, mat_twosided, tri_ng, transmissive, mat_eta, refract, extent)
     for _ in nb.prange(1):  # one iteration: see the docstring
-        buf = np.empty((_BLOCK, 15))
-        both = np.empty(_BLOCK, np.bool_)
         nh = 0
         nn = 0
-        for a0 in range(0, len(tri), _BLOCK):
-            a1 = min(len(tri), a0 + _BLOCK)
-            for i in range(a0, a1):
+        for b in range(n_blocks):
+            rec_at[b], nxt_at[b] = nh, nn
+            for i in range(b * _BLOCK, min(m, (b + 1) * _BLOCK)):
                 f = tri[i]
                 if f < 0:
                     continue
-                _project_into(buf, both, i - a0, f, b1[i], b2[i], d[i, 0], d[i, 1], d[i, 2], tri_p, tri_n,
-                              tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
-                              tri_emitter, mat_twosided, tri_ng, transmissive, mat_eta, refract, extent)
-            for i in range(a0, a1):
-                f = tri[i]
-                if f < 0:
-                    continue
-                j = i - a0
                 sh = tri_shape[f]
-                c = _child(tab_key, tab_val, node[i] * n_shapes + sh, n_nodes, node_parent, node_shape, node_depth,
-                           node[i], sh, depth)
+                child[i] = _child(tab_key, tab_val, node[i] * n_shapes + sh, n_nodes, node_parent, node_shape,
+                                  node_depth, node[i], sh, depth)
                 if keep[sh]:
-                    rec_pos[nh, 0], rec_pos[nh, 1], rec_pos[nh, 2] = buf[j, 0], buf[j, 1], buf[j, 2]
-                    rec_prev[nh, 0], rec_prev[nh, 1], rec_prev[nh, 2] = o[i, 0], o[i, 1], o[i, 2]
-                    rec_s[nh, 0], rec_s[nh, 1] = s[i, 0], s[i, 1]
-                    rec_node[nh] = c
                     nh += 1
-                if not more:
-                    continue
-                nn = _continue(nn, i, c, buf, j, 3, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
-                if both[j]:
-                    nn = _continue(nn, i, c, buf, j, 9, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
-        out[0], out[1] = nh, nn
-    return out[0], out[1]
+                if more:
+                    nn += 2 if both[i] else 1
+        rec_at[n_blocks], nxt_at[n_blocks] = nh, nn
+    for b in nb.prange(n_blocks):
+        nh = rec_at[b]
+        nn = nxt_at[b]
+        for i in range(b * _BLOCK, min(m, (b + 1) * _BLOCK)):
+            f = tri[i]
+            if f < 0:
+                continue
+            c = child[i]
+            if keep[tri_shape[f]]:
+                rec_pos[nh, 0], rec_pos[nh, 1], rec_pos[nh, 2] = buf[i, 0], buf[i, 1], buf[i, 2]
+                rec_prev[nh, 0], rec_prev[nh, 1], rec_prev[nh, 2] = o[i, 0], o[i, 1], o[i, 2]
+                rec_s[nh, 0], rec_s[nh, 1] = s[i, 0], s[i, 1]
+                rec_node[nh] = c
+                nh += 1
+            if not more:
+                continue
+            nn = _continue(nn, i, c, buf, i, 3, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
+            if both[i]:
+                nn = _continue(nn, i, c, buf, i, 9, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
+    return rec_at[n_blocks], nxt_at[n_blocks]
 
 
 @nb.njit(inline="always", **JIT)
