@@ -163,3 +163,40 @@ def test_queries_with_no_node_or_an_empty_node_find_nothing(cache):
     TK.select_candidates(node, x, xp, xp, np.zeros((3, 2)), 50.0, 4, TK.ANGULAR, a.pos, a.prev, a.s, a.node_start,
                          a.node_count, a.tree_base, a.tree_leaves, a.center, a.radius, a.smin, a.smax, idx, cnt)
     assert cnt.tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize("metric", [TK.ANGULAR, TK.MINIMUM, TK.PLANE])
+def test_the_fused_search_and_fit_equals_search_then_fit(cache, metric):
+    """tone_invert.invert_batch (what Lifter.lift calls) gives bit for bit what select_candidates
+    followed by fit_batch give, for every fit method; rows without candidates keep their pixel."""
+    from nlnrc_style.kernels import tone_fit as TF
+    from nlnrc_style.kernels import tone_invert as TI
+
+    a, _ = cache
+    rng = np.random.default_rng(10 + metric)
+    m, k, r_px = 300, 12, 60.0
+    node = rng.integers(0, 6, m).astype(np.int64) - 1  # -1 and 5: no such node
+    centre = np.array([[0, 0, 0], [0, 0, 0], [0, 0, 3], [3, 0, 0], [0, 3, 0], [0, 0, 0], [0, 0, 0]],
+                      float)[node + 1]
+    x = centre + rng.normal(size=(m, 3)) * np.array([1.5, 1.5, 0.2])
+    xp = x + rng.normal(size=(m, 3)) + [0, 0, 4]
+    nrm = rng.normal(size=(m, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    s0 = rng.uniform(0, 320, (m, 2))
+    idx = np.zeros((m, k), np.int64)
+    cnt = np.zeros(m, np.int64)
+    tree = (a.pos, a.prev, a.s, a.node_start, a.node_count, a.tree_base, a.tree_leaves, a.center, a.radius, a.smin,
+            a.smax)
+    TK.select_candidates(node, x, xp, nrm, s0, r_px, k, metric, *tree, idx, cnt)
+    fit = np.nonzero(cnt > 0)[0]
+    assert 0 < len(fit) < m
+    for method in range(TF.NEAREST + 1):
+        sf, uf, ef = TF.fit_batch(a.pos[idx[fit]], a.s[idx[fit]], cnt[fit], x[fit], nrm[fit], method)
+        s_out, used, ext = s0.copy(), np.zeros(m, np.int8), np.ones(m, bool)
+        TI.invert_batch(node, x, xp, nrm, s0, r_px, k, metric, method, *tree, s_out, used, ext)
+        np.testing.assert_array_equal(s_out[fit], sf)
+        np.testing.assert_array_equal(used[fit], uf)
+        np.testing.assert_array_equal(ext[fit], ef)
+        miss = cnt == 0
+        np.testing.assert_array_equal(s_out[miss], s0[miss])
+        assert (used[miss] == TF.FIRST_EDGE).all() and not ext[miss].any()

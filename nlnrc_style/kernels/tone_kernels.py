@@ -297,6 +297,68 @@ def _nearest(metric, kmax, x, u, xp, sx, sy, r2, pos, s, st, cnt, b, L, center, 
     return found
 
 
+@nb.njit(inline="always", **JIT)
+def select_one(q, q_node, x, xp, nrm, s0, r2, kmax, k2, metric, pos, prev, s, node_start, node_count, tree_base,
+               tree_leaves, center, radius, smin, smax, best_d, best_i, hk, hv, u, sel):
+    """Candidates of query q (arguments as :func:`select_candidates`; r2 the squared radius in
+    pixels, k2 the search's list length, best_d / best_i (k2,), hk / hv (2 max leaves + 2) and
+    u (3,) scratch): writes the chosen anchor rows into sel[:m], nearest first, returns m."""
+    n = q_node[q]
+    if n < 0 or n >= len(node_start) or node_count[n] == 0:
+        return 0
+    ux, uy, uz = x[q, 0] - xp[q, 0], x[q, 1] - xp[q, 1], x[q, 2] - xp[q, 2]
+    lu = math.sqrt(ux * ux + uy * uy + uz * uz)
+    if lu > 0.0:
+        u[0], u[1], u[2] = ux / lu, uy / lu, uz / lu
+    else:
+        u[0], u[1], u[2] = 0.0, 0.0, 1.0
+    found = _nearest(metric, k2, x[q], u, xp[q], s0[q, 0], s0[q, 1], r2, pos, s, node_start[n], node_count[n],
+                     tree_base[n], tree_leaves[n], center, radius, smin, smax, best_d, best_i, hk, hv)
+    if metric == ANGULAR or found == 0:
+        for j in range(found):
+            sel[j] = best_i[j]
+        return found
+    # re-rank the 3D-nearest by the asked distance
+    fd = np.empty(found)
+    for j in range(found):
+        i = best_i[j]
+        wx, wy, wz = pos[i, 0] - prev[i, 0], pos[i, 1] - prev[i, 1], pos[i, 2] - prev[i, 2]
+        ax, ay, az = x[q, 0] - prev[i, 0], x[q, 1] - prev[i, 1], x[q, 2] - prev[i, 2]
+        lw2 = wx * wx + wy * wy + wz * wz
+        if lw2 <= 0.0:
+            fd[j] = np.inf
+        elif metric == MINIMUM:
+            cx, cy, cz = ay * wz - az * wy, az * wx - ax * wz, ax * wy - ay * wx
+            fd[j] = math.sqrt((cx * cx + cy * cy + cz * cz) / lw2)
+        else:
+            den = nrm[q, 0] * wx + nrm[q, 1] * wy + nrm[q, 2] * wz
+            if abs(den) < 1e-12 * math.sqrt(lw2):
+                fd[j] = np.inf
+            else:
+                t = (nrm[q, 0] * ax + nrm[q, 1] * ay + nrm[q, 2] * az) / den
+                ex, ey = prev[i, 0] + t * wx - x[q, 0], prev[i, 1] + t * wy - x[q, 1]
+                ez = prev[i, 2] + t * wz - x[q, 2]
+                fd[j] = math.sqrt(ex * ex + ey * ey + ez * ez)
+    order = np.argsort(fd)
+    m = min(kmax, found)
+    for j in range(m):
+        sel[j] = best_i[order[j]]
+    return m
+
+
+@nb.njit(inline="always", **JIT)
+def search_list_length(kmax, metric):
+    """Length of the search's list: kmax for ANGULAR, else the 4 kmax 3D-nearest (at most 256)
+    that :func:`select_one` re-ranks."""
+    return kmax if metric == ANGULAR else min(4 * kmax, 256)
+
+
+@nb.njit(inline="always", **JIT)
+def queue_capacity(tree_leaves):
+    """Entries of the search's priority queue: twice the largest tree's leaves, plus 2."""
+    return 2 * (int(tree_leaves.max()) + 1) if len(tree_leaves) else 2
+
+
 @nb.njit(parallel=True, **JIT)
 def select_candidates(q_node, x, xp, nrm, s0, r_px, kmax, metric, pos, prev, s, node_start, node_count, tree_base,
                       tree_leaves, center, radius, smin, smax, out_idx, out_count):
@@ -310,8 +372,8 @@ def select_candidates(q_node, x, xp, nrm, s0, r_px, kmax, metric, pos, prev, s, 
     last two rank the 4 kmax anchors nearest in 3D. out_idx : (n, kmax) anchor rows, nearest
     first ; out_count : (n,) how many were found."""
     r2 = r_px * r_px
-    k2 = kmax if metric == ANGULAR else min(4 * kmax, 256)
-    cap = 2 * (int(tree_leaves.max()) + 1) if len(tree_leaves) else 2
+    k2 = search_list_length(kmax, metric)
+    cap = queue_capacity(tree_leaves)
     n_chunks = (len(q_node) + _CHUNK - 1) // _CHUNK
     for ch in nb.prange(n_chunks):
         # scratch per chunk of queries: the top-k list, the priority queue, the direction
@@ -320,50 +382,13 @@ def select_candidates(q_node, x, xp, nrm, s0, r_px, kmax, metric, pos, prev, s, 
         hk = np.empty(cap)
         hv = np.empty(cap, np.int64)
         u = np.empty(3)
+        sel = np.empty(k2, np.int64)
         for q in range(ch * _CHUNK, min(len(q_node), (ch + 1) * _CHUNK)):
-            out_count[q] = 0
-            n = q_node[q]
-            if n < 0 or n >= len(node_start) or node_count[n] == 0:
-                continue
-            ux, uy, uz = x[q, 0] - xp[q, 0], x[q, 1] - xp[q, 1], x[q, 2] - xp[q, 2]
-            lu = math.sqrt(ux * ux + uy * uy + uz * uz)
-            if lu > 0.0:
-                u[0], u[1], u[2] = ux / lu, uy / lu, uz / lu
-            else:
-                u[0], u[1], u[2] = 0.0, 0.0, 1.0
-            found = _nearest(metric, k2, x[q], u, xp[q], s0[q, 0], s0[q, 1], r2, pos, s, node_start[n], node_count[n],
-                             tree_base[n], tree_leaves[n], center, radius, smin, smax, best_d, best_i, hk, hv)
-            if metric != ANGULAR and found > 0:
-                # re-rank the 3D-nearest by the asked distance
-                fd = np.empty(found)
-                for j in range(found):
-                    i = best_i[j]
-                    wx, wy, wz = pos[i, 0] - prev[i, 0], pos[i, 1] - prev[i, 1], pos[i, 2] - prev[i, 2]
-                    ax, ay, az = x[q, 0] - prev[i, 0], x[q, 1] - prev[i, 1], x[q, 2] - prev[i, 2]
-                    lw2 = wx * wx + wy * wy + wz * wz
-                    if lw2 <= 0.0:
-                        fd[j] = np.inf
-                    elif metric == MINIMUM:
-                        cx, cy, cz = ay * wz - az * wy, az * wx - ax * wz, ax * wy - ay * wx
-                        fd[j] = math.sqrt((cx * cx + cy * cy + cz * cz) / lw2)
-                    else:
-                        den = nrm[q, 0] * wx + nrm[q, 1] * wy + nrm[q, 2] * wz
-                        if abs(den) < 1e-12 * math.sqrt(lw2):
-                            fd[j] = np.inf
-                        else:
-                            t = (nrm[q, 0] * ax + nrm[q, 1] * ay + nrm[q, 2] * az) / den
-                            ex, ey = prev[i, 0] + t * wx - x[q, 0], prev[i, 1] + t * wy - x[q, 1]
-                            ez = prev[i, 2] + t * wz - x[q, 2]
-                            fd[j] = math.sqrt(ex * ex + ey * ey + ez * ez)
-                order = np.argsort(fd)
-                m = min(kmax, found)
-                for j in range(m):
-                    out_idx[q, j] = best_i[order[j]]
-                out_count[q] = m
-            else:
-                for j in range(found):
-                    out_idx[q, j] = best_i[j]
-                out_count[q] = found
+            m = select_one(q, q_node, x, xp, nrm, s0, r2, kmax, k2, metric, pos, prev, s, node_start, node_count,
+                           tree_base, tree_leaves, center, radius, smin, smax, best_d, best_i, hk, hv, u, sel)
+            for j in range(m):
+                out_idx[q, j] = sel[j]
+            out_count[q] = m
 
 
 @nb.njit(**JIT)

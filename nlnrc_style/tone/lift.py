@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels import tone_fit as TF
+from ..kernels import tone_invert as TI
 from ..kernels import tone_kernels as TK
 from .anchors import ROOT, AnchorCache
 from .params import CHARTS, DISTANCES, FIT_METHODS, ToneConfig
@@ -93,18 +94,14 @@ class Lifter:
             k = self.cfg.candidates
             plane_n = np.ascontiguousarray(wo[q] if self.chart == 0 else normal[q])
             x, xp = np.ascontiguousarray(p[q]), np.ascontiguousarray(prev[q])
-            idx = np.zeros((len(q), k), np.int64)
-            cnt = np.zeros(len(q), np.int64)
-            TK.select_candidates(np.ascontiguousarray(tone[q, 0]), x, xp, plane_n, np.ascontiguousarray(s[q]),
-                                 self.radius_px, k, self.metric, a.pos, a.prev, a.s, a.node_start, a.node_count,
-                                 a.tree_base, a.tree_leaves, a.center, a.radius, a.smin, a.smax, idx, cnt)
-            fit = np.nonzero(cnt > 0)[0]
-            if len(fit):
-                P, S = a.pos[idx[fit]], a.s[idx[fit]]
-                sf, uf, ef = TF.fit_batch(P, S, cnt[fit], x[fit], plane_n[fit], self.method)
-                r = q[fit]
-                s[r], used[r], ext[r] = sf, uf, ef
-        np.add.at(self.counts, used.astype(np.int64), 1)
+            s0 = np.ascontiguousarray(s[q])
+            sq, uq, eq = s0.copy(), np.empty(len(q), np.int8), np.empty(len(q), bool)
+            # search and fit in one compiled pass; rows without candidates keep their pixel
+            TI.invert_batch(np.ascontiguousarray(tone[q, 0]), x, xp, plane_n, s0, self.radius_px, k, self.metric,
+                            self.method, a.pos, a.prev, a.s, a.node_start, a.node_count, a.tree_base, a.tree_leaves,
+                            a.center, a.radius, a.smin, a.smax, sq, uq, eq)
+            s[q], used[q], ext[q] = sq, uq, eq
+        self.counts += np.bincount(used, minlength=len(self.counts))
         self.extrapolated += int(ext.sum())
         return s, used, ext
 
