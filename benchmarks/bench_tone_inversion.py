@@ -7,8 +7,8 @@ renderer lifts (positions, directions, tone states, pixels), then replays those 
 vertices included, counted separately). It prints queries/s over the vertices that needed a
 search, the mix of inversion methods, and the prepass time next to a 1 spp plain render of the
 same scene (the two alternate; the ratio is the median of the pairs'), and the rays each traced
-(the prepass's projection paths against the plain sample's camera, bounce and shadow rays). Targets: >= 200k queries/s on one core; prepass <= one
-plain sample per pixel.
+(the prepass's projection paths against the plain sample's camera, bounce and shadow rays).
+Targets: >= 200k queries/s on one core; prepass <= one plain sample per pixel.
 
     python benchmarks/bench_tone_inversion.py [configs ...] [--width 320]
 """
