@@ -122,18 +122,27 @@ def test_kd_order_keeps_every_anchor_in_its_node_and_spheres_bound_their_anchors
     assert a.pos[lo:half, 0].max() <= a.pos[half:lo + n, 0].min()
 
 
+def _queries(rng, node):
+    """Queries (x, xp, nrm (m, 3), s0 (m, 2)) near the anchor sets of prefix nodes ``node`` (m,)
+    (nodes outside 1..4 get queries about the origin)."""
+    m = len(node)
+    centres = np.array([[0, 0, 0], [0, 0, 0], [0, 0, 3], [3, 0, 0], [0, 3, 0]], float)
+    centre = centres[np.where((node >= 1) & (node <= 4), node, 0)]
+    x = centre + rng.normal(size=(m, 3)) * np.array([1.5, 1.5, 0.2])
+    xp = x + rng.normal(size=(m, 3)) + [0, 0, 4]
+    nrm = rng.normal(size=(m, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    s0 = rng.uniform(0, 320, (m, 2))
+    return x, xp, nrm, s0
+
+
 @pytest.mark.parametrize("metric", [TK.ANGULAR, TK.MINIMUM, TK.PLANE])
 def test_search_returns_the_brute_force_nearest(cache, metric):
     a, _ = cache
     rng = np.random.default_rng(metric)
     m, k, r_px = 400, 12, 90.0
     node = rng.integers(1, 5, m).astype(np.int64)
-    centre = np.array([[0, 0, 0], [0, 0, 3], [3, 0, 0], [0, 3, 0]], float)[node - 1]
-    x = centre + rng.normal(size=(m, 3)) * np.array([1.5, 1.5, 0.2])
-    xp = x + rng.normal(size=(m, 3)) + [0, 0, 4]
-    nrm = rng.normal(size=(m, 3))
-    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-    s0 = rng.uniform(0, 320, (m, 2))
+    x, xp, nrm, s0 = _queries(rng, node)
     idx = np.zeros((m, k), np.int64)
     cnt = np.zeros(m, np.int64)
     TK.select_candidates(node, x, xp, nrm, s0, r_px, k, metric, a.pos, a.prev, a.s, a.node_start, a.node_count,
@@ -176,13 +185,7 @@ def test_the_fused_search_and_fit_equals_search_then_fit(cache, metric):
     rng = np.random.default_rng(10 + metric)
     m, k, r_px = 300, 12, 60.0
     node = rng.integers(0, 6, m).astype(np.int64) - 1  # -1 and 5: no such node
-    centre = np.array([[0, 0, 0], [0, 0, 0], [0, 0, 3], [3, 0, 0], [0, 3, 0], [0, 0, 0], [0, 0, 0]],
-                      float)[node + 1]
-    x = centre + rng.normal(size=(m, 3)) * np.array([1.5, 1.5, 0.2])
-    xp = x + rng.normal(size=(m, 3)) + [0, 0, 4]
-    nrm = rng.normal(size=(m, 3))
-    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-    s0 = rng.uniform(0, 320, (m, 2))
+    x, xp, nrm, s0 = _queries(rng, node)
     idx = np.zeros((m, k), np.int64)
     cnt = np.zeros(m, np.int64)
     tree = (a.pos, a.prev, a.s, a.node_start, a.node_count, a.tree_base, a.tree_leaves, a.center, a.radius, a.smin,

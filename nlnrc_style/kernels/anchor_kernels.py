@@ -16,7 +16,7 @@ import numba as nb
 import numpy as np
 
 from . import JIT
-from .path_kernels import _spawn, camera_ray_at, surface
+from .path_kernels import _spawn, camera_ray_at, store_camera_ray, surface
 
 #: Rows per block of :func:`projection_step`.
 _BLOCK = 256
@@ -37,12 +37,7 @@ def lens_centre_rays(s, width, height, tan_x, tan_y, R, origin, near_clip, far_c
     for i in nb.prange(n):
         px, py, pz, wx, wy, wz, z, near_t = camera_ray_at(0, s[i, 0], s[i, 1], 0.0, 0.0, 0.0, 0.0, width, height,
                                                           tan_x, tan_y, R, origin, near_clip, aperture, focus)
-        o[i, 0], o[i, 1], o[i, 2] = px, py, pz
-        d[i, 0], d[i, 1], d[i, 2] = wx, wy, wz
-        for c in range(3):
-            o32[i, c] = o[i, c]
-            d32[i, c] = d[i, c]
-        tmax[i] = far_clip / z - near_t
+        store_camera_ray(i, px, py, pz, wx, wy, wz, z, near_t, far_clip, o, d, o32, d32, tmax)
     return o, d, o32, d32, tmax
 
 

@@ -470,13 +470,20 @@ def camera_rays(flat, spp, seed_mix, width, height, tan_x, tan_y, R, origin, nea
         keys[i] = k
         px, py, pz, wx, wy, wz, z, near_t = camera_ray(k, pix, offset[i, 0], offset[i, 1], width, height, tan_x, tan_y,
                                                        R, origin, near_clip, aperture, focus, ftab)
-        o[i, 0], o[i, 1], o[i, 2] = px, py, pz
-        d[i, 0], d[i, 1], d[i, 2] = wx, wy, wz
-        for c in range(3):
-            o32[i, c] = o[i, c]
-            d32[i, c] = d[i, c]
-        t32[i] = far_clip / z - near_t
+        store_camera_ray(i, px, py, pz, wx, wy, wz, z, near_t, far_clip, o, d, o32, d32, t32)
     return o, d, o32, d32, t32, keys
+
+
+@nb.njit(inline="always", **JIT)
+def store_camera_ray(i, px, py, pz, wx, wy, wz, z, near_t, far_clip, o, d, o32, d32, t32):
+    """Row i of a camera ray batch from :func:`camera_ray_at`'s results: origin o and direction d
+    (n, 3) float64, their float32 copies and the far clip's ray length t32 (n,) float32."""
+    o[i, 0], o[i, 1], o[i, 2] = px, py, pz
+    d[i, 0], d[i, 1], d[i, 2] = wx, wy, wz
+    for c in range(3):
+        o32[i, c] = o[i, c]
+        d32[i, c] = d[i, c]
+    t32[i] = far_clip / z - near_t
 
 
 @nb.njit(inline="always", **JIT)

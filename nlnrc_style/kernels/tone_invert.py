@@ -12,8 +12,7 @@ from . import JIT
 from . import tone_fit as TF
 from . import tone_kernels as TK
 
-#: Queries per parallel chunk (each with its own scratch).
-_CHUNK = 64
+_CHUNK = TK._CHUNK  # queries per parallel chunk (each with its own scratch)
 
 
 @nb.njit(parallel=True, **JIT)
@@ -31,12 +30,7 @@ def invert_batch(q_node, x, xp, nrm, s0, r_px, kmax, metric, method, pos, prev, 
     cap = TK.queue_capacity(tree_leaves)
     n_chunks = (len(q_node) + _CHUNK - 1) // _CHUNK
     for ch in nb.prange(n_chunks):
-        best_d = np.empty(k2)
-        best_i = np.empty(k2, np.int64)
-        hk = np.empty(cap)
-        hv = np.empty(cap, np.int64)
-        u = np.empty(3)
-        sel = np.empty(k2, np.int64)
+        best_d, best_i, hk, hv, u, sel = TK.search_scratch(k2, cap)
         P = np.empty((kmax, 3))
         S = np.empty((kmax, 2))
         pu = np.empty(kmax)

@@ -359,6 +359,14 @@ def queue_capacity(tree_leaves):
     return 2 * (int(tree_leaves.max()) + 1) if len(tree_leaves) else 2
 
 
+@nb.njit(inline="always", **JIT)
+def search_scratch(k2, cap):
+    """Per-thread scratch of :func:`select_one`: best_d, best_i (k2,), the queue hk, hv (cap,),
+    the direction u (3,) and the chosen rows sel (k2,)."""
+    return (np.empty(k2), np.empty(k2, np.int64), np.empty(cap), np.empty(cap, np.int64), np.empty(3),
+            np.empty(k2, np.int64))
+
+
 @nb.njit(parallel=True, **JIT)
 def select_candidates(q_node, x, xp, nrm, s0, r_px, kmax, metric, pos, prev, s, node_start, node_count, tree_base,
                       tree_leaves, center, radius, smin, smax, out_idx, out_count):
@@ -376,13 +384,7 @@ def select_candidates(q_node, x, xp, nrm, s0, r_px, kmax, metric, pos, prev, s, 
     cap = queue_capacity(tree_leaves)
     n_chunks = (len(q_node) + _CHUNK - 1) // _CHUNK
     for ch in nb.prange(n_chunks):
-        # scratch per chunk of queries: the top-k list, the priority queue, the direction
-        best_d = np.empty(k2)
-        best_i = np.empty(k2, np.int64)
-        hk = np.empty(cap)
-        hv = np.empty(cap, np.int64)
-        u = np.empty(3)
-        sel = np.empty(k2, np.int64)
+        best_d, best_i, hk, hv, u, sel = search_scratch(k2, cap)  # per chunk of queries
         for q in range(ch * _CHUNK, min(len(q_node), (ch + 1) * _CHUNK)):
             m = select_one(q, q_node, x, xp, nrm, s0, r2, kmax, k2, metric, pos, prev, s, node_start, node_count,
                            tree_base, tree_leaves, center, radius, smin, smax, best_d, best_i, hk, hv, u, sel)
