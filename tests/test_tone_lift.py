@@ -206,3 +206,55 @@ def test_projection_paths_start_on_the_cameras_lens_centre_rays(sensor):
     np.testing.assert_array_equal(d32, d.astype(np.float32))
     assert tmax.dtype == np.float32
     np.testing.assert_allclose(tmax, want[2], rtol=1e-6)
+
+
+def _fresnel(cos_i, eta=1.5):
+    """Unpolarized Fresnel reflectance of a ray entering a dielectric of relative IOR eta."""
+    ct = np.sqrt(1.0 - (1.0 - cos_i**2) / eta**2)
+    a_s = (cos_i - eta * ct) / (cos_i + eta * ct)
+    a_p = (eta * cos_i - ct) / (eta * cos_i + ct)
+    return 0.5 * (a_s**2 + a_p**2)
+
+
+def test_branches_below_the_min_weight_are_not_followed_through_glass():
+    # A glass ball (shape 0) in front of the wall behind the camera (shape 1): its mirror branch
+    # carries F of the path's weight, the refraction branch 1 - F.
+    d = scene_with(SPHERE)
+    d["mirror"]["bsdf"] = {"type": "dielectric", "int_ior": 1.5}
+    sc = load_scene_dict(d)
+    tr = EmbreeTracer(sc)
+
+    def reflected_to_wall(a):
+        """Anchors camera -> ball -> (mirror branch) -> wall: positions and the F of their ball hit."""
+        node = a.child[a.child[0, 0], 1]
+        if node < 0:
+            return np.zeros((0, 3)), np.zeros(0)
+        sl = slice(a.node_start[node], a.node_start[node] + a.node_count[node])
+        r = a.pos[sl] - a.prev[sl]
+        r /= np.linalg.norm(r, axis=1, keepdims=True)
+        n = a.prev[sl] / np.linalg.norm(a.prev[sl], axis=1, keepdims=True)  # the ball is at the origin
+        return a.pos[sl], _fresnel(np.abs(np.sum(r * n, axis=1)))
+
+    full = build_anchors(sc, tr, ToneConfig(reference_width=W, max_depth=4, min_branch_weight=0.0))
+    pos_full, f_full = reflected_to_wall(full)
+    # Head-on the ball reflects 4 % (F = 0.04), more towards its rim: cut at the median F.
+    assert len(f_full) > 1000 and 0.039 < f_full.min() < 0.041
+    cut_at = float(np.median(f_full))
+    cut = build_anchors(sc, tr, ToneConfig(reference_width=W, max_depth=4, min_branch_weight=cut_at))
+    assert cut.rays < 0.8 * full.rays and len(cut) < len(full)
+    pos_cut, f_cut = reflected_to_wall(cut)
+    # Only the mirror branches with F >= the cut reach the wall, and they are those of the full prepass.
+    # (F here is rebuilt from the spawned origin and the analytic normal: a few 1e-4 off the kernel's.)
+    tol = 3e-4
+    assert np.all(f_cut >= cut_at - tol)
+    assert np.count_nonzero(f_full >= cut_at + tol) <= len(pos_cut) <= np.count_nonzero(f_full >= cut_at - tol)
+    key = {tuple(np.round(p, 9)) for p in pos_full}
+    assert all(tuple(np.round(p, 9)) in key for p in pos_cut)
+    # The refraction branch (weight 0.96 head-on) goes on: every camera ray on the ball goes inside.
+    inside = cut.child[cut.child[0, 0], 0]
+    assert inside > 0 and cut.node_count[inside] == full.node_count[full.child[full.child[0, 0], 0]]
+    # The default cut (1 %) drops the chains of internal reflections (0.96 x 0.04 x 0.04 head-on)
+    # and keeps the single ones.
+    default = build_anchors(sc, tr, ToneConfig(reference_width=W, max_depth=4))
+    assert cut.rays < default.rays < full.rays
+    assert default.node_count[default.child[0, 0]] == full.node_count[full.child[0, 0]]

@@ -44,13 +44,16 @@ def lens_centre_rays(s, width, height, tan_x, tan_y, R, origin, near_clip, far_c
 @nb.njit(inline="always", **JIT)
 def _project_into(buf, both, j, f, b1, b2, dx, dy, dz, tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center,
                   shape_radius, shape_flip, shape_material, tri_emitter, mat_twosided, tri_ng, transmissive, mat_eta,
-                  refract, extent):
+                  fresnel_split, refract, extent):
     """The projection-path vertex of a ray with unit direction d hitting triangle f at
     barycentrics (b1, b2) (arrays of the ``geo`` bundle), into row j of the scratch block: the
     hit point buf[j, 0:3], the spawned mirror ray (origin 3:6, direction 6:9) and, on a
     transmissive material (``refract``) unless totally internally reflected, the spawned
-    refraction ray (origin 9:12, direction 12:15) with both[j] True. Same normals, spawn and
-    refraction as the path tracer's kernels."""
+    refraction ray (origin 9:12, direction 12:15) with both[j] True. buf[j, 15] and buf[j, 16]
+    are the mirror and refraction branches' shares of the path's weight: the dielectric Fresnel
+    reflectance F and 1 - F on materials with ``fresnel_split`` (M,), else 1 and 1 (each branch
+    keeps the whole weight; the mirror branch alone at total internal reflection). Same normals,
+    spawn and refraction as the path tracer's kernels."""
     px, py, pz, nx, ny, nz, cos_o, sh, m, e = surface(
         tri_p, tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
         tri_emitter, f, b1, b2, dx, dy, dz)
@@ -63,6 +66,7 @@ def _project_into(buf, both, j, f, b1, b2, dx, dy, dz, tri_p, tri_n, tri_shape, 
     buf[j, 6], buf[j, 7], buf[j, 8] = rx, ry, rz
     buf[j, 3], buf[j, 4], buf[j, 5] = _spawn(px, py, pz, gx, gy, gz, rx, ry, rz, extent)
     both[j] = False
+    buf[j, 15] = buf[j, 16] = 1.0
     if not (refract and m >= 0 and transmissive[m]):
         return
     c = -dn
@@ -74,7 +78,14 @@ def _project_into(buf, both, j, f, b1, b2, dx, dy, dz, tri_p, tri_n, tri_shape, 
     k = 1.0 - ratio * ratio * (1.0 - c * c)
     if k <= 0.0:  # total internal reflection: the mirror branch only
         return
-    a = ratio * c - math.sqrt(k)
+    ct = math.sqrt(k)
+    if fresnel_split[m]:
+        # Unpolarized Fresnel reflectance with n_i / n_t = ratio (bsdf_kernels.fresnel_dielectric).
+        a_s = (ratio * c - ct) / (ratio * c + ct)
+        a_p = (c - ratio * ct) / (c + ratio * ct)
+        fr = 0.5 * (a_s * a_s + a_p * a_p)
+        buf[j, 15], buf[j, 16] = fr, 1.0 - fr
+    a = ratio * c - ct
     tx, ty, tz = ratio * dx + a * sx, ratio * dy + a * sy, ratio * dz + a * sz
     ln = math.sqrt(tx * tx + ty * ty + tz * tz)
     tx, ty, tz = tx / ln, ty / ln, tz / ln
@@ -123,17 +134,21 @@ def rehash(tab_key, tab_val, new_key, new_val):
 
 
 @nb.njit(parallel=True, **JIT)
-def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refract, extent, depth, n_shapes, more,
-                    keep, tab_key, tab_val, n_nodes, node_parent, node_shape, node_depth, rec_pos, rec_prev, rec_s,
-                    rec_node, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32):
-    """One depth of projection paths, compacted. Rays o, d (m, 3) of film positions s (m, 2) and
-    prefix nodes node (m,) hit triangles tri (m,) (-1: a miss) at barycentrics b1, b2;
-    transmissive (M,) bool and mat_eta (M,) as :func:`_project_into` takes them.
+def projection_step(tri, b1, b2, o, d, s, node, w, geo, transmissive, mat_eta, fresnel_split, min_weight, refract,
+                    extent, depth, n_shapes, more, keep, tab_key, tab_val, n_nodes, node_parent, node_shape,
+                    node_depth, rec_pos, rec_prev, rec_s, rec_node, nxt_o, nxt_d, nxt_s, nxt_node, nxt_w, nxt_o32,
+                    nxt_d32):
+    """One depth of projection paths, compacted. Rays o, d (m, 3) of film positions s (m, 2),
+    prefix nodes node (m,) and branch weights w (m,) hit triangles tri (m,) (-1: a miss) at
+    barycentrics b1, b2; transmissive, mat_eta and fresnel_split (M,) as :func:`_project_into`
+    takes them. A continuation ray whose weight (w times its branch's share) is below
+    ``min_weight`` is not written (0: every branch goes on).
 
     Writes the anchor records of the hits on shapes with ``keep`` (S,) bool (rec_* (<= h, ...), h
     hits: position, previous vertex o, film position, prefix node) and, when ``more``, the
-    continuation rays of every hit (nxt_* (<= 2 h, ...): mirror, then refraction; nxt_o32 and
-    nxt_d32 their float32 copies, what the tracer takes), both in row order. Prefix nodes are
+    continuation rays of every hit (nxt_* (<= 2 h, ...): mirror, then refraction, with their
+    weights nxt_w; nxt_o32 and nxt_d32 their float32 copies, what the tracer takes), both in row
+    order. Prefix nodes are
     found or added in the hash table (capacity at least twice the nodes after this step),
     numbered in row order. Returns (anchors recorded, continuation rays).
 
@@ -147,7 +162,7 @@ def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refr
         geo.tri_ng
     m = len(tri)
     n_blocks = (m + _BLOCK - 1) // _BLOCK
-    buf = np.empty((m, 15))
+    buf = np.empty((m, 17))
     both = np.zeros(m, np.bool_)
     child = np.empty(m, np.int64)
     rec_at = np.zeros(n_blocks + 1, np.int64)
@@ -158,7 +173,8 @@ def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refr
             if f >= 0:
                 _project_into(buf, both, i, f, b1[i], b2[i], d[i, 0], d[i, 1], d[i, 2], tri_p, tri_n, tri_shape,
                               tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
-                              tri_emitter, mat_twosided, tri_ng, transmissive, mat_eta, refract, extent)
+                              tri_emitter, mat_twosided, tri_ng, transmissive, mat_eta, fresnel_split, refract,
+                              extent)
     for _ in nb.prange(1):  # one iteration: see the docstring
         nh = 0
         nn = 0
@@ -174,7 +190,7 @@ def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refr
                 if keep[sh]:
                     nh += 1
                 if more:
-                    nn += 2 if both[i] else 1
+                    nn += _branches(w[i], buf[i, 15], buf[i, 16], both[i], min_weight)
         rec_at[n_blocks], nxt_at[n_blocks] = nh, nn
     for b in nb.prange(n_blocks):
         nh = rec_at[b]
@@ -192,10 +208,27 @@ def projection_step(tri, b1, b2, o, d, s, node, geo, transmissive, mat_eta, refr
                 nh += 1
             if not more:
                 continue
-            nn = _continue(nn, i, c, buf, i, 3, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
+            wm = w[i] * buf[i, 15]
+            if wm >= min_weight:
+                nxt_w[nn] = wm
+                nn = _continue(nn, i, c, buf, i, 3, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
             if both[i]:
-                nn = _continue(nn, i, c, buf, i, 9, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
+                wt = w[i] * buf[i, 16]
+                if wt >= min_weight:
+                    nxt_w[nn] = wt
+                    nn = _continue(nn, i, c, buf, i, 9, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
     return rec_at[n_blocks], nxt_at[n_blocks]
+
+
+@nb.njit(inline="always", **JIT)
+def _branches(w, share_m, share_t, both, min_weight):
+    """Continuation rays of a hit with path weight w whose mirror branch takes ``share_m`` of it
+    (and a refraction branch when ``both``, ``share_t``): those whose weight is at least
+    ``min_weight``, as :func:`projection_step` writes them."""
+    n = 1 if w * share_m >= min_weight else 0
+    if both and w * share_t >= min_weight:
+        n += 1
+    return n
 
 
 @nb.njit(inline="always", **JIT)

@@ -102,6 +102,7 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
     o, d, o32, d32, tmax = AK.lens_centre_rays(s, W, H, cam.tan_x, cam.tan_y, cam.R, cam.origin, cam.near_clip,
                                                cam.far_clip, cam.kernel_aperture, cam.focus_distance)
     node = np.full(len(s), ROOT, np.int64)
+    w = np.ones(len(s))
     n_shapes = max(len(sc.shapes), 1)
     # The BSDF's own code (a bump or normal map does not change which way a path goes) and the mask.
     code = np.asarray(sc.mat_code) & ~BK.PERTURBED
@@ -120,8 +121,11 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
             through = [c for c in kids if transmissive[c]]
             transmissive[m] = transmissive[m] or bool(through)
             mat_eta[m] = 1.0 if code[m] >= BK.MASKED or not through else mat_eta[through[0]]
+    # Where a real path picks reflection or refraction by the Fresnel reflectance, the two branches
+    # share the projection path's weight (F, 1 - F): a plain (rough) dielectric, not masked.
+    fresnel_split = np.isin(code, (BK.DIELECTRIC, BK.ROUGHDIELECTRIC))
     if not len(transmissive):
-        transmissive = np.zeros(1, bool)
+        transmissive = fresnel_split = np.zeros(1, bool)
     keep_shape = np.ones(n_shapes, bool) if keep is None else np.ascontiguousarray(keep, bool)
     if len(keep_shape) != n_shapes:
         raise ValueError(f"keep has {len(keep_shape)} entries, the scene {n_shapes} shapes")
@@ -140,13 +144,14 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
         tree.reserve(nh)
         rec = (np.empty((nh, 3)), np.empty((nh, 3)), np.empty((nh, 2)), np.empty(nh, np.int64))
         nr = 2 * nh if more else 0
-        nxt = (np.empty((nr, 3)), np.empty((nr, 3)), np.empty((nr, 2)), np.empty(nr, np.int64),
+        nxt = (np.empty((nr, 3)), np.empty((nr, 3)), np.empty((nr, 2)), np.empty(nr, np.int64), np.empty(nr),
                np.empty((nr, 3), np.float32), np.empty((nr, 3), np.float32))
-        nk, nn = AK.projection_step(hits.tri, hits.u, hits.v, o, d, s, node, sc.geo, transmissive, mat_eta,
-                                    cfg.refraction, sc.extent, depth, n_shapes, more, keep_shape, tree.key, tree.val,
-                                    tree.count, tree.parent, tree.shape, tree.depth, *rec, *nxt)
+        nk, nn = AK.projection_step(hits.tri, hits.u, hits.v, o, d, s, node, w, sc.geo, transmissive, mat_eta,
+                                    fresnel_split, cfg.min_branch_weight, cfg.refraction, sc.extent, depth, n_shapes,
+                                    more, keep_shape, tree.key, tree.val, tree.count, tree.parent, tree.shape,
+                                    tree.depth, *rec, *nxt)
         recs.append(tuple(a[:nk] for a in rec) + (np.full(nk, depth, np.int64),))
-        o, d, s, node, o32, d32 = (a[:nn] for a in nxt)
+        o, d, s, node, w, o32, d32 = (a[:nn] for a in nxt)
         tmax = None
     n_nodes = int(tree.count[0])
     child = np.full((n_nodes, n_shapes), -1, np.int64)

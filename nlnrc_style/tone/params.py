@@ -25,6 +25,12 @@ class ToneConfig(BaseModel):
     max_depth: int = Field(4, ge=1, le=12)
     #: Also follow the refraction branch on transmissive surfaces (dielectrics).
     refraction: bool = True
+    #: On a dielectric the mirror and refraction branches carry the Fresnel shares F and 1 - F of
+    #: the projection path's weight (multiplied along the path; every other surface passes it on
+    #: whole). A branch whose weight falls below this is not followed: a real path takes that
+    #: branch with about that probability, so its anchors would serve almost no query, and chains
+    #: of internal reflections no longer double the rays at every glass hit. 0 follows them all.
+    min_branch_weight: float = Field(0.01, ge=0.0, le=1.0)
     #: Largest image distance (pixels at ``reference_width``) between a candidate's image
     #: coordinate and the query path's own pixel (512 px at 1920 wide in the paper).
     search_radius: float = Field(512.0, gt=0)
