@@ -8,6 +8,9 @@ variant the cache trains up to each budget (iterations, accumulated), renders ca
 ``--spp`` and prints: training seconds, render seconds, relMSE of the styled image and of the
 cached I (against the reference EXR's ``inner_I_*`` channels, when it has them). The reference
 is an exact render written by ``nlnrc-style compare`` (``reference.exr`` of its run folder).
+With ``--seeds 0,1,...`` each variant trains once per seed (``cache.seed`` and ``training.seed``)
+and a mean line per budget follows: one training run's error swings by 10-20 % with the seed,
+more than many of the variants differ by.
 """
 
 from __future__ import annotations
@@ -45,32 +48,54 @@ def main() -> None:
     ap.add_argument("--budgets", default="50,100,200")
     ap.add_argument("--spp", type=int, default=16)
     ap.add_argument("--variant", action="append", default=[], help="name=key=value;key=value")
+    ap.add_argument("--seeds", default=None, help="comma-separated seeds (default: the config's)")
     args = ap.parse_args()
     budgets = [int(b) for b in args.budgets.split(",")]
+    seeds = [None] if args.seeds is None else [int(x) for x in args.seeds.split(",")]
     for var in args.variant or ["base="]:
         name, _, spec = var.partition("=")
-        s = open_session(args.config, RenderOptions(overrides=_overrides(spec)), "compare")
-        s.run.run_prepass()
-        ref, ref_imgs, _ = read_reference(args.reference, s, reference_key(s))
-        ref_inner = inner_maps(ref_imgs)
-        drop = emitter_margin_mask(ref_imgs["shape_id"], s.scene.shape_emitter)
-        with tempfile.TemporaryDirectory() as d:
-            tr = Trainer(s, d)
-            for it in budgets:
-                tr.run(it, progress=False, log=lambda m: None)
-                ci = cached_integrator(s, tr.cache)
-                ci.warm_up()
-                t0 = time.perf_counter()
-                imgs = ci.render(args.spp, s.seed).images()
-                t = time.perf_counter() - t0
-                dg = i_diagnosis(inner_maps(imgs), ref_inner, imgs["rgb"], ref)
-                sm = summary(dg) if dg is not None else {}
-                print(f"{name:>14} {it:>5} it: train {tr.train_seconds:7.2f} s, render {t:6.2f} s, total "
-                      f"{tr.train_seconds + t:7.2f} s, relMSE {rel_mse(imgs['rgb'], ref):.5f} "
-                      f"(off the emitters {rel_mse_off(imgs['rgb'], ref, drop):.5f}), "
-                      f"I relMSE {sm.get('i_rel_mse', float('nan')):.5f}, "
-                      f"I bias {sm.get('i_mean_bias_lum', float('nan')):+.4f}, "
-                      f"edge share {sm.get('edge_error_share', float('nan')):.2f}", flush=True)
+        rows = [run_variant(args, name, spec, budgets, seed) for seed in seeds]
+        if len(rows) > 1:
+            for k, it in enumerate(budgets):
+                mean = {key: sum(r[k][key] for r in rows) / len(rows) for key in rows[0][k]}
+                print(f"{name:>14} {it:>5} it: mean of {len(rows)} seeds: total {mean['total']:7.2f} s, relMSE "
+                      f"{mean['rel']:.5f} (off the emitters {mean['off']:.5f}), I relMSE {mean['i_rel']:.5f}, "
+                      f"I bias {mean['i_bias']:+.4f}", flush=True)
+
+
+def run_variant(args, name, spec, budgets, seed):
+    """Train one variant (overrides ``spec``) with ``seed`` (None: the config's) up to each budget
+    and print a line per budget; returns the figures per budget."""
+    over = _overrides(spec)
+    if seed is not None:
+        over.update({"cache.seed": seed, "training.seed": seed})
+        name = f"{name}/s{seed}"
+    out = []
+    s = open_session(args.config, RenderOptions(overrides=over), "compare")
+    s.run.run_prepass()
+    ref, ref_imgs, _ = read_reference(args.reference, s, reference_key(s))
+    ref_inner = inner_maps(ref_imgs)
+    drop = emitter_margin_mask(ref_imgs["shape_id"], s.scene.shape_emitter)
+    with tempfile.TemporaryDirectory() as d:
+        tr = Trainer(s, d)
+        for it in budgets:
+            tr.run(it, progress=False, log=lambda m: None)
+            ci = cached_integrator(s, tr.cache)
+            ci.warm_up()
+            t0 = time.perf_counter()
+            imgs = ci.render(args.spp, s.seed).images()
+            t = time.perf_counter() - t0
+            dg = i_diagnosis(inner_maps(imgs), ref_inner, imgs["rgb"], ref)
+            sm = summary(dg) if dg is not None else {}
+            row = {"total": tr.train_seconds + t, "rel": rel_mse(imgs["rgb"], ref),
+                   "off": rel_mse_off(imgs["rgb"], ref, drop), "i_rel": sm.get("i_rel_mse", float("nan")),
+                   "i_bias": sm.get("i_mean_bias_lum", float("nan"))}
+            out.append(row)
+            print(f"{name:>14} {it:>5} it: train {tr.train_seconds:7.2f} s, render {t:6.2f} s, total "
+                  f"{row['total']:7.2f} s, relMSE {row['rel']:.5f} (off the emitters {row['off']:.5f}), "
+                  f"I relMSE {row['i_rel']:.5f}, I bias {row['i_bias']:+.4f}, "
+                  f"edge share {sm.get('edge_error_share', float('nan')):.2f}", flush=True)
+    return out
 
 
 if __name__ == "__main__":

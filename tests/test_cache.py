@@ -283,6 +283,19 @@ def test_td_lambda_targets_sum_along_the_path_and_keep_the_cache_at_styled_verti
     assert not np.allclose(a1[styled_next], trc.sampler.targets(tpc, q2, 1.0)[styled_next])
 
 
+
+def test_td_lambda_falls_to_zero_over_its_iterations_and_reaches_the_targets(tmp_path, monkeypatch):
+    over = {"training.paths_per_iter": 128, "training.batch_size": 128, "training.batches_per_iter": 1,
+            "training.td_lambda": 0.8, "training.td_lambda_iterations": 4}
+    tr = Trainer(session("environment", **over), str(tmp_path))
+    seen = []
+    real = tr.sampler.targets
+    monkeypatch.setattr(tr.sampler, "targets", lambda tp, pred, lam: seen.append(lam) or real(tp, pred, lam))
+    tr.run(6, progress=False)
+    assert np.allclose(seen, [0.8, 0.6, 0.4, 0.2, 0.0, 0.0])
+    const = Trainer(session("environment", **{**over, "training.td_lambda_iterations": 0}), str(tmp_path / "c"))
+    assert const.td_lambda() == 0.8
+
 def test_cached_render_is_deterministic(tmp_path):
     s = session("cel-cornell", **{"training.paths_per_iter": 256, "training.batch_size": 256})
     tr = Trainer(s, str(tmp_path))

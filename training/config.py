@@ -177,6 +177,10 @@ class TrainingConfig(_Model):
     #: Target mixing along the path: 0 = NL-NRC's one-step bootstrap (the cache at the next
     #: vertex), 1 = NRC's radiance summed along the path up to the next styled vertex.
     td_lambda: float = Field(0.0, ge=0.0, le=1.0)
+    #: Iterations over which lambda falls linearly from ``td_lambda`` to 0 (0: constant). Early
+    #: on the summed radiance carries the multi-bounce light the young cache lacks; later the
+    #: bootstrapped target's lower noise counts more.
+    td_lambda_iterations: int = Field(0, ge=0)
     #: Vertices of the kind the cached render queries (its first rough vertices, or the ones
     #: after them with a gather) are drawn into training batches this many times as often;
     #: ``auto``: as often as gives them half of the draws (``training/plan.py``).

@@ -108,7 +108,7 @@ class Trainer:
         fac = self.cache.factors(tp.records)
         static = self.cache.static_features(x)  # fixed encodings, once per iteration
         pred = self.cache.predict(x, use_ema=False, factors=fac, static=static).numpy().astype(np.float64)
-        T = self.sampler.targets(tp, pred, t.td_lambda)
+        T = self.sampler.targets(tp, pred, self.td_lambda())
         ok = np.all(np.isfinite(T), axis=1)
         p = self.draw_weights(tp, pred)
         y = torch.from_numpy(T[ok].astype(np.float32))
@@ -134,6 +134,14 @@ class Trainer:
                "train_seconds": self.train_seconds}
         self.history.append(row)
         return row
+
+    def td_lambda(self) -> float:
+        """lambda of this iteration's targets: ``td_lambda``, falling linearly to 0 over
+        ``td_lambda_iterations`` when that is set."""
+        t = self.s.side.training
+        if t.td_lambda_iterations <= 0:
+            return t.td_lambda
+        return t.td_lambda * max(0.0, 1.0 - self.iteration / t.td_lambda_iterations)
 
     def draw_weights(self, tp, pred: np.ndarray) -> np.ndarray | None:
         """(n,) relative probabilities of drawing each training vertex into a batch
