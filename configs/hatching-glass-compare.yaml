@@ -33,7 +33,8 @@ cache:
       otype: ExponentialDecay
       decay_interval: 50
       decay_base: 0.99
-      nested: {otype: Adam, learning_rate: 0.01, beta1: 0.9, beta2: 0.99, epsilon: 1.0e-8}
+      # beta2 0.9999 as in cel-compare (measured there and on toon-metal-compare, not on this scene).
+      nested: {otype: Adam, learning_rate: 0.01, beta1: 0.9, beta2: 0.9999, epsilon: 1.0e-8}
 training: {iterations: 400, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}
 compare:

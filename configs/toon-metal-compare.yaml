@@ -34,7 +34,10 @@ cache:
       otype: ExponentialDecay
       decay_interval: 50
       decay_base: 0.99
-      nested: {otype: Adam, learning_rate: 0.01, beta1: 0.9, beta2: 0.99, epsilon: 1.0e-8}
+      # beta2 0.9999 (tcnn's NRC: 0.99): off-emitter relMSE, mean of two seeds after 100 / 200 / 400
+      # iterations, cel-compare 0.0030 / 0.0034 / 0.0022 -> 0.0029 / 0.0024 / 0.0019, toon-metal
+      # 0.0027 / 0.0020 / 0.0018 -> 0.0023 / 0.0019 / 0.0019 (benchmarks/cache_variants.py --seeds 0,1).
+      nested: {otype: Adam, learning_rate: 0.01, beta1: 0.9, beta2: 0.9999, epsilon: 1.0e-8}
 training: {iterations: 400, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}
 compare:
