@@ -16,6 +16,7 @@ import numba as nb
 import numpy as np
 
 from . import JIT
+from .bsdf_kernels import fresnel_dielectric
 from .path_kernels import _spawn, camera_ray_at, store_camera_ray, surface
 
 #: Rows per block of :func:`projection_step`.
@@ -78,14 +79,10 @@ def _project_into(buf, both, j, f, b1, b2, dx, dy, dz, tri_p, tri_n, tri_shape, 
     k = 1.0 - ratio * ratio * (1.0 - c * c)
     if k <= 0.0:  # total internal reflection: the mirror branch only
         return
-    ct = math.sqrt(k)
     if fresnel_split[m]:
-        # Unpolarized Fresnel reflectance with n_i / n_t = ratio (bsdf_kernels.fresnel_dielectric).
-        a_s = (ratio * c - ct) / (ratio * c + ct)
-        a_p = (c - ratio * ct) / (c + ratio * ct)
-        fr = 0.5 * (a_s * a_s + a_p * a_p)
+        fr = fresnel_dielectric(-dn, eta)[0]
         buf[j, 15], buf[j, 16] = fr, 1.0 - fr
-    a = ratio * c - ct
+    a = ratio * c - math.sqrt(k)
     tx, ty, tz = ratio * dx + a * sx, ratio * dy + a * sy, ratio * dz + a * sz
     ln = math.sqrt(tx * tx + ty * ty + tz * tz)
     tx, ty, tz = tx / ln, ty / ln, tz / ln
@@ -148,9 +145,8 @@ def projection_step(tri, b1, b2, o, d, s, node, w, geo, transmissive, mat_eta, f
     hits: position, previous vertex o, film position, prefix node) and, when ``more``, the
     continuation rays of every hit (nxt_* (<= 2 h, ...): mirror, then refraction, with their
     weights nxt_w; nxt_o32 and nxt_d32 their float32 copies, what the tracer takes), both in row
-    order. Prefix nodes are
-    found or added in the hash table (capacity at least twice the nodes after this step),
-    numbered in row order. Returns (anchors recorded, continuation rays).
+    order. Prefix nodes are found or added in the hash table (capacity at least twice the nodes
+    after this step), numbered in row order. Returns (anchors recorded, continuation rays).
 
     Three passes over blocks of ``_BLOCK`` rows: the geometry of every hit (parallel, into an
     (m, 15) scratch array), the prefix nodes and each block's output offsets (serial: a hash
@@ -190,7 +186,8 @@ def projection_step(tri, b1, b2, o, d, s, node, w, geo, transmissive, mat_eta, f
                 if keep[sh]:
                     nh += 1
                 if more:
-                    nn += _branches(w[i], buf[i, 15], buf[i, 16], both[i], min_weight)
+                    go_m, go_t = _branches(w[i], buf[i, 15], buf[i, 16], both[i], min_weight)
+                    nn += go_m + go_t
         rec_at[n_blocks], nxt_at[n_blocks] = nh, nn
     for b in nb.prange(n_blocks):
         nh = rec_at[b]
@@ -208,27 +205,24 @@ def projection_step(tri, b1, b2, o, d, s, node, w, geo, transmissive, mat_eta, f
                 nh += 1
             if not more:
                 continue
-            wm = w[i] * buf[i, 15]
-            if wm >= min_weight:
-                nxt_w[nn] = wm
+            go_m, go_t = _branches(w[i], buf[i, 15], buf[i, 16], both[i], min_weight)
+            if go_m:
+                nxt_w[nn] = w[i] * buf[i, 15]
                 nn = _continue(nn, i, c, buf, i, 3, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
-            if both[i]:
-                wt = w[i] * buf[i, 16]
-                if wt >= min_weight:
-                    nxt_w[nn] = wt
-                    nn = _continue(nn, i, c, buf, i, 9, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
+            if go_t:
+                nxt_w[nn] = w[i] * buf[i, 16]
+                nn = _continue(nn, i, c, buf, i, 9, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
     return rec_at[n_blocks], nxt_at[n_blocks]
 
 
 @nb.njit(inline="always", **JIT)
 def _branches(w, share_m, share_t, both, min_weight):
-    """Continuation rays of a hit with path weight w whose mirror branch takes ``share_m`` of it
-    (and a refraction branch when ``both``, ``share_t``): those whose weight is at least
-    ``min_weight``, as :func:`projection_step` writes them."""
-    n = 1 if w * share_m >= min_weight else 0
-    if both and w * share_t >= min_weight:
-        n += 1
-    return n
+    """Whether a hit with path weight w continues along its mirror branch (share ``share_m`` of
+    w) and its refraction branch (when ``both``; share ``share_t``): each that keeps at least
+    ``min_weight``. Returns (mirror, refraction) as 0 / 1 ints."""
+    go_m = 1 if w * share_m >= min_weight else 0
+    go_t = 1 if both and w * share_t >= min_weight else 0
+    return go_m, go_t
 
 
 @nb.njit(inline="always", **JIT)
