@@ -252,6 +252,32 @@ def test_cache_learns_the_furnace_radiance(tmp_path):
     assert np.mean(np.abs(pred - 0.5)) < 0.01  # 2 % of 0.5
 
 
+
+@pytest.mark.slow
+def test_bootstrapped_training_carries_every_bounce_inside_a_closed_furnace(tmp_path):
+    """Inside an emitting sphere (Le = 1, albedo 0.5) every vertex sees the same I: with max_depth
+    8 the first hit's I = sum_{k<8} 0.5^k = 1.9922. The one-step targets reach it only through the
+    cache's own predictions at the deeper vertices, so a bias of the bootstrap shows here."""
+    import yaml
+
+    d = {"scene": {"type": "scene", "sensor": camera([0, 0, 0], [0, 0, 1], fov=60, w=32, h=32, spp=1),
+                   "ball": {"type": "sphere", "radius": 1.0, "flip_normals": True,
+                            "bsdf": {"type": "diffuse", "reflectance": 0.5},
+                            "emitter": {"type": "area", "radiance": 1.0}},
+                   "integrator": {"type": "path", "max_depth": 8}},
+         "training": {"iterations": 150, "paths_per_iter": 4096, "batch_size": 4096, "batches_per_iter": 8}}
+    (tmp_path / "closed.yaml").write_text(yaml.safe_dump(d))
+    tr = Trainer(open_session(str(tmp_path / "closed.yaml")), str(tmp_path))
+    tr.run(progress=False)
+    tp = tr.sampler.training_paths(8192, 99, 10 ** 6)
+    pred = tr.cache.query(tp.records)
+    first = tp.records.depth == 0
+    truth = 2.0 * (1.0 - 0.5**8)
+    assert abs(pred[first].mean() / truth - 1.0) < 0.005
+    # Deeper vertices have fewer segments left: their I is smaller, and the cache knows the depth.
+    last = tp.records.depth == 7
+    assert abs(pred[last].mean() - 1.0) < 0.02  # only the emission is left at the last vertex
+
 def test_td_lambda_targets_sum_along_the_path_and_keep_the_cache_at_styled_vertices(tmp_path):
     s = session("environment")  # unstyled: with lambda = 1 the targets are plain path sums
     tr = Trainer(s, str(tmp_path))
