@@ -36,7 +36,9 @@ cache:
       decay_base: 0.99
       # beta2 0.9999 (tcnn's NRC: 0.99): off-emitter relMSE, mean of two seeds after 100 / 200 / 400
       # iterations, cel-compare 0.0030 / 0.0034 / 0.0022 -> 0.0029 / 0.0024 / 0.0019, toon-metal
-      # 0.0027 / 0.0020 / 0.0018 -> 0.0023 / 0.0019 / 0.0019 (benchmarks/cache_variants.py --seeds 0,1).
+      # 0.0027 / 0.0020 / 0.0018 -> 0.0023 / 0.0019 / 0.0019 (benchmarks/cache_variants.py --seeds 0,1;
+      # toon-metal against an N_d = 1024 reference). Through compare against an N_d = 4096 one,
+      # toon-metal's cached / best exact after 400 iterations is 0.74x, no better than with 0.99.
       nested: {otype: Adam, learning_rate: 0.01, beta1: 0.9, beta2: 0.9999, epsilon: 1.0e-8}
 training: {iterations: 400, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
 cached: {gather: 0}

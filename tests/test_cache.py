@@ -233,24 +233,28 @@ def test_resume_continues_from_the_last_checkpoint(tmp_path):
     assert [r["loss"] for r in c.history] == [r["loss"] for r in a.history]
 
 
+def _trained_in(tmp_path, d: dict, n_paths: int):
+    """Train the run config ``d`` (a dict, written to tmp_path) for its iterations; returns
+    ``n_paths`` fresh training paths and the cache's prediction at their vertices."""
+    import yaml
+
+    (tmp_path / "run.yaml").write_text(yaml.safe_dump(d))
+    tr = Trainer(open_session(str(tmp_path / "run.yaml")), str(tmp_path))
+    tr.run(progress=False)
+    tp = tr.sampler.training_paths(n_paths, 99, 10 ** 6)
+    return tp, tr.cache.query(tp.records)
+
+
 @pytest.mark.slow
 def test_cache_learns_the_furnace_radiance(tmp_path):
     """A diffuse sphere of albedo 0.5 under a constant sky of 1: I(v) = 0.5 everywhere on it."""
-    import yaml
-
     d = {"scene": {"type": "scene", "sensor": camera([0, 0, 3], [0, 0, 0], fov=30, w=32, h=32, spp=1),
                    "sky": {"type": "constant", "radiance": 1.0},
                    "ball": {"type": "sphere", "radius": 1.0, "bsdf": {"type": "diffuse", "reflectance": 0.5}},
                    "integrator": {"type": "path", "max_depth": 6}},
          "training": {"iterations": 200, "paths_per_iter": 4096, "batch_size": 4096, "batches_per_iter": 8}}
-    (tmp_path / "furnace.yaml").write_text(yaml.safe_dump(d))
-    s = open_session(str(tmp_path / "furnace.yaml"))
-    tr = Trainer(s, str(tmp_path))
-    tr.run(progress=False)
-    tp = tr.sampler.training_paths(4096, 99, 10 ** 6)
-    pred = tr.cache.query(tp.records)
+    _, pred = _trained_in(tmp_path, d, 4096)
     assert np.mean(np.abs(pred - 0.5)) < 0.01  # 2 % of 0.5
-
 
 
 @pytest.mark.slow
@@ -258,25 +262,20 @@ def test_bootstrapped_training_carries_every_bounce_inside_a_closed_furnace(tmp_
     """Inside an emitting sphere (Le = 1, albedo 0.5) every vertex sees the same I: with max_depth
     8 the first hit's I = sum_{k<8} 0.5^k = 1.9922. The one-step targets reach it only through the
     cache's own predictions at the deeper vertices, so a bias of the bootstrap shows here."""
-    import yaml
-
     d = {"scene": {"type": "scene", "sensor": camera([0, 0, 0], [0, 0, 1], fov=60, w=32, h=32, spp=1),
                    "ball": {"type": "sphere", "radius": 1.0, "flip_normals": True,
                             "bsdf": {"type": "diffuse", "reflectance": 0.5},
                             "emitter": {"type": "area", "radiance": 1.0}},
                    "integrator": {"type": "path", "max_depth": 8}},
          "training": {"iterations": 150, "paths_per_iter": 4096, "batch_size": 4096, "batches_per_iter": 8}}
-    (tmp_path / "closed.yaml").write_text(yaml.safe_dump(d))
-    tr = Trainer(open_session(str(tmp_path / "closed.yaml")), str(tmp_path))
-    tr.run(progress=False)
-    tp = tr.sampler.training_paths(8192, 99, 10 ** 6)
-    pred = tr.cache.query(tp.records)
+    tp, pred = _trained_in(tmp_path, d, 8192)
     first = tp.records.depth == 0
     truth = 2.0 * (1.0 - 0.5**8)
     assert abs(pred[first].mean() / truth - 1.0) < 0.005
     # Deeper vertices have fewer segments left: their I is smaller, and the cache knows the depth.
     last = tp.records.depth == 7
     assert abs(pred[last].mean() - 1.0) < 0.02  # only the emission is left at the last vertex
+
 
 def test_td_lambda_targets_sum_along_the_path_and_keep_the_cache_at_styled_vertices(tmp_path):
     s = session("environment")  # unstyled: with lambda = 1 the targets are plain path sums
@@ -309,7 +308,6 @@ def test_td_lambda_targets_sum_along_the_path_and_keep_the_cache_at_styled_verti
     assert not np.allclose(a1[styled_next], trc.sampler.targets(tpc, q2, 1.0)[styled_next])
 
 
-
 def test_td_lambda_falls_to_zero_over_its_iterations_and_reaches_the_targets(tmp_path, monkeypatch):
     over = {"training.paths_per_iter": 128, "training.batch_size": 128, "training.batches_per_iter": 1,
             "training.td_lambda": 0.8, "training.td_lambda_iterations": 4}
@@ -321,6 +319,7 @@ def test_td_lambda_falls_to_zero_over_its_iterations_and_reaches_the_targets(tmp
     assert np.allclose(seen, [0.8, 0.6, 0.4, 0.2, 0.0, 0.0])
     const = Trainer(session("environment", **{**over, "training.td_lambda_iterations": 0}), str(tmp_path / "c"))
     assert const.td_lambda() == 0.8
+
 
 def test_cached_render_is_deterministic(tmp_path):
     s = session("cel-cornell", **{"training.paths_per_iter": 256, "training.batch_size": 256})
