@@ -94,7 +94,8 @@ def test_compare_writes_json_and_html(tmp_path, capsys):
     assert main(again + ["--out", str(tmp_path / "cmp2")]) == 0
     rep2 = json.loads((tmp_path / "cmp2" / "report.json").read_text())
     assert rep2["reference"] == {"exr": ref, "spp": 2, "inner_samples": [32],
-                                 "seconds": pytest.approx(rep["reference"]["seconds"], rel=1e-6)}
+                                 "seconds": pytest.approx(rep["reference"]["seconds"], rel=1e-6),
+                                 "seed": rep["reference"]["seed"]}
     assert rep2["diagnosis"]["cached"]["pixels"] > 0  # the file's I channels are there
     assert rep2["off_emitters"]["margin_px"] == 2 and rep2["off_emitters"]["pixels_left_out"] < 64
     for e in rep2["entries"]:

@@ -134,6 +134,9 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         path = render_reference(session, run_dir, log, ray_opts)
         ref, ref_imgs, ref_info = read_reference(path, session, key)
         del ref_info["exr"]
+    if cmp.reference_control and "control" not in ref_info:
+        ref, ref_info = control_reference(session, run_dir, ref_imgs, ref_info, cmp.reference_exr or path, log)
+        ref_imgs["rgb"] = ref
     write_png(os.path.join(run_dir, "reference.png"), ref)
     drop = (emitter_margin_mask(np.asarray(ref_imgs["shape_id"]), sc.shape_emitter) if "shape_id" in ref_imgs
             else np.zeros(ref.shape[:2], bool))
@@ -261,8 +264,29 @@ def render_reference(session: Session, run_dir: str, log=print, ray_opts=None) -
     os.makedirs(run_dir, exist_ok=True)
     path = os.path.join(run_dir, "reference.exr")
     write_exr(path, imgs, {"reference_key": reference_key(session), "reference_spp": cmp.reference_spp,
-                           "reference_inner_samples": json.dumps(ex.inner_samples), "reference_seconds": float(t)})
+                           "reference_inner_samples": json.dumps(ex.inner_samples), "reference_seconds": float(t),
+                           "reference_seed": session.seed + REFERENCE_SEED_OFFSET})
     return path
+
+
+def control_reference(session: Session, run_dir: str, ref_imgs: dict, ref_info: dict, src: str, log=print
+                      ) -> tuple[np.ndarray, dict]:
+    """The reference with its pixel noise taken out (:mod:`.reference_control`), written as
+    ``run_dir/reference-controlled.exr`` (from the reference EXR ``src``); (rgb, ref_info with
+    ``control``). Refuses a reference without the header that says how it was rendered."""
+    from nlnrc_style.errors import ConfigError
+
+    from .reference_control import controlled_reference, write_controlled
+
+    if "spp" not in ref_info:
+        raise ConfigError(f"reference image {src} has no reference_spp / seed header (not written by compare): "
+                          "its camera samples cannot be repeated for compare.reference_control",
+                          "compare.reference_control", session.path)
+    rgb, ctl = controlled_reference(session, ref_imgs, ref_info["spp"], ref_info["seed"], log)
+    out = os.path.join(run_dir, "reference-controlled.exr")
+    write_controlled(src, out, rgb, {"reference_controlled": json.dumps(ctl), "reference_seed": ref_info["seed"]})
+    log(f"wrote {out}; reuse it with --set compare.reference_exr={out}")
+    return rgb, {**ref_info, "control": ctl, "controlled_exr": out}
 
 
 def reference_key(session: Session) -> str:
@@ -304,10 +328,16 @@ def read_reference(path: str, session: Session, key: str) -> tuple[np.ndarray, d
     if "shape_id" in ch:
         sid = ch["shape_id"].astype(np.int64)
         imgs["shape_id"] = np.where(sid == MISS_ID, -1, sid)
+    if "Z" in ch:
+        imgs["depth"] = ch["Z"]
     info = {"exr": path}
     if saved is not None:
         info.update(spp=int(header["reference_spp"]), inner_samples=json.loads(str(header["reference_inner_samples"])),
                     seconds=float(header["reference_seconds"]))
+        # References written before the seed went into the header were all rendered with this one.
+        info["seed"] = int(header.get("reference_seed", session.seed + REFERENCE_SEED_OFFSET))
+        if "reference_controlled" in header:
+            info["control"] = json.loads(str(header["reference_controlled"]))
     return ref, imgs, info
 
 
@@ -460,12 +490,19 @@ def _when(t) -> str:
 def reference_text(ref: dict) -> str:
     """One sentence on the reference, for a reader."""
     if "exr" in ref and "spp" in ref:
-        return (f"the reference is {ref['exr']}, an exact render with {ref['spp']} spp and N_d = "
-                f"{ref['inner_samples']} inner samples ({ref['seconds']:.0f} s)")
-    if "exr" in ref:
+        out = (f"the reference is {ref['exr']}, an exact render with {ref['spp']} spp and N_d = "
+               f"{ref['inner_samples']} inner samples ({ref['seconds']:.0f} s)")
+    elif "exr" in ref:
         return f"the reference is the image {ref['exr']}"
-    return (f"the reference is an exact render with {ref['spp']} spp and N_d = {ref['inner_samples']} inner "
-            f"samples ({ref['seconds']:.0f} s)")
+    else:
+        out = (f"the reference is an exact render with {ref['spp']} spp and N_d = {ref['inner_samples']} inner "
+               f"samples ({ref['seconds']:.0f} s)")
+    c = ref.get("control")
+    if c:
+        out += (f", its pixel noise taken out by a control variate (a cache of {c['iterations']} iterations "
+                f"rendered at its camera samples and at {c['spp']} spp; {c['seconds']:.0f} s; the raw "
+                f"reference's relMSE against the result {c['rel_mse_raw_to_controlled']:.5f})")
+    return out
 
 
 def verdicts(report: dict, entries: list[dict]) -> list[dict]:

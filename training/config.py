@@ -60,7 +60,7 @@ class NetworkSchema(_Tcnn):
 
 
 class LossSchema(_Tcnn):
-    otype: Literal["RelativeL2", "RelativeL2Luminance"] = "RelativeL2"
+    otype: Literal["RelativeL2", "RelativeL2Luminance", "L2"] = "RelativeL2"
 
 
 class _EncodingSchema(_Tcnn):
@@ -217,6 +217,13 @@ class CompareConfig(_Model):
     reference_exr: str | None = None
     reference_spp: int = Field(64, ge=1)
     reference_inner_samples: list[int] | None = None
+    #: Take the reference's pixel noise out with a control variate: a cache trained for it
+    #: (``control_iterations``, its own seeds) rendered at the reference's camera samples and at
+    #: ``control_spp`` others (training/reference_control.py). The result is written as
+    #: ``reference-controlled.exr``, reusable as ``reference_exr``.
+    reference_control: bool = False
+    control_iterations: int = Field(800, ge=1)
+    control_spp: int = Field(1024, ge=1)
     #: Exact renders at these spp (with the run config's ``exact`` settings).
     exact_spp: list[int] = Field(default_factory=lambda: [1, 2, 4, 8])
     #: One exact curve per entry (inner samples per depth, like ``exact.inner_samples``); the
