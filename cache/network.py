@@ -2,7 +2,7 @@
 
 * network: ``{otype: FullyFusedMLP | CutlassMLP, n_neurons, n_hidden_layers, activation: ReLU,
   output_activation: None}``; no biases (as the fused MLPs);
-* loss: ``{otype: RelativeL2 | RelativeL2Luminance}``, denominator detached (tcnn's relative_l2.h);
+* loss: ``{otype: RelativeL2 | RelativeL2Luminance | L2}``, denominator detached (tcnn's relative_l2.h);
 * optimizer: ``{otype: EMA, decay, nested: {otype: ExponentialDecay, decay_start, decay_interval,
   decay_base, nested: {otype: Adam, learning_rate, beta1, beta2, epsilon, l2_reg}}}``.
 """
@@ -52,7 +52,12 @@ def relative_l2_luminance(pred: torch.Tensor, target: torch.Tensor, eps: float =
     return ((pred - target) ** 2 / (lum[:, None] ** 2 + eps)).mean()
 
 
-LOSSES = {"RelativeL2": relative_l2, "RelativeL2Luminance": relative_l2_luminance}
+def l2(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """mean (pred - target)^2: every vertex weighs alike, whatever its brightness."""
+    return ((pred - target) ** 2).mean()
+
+
+LOSSES = {"RelativeL2": relative_l2, "RelativeL2Luminance": relative_l2_luminance, "L2": l2}
 
 
 def make_loss(cfg: dict):

@@ -11,7 +11,7 @@ from conftest import camera
 from cache.encodings import Composite, Frequency, HashGrid, Identity, OneBlob, TriangleWave, make_encoding
 from cache.features import FeatureSpec
 from cache.model import NeuralRadianceCache, bf16_supported, load_checkpoint, save_checkpoint
-from cache.network import EMA, relative_l2, relative_l2_luminance
+from cache.network import EMA, l2, relative_l2, relative_l2_luminance
 from nlnrc_style.errors import ConfigError
 from nlnrc_style.integrators import CachedIntegrator
 from nlnrc_style.render import RenderOptions
@@ -123,6 +123,15 @@ def test_relative_loss_treats_the_denominator_as_constant(loss):
         den = (p.detach() @ torch.tensor([0.299, 0.587, 0.114]))[:, None] ** 2 + 0.01
     expected = 2 * (p.detach() - y) / den / p.numel()
     assert torch.allclose(p.grad, expected)
+
+
+def test_l2_loss_weighs_every_vertex_alike():
+    """Its gradient is 2 (p - y) / n whatever the brightness: a dark and a bright vertex equally
+    far off pull alike (the relative losses pull the dark one 1 / p^2 times harder)."""
+    p = torch.tensor([[0.1, 0.1, 0.1], [10.0, 10.0, 10.0]], requires_grad=True)
+    y = p.detach() - 0.05
+    l2(p, y).backward()
+    assert torch.allclose(p.grad, torch.full_like(p, 2 * 0.05 / p.numel()))
 
 
 def test_ema_is_bias_corrected_and_follows_the_weights():
