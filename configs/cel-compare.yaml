@@ -36,6 +36,9 @@ compare:
   # does (see the README). About 15 minutes: render it once with `compare --reference-only`.
   reference_spp: 16
   reference_inner_samples: [4096]
+  # The reference's pixel noise (a light's outline above all) taken out by a control variate:
+  # a control cache of its own seeds, rendered at its camera samples and at 1024 spp (2-3 min).
+  reference_control: true
   exact_spp: [1, 4, 16, 64, 256]
   # Exact curves at N = 16 (the run's setting) and N = 64; cached is judged against the best.
   exact_inner_samples: [[16], [64]]

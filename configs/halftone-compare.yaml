@@ -31,6 +31,9 @@ cached: {gather: 0}
 compare:
   reference_spp: 16
   reference_inner_samples: [4096]
+  # The reference's pixel noise (a light's outline above all) taken out by a control variate:
+  # a control cache of its own seeds, rendered at its camera samples and at 1024 spp (2-3 min).
+  reference_control: true
   exact_spp: [1, 4, 16, 64, 256]
   exact_inner_samples: [[16], [64]]
   train_iterations: [50, 100, 200, 400]

@@ -185,7 +185,7 @@ def test_compare_on_ray_gives_the_one_process_images(local_ray, tmp_path):
             "compare.reference_inner_samples=[16]", "--set", "compare.exact_spp=[1,2]", "--set",
             "compare.train_iterations=[1,2]", "--set", "compare.cached_spp=1", "--set", "training.paths_per_iter=256",
             "--set", "training.batch_size=256", "--set", "training.batches_per_iter=1", "--width", "8", "--height",
-            "8", "--no-progress"]
+            "8", "--no-progress", "--set", "compare.reference_control=false"]
     one, many = tmp_path / "one", tmp_path / "many"
     assert main(args + ["--out", str(one)]) == 0
     assert main(args + ["--out", str(many), "--workers", "2"]) == 0

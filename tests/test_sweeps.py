@@ -72,7 +72,8 @@ def test_compare_sweep_runs_one_compare_per_variant(tmp_path):
                  "compare.train_iterations=[1]", "--set", "compare.cached_spp=1", "--set",
                  "training.paths_per_iter=256", "--set", "training.batch_size=256", "--set",
                  "training.batches_per_iter=1", "--width", "8", "--height", "8", "--no-progress",
-                 "--sweep", "cache.network.n_neurons=16,32", "--out", str(out)]) == 0
+                 "--set", "compare.reference_control=false", "--sweep", "cache.network.n_neurons=16,32",
+                 "--out", str(out)]) == 0
     idx = json.loads((out / "sweep.json").read_text())
     assert [r["variant"] for r in idx["variants"]] == [{"cache.network.n_neurons": 16},
                                                        {"cache.network.n_neurons": 32}]

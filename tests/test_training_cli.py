@@ -8,6 +8,9 @@ import pytest
 
 from training.cli import main
 
+#: The compare configs take their reference's noise out with a control cache
+#: (tests/test_reference_control.py); the tests of other parts of compare go without it.
+NO_CONTROL = ["--set", "compare.reference_control=false"]
 TINY = ["--set", "training.paths_per_iter=256", "--set", "training.batch_size=256", "--set",
         "training.batches_per_iter=1", "--width", "8", "--height", "8", "--no-progress"]
 
@@ -68,7 +71,7 @@ def test_compare_writes_json_and_html(tmp_path, capsys):
     assert main(["compare", "configs/cel-compare.yaml", "--out", str(out), "--set", "compare.reference_spp=2",
                  "--set", "compare.reference_inner_samples=[32]", "--set", "compare.exact_spp=[1,2]",
                  "--set", "compare.train_iterations=[1,2]", "--set", "compare.cached_spp=1",
-                 "--set", "compare.exact_inner_samples=[[4],[1]]"] + TINY) == 0
+                 "--set", "compare.exact_inner_samples=[[4],[1]]"] + NO_CONTROL + TINY) == 0
     rep = json.loads((out / "report.json").read_text())
     modes = [e["mode"] for e in rep["entries"]]
     assert modes == ["exact"] * 4 + ["cached"] * 2
@@ -90,7 +93,8 @@ def test_compare_writes_json_and_html(tmp_path, capsys):
     # The reference again, from the first run's file: its settings come from the file's header.
     ref = str(out / "reference.exr")
     again = ["compare", "configs/cel-compare.yaml", "--set", f"compare.reference_exr={ref}", "--set",
-             "compare.exact_spp=[1]", "--set", "compare.train_iterations=[1]", "--set", "compare.cached_spp=1"] + TINY
+             "compare.exact_spp=[1]", "--set", "compare.train_iterations=[1]", "--set", "compare.cached_spp=1"
+             ] + NO_CONTROL + TINY
     assert main(again + ["--out", str(tmp_path / "cmp2")]) == 0
     rep2 = json.loads((tmp_path / "cmp2" / "report.json").read_text())
     assert rep2["reference"] == {"exr": ref, "spp": 2, "inner_samples": [32],

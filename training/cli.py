@@ -346,7 +346,7 @@ def _compare(args) -> int:
     from nlnrc_style.cluster import ClusterInterrupted
     from nlnrc_style.render import RenderOptions
 
-    from .compare import read_reference, reference_key, render_reference, run_compare
+    from .compare import read_reference, reference_key, reference_only, run_compare
     from .session import open_session
     from .sweeps import parse_sweeps, slug
 
@@ -377,7 +377,7 @@ def _compare(args) -> int:
             run_dir = os.path.join(folder, name)
             try:
                 if args.reference_only:
-                    rows.append({"variant": v, "name": name, "reference": render_reference(s, run_dir, log, ray_opts)})
+                    rows.append({"variant": v, "name": name, "reference": reference_only(s, run_dir, log, ray_opts)})
                     continue
                 rep = run_compare(s, run_dir, progress=not args.no_progress, log=log, ray_opts=ray_opts)
             except (ClusterInterrupted, KeyboardInterrupt) as e:
@@ -394,8 +394,9 @@ def _compare(args) -> int:
     _check_run_dir(args.config, args.out)
     run_dir = _run_dir(args.config, args.out)
     if args.reference_only:
-        path = render_reference(s, run_dir, log=log, ray_opts=ray_opts)
-        print(f"wrote {path}; reuse it with --set compare.reference_exr={path}")
+        path = reference_only(s, run_dir, log=log, ray_opts=ray_opts)
+        if not s.side.compare.reference_control:  # else the control's own line said it
+            print(f"wrote {path}; reuse it with --set compare.reference_exr={path}")
         return 0
     try:
         rep = run_compare(s, run_dir, progress=not args.no_progress, log=log, ray_opts=ray_opts)

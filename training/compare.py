@@ -269,6 +269,16 @@ def render_reference(session: Session, run_dir: str, log=print, ray_opts=None) -
     return path
 
 
+def reference_only(session: Session, run_dir: str, log=print, ray_opts=None) -> str:
+    """``compare --reference-only``: the reference (:func:`render_reference`) and, with
+    ``compare.reference_control``, its controlled version; returns the file to reuse."""
+    path = render_reference(session, run_dir, log, ray_opts)
+    if not session.side.compare.reference_control:
+        return path
+    _, ref_imgs, ref_info = read_reference(path, session, reference_key(session))
+    return control_reference(session, run_dir, ref_imgs, ref_info, path, log)[1]["controlled_exr"]
+
+
 def control_reference(session: Session, run_dir: str, ref_imgs: dict, ref_info: dict, src: str, log=print
                       ) -> tuple[np.ndarray, dict]:
     """The reference with its pixel noise taken out (:mod:`.reference_control`), written as

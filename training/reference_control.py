@@ -14,11 +14,14 @@ With ``compare.reference_control`` the reference R (spp n, seed s) becomes
 with C a cached render of a *control* cache trained for the purpose (its own seeds, not the
 cache under test): C(n, s) from the reference's own camera samples (same seed and spp, so the
 same film positions and first hits), C(M, s') from M >> n others. E[R'] = E[R] whatever the
-control cache is, since E[C(n, s)] = E[C(M, s')] (the cached render is a deterministic function
-of its camera samples); the edge noise cancels in R - C(n, s) wherever the control puts its band
-edges where the reference does, and C(M, s') has M samples' worth of it. The control cache's
-error stays in the difference only as far as it changes which side of an edge a sample falls on,
-and there R - C(n, s) still estimates it without bias.
+control cache is, since E[C(n, s)] = E[C(M, s')]: a pixel of a render is the plain mean of its
+own samples (each drawn from the reconstruction filter around it), i.i.d. whatever their
+number. The position noise cancels in R - C(n, s) wherever the control puts its band edges
+where the reference does, and C(M, s') has M samples' worth of it. What does not cancel: the
+reference's own inner noise (a sample within it of an edge lands on either side), the control's
+random parts other than the camera sample (the N_d continuations of styled glass or mirror
+vertices), and the samples where the control's edges are elsewhere than the reference's; the
+difference estimates those without bias.
 """
 
 from __future__ import annotations
