@@ -78,3 +78,34 @@ def test_compare_writes_the_controlled_reference_and_reuses_it_without_controlli
     rep2 = json.loads((again / "report.json").read_text())
     assert rep2["reference"]["control"] == ctl and rep2["reference"]["spp"] == 2
     assert not (again / "reference-controlled.exr").exists()
+
+
+def _tiny(*extra):
+    return ["--set", "training.paths_per_iter=256", "--set", "training.batch_size=256", "--set",
+            "training.batches_per_iter=1", "--width", "8", "--height", "8", "--no-progress", "--set",
+            "compare.reference_spp=2", "--set", "compare.reference_inner_samples=[4]", "--set",
+            "compare.control_iterations=2", "--set", "compare.control_spp=4", *extra]
+
+
+def test_reference_only_writes_the_raw_and_the_controlled_reference_and_names_the_second(tmp_path, capsys):
+    out = tmp_path / "ref"
+    assert main(["compare", "configs/cel-compare.yaml", "--reference-only", "--out", str(out)] + _tiny()) == 0
+    cap = capsys.readouterr()
+    lines = [ln for ln in (cap.out + cap.err).splitlines() if ln.startswith("wrote")]
+    assert (out / "reference.exr").exists() and (out / "reference-controlled.exr").exists()
+    assert lines == [f"wrote {out / 'reference-controlled.exr'}; reuse it with --set "
+                     f"compare.reference_exr={out / 'reference-controlled.exr'}"]
+
+
+def test_an_image_without_the_reference_header_cannot_be_controlled(tmp_path, capsys):
+    from nlnrc_style.outputs import write_exr
+
+    img = tmp_path / "any.exr"
+    z = np.zeros((8, 8))
+    write_exr(str(img), {"rgb": np.ones((8, 8, 3)), "albedo": np.zeros((8, 8, 3)), "normal": np.zeros((8, 8, 3)),
+                         "depth": z, "shape_id": z.astype(np.int64) - 1})
+    capsys.readouterr()
+    assert main(["compare", "configs/cel-compare.yaml", "--set", f"compare.reference_exr={img}", "--set",
+                 "compare.reference_control=true", "--out", str(tmp_path / "c")] + _tiny()) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "compare.reference_control" in err and "reference_spp" in err
