@@ -36,6 +36,7 @@ import numpy as np
 from nlnrc_style.errors import ConfigError
 
 from .cached import cached_integrator
+from .diagnostics import rel_sq
 from .session import Session
 from .trainer import Trainer
 
@@ -83,8 +84,6 @@ def controlled_reference(session: Session, ref_imgs: dict, spp: int, ref_seed: i
     seconds = time.perf_counter() - t0
     raw = ref_imgs["rgb"]
     out = (raw - same["rgb"] + many["rgb"]).astype(np.float32)
-    from .diagnostics import rel_sq
-
     info = {"iterations": cmp.control_iterations, "spp": cmp.control_spp, "cache_seed": cs.side.cache.seed,
             "seconds": seconds, "rel_mse_raw_to_controlled": float(rel_sq(raw, out).mean())}
     log(f"reference control variate: a cache of {cmp.control_iterations} it, {cmp.control_spp} spp, {seconds:.1f} s; "
