@@ -10,7 +10,10 @@ cached I (against the reference EXR's ``inner_I_*`` channels, when it has them).
 is an exact render written by ``nlnrc-style compare`` (``reference.exr`` of its run folder).
 With ``--seeds 0,1,...`` each variant trains once per seed (``cache.seed`` and ``training.seed``)
 and a mean line per budget follows: one training run's error swings by 10-20 % with the seed,
-more than many of the variants differ by.
+more than many of the variants differ by. With two seeds or more a line splits the cached I's
+relative error off the emitters into what the caches share (its mean: a bias; the rms of the
+rest: structure every seed learns alike, with the reference's own noise in I and the pixels
+whose samples straddle two surfaces) and what each cache has of its own (training noise).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import sys
 import tempfile
 import time
 
+import numpy as np
 import yaml
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
@@ -28,7 +32,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from nlnrc_style.render import RenderOptions  # noqa: E402
 from training.cached import cached_integrator  # noqa: E402
 from training.compare import emitter_margin_mask, read_reference, reference_key, rel_mse, rel_mse_off  # noqa: E402
-from training.diagnostics import i_diagnosis, inner_maps, summary  # noqa: E402
+from training.diagnostics import LUM, i_diagnosis, inner_maps, summary  # noqa: E402
 from training.session import open_session  # noqa: E402
 from training.trainer import Trainer  # noqa: E402
 
@@ -57,10 +61,31 @@ def main() -> None:
         rows = [run_variant(args, name, spec, budgets, seed) for seed in seeds]
         if len(rows) > 1:
             for k, it in enumerate(budgets):
-                mean = {key: sum(r[k][key] for r in rows) / len(rows) for key in rows[0][k]}
+                mean = {key: sum(r[k][key] for r in rows) / len(rows) for key in rows[0][k] if not key.startswith("_")}
                 print(f"{name:>14} {it:>5} it: mean of {len(rows)} seeds: total {mean['total']:7.2f} s, relMSE "
                       f"{mean['rel']:.5f} (off the emitters {mean['off']:.5f}), I relMSE {mean['i_rel']:.5f}, "
                       f"I bias {mean['i_bias']:+.4f}", flush=True)
+                split = seed_split([r[k] for r in rows])
+                if split is not None:
+                    print(f"{name:>14} {it:>5} it: cached I error, relative, on the pixels off the emitters: mean "
+                          f"{split[0]:+.2%}, the rest of what the seeds share {split[1]:.2%} rms, each cache's own "
+                          f"{split[2]:.2%} rms", flush=True)
+
+
+def seed_split(rows: list[dict]) -> tuple[float, float, float] | None:
+    """The cached I's relative luminance error maps of caches trained with different seeds
+    (``_e`` (H, W) each, on the pixels ``_m``) split into what they share (its mean, and the rms
+    of the rest) and what each has of its own (rms, the seeds' sample spread); None without I
+    channels."""
+    if any(r.get("_e") is None for r in rows):
+        return None
+    m = np.logical_and.reduce([r["_m"] for r in rows])
+    e = np.stack([r["_e"][m] for r in rows])
+    n = len(rows)
+    own = e.var(axis=0, ddof=1).mean()
+    shared = e.mean(axis=0)
+    rest = max(float(((shared - shared.mean()) ** 2).mean() - own / n), 0.0)
+    return float(shared.mean()), rest**0.5, float(own) ** 0.5
 
 
 def run_variant(args, name, spec, budgets, seed):
@@ -89,7 +114,11 @@ def run_variant(args, name, spec, budgets, seed):
             sm = summary(dg) if dg is not None else {}
             row = {"total": tr.train_seconds + t, "rel": rel_mse(imgs["rgb"], ref),
                    "off": rel_mse_off(imgs["rgb"], ref, drop), "i_rel": sm.get("i_rel_mse", float("nan")),
-                   "i_bias": sm.get("i_mean_bias_lum", float("nan"))}
+                   "i_bias": sm.get("i_mean_bias_lum", float("nan")), "_e": None}
+            if dg is not None:
+                lum = ref_inner["I"] @ LUM
+                row["_m"] = dg["mask"] & ~drop & (lum > 1e-3)
+                row["_e"] = (dg["bias"] @ LUM) / np.maximum(lum, 1e-3)
             out.append(row)
             print(f"{name:>14} {it:>5} it: train {tr.train_seconds:7.2f} s, render {t:6.2f} s, total "
                   f"{row['total']:7.2f} s, relMSE {row['rel']:.5f} (off the emitters {row['off']:.5f}), "
