@@ -152,8 +152,6 @@ def new_run_dir(parent: str) -> str:
 
 def write_exr(path: str, images: dict[str, np.ndarray], meta: dict | None = None) -> None:
     """Write the film images of :meth:`Film.images` as one multi-layer EXR (float32)."""
-    import OpenEXR
-
     c = np.ascontiguousarray
     rgb = images["rgb"].astype(np.float32)
     channels = {"RGB": c(rgb), "albedo": c(images["albedo"].astype(np.float32))}
@@ -166,6 +164,15 @@ def write_exr(path: str, images: dict[str, np.ndarray], meta: dict | None = None
     for k, v in images.items():
         if k not in ("rgb", "albedo", "normal", "depth", "shape_id"):
             channels[k] = c(v.astype(np.float32))
+    write_exr_channels(path, channels, meta)
+
+
+def write_exr_channels(path: str, channels: dict[str, np.ndarray], meta: dict | None = None) -> None:
+    """Write EXR channels by name (contiguous (H, W) or (H, W, 3) arrays, as :func:`read_exr`
+    returns them) with ``meta`` in the header (numbers as they are, the rest as strings), ZIP
+    compressed, atomically."""
+    import OpenEXR
+
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     for k, v in (meta or {}).items():
         header[k] = v if isinstance(v, (int, float)) else str(v)

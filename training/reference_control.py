@@ -3,9 +3,10 @@
 An exact reference of a styled image is costly per camera sample (N_d inner samples each), so it
 has few of them (``compare.reference_spp``, 16 in the compare configs). Where a pixel straddles
 a band edge of a cel or toon style, or a silhouette, its value is then noisy: each sample lands
-on one side. That noise is a floor under every error measured against the reference, exact's and
-cached's alike (on ``toon-metal-compare`` the 16-spp reference's own noise was 0.00055 relMSE,
-a quarter of the best exact render's whole error), and it hides differences below it.
+on one side. That noise sits under every error measured against the reference, exact's and
+cached's alike, most of all at a bright light's outline (on ``cel-compare`` the raw 16-spp
+reference is 0.0084 relMSE from its controlled version, and against the raw one the light's
+outline held nearly all of both sides' error over all pixels).
 
 With ``compare.reference_control`` the reference R (spp n, seed s) becomes
 
@@ -34,6 +35,7 @@ import time
 import numpy as np
 
 from nlnrc_style.errors import ConfigError
+from nlnrc_style.outputs import read_exr, write_exr_channels
 
 from .cached import cached_integrator
 from .diagnostics import rel_sq
@@ -92,20 +94,11 @@ def controlled_reference(session: Session, ref_imgs: dict, spp: int, ref_seed: i
 
 
 def write_controlled(src: str, dst: str, rgb: np.ndarray, meta: dict) -> None:
-    """``dst``: the reference EXR ``src`` with R' (H, W, 3) as its R, G, B and ``meta`` added to
-    its header (written atomically)."""
-    import OpenEXR
-
-    from nlnrc_style.outputs import atomic_path
-
-    with OpenEXR.File(src, separate_channels=True) as f:
-        ch = {k: np.array(v.pixels) for k, v in f.channels().items()}
-        header = dict(f.header())
+    """``dst``: the reference EXR ``src`` with R' (H, W, 3) as its R, G, B, its ``reference_*``
+    header entries kept and ``meta`` added (written atomically)."""
+    ch, header = read_exr(src)
     for i, c in enumerate("RGB"):
         ch[c] = np.ascontiguousarray(rgb[..., i].astype(np.float32))
-    keep = {k: v for k, v in header.items() if k in ("compression", "type") or k.startswith("reference_")}
-    keep.update({k: v if isinstance(v, (int, float)) else str(v) for k, v in meta.items()})
+    keep = {k: v for k, v in header.items() if k.startswith("reference_")}
     os.makedirs(os.path.dirname(dst) or ".", exist_ok=True)
-    with atomic_path(dst) as tmp:
-        with OpenEXR.File(keep, ch) as f:
-            f.write(tmp)
+    write_exr_channels(dst, ch, {**keep, **meta})
