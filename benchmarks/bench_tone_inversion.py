@@ -47,7 +47,12 @@ def main(argv=None):
           f"{'prepass s':>9s} {'1spp plain s':>12s} {'ratio':>6s} {'rays pre/plain':>14s}  methods")
     for path in args.configs:
         over = dict(kv.split("=", 1) for kv in args.set)
-        run = resolve_run(path, RenderOptions(width=args.width, progress=False, overrides=over or None), "render")
+        height = None
+        if args.width is not None:  # the config's aspect ratio kept
+            film = resolve_run(path, RenderOptions(progress=False, overrides=over or None), "render").scene
+            height = max(1, round(film.height * args.width / film.width))
+        run = resolve_run(path, RenderOptions(width=args.width, height=height, progress=False, overrides=over or None),
+                          "render")
         sc = run.scene
         keep = run.styleset.lifted_shapes()  # as the renderer calls it: anchors on tone-styled shapes only
         anchors = build_anchors(sc, run.tracer, run.cfg.tone, keep=keep)  # compiles the kernels

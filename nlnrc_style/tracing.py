@@ -86,11 +86,12 @@ class EmbreeTracer:
         self.rays_traced = 0
         self._count_lock = threading.Lock()
 
-    def _map(self, fn, n, serial=False):
-        # Even chunks, at least one per thread, at most CHUNK rays each.
+    def _map(self, fn, n, serial=False, chunk=CHUNK):
+        # Even chunks, at least one per thread, at most ``chunk`` rays each (smaller chunks let
+        # the pool balance batches whose rays cost unevenly).
         if serial:
             return [fn(a, min(a + CHUNK, n)) for a in range(0, n, CHUNK)]
-        k = max(self.threads, -(-n // CHUNK))
+        k = max(self.threads, -(-n // chunk))
         k = -(-k // self.threads) * self.threads
         step = max(1, -(-n // k))
         chunks = [(a, min(a + step, n)) for a in range(0, n, step)]
@@ -102,10 +103,13 @@ class EmbreeTracer:
         with self._count_lock:
             self.rays_traced += n
 
-    def intersect(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray | None = None) -> HitBatch:
+    def intersect(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray | None = None,
+                  chunk: int = CHUNK) -> HitBatch:
         """Closest hit of rays with unit directions; o, d : (n, 3) ; tmax : (n,) or None.
 
-        float32 C-contiguous inputs are used as they are (no copy); ``tmax`` is not modified."""
+        float32 C-contiguous inputs are used as they are (no copy); ``tmax`` is not modified.
+        ``chunk``: most rays per task on the pool (smaller: better balanced when the rays' costs
+        vary along the batch, as the anchor prepass's do: sky in one half, glass in the other)."""
         n = len(o)
         o32 = np.ascontiguousarray(o, dtype=np.float32)
         d32 = np.ascontiguousarray(d, dtype=np.float32)
@@ -120,7 +124,7 @@ class EmbreeTracer:
             _map_hits(r["geomID"], r["primID"], r["u"], r["v"], r["tfar"], self.tri_offset,
                       tri[a:b], u[a:b], v[a:b], t[a:b])
 
-        self._map(run, n)
+        self._map(run, n, chunk=chunk)
         self._count(n)
         return HitBatch(tri, u, v, t)
 
@@ -197,7 +201,8 @@ class NumpyTracer:
         return RawHits(geom, prim, h.u.astype(np.float32), h.v.astype(np.float32),
                        np.where(hit, h.t, far).astype(np.float32))
 
-    def intersect(self, o, d, tmax=None) -> HitBatch:
+    def intersect(self, o, d, tmax=None, chunk=None) -> HitBatch:
+        del chunk  # one thread: nothing to balance
         n = len(o)
         best_t = np.full(n, np.inf) if tmax is None else np.asarray(tmax, np.float64).copy()
         best = np.full(n, -1, np.int64)

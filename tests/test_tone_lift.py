@@ -258,3 +258,40 @@ def test_branches_below_the_min_weight_are_not_followed_through_glass():
     default = build_anchors(sc, tr, ToneConfig(reference_width=W, max_depth=4))
     assert cut.rays < default.rays < full.rays
     assert default.node_count[default.child[0, 0]] == full.node_count[full.child[0, 0]]
+
+
+def test_prefix_nodes_are_numbered_by_their_first_row(monkeypatch):
+    """The projection step looks nodes up in parallel and adds the missing ones afterwards; the
+    numbering must still be that of one row at a time: a node's id is the order in which its
+    (parent, shape) key first appears in row order, depth by depth (checked against a dict).
+    Through glass at 64x48 a depth has thousands of rows (many blocks), and keys first seen in
+    later blocks as well as keys missed by several blocks at once."""
+    import os
+
+    from nlnrc_style.kernels import anchor_kernels as AK
+    from nlnrc_style.render import RenderOptions
+    from nlnrc_style.resolved_run import resolve_run
+
+    cfg = os.path.join(os.path.dirname(__file__), "..", "configs", "tone-halftone-mirror-glass.yaml")
+    run = resolve_run(cfg, RenderOptions(width=64, height=48, progress=False), "render")
+    sc = run.scene
+    calls = []
+    step = AK.projection_step
+
+    def record(tri, *rest):
+        out = step(tri, *rest)
+        node, rec_node = rest[5], rest[27]
+        calls.append((tri.copy(), node.copy(), rec_node[:out[0]].copy()))
+        return out
+
+    monkeypatch.setattr(AK, "projection_step", record)
+    a = build_anchors(sc, run.tracer, run.cfg.tone)  # keep = every shape: one record per hit
+    ids = {}
+    tri_shape = np.asarray(sc.geo.tri_shape)
+    for tri, node, got in calls:
+        hit = tri >= 0
+        want = []
+        for parent, shape in zip(node[hit], tri_shape[tri[hit]], strict=True):
+            want.append(ids.setdefault((int(parent), int(shape)), len(ids) + 1))
+        np.testing.assert_array_equal(got, want)
+    assert len(ids) + 1 == a.n_nodes and len(calls) >= 4 and len(calls[1][0]) > 4 * AK._BLOCK

@@ -24,6 +24,20 @@ _BLOCK = 256
 
 
 @nb.njit(parallel=True, **JIT)
+def film_grid(width, height, off):
+    """Film positions (width * height * k, 2) in pixels: each pixel's corner plus the k offsets
+    off (k, 2), pixels in row order."""
+    k = off.shape[0]
+    out = np.empty((width * height * k, 2))
+    for p in nb.prange(width * height):
+        x, y = float(p % width), float(p // width)
+        for j in range(k):
+            out[p * k + j, 0] = x + off[j, 0]
+            out[p * k + j, 1] = y + off[j, 1]
+    return out
+
+
+@nb.njit(parallel=True, **JIT)
 def lens_centre_rays(s, width, height, tan_x, tan_y, R, origin, near_clip, far_clip, aperture, focus):
     """The rays of projection paths: through film positions s (n, 2) in pixels and the lens
     centre (the camera kernels' :func:`~.path_kernels.camera_ray_at` with a zero lens sample;
@@ -99,6 +113,20 @@ def _hash(key):
 
 
 @nb.njit(inline="always", **JIT)
+def _find(tab_key, tab_val, key):
+    """Id of the prefix node ``key`` in the table, -1 when it is not there (read-only)."""
+    mask = len(tab_key) - 1
+    h = _hash(key) & mask
+    while True:
+        k = tab_key[h]
+        if k == key:
+            return tab_val[h]
+        if k < 0:
+            return -1
+        h = (h + 1) & mask
+
+
+@nb.njit(inline="always", **JIT)
 def _child(tab_key, tab_val, key, n_nodes, node_parent, node_shape, node_depth, parent, shape, depth):
     """Id of the prefix node ``key`` = parent * n_shapes + shape, added (id n_nodes[0]) when new."""
     mask = len(tab_key) - 1
@@ -148,10 +176,13 @@ def projection_step(tri, b1, b2, o, d, s, node, w, geo, transmissive, mat_eta, f
     order. Prefix nodes are found or added in the hash table (capacity at least twice the nodes
     after this step), numbered in row order. Returns (anchors recorded, continuation rays).
 
-    Three passes over blocks of ``_BLOCK`` rows: the geometry of every hit (parallel, into an
-    (m, 15) scratch array), the prefix nodes and each block's output offsets (serial: a hash
-    lookup and two counts per row), then the records and rays written at those offsets
-    (parallel). The serial pass sits in a one-iteration ``prange``, as in path_kernels.shade."""
+    Three passes over blocks of ``_BLOCK`` rows. Parallel: the geometry of every hit (into an
+    (m, 17) scratch array), its prefix node looked up (read-only), the block's counts of records
+    and rays, and the keys it did not find, each once, in row order. Serial: those keys added to
+    the table block by block, so new nodes are numbered by their first row as a one-row-at-a-time
+    pass would number them, and the blocks' output offsets. Parallel: the records and rays written
+    at those offsets (the missed rows' nodes looked up again). The serial pass sits in a
+    one-iteration ``prange``, as in path_kernels.shade."""
     tri_p, tri_n, tri_shape, tri_sphere, tri_flat = geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat
     shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
     shape_material, tri_emitter, mat_twosided, tri_ng = geo.shape_material, geo.tri_emitter, geo.mat_twosided, \
@@ -163,6 +194,8 @@ def projection_step(tri, b1, b2, o, d, s, node, w, geo, transmissive, mat_eta, f
     child = np.empty(m, np.int64)
     rec_at = np.zeros(n_blocks + 1, np.int64)
     nxt_at = np.zeros(n_blocks + 1, np.int64)
+    miss_row = np.empty((n_blocks, _BLOCK), np.int64)  # per block: first row of each key not found
+    n_miss = np.zeros(n_blocks, np.int64)
     for b in nb.prange(n_blocks):
         for i in range(b * _BLOCK, min(m, (b + 1) * _BLOCK)):
             f = tri[i]
@@ -171,24 +204,41 @@ def projection_step(tri, b1, b2, o, d, s, node, w, geo, transmissive, mat_eta, f
                               tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
                               tri_emitter, mat_twosided, tri_ng, transmissive, mat_eta, fresnel_split, refract,
                               extent)
-    for _ in nb.prange(1):  # one iteration: see the docstring
         nh = 0
         nn = 0
+        for i in range(b * _BLOCK, min(m, (b + 1) * _BLOCK)):
+            f = tri[i]
+            if f < 0:
+                continue
+            sh = tri_shape[f]
+            key = node[i] * n_shapes + sh
+            c = _find(tab_key, tab_val, key)
+            child[i] = c
+            if c < 0:
+                seen = False
+                for e in range(n_miss[b]):
+                    r = miss_row[b, e]
+                    if node[r] * n_shapes + tri_shape[tri[r]] == key:
+                        seen = True
+                        break
+                if not seen:
+                    miss_row[b, n_miss[b]] = i
+                    n_miss[b] += 1
+            if keep[sh]:
+                nh += 1
+            if more:
+                go_m, go_t = _branches(w[i], buf[i, 15], buf[i, 16], both[i], min_weight)
+                nn += go_m + go_t
+        rec_at[b + 1], nxt_at[b + 1] = nh, nn
+    for _ in nb.prange(1):  # one iteration: see the docstring
         for b in range(n_blocks):
-            rec_at[b], nxt_at[b] = nh, nn
-            for i in range(b * _BLOCK, min(m, (b + 1) * _BLOCK)):
-                f = tri[i]
-                if f < 0:
-                    continue
-                sh = tri_shape[f]
-                child[i] = _child(tab_key, tab_val, node[i] * n_shapes + sh, n_nodes, node_parent, node_shape,
-                                  node_depth, node[i], sh, depth)
-                if keep[sh]:
-                    nh += 1
-                if more:
-                    go_m, go_t = _branches(w[i], buf[i, 15], buf[i, 16], both[i], min_weight)
-                    nn += go_m + go_t
-        rec_at[n_blocks], nxt_at[n_blocks] = nh, nn
+            for e in range(n_miss[b]):
+                i = miss_row[b, e]
+                sh = tri_shape[tri[i]]
+                _child(tab_key, tab_val, node[i] * n_shapes + sh, n_nodes, node_parent, node_shape, node_depth,
+                       node[i], sh, depth)
+            rec_at[b + 1] += rec_at[b]
+            nxt_at[b + 1] += nxt_at[b]
     for b in nb.prange(n_blocks):
         nh = rec_at[b]
         nn = nxt_at[b]
@@ -197,6 +247,8 @@ def projection_step(tri, b1, b2, o, d, s, node, w, geo, transmissive, mat_eta, f
             if f < 0:
                 continue
             c = child[i]
+            if c < 0:
+                c = _find(tab_key, tab_val, node[i] * n_shapes + tri_shape[f])
             if keep[tri_shape[f]]:
                 rec_pos[nh, 0], rec_pos[nh, 1], rec_pos[nh, 2] = buf[i, 0], buf[i, 1], buf[i, 2]
                 rec_prev[nh, 0], rec_prev[nh, 1], rec_prev[nh, 2] = o[i, 0], o[i, 1], o[i, 2]

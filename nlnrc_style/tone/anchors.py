@@ -67,6 +67,11 @@ class AnchorCache:
                 "per_depth": np.bincount(self.depth).tolist() if len(self) else [], "seconds": round(self.seconds, 3)}
 
 
+#: Rays per tracing task in the prepass: a depth's rays are in film order and cost unevenly
+#: (sky in one part of the image, glass in another), so the pool gets several tasks per thread.
+_TRACE_CHUNK = 8192
+
+
 def film_positions(width: int, height: int, per_pixel: int) -> np.ndarray:
     """Stratified film positions (width * height * per_pixel, 2) in pixels: per_pixel = g^2 takes
     the centres of a g x g grid in each pixel, other counts a rank-1 lattice (deterministic)."""
@@ -76,9 +81,7 @@ def film_positions(width: int, height: int, per_pixel: int) -> np.ndarray:
         off = np.stack([(j % g + 0.5) / g, (j // g + 0.5) / g], axis=-1)
     else:
         off = np.stack([(j + 0.5) / per_pixel, np.mod(0.5 + j * 0.6180339887498949, 1.0)], axis=-1)
-    px = np.arange(width * height)
-    base = np.stack([px % width, px // width], axis=-1).astype(np.float64)
-    return (base[:, None, :] + off[None, :, :]).reshape(-1, 2)
+    return AK.film_grid(width, height, off)
 
 
 def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarray | None = None) -> AnchorCache:
@@ -135,7 +138,7 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
     for depth in range(cfg.max_depth):
         if not len(o):
             break
-        hits = tracer.intersect(o32, d32, tmax)
+        hits = tracer.intersect(o32, d32, tmax, chunk=_TRACE_CHUNK)
         rays += len(o)
         nh = int(np.count_nonzero(hits.tri >= 0))
         if not nh:
