@@ -60,12 +60,13 @@ def bf16_supported() -> bool:
 
 
 def cache_cfg(spec: FeatureSpec, encoding: dict | None = None, network: dict | None = None,
-              loss: dict | None = None, optimizer: dict | None = None, factorize: bool = True) -> dict:
+              loss: dict | None = None, optimizer: dict | None = None, factorize: bool = True,
+              split_direct: bool = False) -> dict:
     """The cache settings with defaults filled in (``NeuralRadianceCache.cfg``): what a
     checkpoint stores and what a resumed run is compared against."""
     return {"encoding": encoding or spec.default_encoding(), "network": network or DEFAULT_NETWORK,
             "loss": loss or {"otype": "RelativeL2"}, "optimizer": optimizer or DEFAULT_OPTIMIZER,
-            "factorize": factorize}
+            "factorize": factorize, "split_direct": split_direct}
 
 
 class NeuralRadianceCache:
@@ -75,14 +76,17 @@ class NeuralRadianceCache:
     encoding, network, loss, optimizer : tiny-cuda-nn JSON dicts (None = defaults)
     seed : int, parameter initialisation
     factorize : predict Le + max(albedo, ALBEDO_FLOOR) * net(x) instead of net(x)
+    split_direct : predict R = I - Le - E[D], what the vertex's emission and light sampling leave
+        (nlnrc_style.integrators.nrc); factorized, max(albedo, ALBEDO_FLOOR) * net(x)
     """
 
     def __init__(self, spec: FeatureSpec, encoding: dict | None = None, network: dict | None = None,
                  loss: dict | None = None, optimizer: dict | None = None, seed: int = 0, bfloat16: bool = False,
-                 factorize: bool = True):
+                 factorize: bool = True, split_direct: bool = False):
         self.spec = spec
         self.factorize = factorize
-        self.cfg = cache_cfg(spec, encoding, network, loss, optimizer, factorize)
+        self.split_direct = split_direct
+        self.cfg = cache_cfg(spec, encoding, network, loss, optimizer, factorize, split_direct)
         torch.manual_seed(seed)
         enc = make_encoding(self.cfg["encoding"], spec.width)
         self.model = Model(enc, make_mlp(self.cfg["network"], enc.n_output_dims))
@@ -137,12 +141,12 @@ class NeuralRadianceCache:
         return torch.from_numpy(self.spec.build(records))
 
     def factors(self, records) -> tuple[torch.Tensor, torch.Tensor] | None:
-        """(scale, offset) float32 (n, 3): max(albedo, ALBEDO_FLOOR) and the emission; None when
-        the cache does not factorize."""
+        """(scale, offset) float32 (n, 3): max(albedo, ALBEDO_FLOOR) and the emission (0 with
+        ``split_direct``); None when the cache does not factorize."""
         if not self.factorize:
             return None
         scale = np.maximum(records.albedo, ALBEDO_FLOOR).astype(np.float32)
-        le = records.emission
+        le = None if self.split_direct else records.emission  # split: the renderer adds Le
         offset = np.zeros_like(scale) if le is None else np.asarray(le, np.float32)
         return torch.from_numpy(scale), torch.from_numpy(offset)
 
@@ -271,13 +275,13 @@ def load_checkpoint(path: str, spec: FeatureSpec | None = None, scene_hash: str 
     if spec is not None and (saved.fields != spec.fields or not np.allclose(saved.bounds, spec.bounds)):
         raise ConfigError(f"checkpoint's cache inputs {saved.names()} (width {saved.width}) differ from this "
                           f"scene's {spec.names()} (width {spec.width})", source=path)
-    c = st["cache_cfg"]
+    c = {"split_direct": False, **st["cache_cfg"]}  # checkpoints from before the split: not split
     if cache_cfg is not None:
         diff = cache_cfg_diff(c, cache_cfg)
         if diff:
             raise ConfigError(f"the config's cache differs from the checkpoint's: {diff} (a resumed run "
                               "keeps the checkpoint's; start a new run, or undo the change)", source=path)
     cache = NeuralRadianceCache(saved, c["encoding"], c["network"], c["loss"], c["optimizer"], seed, bfloat16,
-                                c.get("factorize", False))
+                                c.get("factorize", False), c["split_direct"])
     cache.load_state(st)
     return cache, st

@@ -13,7 +13,7 @@ def cached_integrator(session: Session, cache) -> CachedIntegrator:
     """The cached render of ``session``'s run with ``cache`` and the run's ``cached`` settings."""
     run, c = session.run, session.side.cached
     return CachedIntegrator(run.scene, run.tracer, run.styleset, run.cfg.exact, cache, c.gather,
-                            gather_glossy=c.gather_glossy)
+                            gather_glossy=c.gather_glossy, direct_samples=c.direct_samples)
 
 
 class CachedFactory:
@@ -52,6 +52,7 @@ def cached_hook(session: Session, checkpoint: str):
         it = cached_integrator(session, cache)
         return it, {"cached": {"checkpoint": checkpoint, "step": cache.step, "gather": side.cached.gather,
                                "gather_glossy": side.cached.gather_glossy,
+                               "split_direct": cache.split_direct, "direct_samples": side.cached.direct_samples,
                                "feature_spec": spec.fields, "bfloat16": cache.bfloat16}}
 
     hook.factory = lambda: CachedFactory(session.side, session.scene_hash, checkpoint)

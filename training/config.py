@@ -163,6 +163,11 @@ class CacheConfig(_Model):
     optimizer: dict[str, Any] | None = None
     #: Predict Le + max(albedo, 0.05) * network (NRC's reflectance factorization) instead of I.
     factorize: bool = True
+    #: Learn R = I - Le - E[D] instead of I: what the vertex's emission and its light sampling D
+    #: leave (the light that arrives by more than one bounce, and the BSDF-sampled share of the
+    #: direct light). The cached render adds Le and ``cached.direct_samples`` light samples where
+    #: it queries, so the cache's error weighs on R alone.
+    split_direct: bool = False
     seed: int = Field(0, ge=0)
 
 
@@ -206,6 +211,8 @@ class CachedConfig(_Model):
     #: diffuse base) where this exceeds ``gather``: the cache is queried one bounce later there.
     #: ``auto``: 8 where a styled glossy material is seen, else 0 (``training/plan.py``).
     gather_glossy: Literal["auto"] | Annotated[int, Field(ge=0)] = "auto"
+    #: Light samples at a vertex where a ``cache.split_direct`` cache is queried (gather 0).
+    direct_samples: int = Field(16, ge=1)
     #: bfloat16 inference (needs AVX512-BF16 / AMX).
     bfloat16: bool = False
 

@@ -32,7 +32,7 @@ def cache_settings(session: Session, spec: FeatureSpec) -> dict:
 
     c = session.side.cache
     return cache_cfg(spec, c.encoding or spec.default_encoding(c.encodings), c.network, c.loss, c.optimizer,
-                     c.factorize)
+                     c.factorize, c.split_direct)
 
 
 def make_cache(session: Session) -> NeuralRadianceCache:
@@ -40,7 +40,8 @@ def make_cache(session: Session) -> NeuralRadianceCache:
     spec = FeatureSpec.for_scene(session.scene, session.styleset)
     cfg = cache_settings(session, spec)
     return NeuralRadianceCache(spec, cfg["encoding"], cfg["network"], cfg["loss"], cfg["optimizer"], seed=c.seed,
-                               bfloat16=session.side.cached.bfloat16, factorize=cfg["factorize"])
+                               bfloat16=session.side.cached.bfloat16, factorize=cfg["factorize"],
+                               split_direct=cfg["split_direct"])
 
 
 def _rows(v, i):
@@ -64,7 +65,8 @@ class Trainer:
         t = session.side.training
         torch.set_num_threads(t.threads)
         self.cache = cache or make_cache(session)
-        self.sampler = NRCSampler(session.scene, session.tracer, session.styleset, session.cfg.exact)
+        self.sampler = NRCSampler(session.scene, session.tracer, session.styleset, session.cfg.exact,
+                                  split_direct=self.cache.split_direct)
         self.iteration = 0
         self.history: list[dict] = []
         self.train_seconds = 0.0

@@ -147,6 +147,22 @@ class VertexStep:
         ``salt`` (kernels.path_kernels.child_keys).
 
         Returns the sub-paths that go on (slot = their row of ``sink``) or None when none does."""
+        src, g, mat_a = self._sources(v, vkeys, rows, root, state, child, salt, ref)
+        ones = np.ones((len(rows), 3))
+        self.light(src, g, mat_a, ones, sink, src.slot, counts=counts)
+        nxt = self.scatter(src, g, mat_a, ones, rr_active)
+        return nxt if len(nxt) else None
+
+    def light_at(self, v: Vertices, vkeys: np.ndarray, rows: np.ndarray, sink: np.ndarray, root: np.ndarray,
+                 state: PathState, child: np.ndarray, salt: int, ref: np.ndarray | None = None) -> None:
+        """Light sampling alone from the vertices ``rows`` (m,) of ``v`` into ``sink`` (m, 3), each
+        row with its own child stream ``child[i]`` of ``vkeys[rows[i]]`` (as :meth:`branch`): a
+        vertex repeated K times with children 0 .. K-1 takes K independent light samples."""
+        src, g, mat_a = self._sources(v, vkeys, rows, root, state, child, salt, ref)
+        self.light(src, g, mat_a, np.ones((len(rows), 3)), sink, src.slot)
+
+    def _sources(self, v, vkeys, rows, root, state, child, salt, ref):
+        """The vertices ``rows`` of ``v`` gathered into a batch of their own (:meth:`branch`)."""
         m = len(rows)
         with Timer(self.owner.stats, "tree_gather"):
             pa, nga, fra, woa, row_a, _, keys = K.gather_vertices(rows, v.p, v.ng, v.frame, v.wo_l,
@@ -158,10 +174,7 @@ class VertexStep:
                      v.mats)
         src = PathBatch(None, None, None, None, None, keys, np.arange(m), root,
                         np.full(m, -1, np.int64) if ref is None else ref, None, np.ones(m), None, None, state, v.depth)
-        ones = np.ones((m, 3))
-        self.light(src, g, mat_a, ones, sink, src.slot, counts=counts)
-        nxt = self.scatter(src, g, mat_a, ones, rr_active)
-        return nxt if len(nxt) else None
+        return src, g, mat_a
 
 
 _NO_AOV = Aovs(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.zeros(1, np.int64))

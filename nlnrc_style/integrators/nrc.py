@@ -21,6 +21,13 @@ are applied to the prediction, L(v) = g(I(v); theta_v).
   mirror) runs the exact side's estimator over its N_d continuations (``exact.inner_samples``),
   as the path tree does, instead of applying g to one sample: both sides then estimate the same
   g(I) there (with ``direct`` both converge to it as N_d grows).
+
+A cache may declare ``split_direct = True``: its query then predicts R(v) = I(v) - Le(v) - E[D(v)],
+what is left of I after the vertex's emission and its light-sampling estimate D (MIS-weighted, as
+the paths take it). Its training targets drop Le_i + D_i and read the next vertex's I as
+Le + D + R there (one light sample, as the path has it); the cached render adds Le and the mean of
+``direct_samples`` light samples where it queries, so the cache's error weighs only on the light
+that arrives by more than one bounce (and the BSDF-sampled share of the direct light).
 """
 
 from __future__ import annotations
@@ -44,6 +51,7 @@ __all__ = ["ROUGH", "CachedIntegrator", "NRCSampler", "TrainingPaths", "VertexRe
 ROUGH = 0.05
 SALT_SMOOTH = 0x5400
 SALT_GATHER = 0xCAC4E
+SALT_DIRECT = 0xD1EC7
 
 
 def cache_records(styling: StyleEval, v, sel, state) -> VertexRecords:
@@ -92,11 +100,19 @@ class NRCSampler:
     Parameters are those of :class:`~.path_tree.PathTreeIntegrator`; it holds a
     :class:`~.styling.StyleEval` and a :class:`~.engine.VertexStep`."""
 
-    def __init__(self, scene, tracer, styles, exact, batch_size: int | None = None):
+    def __init__(self, scene, tracer, styles, exact, batch_size: int | None = None, split_direct: bool = False):
         self.scene = scene
         self.tracer = tracer
         self.stats = RenderStats()
+        #: the cache predicts I - Le - E[D] (module docstring), not I
+        self.split_direct = split_direct
         hold_style_parts(self, scene, styles, exact)
+
+    def full_I(self, tp: TrainingPaths, predicted: np.ndarray) -> np.ndarray:
+        """I (n, 3) at the training vertices from the cache's ``predicted`` (n, 3): the prediction
+        itself, or with ``split_direct`` Le + D + the prediction (the path's one light sample)."""
+        I = np.maximum(predicted, 0.0)
+        return tp.le + tp.direct + I if self.split_direct else I
 
     def apply_styles(self, style: np.ndarray, I: np.ndarray, rec: VertexRecords) -> np.ndarray:
         """g(I; theta) per vertex; unstyled rows unchanged. I : (n, 3)."""
@@ -239,7 +255,7 @@ class NRCSampler:
         an error of L = g(I): mean over channels of |g(I (1 + delta)) - g(I (1 - delta))| /
         (2 delta (|g(I)| + 0.01)), at the predicted I (n, 3). 1 for an unstyled (identity)
         vertex with bright I; 0 inside a cel or toon band; large at its edges."""
-        I = np.maximum(predicted, 0.0)
+        I = self.full_I(tp, predicted)
         st, rec = tp.style, tp.records
         hi = self.styling.apply(st, I * (1.0 + delta), rec)
         lo = self.styling.apply(st, I * (1.0 - delta), rec)
@@ -255,10 +271,15 @@ class NRCSampler:
         the training suffix, no cache until the next styled vertex). A styled next vertex always
         contributes g(cache(v')): g of a one-sample estimate would be biased. Every choice has
         E[T_i] = I(v_i) at the cache's fixed point; larger lambda propagates multi-bounce light
-        without waiting for the cache, at the price of noisier targets."""
-        G = self.styling.apply(tp.style, np.maximum(predicted, 0.0), tp.records)
+        without waiting for the cache, at the price of noisier targets.
+
+        With ``split_direct`` the targets are of R = I - Le - E[D] (``predicted`` is R too): Le_i + D_i
+        are left out, and the next vertex's I is Le + D + R there; T_split = T - Le_i - D_i exactly
+        when the predictions differ by Le + D (tests/test_cache_split.py)."""
+        G = self.styling.apply(tp.style, self.full_I(tp, predicted), tp.records)
         g_le = self.styling.cv_emission(tp.style, tp.le, tp.records)
-        T = tp.le + tp.direct + tp.escaped
+        own = tp.le + tp.direct  # what T_i holds of the vertex itself
+        T = tp.escaped.copy() if self.split_direct else own + tp.escaped
         if tp.fixed is not None:
             T = T + tp.fixed
         has = tp.nxt >= 0
@@ -272,7 +293,8 @@ class NRCSampler:
         for d in range(int(depth.max()) - 1, -1, -1):
             rows = np.nonzero((depth == d) & has)[0]
             j = tp.nxt[rows]
-            mixed = (1.0 - td_lambda) * G[j] + td_lambda * T[j]
+            T_j = T[j] + own[j] if self.split_direct else T[j]  # the next vertex's full I
+            mixed = (1.0 - td_lambda) * G[j] + td_lambda * T_j
             I_next = np.where(unstyled[j][:, None], mixed, G[j])
             T[rows] += tp.beta_next[rows] * (I_next - (1.0 - tp.w_bsdf[j])[:, None] * g_le[j])
         return T
@@ -288,13 +310,19 @@ class CachedIntegrator(Integrator):
     gather : K, one-bounce samples at the gather vertex (0: query the cache at the vertex itself)
     gather_glossy : K at glossy rough vertices (:func:`glossy_materials`) where it exceeds ``gather``:
         the cache is then queried one bounce later, where I is a smoother function of the view
+    direct_samples : light samples where a ``split_direct`` cache is queried at the vertex itself
+        (gather 0; each gather sample's next vertex takes one)
     """
 
     def __init__(self, scene, tracer, styles, exact, cache, gather: int = 16, batch_size: int | None = None,
-                 gather_glossy: int = 0):
+                 gather_glossy: int = 0, direct_samples: int = 16):
         super().__init__(scene, tracer, batch_size)
         hold_style_parts(self, scene, styles, exact)
         self.cache = cache
+        self.split_direct = bool(getattr(cache, "split_direct", False))
+        if direct_samples < 1:
+            raise ValueError(f"direct_samples must be >= 1, got {direct_samples}")
+        self.direct_samples = int(direct_samples)
         self.gather = gather
         self.gather_glossy = gather_glossy
         self.glossy = glossy_materials(scene)
@@ -371,8 +399,13 @@ class CachedIntegrator(Integrator):
                 if K_ > 0:
                     I[a] += self._gather(batch, v, hit[a], int(K_))
                 else:
-                    # No final gather: the cache's prediction of I at the vertex itself (emission included).
-                    I[a] = self._query(rec if len(a) == len(hit) else rec.take(a))
+                    # No final gather: the cache's prediction of I at the vertex itself (emission
+                    # included), or of what light sampling leaves, with Le + D added here.
+                    pred = self._query(rec if len(a) == len(hit) else rec.take(a))
+                    if self.split_direct:
+                        I[a] += pred + self._direct(batch, v, hit[a], self.direct_samples)
+                    else:
+                        I[a] = pred
             if extra is not None:
                 fi = np.nonzero(rough & (style >= 0))[0]
                 write_inner_i(extra, batch.root[hit[fi]], I[fi])
@@ -422,6 +455,16 @@ class CachedIntegrator(Integrator):
             x[nxt.slot] += nxt.beta * self._chain(nxt)
         return x
 
+    def _direct(self, batch, v, sel, K_: int) -> np.ndarray:
+        """Mean of K_ light samples (m, 3) at the vertices ``sel`` (m,) of ``v``: D, as a training
+        path takes it (MIS-weighted), each sample on its own child stream."""
+        m = len(sel)
+        rows = sel[np.tile(np.arange(m), K_)]
+        x = np.zeros((len(rows), 3))
+        self.step.light_at(v, batch.key, rows, x, batch.root[rows], batch.state.take(rows), np.repeat(np.arange(K_), m),
+                           SALT_DIRECT + v.depth, batch.ref[rows])
+        return x.reshape(K_, m, 3).mean(axis=0)
+
     def gather_counts(self, mat: np.ndarray) -> np.ndarray:
         """(n,) one-bounce samples K at rough vertices of materials ``mat`` (n,): ``gather``, or
         ``gather_glossy`` where that is larger and the material is glossy (:func:`glossy_materials`)."""
@@ -465,6 +508,13 @@ class CachedIntegrator(Integrator):
                 pred = self._query(rec)
                 if nd + 1 >= integ.depth_bound:
                     pred = v2.le[h]  # the last vertex has only its emission
+                elif self.split_direct:
+                    # Le + one light sample + the rest (as a training path's next vertex has it)
+                    D2 = np.zeros((len(nxt), 3))
+                    live = np.full(len(nxt), -1, np.int64)
+                    live[h] = v2.mat[h]
+                    self.step.light(nxt, v2, live, np.ones((len(nxt), 3)), D2, np.arange(len(nxt)))
+                    pred = pred + v2.le[h] + D2[h]
                 style = self.styling.resolve(v2.mat[h], v2.shape[h], nd, rec.flags)
                 G = self.apply_styles(style, pred, rec)
                 em = v2.emit[h] >= 0
