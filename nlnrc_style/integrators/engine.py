@@ -98,10 +98,12 @@ class VertexStep:
         return mi, batch.beta[mi] * sc.env.eval(d) * w[:, None]
 
     def light(self, batch: PathBatch, v: Vertices, mat: np.ndarray, beta: np.ndarray, sink: np.ndarray,
-              rows: np.ndarray, stylize: bool = True, counts: np.ndarray | None = None):
+              rows: np.ndarray, stylize: bool = True, counts: np.ndarray | None = None,
+              lattice: np.ndarray | None = None):
         """Light sampling at the vertices with ``mat`` >= 0: adds f w Le / pdf (times ``beta``)
         to ``sink[rows]`` where the shadow ray is not blocked; ``counts`` : per-root counter of
-        the emitter styles applied (None: not counted).
+        the emitter styles applied (None: not counted); ``lattice`` (batch rows,) int64: each
+        row's point of its key's shifted lattice (kernels.path_kernels.sample_emitter).
 
         Returns the light samples' event, or None without emitters: (batch rows (m,) of the
         samples that can contribute, their emitter triangle (m,) (-1: not an area light), the
@@ -112,7 +114,7 @@ class VertexStep:
         with Timer(st, "light_sampling"):
             fw, le, ytri, y, so, sd, stmax, valid = K.light_terms(
                 batch.key, v.depth, v.p, v.ng, v.frame, v.wo_l, v.rows_of(mat), beta, v.mats or sc.mats, sc.lights,
-                sc.geo, sc.extent)
+                sc.geo, sc.extent, lattice)
             live = K.compact_index(valid)
             if len(live) and stylize and self.stylize_light is not None:
                 le = self.stylize_light(batch, live, le, ytri, y, sd, counts, origin=v.p)
@@ -155,11 +157,12 @@ class VertexStep:
 
     def light_at(self, v: Vertices, vkeys: np.ndarray, rows: np.ndarray, sink: np.ndarray, root: np.ndarray,
                  state: PathState, child: np.ndarray, salt: int, ref: np.ndarray | None = None) -> None:
-        """Light sampling alone from the vertices ``rows`` (m,) of ``v`` into ``sink`` (m, 3), each
-        row with its own child stream ``child[i]`` of ``vkeys[rows[i]]`` (as :meth:`branch`): a
-        vertex repeated K times with children 0 .. K-1 takes K independent light samples."""
-        src, g, mat_a = self._sources(v, vkeys, rows, root, state, child, salt, ref)
-        self.light(src, g, mat_a, np.ones((len(rows), 3)), sink, src.slot)
+        """Light sampling alone from the vertices ``rows`` (m,) of ``v`` into ``sink`` (m, 3): a
+        vertex repeated K times with ``child`` 0 .. K-1 takes the K points of one randomly
+        shifted lattice over the light's samples (the shift from ``vkeys[rows[i]]``'s stream
+        ``salt``), which spread evenly where K independent samples would clump."""
+        src, g, mat_a = self._sources(v, vkeys, rows, root, state, np.zeros(len(rows), np.int64), salt, ref)
+        self.light(src, g, mat_a, np.ones((len(rows), 3)), sink, src.slot, lattice=np.ascontiguousarray(child))
 
     def _sources(self, v, vkeys, rows, root, state, child, salt, ref):
         """The vertices ``rows`` of ``v`` gathered into a batch of their own (:meth:`branch`)."""

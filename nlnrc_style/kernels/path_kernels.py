@@ -162,9 +162,15 @@ def _spawn(px, py, pz, ngx, ngy, ngz, dx, dy, dz, extent):
     return px + o * ngx, py + o * ngy, pz + o * ngz
 
 
+#: The R3 sequence's steps (Roberts 2018): 1 / phi3^k, phi3 = 1.2207440846... (x^4 = x + 1).
+_R3_A1 = 0.8191725133961645
+_R3_A2 = 0.6710436067037893
+_R3_A3 = 0.5497004779019703
+
+
 @nb.njit(inline="always", **JIT)
 def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, env_img,
-                   env_cdf, env_meta, k, base, px, py, pz, tri_p, tri_ng, extent, etex):
+                   env_cdf, env_meta, k, base, px, py, pz, tri_p, tri_ng, extent, etex, lattice=-1):
     """Pick an emitter uniformly and sample it from point p (arrays of the ``lights`` bundle; an
     area light with a radiance texture, em_pos[e, 0] >= 0, looks it up through ``etex``, see
     texture_kernels.emitted).
@@ -172,11 +178,20 @@ def sample_emitter(em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_c
     Returns (ok, dx, dy, dz, Le/pdf (3), 1/pdf, dist, delta, emitter, triangle, qx, qy, qz): direction
     to the light, shadow-ray length, inverse solid-angle pdf (0 for delta lights) and the sampled
     point. The inverse pdf needs no division (cos_l A n_emitters / d^2 with 1/d^2 from 1/d), which
-    shortens the chain of dependent divisions every light sample waits on."""
+    shortens the chain of dependent divisions every light sample waits on.
+
+    ``lattice`` >= 0: the point j = lattice of a randomly shifted Kronecker lattice, the key's
+    three numbers shifted by j (1/phi3, 1/phi3^2, 1/phi3^3) modulo 1 (phi3 the plastic number's
+    generalised golden ratio): samples j = 0 .. K-1 of one key spread evenly over the light
+    (each on its own uniform, so their mean stays unbiased)."""
     ne = em_type.shape[0]
     us = uniform(k, base + OFF_LIGHT_SELECT)
     u1 = uniform(k, base + OFF_LIGHT_U)
     u2 = uniform(k, base + OFF_LIGHT_U + 1)
+    if lattice >= 0:
+        us = (us + lattice * _R3_A1) % 1.0
+        u1 = (u1 + lattice * _R3_A2) % 1.0
+        u2 = (u2 + lattice * _R3_A3) % 1.0
     e = min(int(us * ne), ne - 1)
     ure = us * ne - e
     et = em_type[e]
@@ -647,8 +662,10 @@ def interact_terms(tri, u, v, t, d, prev_pdf, prev_delta, count_emission, geo, l
 
 
 @nb.njit(parallel=True, **JIT)
-def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mats, lights, geo, extent):
+def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mats, lights, geo, extent, lattice=None):
     """Next-event estimation with the emitted radiance kept apart: contribution = fw * Le.
+    ``lattice`` (n,) int64 or None: row i takes point lattice[i] of its key's shifted lattice
+    (:func:`sample_emitter`; rows sharing a key with points 0 .. K-1 are K well-spread samples).
 
     Returns fw (n, 3) (beta f w_MIS / pdf; for point and spot lights beta f n_emitters / d^2, for
     a directional light beta f n_emitters), Le (n, 3) (the radiance the sample brings: an
@@ -677,9 +694,12 @@ def light_terms(key, depth, p, ng, frame, wo_l, mat, beta, mats, lights, geo, ex
         if ne == 0 or m < 0 or not mat_smooth[m]:
             continue
         px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+        j = -1
+        if lattice is not None:
+            j = lattice[i]
         ok, dx, dy, dz, lr, lg, lb, inv_pdf, dist, delta, e, f, qx, qy, qz = sample_emitter(
             em_type, em_radiance, em_pos, em_area, em_tri_start, em_tri_count, em_tris, em_cdf, env_img, env_cdf,
-            env_meta, key[i], base, px, py, pz, tri_p, tri_ng, extent, etex)
+            env_meta, key[i], base, px, py, pz, tri_p, tri_ng, extent, etex, j)
         fr, fg, fb = nee_factor(i, ok, dx, dy, dz, inv_pdf, delta, frame, wo_l, mat_code[m], mat_prm, m)
         if not (fr > 0.0 or fg > 0.0 or fb > 0.0):
             continue
