@@ -23,6 +23,10 @@ exact:
   inner_samples: [16]
 render: {spp: 4}
 cache:
+  # The cache learns what light sampling leaves; the cached render takes the direct light by 16
+  # lattice light samples. Off-emitter relMSE after 400 it, two seeds, 64 spp: 0.00173 -> 0.00131
+  # (benchmarks/cache_variants.py); on cel-compare 0.00134 -> 0.00131, on halftone-compare worse.
+  split_direct: true
   encodings:
     position: {otype: HashGrid, n_levels: 8, n_features_per_level: 2, log2_hashmap_size: 14, base_resolution: 4,
                per_level_scale: 1.6}

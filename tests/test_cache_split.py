@@ -121,3 +121,31 @@ def test_split_gather_reads_le_plus_one_light_sample_at_the_next_vertex():
     bounce = exact.mean() - direct_only.mean()
     assert bounce > 0.05 * exact.mean(), "the scene has too little one-bounce light to test this"
     assert abs(img.mean() - exact.mean()) < 0.2 * bounce, (img.mean(), exact.mean(), direct_only.mean())
+
+
+def test_split_cache_trains_renders_and_is_kept_on_resume(tmp_path, capsys):
+    """train with cache.split_direct prints it in the plan, the checkpoint's cached render adds
+    the light samples (its report says so), and resuming without the split is refused in one
+    line naming it (the checkpoint's targets are of R, not of I)."""
+    import json
+
+    from training.cli import main
+
+    tiny = ["--set", "training.paths_per_iter=256", "--set", "training.batch_size=256", "--set",
+            "training.batches_per_iter=1", "--width", "8", "--height", "8", "--no-progress"]
+    run = tmp_path / "run"
+    assert main(["train", "configs/cel-cornell.yaml", "--set", "cache.split_direct=true", "--set",
+                 "training.iterations=2", "--out", str(run)] + tiny) == 0
+    assert "cache.split_direct = True: set in the config" in capsys.readouterr().err
+    ck = str(run / "checkpoints" / "step-000000002.ckpt")
+    out = tmp_path / "c.exr"
+    assert main(["render", "configs/cel-cornell.yaml", "--mode", "cached", "--checkpoint", ck, "--spp", "2",
+                 "--width", "8", "--height", "8", "--out", str(out), "--no-progress"]) == 0
+    r = json.loads((tmp_path / "c.report.json").read_text())
+    assert r["cached"]["split_direct"] is True and r["cached"]["direct_samples"] == 16
+    assert r["counters"]["nan_caught"] == 0 and r["rays"]["shadow"] >= 16 * 64
+    capsys.readouterr()
+    assert main(["train", "configs/cel-cornell.yaml", "--set", "training.iterations=3", "--out", str(run),
+                 "--resume"] + tiny) == 2
+    err = capsys.readouterr().err
+    assert "cache.split_direct True -> False" in err and len(err.strip().splitlines()) == 1

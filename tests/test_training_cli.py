@@ -28,6 +28,7 @@ def test_train_then_cached_render(tmp_path, capsys):
     # The plan, with reasons: cel-cornell's materials are all diffuse, of one roughness.
     assert "inputs.wo = 0: every material is diffuse" in err and "inputs.roughness = 0:" in err
     assert "training.query_boost = auto: half the batch draws" in err and "cached.gather_glossy = 0:" in err
+    assert "cache.split_direct = False: off" in err
     ck = str(run / "checkpoints" / "step-000000003.ckpt")
     out = tmp_path / "c.exr"
     assert main(["render", "configs/cel-cornell.yaml", "--mode", "cached", "--checkpoint", ck, "--spp", "1",

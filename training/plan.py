@@ -100,6 +100,13 @@ def resolve_plan(run, side) -> list[PlanItem]:
                               ("no styled glossy material" if not gl else f"cached.gather = {c.gather} gathers there")))
     else:
         items.append(PlanItem("cached.gather_glossy", c.gather_glossy, "set in the config"))
+    if side.cache.split_direct:
+        items.append(PlanItem("cache.split_direct", True,
+                              f"set in the config: the cache learns I - Le - E[D]; the cached render adds Le and "
+                              f"{c.direct_samples} lattice light samples where it queries"))
+    elif len(run.scene.emitters):
+        items.append(PlanItem("cache.split_direct", False,
+                              "off: the cache learns all of I (true: only what light sampling leaves)"))
     items.append(PlanItem("training.sensitivity_boost", t.sensitivity_boost,
                           "set in the config" if t.sensitivity_boost else
                           "off: uniform within each class of vertex (measured no better at equal iterations)"))
