@@ -27,7 +27,9 @@ what is left of I after the vertex's emission and its light-sampling estimate D 
 the paths take it). Its training targets drop Le_i + D_i and read the next vertex's I as
 Le + D + R there (one light sample, as the path has it); the cached render adds Le and the mean of
 ``direct_samples`` light samples where it queries, so the cache's error weighs only on the light
-that arrives by more than one bounce (and the BSDF-sampled share of the direct light).
+that arrives by more than one bounce (and the BSDF-sampled share of the direct light). Where a
+*styled* vertex follows (a target's next vertex, a gather's), its one light sample sits inside
+g: a mollification the full cache does not have, so the split suits styles at the first hit.
 """
 
 from __future__ import annotations
@@ -457,7 +459,8 @@ class CachedIntegrator(Integrator):
 
     def _direct(self, batch, v, sel, K_: int) -> np.ndarray:
         """Mean of K_ light samples (m, 3) at the vertices ``sel`` (m,) of ``v``: D, as a training
-        path takes it (MIS-weighted), each sample on its own child stream."""
+        path takes it (MIS-weighted); a vertex's K_ samples are the points of one randomly shifted
+        lattice (VertexStep.light_at)."""
         m = len(sel)
         rows = sel[np.tile(np.arange(m), K_)]
         x = np.zeros((len(rows), 3))

@@ -178,11 +178,11 @@ def projection_step(tri, b1, b2, o, d, s, node, w, geo, transmissive, mat_eta, f
 
     Three passes over blocks of ``_BLOCK`` rows. Parallel: the geometry of every hit (into an
     (m, 17) scratch array), its prefix node looked up (read-only), the block's counts of records
-    and rays, and the keys it did not find, each once, in row order. Serial: those keys added to
-    the table block by block, so new nodes are numbered by their first row as a one-row-at-a-time
-    pass would number them, and the blocks' output offsets. Parallel: the records and rays written
-    at those offsets (the missed rows' nodes looked up again). The serial pass sits in a
-    one-iteration ``prange``, as in path_kernels.shade."""
+    and rays, and the keys it did not find, in row order (each once unless repeated far apart).
+    Serial: those keys added to the table block by block, so new nodes are numbered by their
+    first row as a one-row-at-a-time pass would number them, and the blocks' output offsets.
+    Parallel: the records and rays written at those offsets (the missed rows' nodes looked up
+    again). The serial pass sits in a one-iteration ``prange``, as in path_kernels.shade."""
     tri_p, tri_n, tri_shape, tri_sphere, tri_flat = geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat
     shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
     shape_material, tri_emitter, mat_twosided, tri_ng = geo.shape_material, geo.tri_emitter, geo.mat_twosided, \
@@ -215,8 +215,10 @@ def projection_step(tri, b1, b2, o, d, s, node, w, geo, transmissive, mat_eta, f
             c = _find(tab_key, tab_val, key)
             child[i] = c
             if c < 0:
+                # Against the block's last few misses only: a repeated key costs the serial pass
+                # one more lookup, never a wrong number, and the scan stays short in any scene.
                 seen = False
-                for e in range(n_miss[b]):
+                for e in range(max(0, n_miss[b] - 8), n_miss[b]):
                     r = miss_row[b, e]
                     if node[r] * n_shapes + tri_shape[tri[r]] == key:
                         seen = True
