@@ -410,3 +410,5 @@ def test_compare_reports_what_both_sides_estimate():
     c = conventions(session("cel-cornell", **{"cached.gather": 0}))
     assert c["stylize_emitters"] is True and c["max_depth"] == 8
     assert "inner_samples" in c["smooth_styled_vertices"] and c["rough_first_vertex"].startswith("g(cache(v))")
+    split = conventions(session("cel-cornell", **{"cached.gather": 0, "cache.split_direct": True}))
+    assert split["rough_first_vertex"].startswith("g(Le + mean of 16 lattice light samples + cache(v))")

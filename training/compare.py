@@ -364,7 +364,9 @@ def conventions(session: Session) -> dict:
         "estimator": cfg.exact.estimator,
         "smooth_styled_vertices": f"{cfg.exact.estimator} over inner_samples {list(cfg.exact.inner_samples)} "
                                   "continuations on both sides",
-        "rough_first_vertex": ("g(cache(v))" if side.cached.gather == 0 else
+        "rough_first_vertex": (("g(Le + mean of {} lattice light samples + cache(v)), the cache learning what light "
+                                "sampling leaves".format(side.cached.direct_samples) if side.cache.split_direct
+                                else "g(cache(v))") if side.cached.gather == 0 else
                                f"g(mean of {side.cached.gather} one-bounce samples with the cache behind them)")
                               + ("" if side.cached.gather_glossy <= side.cached.gather else
                                  f"; at glossy ones g(mean of {side.cached.gather_glossy} one-bounce samples)")
