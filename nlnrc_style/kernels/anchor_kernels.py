@@ -113,49 +113,44 @@ def _hash(key):
 
 
 @nb.njit(inline="always", **JIT)
-def _find(tab_key, tab_val, key):
-    """Id of the prefix node ``key`` in the table, -1 when it is not there (read-only)."""
+def _slot(tab_key, key):
+    """Slot of ``key`` in the table (linear probing): where it is, or the empty slot (key -1)
+    where it would go."""
     mask = len(tab_key) - 1
     h = _hash(key) & mask
-    while True:
-        k = tab_key[h]
-        if k == key:
-            return tab_val[h]
-        if k < 0:
-            return -1
+    while tab_key[h] != key and tab_key[h] >= 0:
         h = (h + 1) & mask
+    return h
+
+
+@nb.njit(inline="always", **JIT)
+def _find(tab_key, tab_val, key):
+    """Id of the prefix node ``key`` in the table, -1 when it is not there (read-only)."""
+    h = _slot(tab_key, key)
+    return tab_val[h] if tab_key[h] == key else -1
 
 
 @nb.njit(inline="always", **JIT)
 def _child(tab_key, tab_val, key, n_nodes, node_parent, node_shape, node_depth, parent, shape, depth):
     """Id of the prefix node ``key`` = parent * n_shapes + shape, added (id n_nodes[0]) when new."""
-    mask = len(tab_key) - 1
-    h = _hash(key) & mask
-    while True:
-        k = tab_key[h]
-        if k == key:
-            return tab_val[h]
-        if k < 0:
-            c = n_nodes[0]
-            tab_key[h], tab_val[h] = key, c
-            node_parent[c], node_shape[c], node_depth[c] = parent, shape, depth
-            n_nodes[0] = c + 1
-            return c
-        h = (h + 1) & mask
+    h = _slot(tab_key, key)
+    if tab_key[h] == key:
+        return tab_val[h]
+    c = n_nodes[0]
+    tab_key[h], tab_val[h] = key, c
+    node_parent[c], node_shape[c], node_depth[c] = parent, shape, depth
+    n_nodes[0] = c + 1
+    return c
 
 
 @nb.njit(**JIT)
 def rehash(tab_key, tab_val, new_key, new_val):
     """Move the entries of one prefix hash table into a larger empty one (keys -1)."""
-    mask = len(new_key) - 1
     for j in range(len(tab_key)):
         key = tab_key[j]
-        if key < 0:
-            continue
-        h = _hash(key) & mask
-        while new_key[h] >= 0:
-            h = (h + 1) & mask
-        new_key[h], new_val[h] = key, tab_val[j]
+        if key >= 0:
+            h = _slot(new_key, key)  # keys are distinct: the empty slot where it goes
+            new_key[h], new_val[h] = key, tab_val[j]
 
 
 @nb.njit(parallel=True, **JIT)
