@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .kernels import JIT
+from .kernels import JIT, serial_kernels
 from .kernels.bundles import RawHits  # noqa: F401  (Embree's hits, re-exported)
 
 CHUNK = 65536
@@ -80,36 +80,38 @@ class EmbreeTracer:
             self._meshes.append(TriangleMesh(self._scene, np.ascontiguousarray(tris)))
             offsets.append(s.tri_start)
         self.tri_offset = np.array(offsets, dtype=np.int64)
-        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        # One numba thread in each worker: the anchor prepass runs its compiled chunk stages there.
+        self._pool = ThreadPoolExecutor(self.threads, initializer=serial_kernels) if self.threads > 1 else None
         # Commit the BVH once before sharing the scene between threads.
         self._scene.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
         self.rays_traced = 0
         self._count_lock = threading.Lock()
 
-    def _map(self, fn, n, serial=False, chunk=CHUNK):
-        # Even chunks, at least one per thread, at most ``chunk`` rays each (smaller chunks let
-        # the pool balance batches whose rays cost unevenly).
+    def _map(self, fn, n, serial=False):
         if serial:
             return [fn(a, min(a + CHUNK, n)) for a in range(0, n, CHUNK)]
-        k = max(self.threads, -(-n // chunk))
-        k = -(-k // self.threads) * self.threads
-        step = max(1, -(-n // k))
-        chunks = [(a, min(a + step, n)) for a in range(0, n, step)]
+        chunks = self._chunks(n, CHUNK)
         if self._pool is None or len(chunks) == 1:
             return [fn(a, b) for a, b in chunks]
         return list(self._pool.map(lambda ab: fn(*ab), chunks))
+
+    def _chunks(self, n, chunk):
+        """Row ranges [(a, b)] of ``n`` rays: even, at least one per thread and a multiple of the
+        threads in number, at most ``chunk`` rays each (smaller chunks let the pool balance
+        batches whose rays cost unevenly)."""
+        k = max(self.threads, -(-n // chunk))
+        k = -(-k // self.threads) * self.threads
+        step = max(1, -(-n // k))
+        return [(a, min(a + step, n)) for a in range(0, n, step)]
 
     def _count(self, n):
         with self._count_lock:
             self.rays_traced += n
 
-    def intersect(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray | None = None,
-                  chunk: int = CHUNK) -> HitBatch:
+    def intersect(self, o: np.ndarray, d: np.ndarray, tmax: np.ndarray | None = None) -> HitBatch:
         """Closest hit of rays with unit directions; o, d : (n, 3) ; tmax : (n,) or None.
 
-        float32 C-contiguous inputs are used as they are (no copy); ``tmax`` is not modified.
-        ``chunk``: most rays per task on the pool (smaller: better balanced when the rays' costs
-        vary along the batch, as the anchor prepass's do: sky in one half, glass in the other)."""
+        float32 C-contiguous inputs are used as they are (no copy); ``tmax`` is not modified."""
         n = len(o)
         o32 = np.ascontiguousarray(o, dtype=np.float32)
         d32 = np.ascontiguousarray(d, dtype=np.float32)
@@ -124,9 +126,28 @@ class EmbreeTracer:
             _map_hits(r["geomID"], r["primID"], r["u"], r["v"], r["tfar"], self.tri_offset,
                       tri[a:b], u[a:b], v[a:b], t[a:b])
 
-        self._map(run, n, chunk=chunk)
+        self._map(run, n)
         self._count(n)
         return HitBatch(tri, u, v, t)
+
+    def closest_chunks(self, o32: np.ndarray, d32: np.ndarray, tmax: np.ndarray | None, fn, chunk: int = CHUNK) -> list:
+        """Closest hits of float32 C-contiguous rays o32, d32 (n, 3) (tmax (n,) float32 or None, not
+        modified) in chunks of at most ``chunk`` rays on the pool, each chunk handed to
+        ``fn(k, a, b, geom, prim, u, v)`` in the thread that traced it: chunk k of rows a .. b,
+        Embree's per-geometry ids (geom -1: a miss; the triangle is ``tri_offset[geom] + prim``)
+        and float32 barycentrics. Chunks start in order. Returns fn's results in chunk order."""
+        n = len(o32)
+        far = np.full(n, np.inf, np.float32) if tmax is None else np.array(tmax, dtype=np.float32)
+        cuts = list(enumerate(self._chunks(n, chunk)))
+
+        def run(k_ab):
+            k, (a, b) = k_ab
+            r = self._scene.run(o32[a:b], d32[a:b], dists=far[a:b], output=1)
+            return fn(k, a, b, r["geomID"], r["primID"], r["u"], r["v"])
+
+        out = list(map(run, cuts)) if self._pool is None or len(cuts) == 1 else list(self._pool.map(run, cuts))
+        self._count(n)
+        return out
 
     def intersect_raw(self, o32: np.ndarray, d32: np.ndarray, tmax: np.ndarray | None = None) -> RawHits:
         """Closest hits as Embree reports them, in the calling thread: float32 C-contiguous o32,
@@ -201,8 +222,16 @@ class NumpyTracer:
         return RawHits(geom, prim, h.u.astype(np.float32), h.v.astype(np.float32),
                        np.where(hit, h.t, far).astype(np.float32))
 
-    def intersect(self, o, d, tmax=None, chunk=None) -> HitBatch:
-        del chunk  # one thread: nothing to balance
+    def closest_chunks(self, o32, d32, tmax, fn, chunk: int = CHUNK) -> list:
+        """:meth:`EmbreeTracer.closest_chunks` in the calling thread, from the exact intersector."""
+        cuts = [(a, min(a + chunk, len(o32))) for a in range(0, len(o32), chunk)]
+        out = []
+        for k, (a, b) in enumerate(cuts):
+            h = self.intersect_raw(o32[a:b], d32[a:b], None if tmax is None else tmax[a:b])
+            out.append(fn(k, a, b, h.geom, h.prim, h.u, h.v))
+        return out
+
+    def intersect(self, o, d, tmax=None) -> HitBatch:
         n = len(o)
         best_t = np.full(n, np.inf) if tmax is None else np.asarray(tmax, np.float64).copy()
         best = np.full(n, -1, np.int64)

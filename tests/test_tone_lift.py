@@ -260,38 +260,82 @@ def test_branches_below_the_min_weight_are_not_followed_through_glass():
     assert default.node_count[default.child[0, 0]] == full.node_count[full.child[0, 0]]
 
 
-def test_prefix_nodes_are_numbered_by_their_first_row(monkeypatch):
-    """The projection step looks nodes up in parallel and adds the missing ones afterwards; the
-    numbering must still be that of one row at a time: a node's id is the order in which its
-    (parent, shape) key first appears in row order, depth by depth (checked against a dict).
-    Through glass at 64x48 a depth has thousands of rows (many blocks), and keys first seen in
-    later blocks as well as keys missed by several blocks at once."""
+def _glass_run(width=64, height=48):
     import os
 
-    from nlnrc_style.kernels import anchor_kernels as AK
     from nlnrc_style.render import RenderOptions
     from nlnrc_style.resolved_run import resolve_run
 
     cfg = os.path.join(os.path.dirname(__file__), "..", "configs", "tone-halftone-mirror-glass.yaml")
-    run = resolve_run(cfg, RenderOptions(width=64, height=48, progress=False), "render")
-    sc = run.scene
-    calls = []
-    step = AK.projection_step
+    return resolve_run(cfg, RenderOptions(width=width, height=height, progress=False), "render")
 
-    def record(tri, *rest):
-        out = step(tri, *rest)
-        node, rec_node = rest[5], rest[27]
-        calls.append((tri.copy(), node.copy(), rec_node[:out[0]].copy()))
+
+def test_prefix_nodes_are_numbered_by_their_first_row(monkeypatch):
+    """The prepass traces a depth in chunks on two threads and numbers each chunk's prefix nodes
+    when the chunks before it are done (whichever thread finishes them); the numbering must be
+    that of one row at a time: a node's id is the order in which its (parent, shape) key first
+    appears in row order, depth by depth (checked against a dict). Chunks of 128 rays at 64x48
+    through glass: dozens per depth, finishing out of order on the pool. The anchor cache must
+    equal the one built from a single chunk per thread, array for array."""
+    from nlnrc_style.kernels import anchor_kernels as AK
+    from nlnrc_style.tone import anchors as A
+
+    run = _glass_run()
+    sc = run.scene
+    whole = build_anchors(sc, run.tracer, run.cfg.tone)
+    calls = []
+    nodes = AK.chunk_nodes
+
+    def record(a, b, tri, tri_shape, node, *rest):
+        out = nodes(a, b, tri, tri_shape, node, *rest)
+        child = rest[-1]
+        calls.append((a, tri[a:b].copy(), node[a:b].copy(), child[a:b].copy()))
         return out
 
-    monkeypatch.setattr(AK, "projection_step", record)
+    monkeypatch.setattr(AK, "chunk_nodes", record)
+    monkeypatch.setattr(A, "_TRACE_CHUNK", 128)
     a = build_anchors(sc, run.tracer, run.cfg.tone)  # keep = every shape: one record per hit
     ids = {}
     tri_shape = np.asarray(sc.geo.tri_shape)
-    for tri, node, got in calls:
+    starts = []
+    for start, tri, node, got in calls:
+        starts.append(start)
         hit = tri >= 0
-        want = []
-        for parent, shape in zip(node[hit], tri_shape[tri[hit]], strict=True):
-            want.append(ids.setdefault((int(parent), int(shape)), len(ids) + 1))
-        np.testing.assert_array_equal(got, want)
-    assert len(ids) + 1 == a.n_nodes and len(calls) >= 4 and len(calls[1][0]) > 4 * AK._BLOCK
+        want = [ids.setdefault((int(p), int(sh)), len(ids) + 1) for p, sh in zip(node[hit], tri_shape[tri[hit]],
+                                                                                 strict=True)]
+        np.testing.assert_array_equal(got[hit], want)
+    assert len(ids) + 1 == a.n_nodes and len(calls) > 4 * run.cfg.tone.max_depth
+    assert sum(s == 0 for s in starts) >= 4  # several depths, each numbered from its first chunk on
+    for name, v in vars(whole).items():
+        if isinstance(v, np.ndarray):
+            np.testing.assert_array_equal(getattr(a, name), v, err_msg=name)
+
+
+def test_a_failing_prepass_chunk_raises_and_leaves_no_thread_waiting(monkeypatch):
+    """An error in one chunk's stage (here the records' write of the fifth chunk) reaches the
+    caller; no later chunk is numbered after it, and the tracer's pool still serves the next
+    prepass, which builds the same cache as before."""
+    from nlnrc_style.kernels import anchor_kernels as AK
+    from nlnrc_style.tone import anchors as A
+
+    run = _glass_run()
+    sc = run.scene
+    good = build_anchors(sc, run.tracer, run.cfg.tone)
+    write = AK.chunk_write
+    seen = []
+
+    def failing(*args):
+        seen.append(args[0])
+        if len(seen) == 5:
+            raise FloatingPointError("chunk five")
+        return write(*args)
+
+    monkeypatch.setattr(A, "_TRACE_CHUNK", 256)
+    monkeypatch.setattr(AK, "chunk_write", failing)
+    with pytest.raises(FloatingPointError, match="chunk five"):
+        build_anchors(sc, run.tracer, run.cfg.tone)
+    assert len(seen) == 5  # chunk 6 on was never numbered or written
+    monkeypatch.setattr(AK, "chunk_write", write)
+    again = build_anchors(sc, run.tracer, run.cfg.tone)
+    np.testing.assert_array_equal(again.pos, good.pos)
+    np.testing.assert_array_equal(again.node_start, good.node_start)

@@ -2,10 +2,16 @@
 projection path per call, the prefix tree grown as the paths go, and the per-node reordering.
 
 Projection paths treat every surface as a perfect mirror and add the refraction branch on
-transmissive ones (tone.anchors). A step takes the closest hits of one depth and writes, for
-each hit, its anchor record and its continuation rays (mirror, then refraction unless totally
-internally reflected). Prefix nodes are numbered as they are met: a hash table maps
-(parent node, shape) to the child's id.
+transmissive ones (tone.anchors). One depth runs in three stages per chunk of rays, each chunk in
+the thread that traced it: the hits' projection vertices (:func:`chunk_vertices`), their prefix
+nodes (:func:`chunk_nodes`, one chunk at a time in row order), and the anchor records and
+continuation rays (mirror, then refraction unless totally internally reflected;
+:func:`chunk_write`) at the offsets the second stage counted. Prefix nodes are numbered as they
+are met: a hash table maps (parent node, shape) to the child's id.
+
+The chunk stages run in the tracer's pool threads, each with one numba thread; their loops sit
+in a one-iteration ``prange``, as in path_kernels.shade: numba compiles the body as a separate
+(gufunc) function, which runs these loops about 2x faster than a plain njit loop does.
 """
 
 from __future__ import annotations
@@ -18,9 +24,6 @@ import numpy as np
 from . import JIT
 from .bsdf_kernels import fresnel_dielectric
 from .path_kernels import _spawn, camera_ray_at, store_camera_ray, surface
-
-#: Rows per block of :func:`projection_step`.
-_BLOCK = 256
 
 
 @nb.njit(parallel=True, **JIT)
@@ -124,13 +127,6 @@ def _slot(tab_key, key):
 
 
 @nb.njit(inline="always", **JIT)
-def _find(tab_key, tab_val, key):
-    """Id of the prefix node ``key`` in the table, -1 when it is not there (read-only)."""
-    h = _slot(tab_key, key)
-    return tab_val[h] if tab_key[h] == key else -1
-
-
-@nb.njit(inline="always", **JIT)
 def _child(tab_key, tab_val, key, n_nodes, node_parent, node_shape, node_depth, parent, shape, depth):
     """Id of the prefix node ``key`` = parent * n_shapes + shape, added (id n_nodes[0]) when new."""
     h = _slot(tab_key, key)
@@ -154,114 +150,90 @@ def rehash(tab_key, tab_val, new_key, new_val):
 
 
 @nb.njit(parallel=True, **JIT)
-def projection_step(tri, b1, b2, o, d, s, node, w, geo, transmissive, mat_eta, fresnel_split, min_weight, refract,
-                    extent, depth, n_shapes, more, keep, tab_key, tab_val, n_nodes, node_parent, node_shape,
-                    node_depth, rec_pos, rec_prev, rec_s, rec_node, nxt_o, nxt_d, nxt_s, nxt_node, nxt_w, nxt_o32,
-                    nxt_d32):
-    """One depth of projection paths, compacted. Rays o, d (m, 3) of film positions s (m, 2),
-    prefix nodes node (m,) and branch weights w (m,) hit triangles tri (m,) (-1: a miss) at
-    barycentrics b1, b2; transmissive, mat_eta and fresnel_split (M,) as :func:`_project_into`
-    takes them. A continuation ray whose weight (w times its branch's share) is below
-    ``min_weight`` is not written (0: every branch goes on).
-
-    Writes the anchor records of the hits on shapes with ``keep`` (S,) bool (rec_* (<= h, ...), h
-    hits: position, previous vertex o, film position, prefix node) and, when ``more``, the
-    continuation rays of every hit (nxt_* (<= 2 h, ...): mirror, then refraction, with their
-    weights nxt_w; nxt_o32 and nxt_d32 their float32 copies, what the tracer takes), both in row
-    order. Prefix nodes are found or added in the hash table (capacity at least twice the nodes
-    after this step), numbered in row order. Returns (anchors recorded, continuation rays).
-
-    Three passes over blocks of ``_BLOCK`` rows. Parallel: the geometry of every hit (into an
-    (m, 17) scratch array), its prefix node looked up (read-only), the block's counts of records
-    and rays, and the keys it did not find, in row order (each once unless repeated far apart).
-    Serial: those keys added to the table block by block, so new nodes are numbered by their
-    first row as a one-row-at-a-time pass would number them, and the blocks' output offsets.
-    Parallel: the records and rays written at those offsets (the missed rows' nodes looked up
-    again). The serial pass sits in a one-iteration ``prange``, as in path_kernels.shade."""
+def chunk_vertices(a, geom, prim, u, v, tri_offset, d, geo, transmissive, mat_eta, fresnel_split, refract, extent,
+                   tri, buf, both):
+    """The first stage of one depth of projection paths, for the rows ``a .. a + len(geom)``
+    that one tracing task took: Embree's per-geometry ids geom, prim (-1: a miss) and float32
+    barycentrics u, v of those rays (directions d (m, 3), all rows) to the global triangle
+    tri[i] (-1: a miss) and the projection vertex of each hit into buf[i] and both[i]
+    (:func:`_project_into`); transmissive, mat_eta, fresnel_split (M,) as it takes them."""
     tri_p, tri_n, tri_shape, tri_sphere, tri_flat = geo.tri_p, geo.tri_n, geo.tri_shape, geo.tri_sphere, geo.tri_flat
     shape_center, shape_radius, shape_flip = geo.shape_center, geo.shape_radius, geo.shape_flip
     shape_material, tri_emitter, mat_twosided, tri_ng = geo.shape_material, geo.tri_emitter, geo.mat_twosided, \
         geo.tri_ng
-    m = len(tri)
-    n_blocks = (m + _BLOCK - 1) // _BLOCK
-    buf = np.empty((m, 17))
-    both = np.zeros(m, np.bool_)
-    child = np.empty(m, np.int64)
-    rec_at = np.zeros(n_blocks + 1, np.int64)
-    nxt_at = np.zeros(n_blocks + 1, np.int64)
-    miss_row = np.empty((n_blocks, _BLOCK), np.int64)  # per block: first row of each key not found
-    n_miss = np.zeros(n_blocks, np.int64)
-    for b in nb.prange(n_blocks):
-        for i in range(b * _BLOCK, min(m, (b + 1) * _BLOCK)):
-            f = tri[i]
-            if f >= 0:
-                _project_into(buf, both, i, f, b1[i], b2[i], d[i, 0], d[i, 1], d[i, 2], tri_p, tri_n, tri_shape,
-                              tri_sphere, tri_flat, shape_center, shape_radius, shape_flip, shape_material,
-                              tri_emitter, mat_twosided, tri_ng, transmissive, mat_eta, fresnel_split, refract,
-                              extent)
+    for _ in nb.prange(1):  # one iteration: see the module docstring
+        for j in range(len(geom)):
+            i = a + j
+            g = geom[j]
+            if g < 0:
+                tri[i] = -1
+                continue
+            f = tri_offset[g] + prim[j]
+            tri[i] = f
+            _project_into(buf, both, i, f, np.float64(u[j]), np.float64(v[j]), d[i, 0], d[i, 1], d[i, 2], tri_p,
+                          tri_n, tri_shape, tri_sphere, tri_flat, shape_center, shape_radius, shape_flip,
+                          shape_material, tri_emitter, mat_twosided, tri_ng, transmissive, mat_eta, fresnel_split,
+                          refract, extent)
+
+
+@nb.njit(parallel=True, **JIT)
+def chunk_nodes(a, b, tri, tri_shape, node, w, buf, both, min_weight, depth, n_shapes, more, keep, tab_key, tab_val,
+                n_nodes, node_parent, node_shape, node_depth, child):
+    """The second stage, for rows a .. b, run for one chunk at a time in row order: each hit's
+    prefix node found or added in the hash table (capacity at least twice the nodes after this
+    chunk) into child[i], new nodes numbered in row order. Returns the chunk's (anchor records,
+    continuation rays): hits on shapes with ``keep`` (S,) and the branches that keep at least
+    ``min_weight`` of the path weight w (when ``more``)."""
+    out = np.zeros(2, np.int64)
+    for _ in nb.prange(1):  # one iteration: see the module docstring
         nh = 0
         nn = 0
-        for i in range(b * _BLOCK, min(m, (b + 1) * _BLOCK)):
+        for i in range(a, b):
             f = tri[i]
             if f < 0:
                 continue
             sh = tri_shape[f]
-            key = node[i] * n_shapes + sh
-            c = _find(tab_key, tab_val, key)
-            child[i] = c
-            if c < 0:
-                # Against the block's last few misses only: a repeated key costs the serial pass
-                # one more lookup, never a wrong number, and the scan stays short in any scene.
-                seen = False
-                for e in range(max(0, n_miss[b] - 8), n_miss[b]):
-                    r = miss_row[b, e]
-                    if node[r] * n_shapes + tri_shape[tri[r]] == key:
-                        seen = True
-                        break
-                if not seen:
-                    miss_row[b, n_miss[b]] = i
-                    n_miss[b] += 1
+            child[i] = _child(tab_key, tab_val, node[i] * n_shapes + sh, n_nodes, node_parent, node_shape,
+                              node_depth, node[i], sh, depth)
             if keep[sh]:
                 nh += 1
             if more:
                 go_m, go_t = _branches(w[i], buf[i, 15], buf[i, 16], both[i], min_weight)
                 nn += go_m + go_t
-        rec_at[b + 1], nxt_at[b + 1] = nh, nn
-    for _ in nb.prange(1):  # one iteration: see the docstring
-        for b in range(n_blocks):
-            for e in range(n_miss[b]):
-                i = miss_row[b, e]
-                sh = tri_shape[tri[i]]
-                _child(tab_key, tab_val, node[i] * n_shapes + sh, n_nodes, node_parent, node_shape, node_depth,
-                       node[i], sh, depth)
-            rec_at[b + 1] += rec_at[b]
-            nxt_at[b + 1] += nxt_at[b]
-    for b in nb.prange(n_blocks):
-        nh = rec_at[b]
-        nn = nxt_at[b]
-        for i in range(b * _BLOCK, min(m, (b + 1) * _BLOCK)):
+        out[0], out[1] = nh, nn
+    return out[0], out[1]
+
+
+@nb.njit(parallel=True, **JIT)
+def chunk_write(a, b, nh, nn, tri, tri_shape, o, s, w, buf, both, child, min_weight, more, keep, rec_pos, rec_prev,
+                rec_s, rec_node, nxt_o, nxt_d, nxt_s, nxt_node, nxt_w, nxt_o32, nxt_d32):
+    """The third stage, for rows a .. b: their anchor records from row nh of rec_* on (position,
+    previous vertex o, film position s, prefix node) and, when ``more``, their continuation rays
+    from row nn of nxt_* on (mirror, then refraction, with weights nxt_w and the float32 copies
+    the tracer takes), in row order at the offsets :func:`chunk_nodes`' counts give."""
+    for _ in nb.prange(1):  # one iteration: see the module docstring
+        r = nh
+        q = nn
+        for i in range(a, b):
             f = tri[i]
             if f < 0:
                 continue
             c = child[i]
-            if c < 0:
-                c = _find(tab_key, tab_val, node[i] * n_shapes + tri_shape[f])
             if keep[tri_shape[f]]:
-                rec_pos[nh, 0], rec_pos[nh, 1], rec_pos[nh, 2] = buf[i, 0], buf[i, 1], buf[i, 2]
-                rec_prev[nh, 0], rec_prev[nh, 1], rec_prev[nh, 2] = o[i, 0], o[i, 1], o[i, 2]
-                rec_s[nh, 0], rec_s[nh, 1] = s[i, 0], s[i, 1]
-                rec_node[nh] = c
-                nh += 1
+                rec_pos[r, 0], rec_pos[r, 1], rec_pos[r, 2] = buf[i, 0], buf[i, 1], buf[i, 2]
+                rec_prev[r, 0], rec_prev[r, 1], rec_prev[r, 2] = o[i, 0], o[i, 1], o[i, 2]
+                rec_s[r, 0], rec_s[r, 1] = s[i, 0], s[i, 1]
+                rec_node[r] = c
+                r += 1
             if not more:
                 continue
             go_m, go_t = _branches(w[i], buf[i, 15], buf[i, 16], both[i], min_weight)
             if go_m:
-                nxt_w[nn] = w[i] * buf[i, 15]
-                nn = _continue(nn, i, c, buf, i, 3, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
+                nxt_w[q] = w[i] * buf[i, 15]
+                q = _continue(q, i, c, buf, i, 3, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
             if go_t:
-                nxt_w[nn] = w[i] * buf[i, 16]
-                nn = _continue(nn, i, c, buf, i, 9, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
-    return rec_at[n_blocks], nxt_at[n_blocks]
+                nxt_w[q] = w[i] * buf[i, 16]
+                q = _continue(q, i, c, buf, i, 9, s, nxt_o, nxt_d, nxt_s, nxt_node, nxt_o32, nxt_d32)
 
 
 @nb.njit(inline="always", **JIT)

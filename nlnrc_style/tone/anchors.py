@@ -10,6 +10,7 @@ the node its own shape sequence leads to (:class:`~.lift.Lifter`).
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
 
@@ -90,10 +91,11 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
     ``keep`` (S,) bool: store only the anchors on these shapes (None: all); the paths still go
     through every shape, so the prefix tree is the same.
 
-    Per depth: the tracer's closest hits, then one compiled pass (kernels.anchor_kernels
-    .projection_step) from the hits straight to the compacted anchor records and continuation
-    rays, numbering new prefix nodes as it meets them (no per-row intermediate arrays: the
-    prepass is bound by memory traffic more than by arithmetic)."""
+    Per depth, chunk by chunk in the thread that traced it (the tracer's ``closest_chunks``):
+    the hits' projection vertices, their prefix nodes (new ones numbered as met, chunks in row
+    order), then the compacted anchor records and continuation rays (kernels.anchor_kernels).
+    A chunk's rows stay in the core's caches from its trace to its output: the prepass is bound
+    by memory traffic more than by arithmetic."""
     del seed
     t0 = time.perf_counter()
     sc, cam = scene, scene.camera
@@ -132,29 +134,40 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
     keep_shape = np.ones(n_shapes, bool) if keep is None else np.ascontiguousarray(keep, bool)
     if len(keep_shape) != n_shapes:
         raise ValueError(f"keep has {len(keep_shape)} entries, the scene {n_shapes} shapes")
+    tri_shape = sc.geo.tri_shape
     tree = _PrefixTable(1024)
     recs = []
     rays = 0
     for depth in range(cfg.max_depth):
         if not len(o):
             break
-        hits = tracer.intersect(o32, d32, tmax, chunk=_TRACE_CHUNK)
+        step = _DepthStep(o, d, s, node, w, depth, depth + 1 < cfg.max_depth)
+
+        def number(a, b, st=step, depth=depth):
+            # Prefix nodes of rows a .. b (one chunk at a time, in row order), then their outputs.
+            tree.reserve(b - a)
+            nk, nn = AK.chunk_nodes(a, b, st.tri, tri_shape, st.node, st.w, st.buf, st.both, cfg.min_branch_weight,
+                                    depth, n_shapes, st.more, keep_shape, tree.key, tree.val, tree.count, tree.parent,
+                                    tree.shape, tree.depth, st.child)
+            r0, n0 = st.at
+            st.at = (r0 + nk, n0 + nn)
+            AK.chunk_write(a, b, r0, n0, st.tri, tri_shape, st.o, st.s, st.w, st.buf, st.both, st.child,
+                           cfg.min_branch_weight, st.more, keep_shape, *st.rec, *st.nxt)
+
+        def stage(k, a, b, geom, prim, u, v, st=step):
+            # In the thread that traced rows a .. b: their projection vertices; then this chunk and
+            # the ready ones after it are numbered and written, unless an earlier one is pending
+            # (whoever numbers that one goes on with this one: no thread waits).
+            AK.chunk_vertices(a, geom, prim, u, v, tracer.tri_offset, st.d, sc.geo, transmissive, mat_eta,
+                              fresnel_split, cfg.refraction, sc.extent, st.tri, st.buf, st.both)
+            st.run_ready(k, (a, b), number)
+
+        tracer.closest_chunks(o32, d32, tmax, stage, chunk=_TRACE_CHUNK)
+        step.check()
         rays += len(o)
-        nh = int(np.count_nonzero(hits.tri >= 0))
-        if not nh:
-            break
-        more = depth + 1 < cfg.max_depth
-        tree.reserve(nh)
-        rec = (np.empty((nh, 3)), np.empty((nh, 3)), np.empty((nh, 2)), np.empty(nh, np.int64))
-        nr = 2 * nh if more else 0
-        nxt = (np.empty((nr, 3)), np.empty((nr, 3)), np.empty((nr, 2)), np.empty(nr, np.int64), np.empty(nr),
-               np.empty((nr, 3), np.float32), np.empty((nr, 3), np.float32))
-        nk, nn = AK.projection_step(hits.tri, hits.u, hits.v, o, d, s, node, w, sc.geo, transmissive, mat_eta,
-                                    fresnel_split, cfg.min_branch_weight, cfg.refraction, sc.extent, depth, n_shapes,
-                                    more, keep_shape, tree.key, tree.val, tree.count, tree.parent, tree.shape,
-                                    tree.depth, *rec, *nxt)
-        recs.append(tuple(a[:nk] for a in rec) + (np.full(nk, depth, np.int64),))
-        o, d, s, node, w, o32, d32 = (a[:nn] for a in nxt)
+        nk, nn = step.at
+        recs.append(tuple(x[:nk] for x in step.rec) + (np.full(nk, depth, np.int64),))
+        o, d, s, node, w, o32, d32 = (x[:nn] for x in step.nxt)
         tmax = None
     n_nodes = int(tree.count[0])
     child = np.full((n_nodes, n_shapes), -1, np.int64)
@@ -168,6 +181,63 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
         rec_node = depth = np.zeros(0, np.int64)
     return _assemble(pos, prev, s, rec_node, depth, child, tree.depth[:n_nodes].copy(), cfg, W, H,
                      time.perf_counter() - t0, rays)
+
+
+class _DepthStep:
+    """One depth of projection paths while its chunks go through the tracing pool: the rays
+    o, d (m, 3), film positions s (m, 2), prefix nodes node (m,) and weights w (m,); per-row
+    scratch (triangle, projection vertex, both branches, child node); the anchor records and
+    continuation rays (room for every row and both branches of every row); and which chunks
+    wait to have their prefix nodes numbered (one chunk at a time, in row order)."""
+
+    def __init__(self, o, d, s, node, w, depth, more):
+        m = len(o)
+        self.o, self.d, self.s, self.node, self.w, self.more = o, d, s, node, w, more
+        self.tri = np.empty(m, np.int64)
+        self.buf = np.empty((m, 17))
+        self.both = np.zeros(m, bool)
+        self.child = np.empty(m, np.int64)
+        self.rec = (np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 2)), np.empty(m, np.int64))
+        nr = 2 * m if more else 0
+        self.nxt = (np.empty((nr, 3)), np.empty((nr, 3)), np.empty((nr, 2)), np.empty(nr, np.int64), np.empty(nr),
+                    np.empty((nr, 3), np.float32), np.empty((nr, 3), np.float32))
+        self.at = (0, 0)  # records and rays written so far
+        self._ready = {}  # chunk -> its rows, vertices done, not yet numbered
+        self._next = 0  # the next chunk to number
+        self._busy = False  # a thread is numbering
+        self._error = None
+        self._lock = threading.Lock()
+
+    def run_ready(self, k: int, rows, number) -> None:
+        """Chunk k (rows = (a, b)) has its vertices: number(a, b) it and every ready chunk
+        after it in order, unless a chunk before it is still pending or another thread is
+        numbering (that thread takes it). After a failure no further chunk is numbered."""
+        with self._lock:
+            self._ready[k] = rows
+            if self._busy or self._next != k or self._error is not None:
+                return
+            self._busy = True
+        while True:
+            try:
+                number(*rows)
+            except BaseException as e:
+                with self._lock:
+                    self._error, self._busy = e, False
+                raise
+            with self._lock:
+                del self._ready[self._next]
+                self._next += 1
+                rows = self._ready.get(self._next)
+                if rows is None:
+                    self._busy = False
+                    return
+
+    def check(self) -> None:
+        """After the depth's chunks: raise what failed; every chunk must have been numbered."""
+        if self._error is not None:
+            raise self._error
+        if self._ready:
+            raise RuntimeError(f"anchor prepass: chunks {sorted(self._ready)} were never numbered")
 
 
 class _PrefixTable:
