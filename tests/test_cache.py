@@ -323,7 +323,7 @@ def test_td_lambda_falls_to_zero_over_its_iterations_and_reaches_the_targets(tmp
     tr = Trainer(session("environment", **over), str(tmp_path))
     seen = []
     real = tr.sampler.targets
-    monkeypatch.setattr(tr.sampler, "targets", lambda tp, pred, lam: seen.append(lam) or real(tp, pred, lam))
+    monkeypatch.setattr(tr.sampler, "targets", lambda tp, pred, lam, *a: seen.append(lam) or real(tp, pred, lam, *a))
     tr.run(6, progress=False)
     assert np.allclose(seen, [0.8, 0.6, 0.4, 0.2, 0.0, 0.0])
     const = Trainer(session("environment", **{**over, "training.td_lambda_iterations": 0}), str(tmp_path / "c"))

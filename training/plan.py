@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cache.features import FeatureSpec
-from nlnrc_style.integrators.nrc import glossy_materials
+from nlnrc_style.integrators.nrc import ROUGH, glossy_materials
 
 #: One-bounce samples of ``cached.gather_glossy: auto`` where a styled glossy material is seen.
 GLOSSY_GATHER = 8
@@ -107,6 +107,15 @@ def resolve_plan(run, side) -> list[PlanItem]:
     elif len(run.scene.emitters):
         items.append(PlanItem("cache.split_direct", False,
                               "off: the cache learns all of I (true: only what light sampling leaves)"))
+    used = sorted({sh.material for sh in run.scene.shapes if sh.material >= 0})
+    smooth = [run.scene.materials.names[m] for m in used if run.scene.mat_roughness[m] <= ROUGH]
+    if not t.through_smooth:
+        items.append(PlanItem("training.through_smooth", False, "set in the config: the targets ask the cache at "
+                              "smooth vertices too, which are trained like the rest"))
+    elif smooth:
+        items.append(PlanItem("training.through_smooth", True,
+                              f"smooth materials ({', '.join(smooth)}): the cached render traces through them, so "
+                              "the targets follow the paths through them too and they are not trained"))
     items.append(PlanItem("training.sensitivity_boost", t.sensitivity_boost,
                           "set in the config" if t.sensitivity_boost else
                           "off: uniform within each class of vertex (measured no better at equal iterations)"))

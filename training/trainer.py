@@ -20,6 +20,7 @@ import torch
 from cache.features import FeatureSpec
 from cache.model import NeuralRadianceCache, load_checkpoint, save_checkpoint
 from nlnrc_style.integrators import NRCSampler
+from nlnrc_style.integrators.nrc import ROUGH
 from nlnrc_style.outputs import atomic_path, progress_bar
 
 from .session import Session
@@ -110,14 +111,14 @@ class Trainer:
         fac = self.cache.factors(tp.records)
         static = self.cache.static_features(x)  # fixed encodings, once per iteration
         pred = self.cache.predict(x, use_ema=False, factors=fac, static=static).numpy().astype(np.float64)
-        T = self.sampler.targets(tp, pred, self.td_lambda())
+        T = self.sampler.targets(tp, pred, self.td_lambda(), t.through_smooth)
         ok = np.all(np.isfinite(T), axis=1)
         p = self.draw_weights(tp, pred)
         y = torch.from_numpy(T[ok].astype(np.float32))
         x, fac, static = (_rows(v, torch.from_numpy(ok)) for v in (x, fac, static))
         gen = np.random.default_rng([t.seed, self.iteration])
         cdf = None
-        if p is not None and len(y):
+        if p is not None and len(y) and p[ok].sum() > 0.0:
             cdf = np.cumsum(p[ok])
             cdf /= cdf[-1]
         losses = []
@@ -147,22 +148,29 @@ class Trainer:
 
     def draw_weights(self, tp, pred: np.ndarray) -> np.ndarray | None:
         """(n,) relative probabilities of drawing each training vertex into a batch
-        (``training.query_boost``, ``training.sensitivity_boost``); None: uniform."""
+        (``training.query_boost``, ``training.sensitivity_boost``, ``training.through_smooth``);
+        None: uniform."""
         t = self.s.side.training
-        if t.query_boost == 1.0 and t.sensitivity_boost == 0.0:
+        smooth = tp.records.roughness <= ROUGH if t.through_smooth else None
+        if smooth is not None and not smooth.any():
+            smooth = None
+        if t.query_boost == 1.0 and t.sensitivity_boost == 0.0 and smooth is None:
             return None
         w = np.ones(len(pred))
+        c = self.s.side.cached
+        q = self.sampler.query_vertices(tp, c.gather, c.gather_glossy)
+        if smooth is not None:  # smooth vertices only where the cached render queries them
+            w[smooth & ~q] = 0.0
         if t.query_boost != 1.0:
-            c = self.s.side.cached
-            q = self.sampler.query_vertices(tp, c.gather, c.gather_glossy)
             boost = t.query_boost
-            if boost == "auto":  # half of the draws on the query vertices
-                share = q.mean() if len(q) else 1.0
+            if boost == "auto":  # half of the draws (of the drawable vertices) on the query vertices
+                drawn = w > 0.0
+                share = q[drawn].mean() if np.any(drawn) else 1.0
                 boost = max(1.0, (1.0 - share) / share) if share > 0 else 1.0
             w[q] *= boost
         if t.sensitivity_boost > 0.0:
             w *= 1.0 + t.sensitivity_boost * np.minimum(self.sampler.sensitivity(tp, pred), 10.0)
-        return w
+        return w if np.any(w > 0.0) else None
 
     def run(self, iterations: int | None = None, progress: bool = True, log=print) -> list[dict]:
         """Train until ``iterations`` (default: the config's) are done, checkpointing every K."""

@@ -14,7 +14,9 @@ are applied to the prediction, L(v) = g(I(v); theta_v).
   light-sampling estimate (c(Le): the emitter's style applied to its radiance, or Le without
   ``stylize_emitters``), E escaped environment
   light, G = g(cache(v_{i+1})) and w the MIS weight of BSDF sampling for v_{i+1}'s emission
-  (the control-variate convention of the path tree).
+  (the control-variate convention of the path tree). With ``through_smooth`` an unstyled smooth
+  v_{i+1} (glass, a mirror) contributes its own target in place of G, as the cached render traces
+  through such vertices instead of querying the cache there.
 * :class:`CachedIntegrator` traces delta-specular chains explicitly, gathers K one-bounce
   samples at the first rough vertex (roughness > 0.05) with the cache at the next vertex, applies
   the style there and propagates back up the chain. A *styled* smooth vertex of a chain (glass,
@@ -264,7 +266,8 @@ class NRCSampler:
         g = self.styling.apply(st, I, rec)
         return np.mean(np.abs(hi - lo) / (2.0 * delta * (np.abs(g) + 0.01)), axis=1)
 
-    def targets(self, tp: TrainingPaths, predicted: np.ndarray, td_lambda: float = 0.0) -> np.ndarray:
+    def targets(self, tp: TrainingPaths, predicted: np.ndarray, td_lambda: float = 0.0,
+                through_smooth: bool = False) -> np.ndarray:
         """Training targets T_i (n, 3) from the cache's predictions at every vertex.
 
         ``td_lambda`` = 0 is NL-NRC's bootstrapped one-sample target (the cache at the next
@@ -274,6 +277,11 @@ class NRCSampler:
         contributes g(cache(v')): g of a one-sample estimate would be biased. Every choice has
         E[T_i] = I(v_i) at the cache's fixed point; larger lambda propagates multi-bounce light
         without waiting for the cache, at the price of noisier targets.
+
+        ``through_smooth``: an unstyled *smooth* next vertex (roughness <= ROUGH: glass, a mirror)
+        contributes its own target T(v') whatever lambda is, so a path's light through a delta
+        chain reaches the rough vertex before it unmollified by the cache, which cannot follow a
+        delta response's dependence on the view; the cached render traces such chains too.
 
         With ``split_direct`` the targets are of R = I - Le - E[D] (``predicted`` is R too): Le_i + D_i
         are left out, and the next vertex's I is Le + D + R there; T_split = T - Le_i - D_i exactly
@@ -285,18 +293,21 @@ class NRCSampler:
         if tp.fixed is not None:
             T = T + tp.fixed
         has = tp.nxt >= 0
-        if td_lambda <= 0.0:
+        unstyled = tp.style < 0
+        lam = np.full(len(T), td_lambda)
+        if through_smooth:
+            lam[unstyled & (tp.records.roughness <= ROUGH)] = 1.0
+        if not np.any(lam > 0.0):
             cont = G - (1.0 - tp.w_bsdf)[:, None] * g_le  # what v contributes to its parent
             T[has] += tp.beta_next[has] * cont[tp.nxt[has]]
             return T
         # Backwards over depth: the next vertex's target is final before its parent uses it.
         depth = tp.records.depth
-        unstyled = tp.style < 0
         for d in range(int(depth.max()) - 1, -1, -1):
             rows = np.nonzero((depth == d) & has)[0]
             j = tp.nxt[rows]
             T_j = T[j] + own[j] if self.split_direct else T[j]  # the next vertex's full I
-            mixed = (1.0 - td_lambda) * G[j] + td_lambda * T_j
+            mixed = (1.0 - lam[j])[:, None] * G[j] + lam[j][:, None] * T_j
             I_next = np.where(unstyled[j][:, None], mixed, G[j])
             T[rows] += tp.beta_next[rows] * (I_next - (1.0 - tp.w_bsdf[j])[:, None] * g_le[j])
         return T
