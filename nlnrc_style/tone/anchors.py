@@ -141,7 +141,7 @@ def build_anchors(scene, tracer, cfg: ToneConfig, seed: int = 0, keep: np.ndarra
     for depth in range(cfg.max_depth):
         if not len(o):
             break
-        step = _DepthStep(o, d, s, node, w, depth, depth + 1 < cfg.max_depth)
+        step = _DepthStep(o, d, s, node, w, depth + 1 < cfg.max_depth)
 
         def number(a, b, st=step, depth=depth):
             # Prefix nodes of rows a .. b (one chunk at a time, in row order), then their outputs.
@@ -190,7 +190,7 @@ class _DepthStep:
     continuation rays (room for every row and both branches of every row); and which chunks
     wait to have their prefix nodes numbered (one chunk at a time, in row order)."""
 
-    def __init__(self, o, d, s, node, w, depth, more):
+    def __init__(self, o, d, s, node, w, more):
         m = len(o)
         self.o, self.d, self.s, self.node, self.w, self.more = o, d, s, node, w, more
         self.tri = np.empty(m, np.int64)
