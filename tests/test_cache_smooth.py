@@ -90,10 +90,27 @@ def test_smooth_vertices_are_not_drawn_unless_the_render_queries_them():
     tp = tr.sampler.training_paths(2048, 0, 0)
     zero = np.zeros((len(tp.style), 3))
     smooth = tp.records.roughness <= ROUGH
-    assert smooth.sum() > 50
+    assert smooth.sum() > 50 and np.all(tp.style[smooth] < 0)  # the glass is unstyled here
     w = tr.draw_weights(tp, zero)
     assert np.all(w[smooth] == 0.0) and np.all(w[~smooth] > 0.0)
     plan = {item.key: item for item in s.plan}
     assert plan["training.through_smooth"].value is True and "glass" in plan["training.through_smooth"].reason
     off = Trainer(session("cel-glass-compare", **{"training.through_smooth": False}), "/nonexistent")
     assert np.all(off.draw_weights(tp, zero)[smooth] > 0.0)
+
+
+def test_a_styled_smooth_vertex_is_still_trained():
+    """With cel bound to the glass ball itself, the ball's vertices stay in the draws: their
+    parents' targets read g(cache) there (one sample inside g would be biased)."""
+    from test_cache_focus import session
+
+    from training.trainer import Trainer
+
+    s = session("cel-glass-compare", **{"training.paths_per_iter": 2048, "bindings[0].bsdf": "glass-sphere.bsdf"})
+    tr = Trainer(s, "/nonexistent-not-written")
+    tp = tr.sampler.training_paths(2048, 0, 0)
+    smooth = tp.records.roughness <= ROUGH
+    styled = smooth & (tp.style >= 0)
+    assert styled.sum() > 50
+    w = tr.draw_weights(tp, np.zeros((len(tp.style), 3)))
+    assert np.all(w[styled] > 0.0) and np.all(w[smooth & ~styled] == 0.0)

@@ -189,8 +189,8 @@ class TrainingConfig(_Model):
     #: Smooth vertices (roughness <= 0.05: glass, mirrors), where the cached render never asks
     #: the cache but traces on: a target whose next vertex is an unstyled smooth one takes that
     #: vertex's own target (the path followed through it, lambda 1 there) instead of the cache's
-    #: guess of a view-dependent delta response, and smooth vertices are not drawn into training
-    #: batches unless the cached render queries them (after a gather).
+    #: guess of a view-dependent delta response, and unstyled smooth vertices are not drawn into
+    #: training batches unless the cached render queries them (after a gather).
     through_smooth: bool = True
     #: Vertices of the kind the cached render queries (its first rough vertices, or the ones
     #: after them with a gather) are drawn into training batches this many times as often;

@@ -151,7 +151,8 @@ class Trainer:
         (``training.query_boost``, ``training.sensitivity_boost``, ``training.through_smooth``);
         None: uniform."""
         t = self.s.side.training
-        smooth = tp.records.roughness <= ROUGH if t.through_smooth else None
+        # unstyled smooth vertices: a styled one's parent still reads g(cache) there, so it is trained
+        smooth = (tp.records.roughness <= ROUGH) & (tp.style < 0) if t.through_smooth else None
         if smooth is not None and not smooth.any():
             smooth = None
         if t.query_boost == 1.0 and t.sensitivity_boost == 0.0 and smooth is None:
@@ -159,7 +160,7 @@ class Trainer:
         w = np.ones(len(pred))
         c = self.s.side.cached
         q = self.sampler.query_vertices(tp, c.gather, c.gather_glossy)
-        if smooth is not None:  # smooth vertices only where the cached render queries them
+        if smooth is not None:  # only where the cached render queries them
             w[smooth & ~q] = 0.0
         if t.query_boost != 1.0:
             boost = t.query_boost
