@@ -10,27 +10,8 @@ from test_cache_split import lit_scene
 from nlnrc_style.integrators import NRCSampler
 from nlnrc_style.integrators.nrc import ROUGH
 from nlnrc_style.run_config import ExactConfig
-from nlnrc_style.scene.loader import load_scene_dict
 from nlnrc_style.styles.binding import StyleSet
 from nlnrc_style.tracing import EmbreeTracer
-
-
-def _glass_scene():
-    """lit_scene's floor, ball and area light, and a glass sphere beside the ball (max_depth 6)."""
-    from conftest import camera
-
-    d = {"type": "scene", "sensor": camera([0, 1.2, 3.0], [0, 0, 0], fov=45, w=24, h=18, spp=1),
-         "floor": {"type": "rectangle", "to_world": [{"rotate": {"axis": [1, 0, 0], "angle": -90}}, {"scale": 3}],
-                   "bsdf": {"type": "diffuse", "reflectance": 0.6}},
-         "ball": {"type": "sphere", "center": [0.6, 0.4, 0], "radius": 0.4,
-                  "bsdf": {"type": "diffuse", "reflectance": [0.8, 0.3, 0.2]}},
-         "glass": {"type": "sphere", "center": [-0.5, 0.45, 0.3], "radius": 0.45,
-                   "bsdf": {"type": "dielectric", "int_ior": 1.5}},
-         "lamp": {"type": "rectangle", "to_world": [{"translate": [0.8, 2.5, 0.5]},
-                                                    {"rotate": {"axis": [1, 0, 0], "angle": 90}}],
-                  "emitter": {"type": "area", "radiance": 6.0}},
-         "integrator": {"type": "path", "max_depth": 6}}
-    return load_scene_dict(d)
 
 
 def _paths(scene, n=4096):
@@ -46,7 +27,7 @@ def test_a_target_before_glass_takes_the_glass_vertex_own_target():
     vertex is rough keeps the bootstrapped target exactly; a row whose next vertex j is glass
     differs from it by beta_next (T_j - cache_j): T_j itself in place of the cache's guess there,
     with T_j built the same way (chains of several glass vertices included)."""
-    s = _glass_scene()
+    s = lit_scene(6, "area", glass=True)
     sampler, tp, pred = _paths(s)
     T0 = sampler.targets(tp, pred)
     Ts = sampler.targets(tp, pred, through_smooth=True)

@@ -15,15 +15,19 @@ from nlnrc_style.styles.binding import BindingSpec, StyleSet
 from nlnrc_style.tracing import EmbreeTracer
 
 
-def lit_scene(max_depth, light, wall=False):
+def lit_scene(max_depth, light, wall=False, glass=False):
     """A diffuse floor with a ball on it, a sky off, lit by ``light`` (a point or an area light);
-    ``wall``: a bright wall behind them (more light by two bounces)."""
+    ``wall``: a bright wall behind them (more light by two bounces); ``glass``: a glass sphere
+    beside the ball."""
     d = {"type": "scene", "sensor": camera([0, 1.2, 3.0], [0, 0, 0], fov=45, w=24, h=18, spp=1),
          "floor": {"type": "rectangle", "to_world": [{"rotate": {"axis": [1, 0, 0], "angle": -90}}, {"scale": 3}],
                    "bsdf": {"type": "diffuse", "reflectance": 0.6}},
          "ball": {"type": "sphere", "center": [0.2, 0.5, 0], "radius": 0.5,
                   "bsdf": {"type": "diffuse", "reflectance": [0.8, 0.3, 0.2]}},
          "integrator": {"type": "path", "max_depth": max_depth}}
+    if glass:
+        d["glass"] = {"type": "sphere", "center": [-0.9, 0.45, 0.4], "radius": 0.45,
+                      "bsdf": {"type": "dielectric", "int_ior": 1.5}}
     if wall:
         d["wall"] = {"type": "rectangle", "to_world": [{"translate": [0, 1, -0.8]}, {"scale": 3}],
                      "bsdf": {"type": "diffuse", "reflectance": 0.9}}

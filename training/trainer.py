@@ -20,7 +20,6 @@ import torch
 from cache.features import FeatureSpec
 from cache.model import NeuralRadianceCache, load_checkpoint, save_checkpoint
 from nlnrc_style.integrators import NRCSampler
-from nlnrc_style.integrators.nrc import ROUGH
 from nlnrc_style.outputs import atomic_path, progress_bar
 
 from .session import Session
@@ -151,8 +150,8 @@ class Trainer:
         (``training.query_boost``, ``training.sensitivity_boost``, ``training.through_smooth``);
         None: uniform."""
         t = self.s.side.training
-        # unstyled smooth vertices: a styled one's parent still reads g(cache) there, so it is trained
-        smooth = (tp.records.roughness <= ROUGH) & (tp.style < 0) if t.through_smooth else None
+        # a styled smooth vertex is trained: its parent's target still reads g(cache) there
+        smooth = self.sampler.traced_through(tp) if t.through_smooth else None
         if smooth is not None and not smooth.any():
             smooth = None
         if t.query_boost == 1.0 and t.sensitivity_boost == 0.0 and smooth is None:
@@ -171,7 +170,7 @@ class Trainer:
             w[q] *= boost
         if t.sensitivity_boost > 0.0:
             w *= 1.0 + t.sensitivity_boost * np.minimum(self.sampler.sensitivity(tp, pred), 10.0)
-        return w if np.any(w > 0.0) else None
+        return w
 
     def run(self, iterations: int | None = None, progress: bool = True, log=print) -> list[dict]:
         """Train until ``iterations`` (default: the config's) are done, checkpointing every K."""

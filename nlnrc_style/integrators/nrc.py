@@ -266,6 +266,13 @@ class NRCSampler:
         g = self.styling.apply(st, I, rec)
         return np.mean(np.abs(hi - lo) / (2.0 * delta * (np.abs(g) + 0.01)), axis=1)
 
+    @staticmethod
+    def traced_through(tp: TrainingPaths) -> np.ndarray:
+        """(n,) bool: the unstyled smooth training vertices (roughness <= ROUGH: glass, mirrors),
+        which the cached render traces through instead of querying the cache (``through_smooth``
+        in :meth:`targets`; the trainer does not draw them unless a gather queries them)."""
+        return (tp.style < 0) & (tp.records.roughness <= ROUGH)
+
     def targets(self, tp: TrainingPaths, predicted: np.ndarray, td_lambda: float = 0.0,
                 through_smooth: bool = False) -> np.ndarray:
         """Training targets T_i (n, 3) from the cache's predictions at every vertex.
@@ -296,7 +303,7 @@ class NRCSampler:
         unstyled = tp.style < 0
         lam = np.full(len(T), td_lambda)
         if through_smooth:
-            lam[unstyled & (tp.records.roughness <= ROUGH)] = 1.0
+            lam[self.traced_through(tp)] = 1.0
         if not np.any(lam > 0.0):
             cont = G - (1.0 - tp.w_bsdf)[:, None] * g_le  # what v contributes to its parent
             T[has] += tp.beta_next[has] * cont[tp.nxt[has]]
