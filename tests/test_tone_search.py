@@ -66,7 +66,7 @@ def test_depth_zero_nodes_get_one_leaf_only_when_closed_forms_invert_them():
         idx = np.zeros((m, k), np.int64)
         cnt = np.zeros(m, np.int64)
         TK.select_candidates(q_node, x, xp, xp, s0, r_px, k, TK.ANGULAR, a.pos, a.prev, a.s, a.node_start,
-                             a.node_count, a.tree_base, a.tree_leaves, a.center, a.radius, a.smin, a.smax, idx, cnt)
+                             a.node_count, a.tree_base, a.tree_leaves, a.tree, idx, cnt)
         for q in range(m):
             want, key, rows = _brute(a, q_node[q], x[q], xp[q], xp[q], s0[q], r_px, k, TK.ANGULAR)
             lookup = dict(zip(rows.tolist(), key.tolist(), strict=True))
@@ -114,8 +114,12 @@ def test_kd_order_keeps_every_anchor_in_its_node_and_spheres_bound_their_anchors
         for j in range(L):
             h = b + L + j
             st, en = lo + j * n // L, lo + (j + 1) * n // L
-            d = np.linalg.norm(a.pos[st:en] - a.center[h], axis=1)
-            assert np.all(d <= a.radius[h] * (1 + 1e-12) + 1e-15)
+            d = np.linalg.norm(a.pos[st:en] - a.tree[h, :3], axis=1)
+            assert np.all(d <= a.tree[h, 3] * (1 + 1e-12) + 1e-15)
+            # and the leaf's image box holds its anchors' s
+            assert np.all(a.s[st:en] >= a.tree[h, 4:6]) and np.all(a.s[st:en] <= a.tree[h, 6:8])
+    # one node per 64-byte cache line
+    assert a.tree.ctypes.data % 64 == 0 and a.tree.strides == (64, 8)
     # kd order: the two halves under the root of the uniform patch are split along x (its longest axis)
     lo, n = a.node_start[1], a.node_count[1]
     half = lo + (a.tree_leaves[1] // 2) * n // a.tree_leaves[1]
@@ -146,7 +150,7 @@ def test_search_returns_the_brute_force_nearest(cache, metric):
     idx = np.zeros((m, k), np.int64)
     cnt = np.zeros(m, np.int64)
     TK.select_candidates(node, x, xp, nrm, s0, r_px, k, metric, a.pos, a.prev, a.s, a.node_start, a.node_count,
-                         a.tree_base, a.tree_leaves, a.center, a.radius, a.smin, a.smax, idx, cnt)
+                         a.tree_base, a.tree_leaves, a.tree, idx, cnt)
     assert (cnt == k).mean() > 0.5 and ((cnt > 0) & (cnt < k)).any()
     checked = 0
     for q in range(m):
@@ -170,7 +174,7 @@ def test_queries_with_no_node_or_an_empty_node_find_nothing(cache):
     idx = np.zeros((3, 4), np.int64)
     cnt = np.full(3, 7, np.int64)
     TK.select_candidates(node, x, xp, xp, np.zeros((3, 2)), 50.0, 4, TK.ANGULAR, a.pos, a.prev, a.s, a.node_start,
-                         a.node_count, a.tree_base, a.tree_leaves, a.center, a.radius, a.smin, a.smax, idx, cnt)
+                         a.node_count, a.tree_base, a.tree_leaves, a.tree, idx, cnt)
     assert cnt.tolist() == [0, 0, 0]
 
 
@@ -188,8 +192,7 @@ def test_the_fused_search_and_fit_equals_search_then_fit(cache, metric):
     x, xp, nrm, s0 = _queries(rng, node)
     idx = np.zeros((m, k), np.int64)
     cnt = np.zeros(m, np.int64)
-    tree = (a.pos, a.prev, a.s, a.node_start, a.node_count, a.tree_base, a.tree_leaves, a.center, a.radius, a.smin,
-            a.smax)
+    tree = (a.pos, a.prev, a.s, a.node_start, a.node_count, a.tree_base, a.tree_leaves, a.tree)
     TK.select_candidates(node, x, xp, nrm, s0, r_px, k, metric, *tree, idx, cnt)
     fit = np.nonzero(cnt > 0)[0]
     assert 0 < len(fit) < m

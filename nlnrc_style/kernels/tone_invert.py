@@ -17,7 +17,7 @@ _CHUNK = TK._CHUNK  # queries per parallel chunk (each with its own scratch)
 
 @nb.njit(parallel=True, **JIT)
 def invert_batch(q_node, x, xp, nrm, s0, r_px, kmax, metric, method, pos, prev, s, node_start, node_count, tree_base,
-                 tree_leaves, center, radius, smin, smax, s_out, used, ext):
+                 tree_leaves, tree, s_out, used, ext):
     """Image coordinates of n queries (arguments as :func:`.tone_kernels.select_candidates`;
     ``nrm`` also the fit's chart normal, ``method`` a :mod:`.tone_fit` code).
 
@@ -38,15 +38,24 @@ def invert_batch(q_node, x, xp, nrm, s0, r_px, kmax, metric, method, pos, prev, 
         wt = np.empty(kmax)
         order = np.empty(kmax, np.int64)
         mat = np.empty(TF.WORK_MAT)
-        for q in range(ch * _CHUNK, min(len(q_node), (ch + 1) * _CHUNK)):
+        rows = np.empty((_CHUNK, kmax), np.int64)
+        found = np.empty(_CHUNK, np.int64)
+        q0, q1 = ch * _CHUNK, min(len(q_node), (ch + 1) * _CHUNK)
+        # the chunk's searches, then its fits: one loop of both ran the search 1.3x slower
+        for q in range(q0, q1):
             m = TK.select_one(q, q_node, x, xp, nrm, s0, r2, kmax, k2, metric, pos, prev, s, node_start, node_count,
-                              tree_base, tree_leaves, center, radius, smin, smax, best_d, best_i, hk, hv, u, sel)
+                              tree_base, tree_leaves, tree, best_d, best_i, hk, hv, u, sel)
+            found[q - q0] = m
+            for j in range(m):
+                rows[q - q0, j] = sel[j]
+        for q in range(q0, q1):
+            m = found[q - q0]
             if m == 0:
                 used[q] = TF.FIRST_EDGE
                 ext[q] = False
                 continue
             for j in range(m):
-                i = sel[j]
+                i = rows[q - q0, j]
                 P[j, 0], P[j, 1], P[j, 2] = pos[i, 0], pos[i, 1], pos[i, 2]
                 S[j, 0], S[j, 1] = s[i, 0], s[i, 1]
             uq, eq = TF._fit_point(P, S, m, x[q], nrm[q], method, s_out[q], pu, pv, wt, order, mat)

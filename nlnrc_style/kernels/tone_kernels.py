@@ -13,7 +13,12 @@ query (47k queries/s on one core), kd order far fewer (benchmarks/bench_tone_inv
 
 Tree nodes of prefix node ``n`` are rows ``tree_base[n] + h`` for heap indices h = 1 .. 2 L - 1
 (children 2h, 2h + 1; leaves h = L + j hold the anchors ``start + j cnt // L`` to
-``start + (j + 1) cnt // L``), L = ``tree_leaves[n]`` a power of two.
+``start + (j + 1) cnt // L``), L = ``tree_leaves[n]`` a power of two. A row of the node
+table ``tree`` (T, 8) is one 64-byte cache line (:func:`node_table` aligns it): the sphere's
+centre (columns 0-2) and radius (3; -1 for an empty node), the image box's lower (4, 5) and
+upper (6, 7) corner in pixels. The walk reads one line per child (four when the sphere and the
+box were four arrays); with the query held in scalars, the GGX sweep's search ran 1.37x faster
+than with both as before (benchmarks/bench_tone_inversion.py).
 """
 
 from __future__ import annotations
@@ -94,32 +99,42 @@ def kd_order(pos, node_start, node_count, tree_leaves, perm, nodes):
             level *= 2
 
 
+def node_table(T: int) -> np.ndarray:
+    """An empty node table (T, 8) float64 whose rows start on 64-byte boundaries (every node
+    radius -1)."""
+    buf = np.zeros(T * 8 + 8)
+    off = (-buf.ctypes.data % 64) // 8
+    tree = buf[off:off + T * 8].reshape(T, 8)
+    tree[:, 3] = -1.0
+    return tree
+
+
 @nb.njit(**JIT)
-def _fit_sphere(pos, s, lo, hi, h, center, radius, smin, smax):
+def _fit_sphere(pos, s, lo, hi, h, tree):
     """Bounding sphere (centroid, max distance) and image box of the anchors lo:hi into row h."""
     cx = cy = cz = 0.0
-    smin[h, 0] = smin[h, 1] = np.inf
-    smax[h, 0] = smax[h, 1] = -np.inf
+    tree[h, 4] = tree[h, 5] = np.inf
+    tree[h, 6] = tree[h, 7] = -np.inf
     for i in range(lo, hi):
         cx += pos[i, 0]
         cy += pos[i, 1]
         cz += pos[i, 2]
         for a in range(2):
-            smin[h, a] = min(smin[h, a], s[i, a])
-            smax[h, a] = max(smax[h, a], s[i, a])
+            tree[h, 4 + a] = min(tree[h, 4 + a], s[i, a])
+            tree[h, 6 + a] = max(tree[h, 6 + a], s[i, a])
     k = hi - lo
     cx, cy, cz = cx / k, cy / k, cz / k
     r = 0.0
     for i in range(lo, hi):
         r = max(r, (pos[i, 0] - cx) ** 2 + (pos[i, 1] - cy) ** 2 + (pos[i, 2] - cz) ** 2)
-    center[h, 0], center[h, 1], center[h, 2] = cx, cy, cz
-    radius[h] = math.sqrt(r)
+    tree[h, 0], tree[h, 1], tree[h, 2] = cx, cy, cz
+    tree[h, 3] = math.sqrt(r)
 
 
 @nb.njit(parallel=True, **JIT)
-def build_trees(pos, s, node_start, node_count, tree_base, tree_leaves, center, radius, smin, smax, nodes):
-    """Fill the bounding spheres (center (T, 3), radius (T,); -1 = empty) and image boxes
-    (smin, smax (T, 2)) of every prefix node's tree (layout in the module docstring). Every tree
+def build_trees(pos, s, node_start, node_count, tree_base, tree_leaves, tree, nodes):
+    """Fill the node table ``tree`` (T, 8): bounding spheres and image boxes of every prefix
+    node's tree (layout in the module docstring; rows of empty nodes get radius -1). Every tree
     node's sphere is fitted to its own anchors (tighter than merging its children's). ``nodes``
     as in :func:`kd_order`."""
     for jn in nb.prange(len(nodes)):
@@ -135,53 +150,50 @@ def build_trees(pos, s, node_start, node_count, tree_base, tree_leaves, center, 
                 lo, hi = st + (j * span) * cnt // L, st + ((j + 1) * span) * cnt // L
                 h = b + level + j
                 if hi <= lo:
-                    radius[h] = -1.0
+                    tree[h, 3] = -1.0
                 else:
-                    _fit_sphere(pos, s, lo, hi, h, center, radius, smin, smax)
+                    _fit_sphere(pos, s, lo, hi, h, tree)
             level //= 2
 
 
-@nb.njit(**JIT)
-def _box_far(smin, smax, h, sx, sy, r2):
+@nb.njit(inline="always", **JIT)
+def _box_far(tree, h, sx, sy, r2):
     """True when the image box of tree node h is farther than sqrt(r2) from (sx, sy)."""
-    dx = max(smin[h, 0] - sx, 0.0, sx - smax[h, 0])
-    dy = max(smin[h, 1] - sy, 0.0, sy - smax[h, 1])
+    dx = max(tree[h, 4] - sx, 0.0, sx - tree[h, 6])
+    dy = max(tree[h, 5] - sy, 0.0, sy - tree[h, 7])
     return dx * dx + dy * dy > r2
 
 
 @nb.njit(inline="always", **JIT)
-def _bound(metric, center, radius, h, x, u, xp):
-    """Lower bound of the traversal key from query x to any anchor under tree node h: for
-    ANGULAR the key is 1 - cos of the angle at xp from direction u (monotone in d_L, no acos),
-    else the Euclidean distance from x."""
-    cx, cy, cz, r = center[h, 0], center[h, 1], center[h, 2], radius[h]
+def _bound(metric, tree, h, x0, x1, x2, u0, u1, u2, p0, p1, p2):
+    """Lower bound of the traversal key from query x = (x0, x1, x2) to any anchor under tree
+    node h: for ANGULAR the key is 1 - cos of the angle at xp = (p0, p1, p2) from the unit
+    direction (u0, u1, u2) (monotone in d_L, no acos), else the Euclidean distance from x. The
+    query comes in scalars: read from its arrays inside the walk, it cost the walk a third of
+    its speed (the loads repeated after every store to the queue and the list)."""
+    cx, cy, cz, r = tree[h, 0], tree[h, 1], tree[h, 2], tree[h, 3]
     if metric == ANGULAR:
         # with v = centre - xp, w = u.v, beta the sphere's angular radius (sin beta = r / |v|):
         # cos(theta_c - beta) = (w sqrt(|v|^2 - r^2) + r sqrt(|v|^2 - w^2)) / |v|^2
-        vx, vy, vz = cx - xp[0], cy - xp[1], cz - xp[2]
+        vx, vy, vz = cx - p0, cy - p1, cz - p2
         d2 = vx * vx + vy * vy + vz * vz
         r2 = r * r
         if d2 <= r2:
             return 0.0
-        w = u[0] * vx + u[1] * vy + u[2] * vz
+        w = u0 * vx + u1 * vy + u2 * vz
         t = math.sqrt(d2 - r2)
         if w >= t:  # the direction u points into the sphere's cone
             return 0.0
         return 1.0 - (w * t + r * math.sqrt(max(0.0, d2 - w * w))) / d2
-    d = math.sqrt((cx - x[0]) ** 2 + (cy - x[1]) ** 2 + (cz - x[2]) ** 2)
+    d = math.sqrt((cx - x0) ** 2 + (cy - x1) ** 2 + (cz - x2) ** 2)
     return max(0.0, d - r)
 
 
 @nb.njit(inline="always", **JIT)
-def _anchor_distance(metric, pos, i, x, u, xp):
-    """The traversal key of anchor i (see :func:`_bound`)."""
-    if metric == ANGULAR:
-        vx, vy, vz = pos[i, 0] - xp[0], pos[i, 1] - xp[1], pos[i, 2] - xp[2]
-        dv = math.sqrt(vx * vx + vy * vy + vz * vz)
-        if dv <= 0.0:
-            return 2.0
-        return 1.0 - min(1.0, max(-1.0, (u[0] * vx + u[1] * vy + u[2] * vz) / dv))
-    return math.sqrt((pos[i, 0] - x[0]) ** 2 + (pos[i, 1] - x[1]) ** 2 + (pos[i, 2] - x[2]) ** 2)
+def _point_distance(pos, i, x0, x1, x2):
+    """The traversal key of anchor i for the metrics other than ANGULAR: its distance from x
+    (the ANGULAR key, 1 - cos, is computed in the walk's leaf loop)."""
+    return math.sqrt((pos[i, 0] - x0) ** 2 + (pos[i, 1] - x1) ** 2 + (pos[i, 2] - x2) ** 2)
 
 
 @nb.njit(**JIT)
@@ -234,8 +246,7 @@ def _pop(hk, hv, size):
 
 
 @nb.njit(**JIT)
-def _nearest(metric, kmax, x, u, xp, sx, sy, r2, pos, s, st, cnt, b, L, center, radius, smin, smax,
-             best_d, best_i, hk, hv):
+def _nearest(metric, kmax, x, u, xp, sx, sy, r2, pos, s, st, cnt, b, L, tree, best_d, best_i, hk, hv):
     """Best-first walk of one prefix node's tree with a priority queue (hk, hv: scratch of at
     least 2 L entries): tree nodes are opened in the order of their lower bound and the walk
     stops when the next bound is no better than the k-th best, so it opens only the nodes an
@@ -250,6 +261,7 @@ def _nearest(metric, kmax, x, u, xp, sx, sy, r2, pos, s, st, cnt, b, L, center, 
     size = 0
     found = 0
     cur = 1  # the tree node being opened (the root first); -1: take the next from the queue
+    x0, x1, x2, u0, u1, u2, p0, p1, p2 = x[0], x[1], x[2], u[0], u[1], u[2], xp[0], xp[1], xp[2]
     while True:
         if cur < 0:
             if size == 0:
@@ -263,26 +275,36 @@ def _nearest(metric, kmax, x, u, xp, sx, sy, r2, pos, s, st, cnt, b, L, center, 
         if hh >= L:
             j = hh - L
             lo, hi = st + j * cnt // L, st + (j + 1) * cnt // L
+            if metric != ANGULAR:
+                for i in range(lo, hi):
+                    dsx, dsy = s[i, 0] - sx, s[i, 1] - sy
+                    if dsx * dsx + dsy * dsy <= r2:
+                        found = _insert(best_d, best_i, found, kmax, _point_distance(pos, i, x0, x1, x2), i)
+                continue
             for i in range(lo, hi):
-                if found == kmax and metric == ANGULAR:
+                vx, vy, vz = pos[i, 0] - p0, pos[i, 1] - p1, pos[i, 2] - p2
+                c, l2 = u0 * vx + u1 * vy + u2 * vz, vx * vx + vy * vy + vz * vz
+                if found == kmax:
                     # reject without a square root: key < T  <=>  u.v > (1 - T) |v|
-                    vx, vy, vz = pos[i, 0] - xp[0], pos[i, 1] - xp[1], pos[i, 2] - xp[2]
-                    c, ct = u[0] * vx + u[1] * vy + u[2] * vz, 1.0 - best_d[kmax - 1]
-                    if ct >= 0.0 and (c <= 0.0 or c * c <= ct * ct * (vx * vx + vy * vy + vz * vz)):
+                    ct = 1.0 - best_d[kmax - 1]
+                    if ct >= 0.0 and (c <= 0.0 or c * c <= ct * ct * l2):
                         continue
                 dsx, dsy = s[i, 0] - sx, s[i, 1] - sy
                 if dsx * dsx + dsy * dsy > r2:
                     continue
-                found = _insert(best_d, best_i, found, kmax, _anchor_distance(metric, pos, i, x, u, xp), i)
+                # the key, 1 - cos of the angle at xp (2: an anchor at xp itself)
+                dv = math.sqrt(l2)
+                d = 2.0 if dv <= 0.0 else 1.0 - min(1.0, max(-1.0, c / dv))
+                found = _insert(best_d, best_i, found, kmax, d, i)
             continue
         # The children's bounds (inf: pruned); the nearer is opened next unless the queue holds
         # a better node, the other is queued: half the queue traffic of queueing both.
         b0 = b1 = np.inf
         h = b + 2 * hh
-        if not (radius[h] < 0.0 or _box_far(smin, smax, h, sx, sy, r2)):
-            b0 = _bound(metric, center, radius, h, x, u, xp)
-        if not (radius[h + 1] < 0.0 or _box_far(smin, smax, h + 1, sx, sy, r2)):
-            b1 = _bound(metric, center, radius, h + 1, x, u, xp)
+        if not (tree[h, 3] < 0.0 or _box_far(tree, h, sx, sy, r2)):
+            b0 = _bound(metric, tree, h, x0, x1, x2, u0, u1, u2, p0, p1, p2)
+        if not (tree[h + 1, 3] < 0.0 or _box_far(tree, h + 1, sx, sy, r2)):
+            b1 = _bound(metric, tree, h + 1, x0, x1, x2, u0, u1, u2, p0, p1, p2)
         near, bn, far, bf = 2 * hh, b0, 2 * hh + 1, b1
         if b1 < b0:
             near, bn, far, bf = far, bf, near, bn
@@ -299,7 +321,7 @@ def _nearest(metric, kmax, x, u, xp, sx, sy, r2, pos, s, st, cnt, b, L, center, 
 
 @nb.njit(inline="always", **JIT)
 def select_one(q, q_node, x, xp, nrm, s0, r2, kmax, k2, metric, pos, prev, s, node_start, node_count, tree_base,
-               tree_leaves, center, radius, smin, smax, best_d, best_i, hk, hv, u, sel):
+               tree_leaves, tree, best_d, best_i, hk, hv, u, sel):
     """Candidates of query q (arguments as :func:`select_candidates`; r2 the squared radius in
     pixels, k2 the search's list length, best_d / best_i (k2,), hk / hv (2 max leaves + 2) and
     u (3,) scratch): writes the chosen anchor rows into sel[:m], nearest first, returns m."""
@@ -313,7 +335,7 @@ def select_one(q, q_node, x, xp, nrm, s0, r2, kmax, k2, metric, pos, prev, s, no
     else:
         u[0], u[1], u[2] = 0.0, 0.0, 1.0
     found = _nearest(metric, k2, x[q], u, xp[q], s0[q, 0], s0[q, 1], r2, pos, s, node_start[n], node_count[n],
-                     tree_base[n], tree_leaves[n], center, radius, smin, smax, best_d, best_i, hk, hv)
+                     tree_base[n], tree_leaves[n], tree, best_d, best_i, hk, hv)
     if metric == ANGULAR or found == 0:
         for j in range(found):
             sel[j] = best_i[j]
@@ -369,7 +391,7 @@ def search_scratch(k2, cap):
 
 @nb.njit(parallel=True, **JIT)
 def select_candidates(q_node, x, xp, nrm, s0, r_px, kmax, metric, pos, prev, s, node_start, node_count, tree_base,
-                      tree_leaves, center, radius, smin, smax, out_idx, out_count):
+                      tree_leaves, tree, out_idx, out_count):
     """The ``kmax`` nearest anchors of each query among those of its prefix node whose image
     coordinate lies within ``r_px`` pixels of the query path's pixel.
 
@@ -387,7 +409,7 @@ def select_candidates(q_node, x, xp, nrm, s0, r_px, kmax, metric, pos, prev, s, 
         best_d, best_i, hk, hv, u, sel = search_scratch(k2, cap)  # per chunk of queries
         for q in range(ch * _CHUNK, min(len(q_node), (ch + 1) * _CHUNK)):
             m = select_one(q, q_node, x, xp, nrm, s0, r2, kmax, k2, metric, pos, prev, s, node_start, node_count,
-                           tree_base, tree_leaves, center, radius, smin, smax, best_d, best_i, hk, hv, u, sel)
+                           tree_base, tree_leaves, tree, best_d, best_i, hk, hv, u, sel)
             for j in range(m):
                 out_idx[q, j] = sel[j]
             out_count[q] = m

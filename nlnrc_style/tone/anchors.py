@@ -32,9 +32,10 @@ class AnchorCache:
     camera for depth 0) ; s : (A, 2) film position in pixels ; depth : (A,) int ;
     node_start, node_count : (N,) the anchors of prefix node n are rows
     ``node_start[n] : node_start[n] + node_count[n]`` ; node_depth : (N,) ; child : (N, n_shapes)
-    int64 child node (-1: no projection path took that shape next) ; tree_* : the per-node
-    image-space hierarchy (kernels.tone_kernels) ; width, height : the film it was traced for ;
-    seconds : prepass wall time ; rays : rays traced."""
+    int64 child node (-1: no projection path took that shape next) ; tree_base, tree_leaves
+    (N,) and the node table tree (T, 8): the per-node image-space hierarchy
+    (kernels.tone_kernels) ; width, height : the film it was traced for ; seconds : prepass wall
+    time ; rays : rays traced."""
 
     pos: np.ndarray
     prev: np.ndarray
@@ -46,10 +47,7 @@ class AnchorCache:
     child: np.ndarray
     tree_base: np.ndarray
     tree_leaves: np.ndarray
-    center: np.ndarray
-    radius: np.ndarray
-    smin: np.ndarray
-    smax: np.ndarray
+    tree: np.ndarray
     width: int
     height: int
     seconds: float
@@ -291,8 +289,7 @@ def _assemble(pos, prev, s, node, depth, child, node_depth, cfg, W, H, seconds, 
     pos, prev, s, depth = out
     base = np.concatenate([[0], np.cumsum(2 * leaves)[:-1]]).astype(np.int64)
     T = int(2 * leaves.sum())
-    center, radius = np.zeros((T, 3)), np.full(T, -1.0)
-    smin, smax = np.zeros((T, 2)), np.zeros((T, 2))
-    TK.build_trees(pos, s, start, count, base, leaves, center, radius, smin, smax, nodes)
+    tree = TK.node_table(T)
+    TK.build_trees(pos, s, start, count, base, leaves, tree, nodes)
     return AnchorCache(pos, prev, s, depth, start, count, np.asarray(node_depth, np.int64), child, base, leaves,
-                       center, radius, smin, smax, W, H, seconds, rays)
+                       tree, W, H, seconds, rays)

@@ -99,7 +99,7 @@ class Lifter:
             # search and fit in one compiled pass; rows without candidates keep their pixel
             TI.invert_batch(np.ascontiguousarray(tone[q, 0]), x, xp, plane_n, s0, self.radius_px, k, self.metric,
                             self.method, a.pos, a.prev, a.s, a.node_start, a.node_count, a.tree_base, a.tree_leaves,
-                            a.center, a.radius, a.smin, a.smax, sq, uq, eq)
+                            a.tree, sq, uq, eq)
             s[q], used[q], ext[q] = sq, uq, eq
         self.counts += np.bincount(used, minlength=len(self.counts))
         self.extrapolated += int(ext.sum())
