@@ -346,7 +346,7 @@ def _compare(args) -> int:
     from nlnrc_style.cluster import ClusterInterrupted
     from nlnrc_style.render import RenderOptions
 
-    from .compare import read_reference, reference_key, reference_only, run_compare
+    from .compare import read_references, reference_key, reference_only, run_compare
     from .session import open_session
     from .sweeps import parse_sweeps, slug
 
@@ -365,7 +365,7 @@ def _compare(args) -> int:
         s = open_session(args.config, dataclasses.replace(base, overrides={**sets, **v}), "compare")
         s.run.run_prepass()  # before the run folder is made: a failing prepass leaves none
         if s.side.compare.reference_exr:  # likewise a reference image that does not fit
-            read_reference(s.side.compare.reference_exr, s, reference_key(s))
+            read_references(s.side.compare.reference_exr, s, reference_key(s))
         sessions.append((v, s))
     log = lambda m: print(m, file=sys.stderr)  # noqa: E731
     if args.sweep:

@@ -31,6 +31,10 @@ def rel_mse(img: np.ndarray, ref: np.ndarray) -> float:
     return float(rel_sq(img, ref).mean())
 
 
+#: An entry's relMSE off the emitters less the reference's own (when a list of references
+#: gives an estimate of it, :func:`read_references`).
+NET = "rel_mse_off_emitters_net"
+
 #: Pixels this close (in pixels) to one whose first hit is an emitter are left out of the error
 #: off the emitters (:func:`rel_mse_off`).
 EMITTER_MARGIN = 2
@@ -128,19 +132,31 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
     # Reference.
     key = reference_key(session)
     if cmp.reference_exr:
-        ref, ref_imgs, ref_info = read_reference(cmp.reference_exr, session, key)
+        ref, ref_imgs, ref_info = read_references(cmp.reference_exr, session, key)
     os.makedirs(run_dir, exist_ok=True)
     if not cmp.reference_exr:
         path = render_reference(session, run_dir, log, ray_opts)
         ref, ref_imgs, ref_info = read_reference(path, session, key)
         del ref_info["exr"]
-    if cmp.reference_control and "control" not in ref_info:
+    if cmp.reference_control and "members" in ref_info and not all("control" in m for m in ref_info["members"]):
+        from nlnrc_style.errors import ConfigError
+
+        raise ConfigError("with compare.reference_control on, a list of references must be controlled ones "
+                          "(the reference-controlled.exr of compare --reference-only)", "compare.reference_exr",
+                          session.path)
+    if cmp.reference_control and "control" not in ref_info and "members" not in ref_info:
         ref, ref_info = control_reference(session, run_dir, ref_imgs, ref_info, cmp.reference_exr or path, log)
         ref_imgs["rgb"] = ref
     write_png(os.path.join(run_dir, "reference.png"), ref)
     drop = (emitter_margin_mask(np.asarray(ref_imgs["shape_id"]), sc.shape_emitter) if "shape_id" in ref_imgs
             else np.zeros(ref.shape[:2], bool))
     ref_inner = inner_maps(ref_imgs)
+    own = None
+    if "_var" in ref_info:
+        own = reference_own_error(ref_info.pop("_var"), ref, drop)
+        ref_info["own_rel_mse"], ref_info["own_rel_mse_off_emitters"] = own
+        log(f"reference: the mean of {len(ref_info['members'])} ({ref_info['spp']} spp); its own relMSE, from "
+            f"their spread, {own[0]:.5f} (off the emitters {own[1]:.5f})")
 
     def scored(e: dict, imgs: dict) -> None:
         """A measured render's errors against the reference, its PNG and its log line."""
@@ -170,6 +186,12 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
             scored(*exact_budget(session, ns, spp))
         for e, imgs in cached_chain(session, run_dir, progress, log):
             scored(e, imgs)
+    # With the reference's own error known, each error less it: what it would be against the
+    # exact image. Judged only while every exact error exceeds it (the curves are log-log).
+    for e in entries:
+        if own is not None:
+            e[NET] = e["rel_mse_off_emitters"] - own[1]
+    net_ok = own is not None and all(e[NET] > 0.0 for e in entries if e["mode"] == "exact")
     for e in entries:
         if e["mode"] == "cached":
             per = {str(list(ns)): exact_at(entries, e["seconds"], ns) for ns in exact_settings(entries)}
@@ -180,10 +202,15 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
             e["ratio_by_exact_setting"] = {k: None if v is None else e["rel_mse"] / v for k, v in per.items()}
             ext = exact_at(entries, e["seconds"], metric="rel_mse_off_emitters")
             e["ratio_to_exact_off_emitters"] = None if ext is None else e["rel_mse_off_emitters"] / ext
+            exn = exact_at(entries, e["seconds"], metric=NET) if net_ok else None
+            if exn is not None:
+                e["ratio_to_exact_off_emitters_net"] = e[NET] / exn
             if ex is not None:
+                net = e.get("ratio_to_exact_off_emitters_net")
                 log(f"cached {e['iterations']:>4} it at {e['seconds']:.1f} s: "
                     f"{e['ratio_to_exact']:.3f} x exact's error at equal time "
-                    f"(off the emitters: {e['ratio_to_exact_off_emitters']:.3f})")
+                    f"(off the emitters: {e['ratio_to_exact_off_emitters']:.3f}"
+                    + ("" if net is None else f"; both less the reference's own error: {net:.3f}") + ")")
     diag = diagnose(session, entries, ref_imgs, ref, drop)
     prepass = session.run.prepass_seconds
     report = {"config": session.path, "scene_hash": session.scene_hash, "width": sc.width, "height": sc.height,
@@ -193,7 +220,8 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
               "conventions": conventions(session),
               **verdict_times(entries),
               "off_emitters": {"margin_px": EMITTER_MARGIN, "pixels_left_out": int(drop.sum()),
-                               **verdict_times(entries, "rel_mse_off_emitters")}}
+                               **verdict_times(entries, "rel_mse_off_emitters")},
+              **({"off_emitters_net": verdict_times(entries, NET)} if net_ok else {})}
     write_json(os.path.join(run_dir, "report.json"), report)
     write_text(os.path.join(run_dir, "report.html"), html_report(report, entries, ref, diag))
     return report
@@ -351,6 +379,63 @@ def read_reference(path: str, session: Session, key: str) -> tuple[np.ndarray, d
     return ref, imgs, info
 
 
+def read_references(src: str | list[str], session: Session, key: str) -> tuple[np.ndarray, dict, dict]:
+    """``compare.reference_exr``: one reference EXR (:func:`read_reference`), or a list of
+    references of this config rendered with different seeds, averaged with weights their spp.
+    The average of K independent references has 1/K of one's noise; their spread estimates
+    what is left, in ``info["own_rel_mse"]`` (and ``own_rel_mse_off_emitters``): the relMSE
+    the reference itself has against the exact image, which every error measured against it
+    includes (:func:`reference_own_error`). Refuses, in one line, members without the spp and
+    seed header of a compare reference, and two of the same seed (the same samples)."""
+    from nlnrc_style.errors import ConfigError
+
+    if isinstance(src, str) or len(src) == 1:
+        return read_reference(src if isinstance(src, str) else src[0], session, key)
+    members = [read_reference(p, session, key) for p in src]
+    seeds = {}
+    for p, (_, _, info) in zip(src, members, strict=True):
+        if "spp" not in info:
+            raise ConfigError(f"{p} has no reference_spp / seed header (not written by compare): a list of "
+                              "references must be compare's, to be averaged", "compare.reference_exr", session.path)
+        if info["seed"] in seeds:
+            raise ConfigError(f"{seeds[info['seed']]} and {p} were rendered with the same seed {info['seed']} "
+                              "(the same samples, not independent): render one with --set render.seed=...",
+                              "compare.reference_exr", session.path)
+        seeds[info["seed"]] = p
+    spp = np.array([info["spp"] for _, _, info in members], np.float64)
+    w = spp / spp.sum()
+    rgbs = np.stack([m[0].astype(np.float64) for m in members])
+    ref = np.tensordot(w, rgbs, axes=1)
+    imgs = dict(members[0][1])  # shape ids and depth of the first member (its sample 0)
+    imgs["rgb"] = ref.astype(np.float32)
+    for k in members[0][1]:
+        if k.startswith("inner_I_") and all(k in m[1] for m in members):
+            imgs[k] = np.tensordot(w, np.stack([np.asarray(m[1][k], np.float64) for m in members]), axes=1)
+    info = {"exr": list(src), "spp": int(spp.sum()), "inner_samples": members[0][2].get("inner_samples"),
+            "seconds": float(sum(m[2].get("seconds", 0.0) for m in members)), "seed": [m[2]["seed"] for m in members],
+            "members": [m[2] for m in members], "_var": reference_variance(rgbs, w)}
+    return imgs["rgb"], imgs, info
+
+
+def reference_variance(rgbs: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(H, W, 3) unbiased estimate of the variance of the weighted mean m = sum_k w_k x_k of K
+    >= 2 independent estimates ``rgbs`` (K, H, W, 3) whose variances are inversely proportional
+    to their weights ``w`` (K,) (their spp, normalised to sum 1): sum_k w_k (x_k - m)^2 / (K - 1)
+    (with Var x_k = s / w_k, its expectation is (K - 1) s, and Var m = s)."""
+    mean = np.tensordot(w, rgbs, axes=1)
+    return np.tensordot(w, (rgbs - mean) ** 2, axes=1) / (len(w) - 1)
+
+
+def reference_own_error(var: np.ndarray, ref: np.ndarray, drop: np.ndarray) -> tuple[float, float]:
+    """The reference's own relMSE (all pixels, off the emitters ``drop``) from its variance map
+    (:func:`reference_variance`), in :func:`rel_mse`'s weights: what the relMSE of an estimate
+    independent of the reference exceeds its relMSE against the exact image by, in
+    expectation."""
+    e = (var / (ref.astype(np.float64) ** 2 + 0.01)).mean(axis=-1)
+    keep = ~drop
+    return float(e.mean()), float(e[keep].mean()) if keep.any() else float(e.mean())
+
+
 def conventions(session: Session) -> dict:
     """What both sides estimate, and where the cached render's estimate differs from the exact one's
     at a finite budget (both converge to the same image)."""
@@ -501,6 +586,12 @@ def _when(t) -> str:
 
 def reference_text(ref: dict) -> str:
     """One sentence on the reference, for a reader."""
+    if "members" in ref:
+        return (f"the reference is the mean of {len(ref['members'])} references with seeds {ref['seed']} "
+                f"({ref['spp']} spp in all, N_d = {ref['inner_samples']}; {ref['seconds']:.0f} s): "
+                + "; ".join(reference_text({**m, "exr": p}) for p, m in zip(ref["exr"], ref["members"], strict=True))
+                + f". Its own relMSE, estimated from their spread, is {ref['own_rel_mse']:.5f} "
+                f"({ref['own_rel_mse_off_emitters']:.5f} off the emitters), included in every error below")
     if "exr" in ref and "spp" in ref:
         out = (f"the reference is {ref['exr']}, an exact render with {ref['spp']} spp and N_d = "
                f"{ref['inner_samples']} inner samples ({ref['seconds']:.0f} s)")
@@ -524,7 +615,8 @@ def verdicts(report: dict, entries: list[dict]) -> list[dict]:
     was reached)."""
     out = []
     metrics = (("rel_mse", "relMSE", report),
-               ("rel_mse_off_emitters", "relMSE off the emitters' edges", report.get("off_emitters")))
+               ("rel_mse_off_emitters", "relMSE off the emitters' edges", report.get("off_emitters")),
+               (NET, "relMSE off the emitters' edges, less the reference's own", report.get("off_emitters_net")))
     for metric, label, times in metrics:
         if times is None or not all(metric in e for e in entries):
             continue
@@ -618,12 +710,16 @@ def html_report(report: dict, entries: list[dict], ref: np.ndarray, diag: dict |
         r = e.get("ratio_to_exact")
         return "" if r is None else f"{r:.3f}"
 
+    own = report["reference"].get("own_rel_mse_off_emitters")
+
     rows = "".join(
         f"<tr><td>{e['mode']}</td><td>{e.get('inner_samples', '')}</td><td>{e.get('spp', '')}</td>"
         f"<td>{e.get('iterations', '')}</td><td>{e['seconds']:.2f}</td><td>{e['rel_mse']:.5f}</td>"
         f"<td>{_fmt(e.get('rel_mse_off_emitters'), '.5f')}</td>"
         f"<td>{_fmt(e.get('i_diagnosis', {}).get('i_rel_mse'), '.5f')}</td>"
-        f"<td>{ratio(e)}</td><td>{_fmt(e.get('ratio_to_exact_off_emitters'), '.3f')}</td></tr>" for e in entries)
+        f"<td>{ratio(e)}</td><td>{_fmt(e.get('ratio_to_exact_off_emitters'), '.3f')}</td>"
+        f"{'' if own is None else '<td>' + _fmt(e.get('ratio_to_exact_off_emitters_net'), '.3f') + '</td>'}</tr>"
+        for e in entries)
     vrows = "".join(
         f"<tr><td>{html.escape(v['metric'])}</td><td>{html.escape(v['against'])}</td>"
         f"<td>{_when(v['wins_from'])}</td><td>{_when(v['quarter_from'])}</td>"
@@ -649,6 +745,6 @@ same for every estimator); cached times include all training so far.</p>
 <h2>Speed against error</h2><img style="width:550px" src="data:image/png;base64,{_plot(entries)}" alt="plot">
 <h2>All runs</h2><table><tr><th>mode</th><th>inner samples</th><th>spp</th><th>iterations</th><th>seconds</th>
 <th>relMSE</th><th>off the emitters</th><th>I relMSE</th><th>cached / exact at equal time</th>
-<th>off the emitters</th></tr>
+<th>off the emitters</th>{'' if own is None else "<th>both less the reference's own error</th>"}</tr>
 {rows}</table></body></html>
 """

@@ -226,8 +226,10 @@ class CachedConfig(_Model):
 class CompareConfig(_Model):
     """``nlnrc-style compare``: reference, exact budgets, cached training budgets."""
 
-    #: Reference: an EXR path, or an exact render with these spp and inner samples.
-    reference_exr: str | None = None
+    #: Reference: an EXR path (or a list of references of this config with different seeds,
+    #: averaged; their spread estimates the reference's own error), or an exact render with
+    #: these spp and inner samples.
+    reference_exr: str | list[str] | None = None
     reference_spp: int = Field(64, ge=1)
     reference_inner_samples: list[int] | None = None
     #: Take the reference's pixel noise out with a control variate: a cache trained for it
@@ -242,6 +244,13 @@ class CompareConfig(_Model):
     #: One exact curve per entry (inner samples per depth, like ``exact.inner_samples``); the
     #: cached render is compared with the best of them at equal time. Default: ``exact``'s.
     exact_inner_samples: list[list[int]] | None = None
+
+    @field_validator("reference_exr")
+    @classmethod
+    def _refs(cls, v):
+        if isinstance(v, list) and not v:
+            raise ValueError("needs one or more EXR paths")
+        return v
 
     @field_validator("reference_inner_samples")
     @classmethod
