@@ -31,10 +31,19 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from nlnrc_style.render import RenderOptions  # noqa: E402
 from training.cached import cached_integrator  # noqa: E402
-from training.compare import emitter_margin_mask, read_reference, reference_key, rel_mse, rel_mse_off  # noqa: E402
+from training.compare import (  # noqa: E402
+    emitter_margin_mask,
+    read_references,
+    reference_key,
+    reference_own_error,
+    rel_mse,
+    rel_mse_off,
+)
 from training.diagnostics import LUM, i_diagnosis, inner_maps, summary  # noqa: E402
 from training.session import open_session  # noqa: E402
 from training.trainer import Trainer  # noqa: E402
+
+_said = []  # the reference's own error printed once
 
 
 def _overrides(spec: str) -> dict:
@@ -48,7 +57,8 @@ def _overrides(spec: str) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("config")
-    ap.add_argument("reference")
+    ap.add_argument("reference", help="a reference EXR of compare, or several (different seeds) joined by commas: "
+                    "averaged, and their own relMSE printed")
     ap.add_argument("--budgets", default="50,100,200")
     ap.add_argument("--spp", type=int, default=16)
     ap.add_argument("--variant", action="append", default=[], help="name=key=value;key=value")
@@ -98,9 +108,15 @@ def run_variant(args, name, spec, budgets, seed):
     out = []
     s = open_session(args.config, RenderOptions(overrides=over), "compare")
     s.run.run_prepass()
-    ref, ref_imgs, _ = read_reference(args.reference, s, reference_key(s))
+    refs = args.reference.split(",")
+    ref, ref_imgs, ref_info = read_references(refs if len(refs) > 1 else refs[0], s, reference_key(s))
     ref_inner = inner_maps(ref_imgs)
     drop = emitter_margin_mask(ref_imgs["shape_id"], s.scene.shape_emitter)
+    if "_var" in ref_info and not _said:
+        own = reference_own_error(ref_info["_var"], ref, drop)
+        print(f"reference: the mean of {len(refs)}; its own relMSE {own[0]:.5f}, off the emitters {own[1]:.5f} "
+              "(in every error below)")
+        _said.append(True)
     with tempfile.TemporaryDirectory() as d:
         tr = Trainer(s, d)
         for it in budgets:
