@@ -13,6 +13,14 @@ exact:
   inner_samples: [16]
 render: {spp: 4}
 cache:
+  # The cache learns what light sampling leaves; the cached render takes the large light's direct
+  # light by 64 lattice samples where it queries the cache (cached.direct_samples below). Without
+  # the split the cached I is 1.4-2.2 % low on every surface; with 16 samples their noise inside
+  # cel blurs the bands. Off-emitter relMSE, 64 spp, against two averaged references, 100 / 400 it:
+  # no split 0.00352 / 0.00296 (two seeds); split, seed 0: 16 samples 0.0055 / 0.0058, 64
+  # 0.00233 / 0.00188 (benchmarks/cache_variants.py). Through compare: 0.21x the best exact
+  # curve's error at equal time from 200 it (43 s; see the README). Tuned on this scene.
+  split_direct: true
   encodings:
     position: {otype: HashGrid, n_levels: 8, n_features_per_level: 2, log2_hashmap_size: 14, base_resolution: 4,
                per_level_scale: 1.6}
@@ -27,7 +35,7 @@ cache:
       # beta2 0.9999 as in cel-compare (measured there and on toon-metal-compare, not on this scene).
       nested: {otype: Adam, learning_rate: 0.01, beta1: 0.9, beta2: 0.9999, epsilon: 1.0e-8}
 training: {iterations: 400, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
-cached: {gather: 0}
+cached: {gather: 0, direct_samples: 64}
 compare:
   reference_spp: 16
   reference_inner_samples: [4096]
