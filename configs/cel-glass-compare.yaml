@@ -15,6 +15,11 @@ exact:
   inner_samples: [16]
 render: {spp: 4}
 cache:
+  # As cel-glass-softbox-compare: the cache learns what light sampling leaves, the cached render
+  # takes 64 lattice light samples where it queries. Off-emitter relMSE, 64 spp, seed 0, 100 /
+  # 400 it: without 0.00835 / 0.00583, with 0.00494 / 0.00320 (benchmarks/cache_variants.py);
+  # through compare 0.34x the best exact curve from 200 it (0.41x before).
+  split_direct: true
   encodings:
     position: {otype: HashGrid, n_levels: 8, n_features_per_level: 2, log2_hashmap_size: 14, base_resolution: 4,
                per_level_scale: 1.6}
@@ -29,7 +34,7 @@ cache:
       # beta2 0.9999 as in cel-compare (measured there and on toon-metal-compare, not on this scene).
       nested: {otype: Adam, learning_rate: 0.01, beta1: 0.9, beta2: 0.9999, epsilon: 1.0e-8}
 training: {iterations: 400, paths_per_iter: 8192, batch_size: 8192, batches_per_iter: 4, checkpoint_every: 50}
-cached: {gather: 0}
+cached: {gather: 0, direct_samples: 64}
 compare:
   reference_spp: 16
   reference_inner_samples: [4096]
