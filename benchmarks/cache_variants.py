@@ -35,7 +35,6 @@ from training.compare import (  # noqa: E402
     emitter_margin_mask,
     read_references,
     reference_key,
-    reference_own_error,
     rel_mse,
     rel_mse_off,
 )
@@ -112,10 +111,9 @@ def run_variant(args, name, spec, budgets, seed):
     ref, ref_imgs, ref_info = read_references(refs if len(refs) > 1 else refs[0], s, reference_key(s))
     ref_inner = inner_maps(ref_imgs)
     drop = emitter_margin_mask(ref_imgs["shape_id"], s.scene.shape_emitter)
-    if "_var" in ref_info and not _said:
-        own = reference_own_error(ref_info["_var"], ref, drop)
-        print(f"reference: the mean of {len(refs)}; its own relMSE {own[0]:.5f}, off the emitters {own[1]:.5f} "
-              "(in every error below)")
+    if "own_rel_mse" in ref_info and not _said:
+        print(f"reference: the mean of {len(refs)}; its own relMSE {ref_info['own_rel_mse']:.5f}, off the emitters "
+              f"{ref_info['own_rel_mse_off_emitters']:.5f} (in every error below)")
         _said.append(True)
     with tempfile.TemporaryDirectory() as d:
         tr = Trainer(s, d)

@@ -148,15 +148,12 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
         ref, ref_info = control_reference(session, run_dir, ref_imgs, ref_info, cmp.reference_exr or path, log)
         ref_imgs["rgb"] = ref
     write_png(os.path.join(run_dir, "reference.png"), ref)
-    drop = (emitter_margin_mask(np.asarray(ref_imgs["shape_id"]), sc.shape_emitter) if "shape_id" in ref_imgs
-            else np.zeros(ref.shape[:2], bool))
+    drop = reference_drop(ref_imgs, sc)
     ref_inner = inner_maps(ref_imgs)
-    own = None
-    if "_var" in ref_info:
-        own = reference_own_error(ref_info.pop("_var"), ref, drop)
-        ref_info["own_rel_mse"], ref_info["own_rel_mse_off_emitters"] = own
+    own = ref_info.get("own_rel_mse_off_emitters")  # with a list of references
+    if own is not None:
         log(f"reference: the mean of {len(ref_info['members'])} ({ref_info['spp']} spp); its own relMSE, from "
-            f"their spread, {own[0]:.5f} (off the emitters {own[1]:.5f})")
+            f"their spread, {ref_info['own_rel_mse']:.5f} (off the emitters {own:.5f})")
 
     def scored(e: dict, imgs: dict) -> None:
         """A measured render's errors against the reference, its PNG and its log line."""
@@ -188,9 +185,9 @@ def run_compare(session: Session, run_dir: str, progress: bool = True, log=print
             scored(e, imgs)
     # With the reference's own error known, each error less it: what it would be against the
     # exact image. Judged only while every exact error exceeds it (the curves are log-log).
-    for e in entries:
-        if own is not None:
-            e[NET] = e["rel_mse_off_emitters"] - own[1]
+    if own is not None:
+        for e in entries:
+            e[NET] = e["rel_mse_off_emitters"] - own
     net_ok = own is not None and all(e[NET] > 0.0 for e in entries if e["mode"] == "exact")
     for e in entries:
         if e["mode"] == "cached":
@@ -385,8 +382,9 @@ def read_references(src: str | list[str], session: Session, key: str) -> tuple[n
     The average of K independent references has 1/K of one's noise; their spread estimates
     what is left, in ``info["own_rel_mse"]`` (and ``own_rel_mse_off_emitters``): the relMSE
     the reference itself has against the exact image, which every error measured against it
-    includes (:func:`reference_own_error`). Refuses, in one line, members without the spp and
-    seed header of a compare reference, and two of the same seed (the same samples)."""
+    includes (:func:`reference_own_error`; off the emitters as :func:`reference_drop`). Refuses,
+    in one line, members without the spp and seed header of a compare reference, and two of
+    the same seed (the same samples)."""
     from nlnrc_style.errors import ConfigError
 
     if isinstance(src, str) or len(src) == 1:
@@ -413,8 +411,18 @@ def read_references(src: str | list[str], session: Session, key: str) -> tuple[n
             imgs[k] = np.tensordot(w, np.stack([np.asarray(m[1][k], np.float64) for m in members]), axes=1)
     info = {"exr": list(src), "spp": int(spp.sum()), "inner_samples": members[0][2].get("inner_samples"),
             "seconds": float(sum(m[2].get("seconds", 0.0) for m in members)), "seed": [m[2]["seed"] for m in members],
-            "members": [m[2] for m in members], "_var": reference_variance(rgbs, w)}
+            "members": [m[2] for m in members]}
+    info["own_rel_mse"], info["own_rel_mse_off_emitters"] = reference_own_error(
+        reference_variance(rgbs, w), imgs["rgb"], reference_drop(imgs, session.scene))
     return imgs["rgb"], imgs, info
+
+
+def reference_drop(ref_imgs: dict, scene) -> np.ndarray:
+    """(H, W) bool: the pixels the errors off the emitters leave out (:func:`emitter_margin_mask`
+    of the reference's shape ids; none without them)."""
+    if "shape_id" not in ref_imgs:
+        return np.zeros(np.shape(ref_imgs["rgb"])[:2], bool)
+    return emitter_margin_mask(np.asarray(ref_imgs["shape_id"]), scene.shape_emitter)
 
 
 def reference_variance(rgbs: np.ndarray, w: np.ndarray) -> np.ndarray:
